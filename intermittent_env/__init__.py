@@ -1,0 +1,1 @@
+"""Simulation core, MTL library and environments for intermittent-communication MAS."""

@@ -1,0 +1,154 @@
+"""Atomic predicates on traces: margins (robustness of the atom) and truth values.
+
+A trace maps signal names to arrays of shape ``(T,)`` (scalar signals) or ``(T, d)``
+(vector signals), all with the same ``T``. Regions are axis-aligned boxes given by name at
+evaluation time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from .syntax import Distance, Formula, InRegion, Linear
+
+__all__ = ["Box", "MTLEvaluationError", "as_trace", "atom_margin", "atom_holds", "is_atom"]
+
+Trace = Mapping[str, np.ndarray]
+
+
+class MTLEvaluationError(ValueError):
+    """A formula refers to a signal or region the evaluation does not provide, or shapes
+    do not fit."""
+
+
+@dataclass(frozen=True)
+class Box:
+    """Axis-aligned box ``{x : lo <= x <= hi}`` (closed), bounds in the signal's units."""
+
+    lo: tuple[float, ...]
+    hi: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        lo, hi = tuple(float(v) for v in self.lo), tuple(float(v) for v in self.hi)
+        if len(lo) != len(hi) or not lo:
+            raise ValueError(f"Box needs lo and hi of one non-zero length, got {lo} and {hi}")
+        if any(not np.isfinite(v) for v in lo + hi):
+            raise ValueError(f"Box bounds must be finite, got lo={lo}, hi={hi}")
+        if any(a > b for a, b in zip(lo, hi, strict=True)):
+            raise ValueError(f"Box needs lo <= hi in every axis, got lo={lo}, hi={hi}")
+        object.__setattr__(self, "lo", lo)
+        object.__setattr__(self, "hi", hi)
+
+    @classmethod
+    def from_center(cls, center: tuple[float, ...], half_extent: tuple[float, ...]) -> Box:
+        c, h = np.asarray(center, float), np.asarray(half_extent, float)
+        return cls(tuple(c - h), tuple(c + h))
+
+    @property
+    def center(self) -> np.ndarray:
+        return (np.asarray(self.lo) + np.asarray(self.hi)) / 2
+
+    def margin(self, points: np.ndarray) -> np.ndarray:
+        """Signed margin to the nearest face, positive inside; ``points`` is ``(..., d)``."""
+        p = np.asarray(points, float)
+        return np.minimum(p - np.asarray(self.lo), np.asarray(self.hi) - p).min(axis=-1)
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        return self.margin(points) >= 0
+
+
+def as_trace(trace: Mapping[str, object]) -> tuple[dict[str, np.ndarray], int]:
+    """Validate a trace: float arrays of one length, no NaN. Returns the arrays and ``T``."""
+    if not isinstance(trace, Mapping):
+        raise TypeError(f"a trace is a mapping of signal names to arrays, got {type(trace)}")
+    arrays: dict[str, np.ndarray] = {}
+    length: int | None = None
+    for name, values in trace.items():
+        arr = np.asarray(values, dtype=float)
+        if arr.ndim not in (1, 2):
+            raise MTLEvaluationError(
+                f"signal {name!r} must have shape (T,) or (T, d), got {arr.shape}")
+        if np.isnan(arr).any():
+            raise MTLEvaluationError(f"signal {name!r} contains NaN")
+        if length is not None and arr.shape[0] != length:
+            raise MTLEvaluationError(
+                f"signal {name!r} has {arr.shape[0]} samples, others have {length}")
+        length = arr.shape[0]
+        arrays[name] = arr
+    return arrays, (length or 0)
+
+
+def _signal(trace: Mapping[str, np.ndarray], name: str) -> np.ndarray:
+    try:
+        return trace[name]
+    except KeyError:
+        known = ", ".join(sorted(trace)) or "none"
+        raise MTLEvaluationError(f"unknown signal {name!r} (the trace has: {known})") from None
+
+
+def _vector(trace: Mapping[str, np.ndarray], name: str) -> np.ndarray:
+    arr = _signal(trace, name)
+    return arr[:, None] if arr.ndim == 1 else arr
+
+
+def _region(regions: Mapping[str, Box] | None, name: str) -> Box:
+    if regions is None or name not in regions:
+        known = ", ".join(sorted(regions or {})) or "none"
+        raise MTLEvaluationError(f"unknown region {name!r} (regions given: {known})")
+    box = regions[name]
+    return box if isinstance(box, Box) else Box(*box)  # type: ignore[misc]
+
+
+def is_atom(phi: Formula) -> bool:
+    return isinstance(phi, (Linear, InRegion, Distance))
+
+
+def atom_margin(
+    phi: Formula, trace: Mapping[str, np.ndarray], regions: Mapping[str, Box] | None
+) -> np.ndarray:
+    """Robustness of an atom at every sample, shape ``(T,)``."""
+    if isinstance(phi, Linear):
+        total: np.ndarray | float = phi.offset
+        for ref, coef in phi.terms:
+            arr = _signal(trace, ref.name)
+            if ref.index is None:
+                if arr.ndim != 1:
+                    raise MTLEvaluationError(
+                        f"signal {ref.name!r} is a vector with {arr.shape[1]} components: "
+                        f"use {ref.name}[k] in a linear predicate")
+                col = arr
+            else:
+                dim = 1 if arr.ndim == 1 else arr.shape[1]
+                if ref.index >= dim:
+                    raise MTLEvaluationError(
+                        f"component {ref} is out of range: {ref.name!r} has {dim}")
+                col = arr if arr.ndim == 1 else arr[:, ref.index]
+            total = total + coef * col
+        n = next(iter(trace.values())).shape[0] if trace else 0
+        lhs = np.broadcast_to(np.asarray(total, float), (n,))
+        return -lhs if phi.op in ("<", "<=") else lhs.copy()
+    if isinstance(phi, InRegion):
+        pts = _vector(trace, phi.signal)
+        box = _region(regions, phi.region)
+        if pts.shape[1] != len(box.lo):
+            raise MTLEvaluationError(
+                f"region {phi.region!r} has {len(box.lo)} dimensions, signal "
+                f"{phi.signal!r} has {pts.shape[1]}")
+        return box.margin(pts)
+    if isinstance(phi, Distance):
+        a, b = _vector(trace, phi.a), _vector(trace, phi.b)
+        if a.shape[1] != b.shape[1]:
+            raise MTLEvaluationError(
+                f"dist({phi.a}, {phi.b}): signals have {a.shape[1]} and {b.shape[1]} components")
+        d = np.linalg.norm(a - b, axis=1)
+        return phi.radius - d if phi.op in ("<", "<=") else d - phi.radius
+    raise TypeError(f"not an atomic predicate: {phi}")
+
+
+def atom_holds(phi: Formula, margin: np.ndarray) -> np.ndarray:
+    """Truth of an atom from its margin: strict comparisons need a positive margin."""
+    strict = getattr(phi, "op", "<=") in ("<", ">")
+    return margin > 0 if strict else margin >= 0
