@@ -381,7 +381,7 @@ class LinearExpr:
         return LinearExpr.lift(other) + (-self)
 
     def __mul__(self, k: float) -> LinearExpr:
-        if isinstance(k, LinearExpr) or isinstance(k, bool) or not isinstance(k, (int, float)):
+        if isinstance(k, (LinearExpr, bool)) or not isinstance(k, (int, float)):
             raise TypeError("linear expressions can only be scaled by numbers")
         return LinearExpr({r: c * k for r, c in self.terms.items()}, self.offset * k)
 
