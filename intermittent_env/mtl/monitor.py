@@ -29,12 +29,15 @@ class Monitor:
     (True, False, 0.5)
     """
 
+    max_cached_transitions = 100_000
+
     def __init__(self, phi: Formula, regions: Mapping[str, Box] | None = None):
         if not isinstance(phi, Formula):
             raise TypeError(f"Monitor needs a Formula, got {type(phi).__name__}")
         self.phi = phi
         self.regions = regions
         self._atoms = [a for a in subformulas(phi) if is_atom(a)]
+        self._transitions: dict[tuple[Formula, tuple[bool, ...]], Formula] = {}
         self.reset()
 
     def reset(self) -> None:
@@ -47,8 +50,17 @@ class Monitor:
         """Consume one sample: signal name -> scalar or vector value at this time step."""
         arrays, _ = as_trace({k: np.asarray(v, float)[None, ...] for k, v in sample.items()})
         margins = {a: float(atom_margin(a, arrays, self.regions)[0]) for a in self._atoms}
-        truth = {a: bool(atom_holds(a, np.array([m]))[0]) for a, m in margins.items()}
-        self.boolean_residual = step(self.boolean_residual, lambda a: TRUE if truth[a] else FALSE)
+        truth = tuple(bool(atom_holds(a, np.array([margins[a]]))[0]) for a in self._atoms)
+        # The Boolean residuals form a finite set: cache their transitions.
+        key = (self.boolean_residual, truth)
+        nxt = self._transitions.get(key)
+        if nxt is None:
+            values = dict(zip(self._atoms, truth, strict=True))
+            nxt = step(self.boolean_residual, lambda a: TRUE if values[a] else FALSE)
+            if len(self._transitions) >= self.max_cached_transitions:
+                self._transitions.clear()
+            self._transitions[key] = nxt
+        self.boolean_residual = nxt
         self.residual = step(self.residual, lambda a: Value(margins[a]))
         self.t += 1
 

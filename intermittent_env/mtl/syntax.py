@@ -68,6 +68,24 @@ class Formula:
         return ()
 
 
+def node(cls: type) -> type:
+    """Make ``cls`` a frozen dataclass whose hash is computed once (formulas are trees and
+    hashing them recursively at every dictionary lookup would cost O(size) each time)."""
+    cls = dataclass(frozen=True)(cls)
+    field_hash = cls.__hash__
+
+    def __hash__(self) -> int:  # noqa: N807
+        try:
+            return self.__dict__["_hash"]
+        except KeyError:
+            h = field_hash(self)
+            object.__setattr__(self, "_hash", h)
+            return h
+
+    cls.__hash__ = __hash__  # type: ignore[method-assign]
+    return cls
+
+
 def _wrap(child: Formula, min_precedence: int) -> str:
     text = str(child)
     return f"({text})" if child.precedence < min_precedence else text
@@ -76,7 +94,7 @@ def _wrap(child: Formula, min_precedence: int) -> str:
 # --- atoms -------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
+@node
 class Const(Formula):
     """The Boolean constant ``true`` or ``false``."""
 
@@ -101,7 +119,7 @@ class SignalRef:
         return self.name if self.index is None else f"{self.name}[{self.index}]"
 
 
-@dataclass(frozen=True)
+@node
 class Linear(Formula):
     """Linear predicate ``sum_k coef_k * signal_k + offset  op  0``.
 
@@ -130,7 +148,7 @@ class Linear(Formula):
         return f"{text} {self.op} 0"
 
 
-@dataclass(frozen=True)
+@node
 class InRegion(Formula):
     """``in(signal, region)``: the vector signal lies in the named axis-aligned box.
 
@@ -145,7 +163,7 @@ class InRegion(Formula):
         return f"in({self.signal}, {self.region})"
 
 
-@dataclass(frozen=True)
+@node
 class Distance(Formula):
     """``dist(a, b) op radius``: Euclidean distance between two vector signals.
 
@@ -165,7 +183,7 @@ class Distance(Formula):
         return f"dist({self.a}, {self.b}) {self.op} {_fmt_number(self.radius)}"
 
 
-@dataclass(frozen=True)
+@node
 class Value(Formula):
     """A known robustness value (``+inf`` is true, ``-inf`` false).
 
@@ -182,7 +200,7 @@ class Value(Formula):
 # --- Boolean connectives ----------------------------------------------------------------
 
 
-@dataclass(frozen=True)
+@node
 class Not(Formula):
     child: Formula
 
@@ -193,7 +211,7 @@ class Not(Formula):
         return "!" + _wrap(self.child, Formula.precedence)
 
 
-@dataclass(frozen=True)
+@node
 class And(Formula):
     """n-ary conjunction (nested conjunctions are flattened by the builder and parser)."""
 
@@ -207,7 +225,7 @@ class And(Formula):
         return " & ".join(_wrap(a, 31) for a in self.args)
 
 
-@dataclass(frozen=True)
+@node
 class Or(Formula):
     """n-ary disjunction (nested disjunctions are flattened by the builder and parser)."""
 
@@ -221,7 +239,7 @@ class Or(Formula):
         return " | ".join(_wrap(a, 21) for a in self.args)
 
 
-@dataclass(frozen=True)
+@node
 class Implies(Formula):
     """``left -> right`` (right-associative), meaning ``!left | right``."""
 
@@ -239,7 +257,7 @@ class Implies(Formula):
 # --- temporal operators -----------------------------------------------------------------
 
 
-@dataclass(frozen=True)
+@node
 class Always(Formula):
     """``G[lo,hi] child``: child holds at every sample in ``t + [lo, hi]``."""
 
@@ -257,7 +275,7 @@ class Always(Formula):
         return f"G{_interval_text(self.lo, self.hi)} {_wrap(self.child, Formula.precedence)}"
 
 
-@dataclass(frozen=True)
+@node
 class Eventually(Formula):
     """``F[lo,hi] child``: child holds at some sample in ``t + [lo, hi]``."""
 
@@ -275,7 +293,7 @@ class Eventually(Formula):
         return f"F{_interval_text(self.lo, self.hi)} {_wrap(self.child, Formula.precedence)}"
 
 
-@dataclass(frozen=True)
+@node
 class Until(Formula):
     """``left U[lo,hi] right``: right holds at some ``t' in t + [lo, hi]`` and left holds on
     ``[t, t')`` (the paper's Definitions 1 and 2). Right-associative in text."""
