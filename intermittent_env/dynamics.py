@@ -1,0 +1,168 @@
+"""Linear models of the paper (Section II-A, V): systems, zero-order-hold discretisation,
+the quadrotor leader, the followers, their observers and control law.
+
+Units: metres, seconds, radians; inputs in the model's own units (the leader's are a
+vertical velocity in m/s and body rates in rad/s).
+
+Sampled-data convention (ours; the paper's MILP uses the same discrete model): every agent
+applies its input at the samples ``t[j] = j Ts`` and holds it (zero-order hold). A
+follower's input is computed by law (6) from its estimate at the sample. The estimate error
+``e1 = xhat - x`` does not depend on the input (``e1' = A e1 - d``, eq. (8)), so Theorem 1
+holds exactly; ``e2`` decays by at least ``e^{-k Ts}`` per sample, so the minimum dwell time
+of Theorem 2 stays sufficient.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+__all__ = [
+    "LinearSystem", "DiscreteSystem", "zoh", "quadrotor_hover", "planar_follower",
+    "follower_law", "deadbeat_gain", "Autopilot",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class LinearSystem:
+    """Continuous-time ``x' = A x + B u``, ``y = C x``."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+
+    def __post_init__(self) -> None:
+        A, B, C = (np.atleast_2d(np.asarray(M, float)) for M in (self.A, self.B, self.C))
+        n = A.shape[0]
+        if A.shape != (n, n):
+            raise ValueError(f"A must be square, got shape {A.shape}")
+        if B.shape[0] != n:
+            raise ValueError(f"B must have {n} rows (as A), got shape {B.shape}")
+        if C.shape[1] != n:
+            raise ValueError(f"C must have {n} columns (as A), got shape {C.shape}")
+        for name, M in (("A", A), ("B", B), ("C", C)):
+            if not np.all(np.isfinite(M)):
+                raise ValueError(f"{name} must be finite")
+            M.setflags(write=False)
+            object.__setattr__(self, name, M)
+
+    @property
+    def n_states(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def n_inputs(self) -> int:
+        return self.B.shape[1]
+
+    def discretize(self, dt: float) -> DiscreteSystem:
+        """Zero-order-hold discretisation with sample time ``dt`` (s)."""
+        Ad, Bd = zoh(self.A, self.B, dt)
+        return DiscreteSystem(Ad, Bd, self.C, dt)
+
+
+@dataclass(frozen=True, eq=False)
+class DiscreteSystem:
+    """``x[j+1] = Ad x[j] + Bd u[j]``, ``y = C x``, sample time ``dt`` (s)."""
+
+    Ad: np.ndarray
+    Bd: np.ndarray
+    C: np.ndarray
+    dt: float
+
+
+def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH: ``Ad = e^{A dt}``, ``Bd = int_0^dt e^{A s} ds B`` (one matrix exponential of
+    the block matrix ``[[A, B], [0, 0]]``)."""
+    if not dt > 0:
+        raise ValueError(f"sample time must be positive, got {dt}")
+    A, B = np.asarray(A, float), np.asarray(B, float)
+    n, m = B.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = A, B
+    E = expm(block * dt)
+    return E[:n, :n], E[:n, n:]
+
+
+def quadrotor_hover(gravity: float = 9.81) -> LinearSystem:
+    """The leader: a quadrotor linearised at hover (Section V).
+
+    States ``[p1, p2, p3, v1, v2, roll, pitch, yaw]``, inputs ``[vertical velocity, roll rate,
+    pitch rate, yaw rate]``: ``p1' = v1, p2' = v2, p3' = u1, v1' = g pitch, v2' = -g roll,
+    roll' = u2, pitch' = u3, yaw' = u4``; output the position ``[p1, p2, p3]``.
+    """
+    A = np.zeros((8, 8))
+    A[0, 3] = A[1, 4] = 1.0
+    A[3, 6] = gravity
+    A[4, 5] = -gravity
+    B = np.zeros((8, 4))
+    B[2, 0] = B[5, 1] = B[6, 2] = B[7, 3] = 1.0
+    C = np.eye(3, 8)
+    return LinearSystem(A, B, C)
+
+
+def planar_follower() -> LinearSystem:
+    """The paper's follower (eq. 27): ``A = B = diag(1, 1, 0)``, ``C = I``; the third
+    coordinate (height) is constant."""
+    A = np.diag([1.0, 1.0, 0.0])
+    return LinearSystem(A, A.copy(), np.eye(3))
+
+
+def follower_law(
+    A: np.ndarray, B: np.ndarray, k: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray
+) -> np.ndarray:
+    """Follower control law (6): ``u = -B^+ A xhat + k B^+ (x_g - xhat)``.
+
+    ``xhat`` has shape ``(..., Q, m)``, ``k`` shape ``(Q,)``; returns ``(..., Q, n_u)``.
+    """
+    B_pinv = np.linalg.pinv(B)
+    e2 = x_goal - xhat
+    return -xhat @ (B_pinv @ A).T + (k[:, None] * e2) @ B_pinv.T
+
+
+def deadbeat_gain(Ad: np.ndarray, Bd: np.ndarray) -> np.ndarray:
+    """State feedback ``u = -K x`` placing every closed-loop pole of a single-input system at
+    0 (Ackermann's formula): the state reaches 0 in ``n`` samples when unsaturated."""
+    n = Ad.shape[0]
+    ctrb = np.hstack([np.linalg.matrix_power(Ad, i) @ Bd for i in range(n)])
+    last = np.zeros((1, n))
+    last[0, -1] = 1.0
+    return last @ np.linalg.solve(ctrb, np.linalg.matrix_power(Ad, n))
+
+
+class Autopilot:
+    """Inner loops for the quadrotor leader: velocity set-points and fly-to targets.
+
+    Horizontal axes: a deadbeat loop on ``(v - v_ref, tilt)`` (the velocity set-point is
+    reached in 2 samples when the inputs do not saturate); vertical: ``u1 = vz_ref``
+    (``p3' = u1``); yaw is driven back to 0. Fly-to: velocity ``(target - p) / (2 Ts)``
+    capped at ``max_speed``. All arrays carry a leading batch axis.
+    """
+
+    def __init__(self, system: LinearSystem, dt: float, input_bound: np.ndarray,
+                 max_speed: float):
+        gravity = system.A[3, 6]
+        sub = LinearSystem(np.array([[0.0, gravity], [0.0, 0.0]]), np.array([[0.0], [1.0]]),
+                           np.eye(2))
+        d = sub.discretize(dt)
+        self.gain = deadbeat_gain(d.Ad, d.Bd)[0]  # on (v - v_ref, g-signed tilt)
+        self.dt, self.max_speed = dt, float(max_speed)
+        self.input_bound = np.asarray(input_bound, float)
+
+    def velocity_inputs(self, x0: np.ndarray, v_ref: np.ndarray) -> np.ndarray:
+        """Inputs ``(E, 4)`` tracking velocity set-points ``v_ref`` ``(E, 3)`` (m/s)."""
+        u = np.empty((x0.shape[0], 4))
+        # axis 1: v1' = g pitch, pitch' = u3;  axis 2: v2' = -g roll, roll' = u2
+        u[:, 2] = -(self.gain[0] * (x0[:, 3] - v_ref[:, 0]) + self.gain[1] * x0[:, 6])
+        u[:, 1] = (self.gain[0] * (x0[:, 4] - v_ref[:, 1]) + self.gain[1] * -x0[:, 5])
+        u[:, 0] = v_ref[:, 2]
+        u[:, 3] = -x0[:, 7] / self.dt
+        return np.clip(u, -self.input_bound, self.input_bound)
+
+    def goto_inputs(self, x0: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """Inputs ``(E, 4)`` flying towards ``target`` positions ``(E, 3)`` (m)."""
+        v = (target - x0[:, :3]) / (2 * self.dt)
+        speed = np.linalg.norm(v, axis=1, keepdims=True)
+        v = v * np.minimum(1.0, self.max_speed / np.maximum(speed, 1e-12))
+        return self.velocity_inputs(x0, v)

@@ -1,0 +1,35 @@
+"""Scenarios: the dataclass, the paper's presets, random and perturbed scenarios, files."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from .generator import perturb, random_scenario
+from .io import load_scenario, save_scenario, scenario_from_dict, scenario_to_dict
+from .presets import PRESETS, paper_scenario
+from .scenario import MAX_FOLLOWERS, Follower, Scenario, ScenarioError, TheoremWarning
+
+__all__ = [
+    "MAX_FOLLOWERS", "PRESETS", "Follower", "Scenario", "ScenarioError", "TheoremWarning",
+    "get_scenario", "load_scenario", "paper_scenario", "perturb", "random_scenario",
+    "save_scenario", "scenario_from_dict", "scenario_to_dict",
+]
+
+
+def get_scenario(spec: Scenario | str | os.PathLike | dict) -> Scenario:
+    """A scenario from a :class:`Scenario`, a preset name (``paper-1``, ``paper-2``,
+    ``paper-1-full``, ``paper-2-full``), a ``.yaml``/``.json`` path, or a dict."""
+    if isinstance(spec, Scenario):
+        return spec
+    if isinstance(spec, dict):
+        return scenario_from_dict(spec)
+    if isinstance(spec, str) and spec in PRESETS:
+        return PRESETS[spec]()
+    path = Path(spec)
+    if path.suffix in (".yaml", ".yml", ".json"):
+        if not path.exists():
+            raise ScenarioError("<file>", f"no scenario file at {path}")
+        return load_scenario(path)
+    raise ScenarioError("<name>", f"unknown scenario {str(spec)!r}; presets: {sorted(PRESETS)}"
+                        " or a .yaml/.json file")

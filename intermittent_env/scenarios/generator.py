@@ -1,0 +1,78 @@
+"""Random scenarios for training that generalises, and perturbed paper presets.
+
+Random scenarios keep the paper's structure (a box D to stay in, 1-2 charging stations
+inside it, an optional region E not to linger in, 1-6 followers around the goal) and are
+placed so that the spec can be met: every station and the leader's start lie inside D,
+followers start within D's footprint and outside the feedback region, and every follower
+has ``n_i >= 2`` and ``m_i <= n_i``. Feasibility for a given planner is not proven.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..mtl import Box
+from .presets import PHI_P1
+from .scenario import MAX_FOLLOWERS, Follower, Scenario
+
+__all__ = ["random_scenario", "perturb"]
+
+
+def random_scenario(seed: int | np.random.Generator, n_followers: int | None = None) -> Scenario:
+    """A new random scenario; the same seed gives the same scenario."""
+    rng = np.random.default_rng(seed)
+    q = int(rng.integers(1, MAX_FOLLOWERS + 1)) if n_followers is None else int(n_followers)
+    half = float(rng.uniform(25.0, 35.0))
+    regions = {"D": Box((-half, -half, 1.0), (half, half, 13.0))}
+    n_stations = int(rng.integers(1, 3))
+    stations = []
+    for s in range(n_stations):
+        c = rng.uniform(-0.8 * half, 0.8 * half, size=2)
+        regions[f"G{s + 1}"] = Box.from_center((c[0], c[1], 2.5), (2.0, 2.0, 5.0))
+        stations.append(f"G{s + 1}")
+    spec = PHI_P1 if n_stations == 2 else "G F[0,6] in(y0, G1) & G in(y0, D)"
+    if rng.random() < 0.5:
+        e = float(rng.uniform(8.0, 15.0))
+        regions["E"] = Box((-e, -e, 2.0), (e, e, 10.0))
+        spec += " & !F G[0,2] in(y0, E)"
+    followers = []
+    for _ in range(q):
+        radius = rng.uniform(10.0, 1.35 * half)
+        angle = rng.uniform(0, 2 * np.pi)
+        pos = np.clip(radius * np.array([np.cos(angle), np.sin(angle)]), -half, half)
+        followers.append(Follower((float(pos[0]), float(pos[1]), 0.0),
+                                  k=float(rng.uniform(0.1, 0.2)),
+                                  dbar=float(rng.uniform(0.02, 0.04))))
+    start = rng.uniform(-0.9 * half, 0.9 * half, size=2)
+    return Scenario(
+        name=f"random-{q}",
+        followers=tuple(followers),
+        leader_start=(float(start[0]), float(start[1]), float(rng.uniform(3.0, 8.0))),
+        regions=regions,
+        spec=spec,
+        stations=tuple(stations),
+        description="random scenario",
+    )
+
+
+def perturb(scenario: Scenario, seed: int | np.random.Generator, shift: float = 5.0,
+            disturbance_scale: float = 1.0) -> Scenario:
+    """Shift every start (followers and the leader, in the plane) by up to ``shift`` metres
+    and scale every ``dbar_i`` (the dwell times follow through Theorem 1)."""
+    if shift < 0 or disturbance_scale <= 0:
+        raise ValueError("need shift >= 0 and disturbance_scale > 0")
+    rng = np.random.default_rng(seed)
+
+    def offset() -> np.ndarray:
+        r, a = shift * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
+        return np.array([r * np.cos(a), r * np.sin(a), 0.0])
+
+    followers = tuple(
+        Follower(tuple(np.asarray(f.position) + offset()), f.k, f.dbar * disturbance_scale)
+        for f in scenario.followers)
+    leader = np.array(scenario.leader_start)
+    leader[:3] += offset()
+    return dataclasses.replace(scenario, followers=followers, leader_start=tuple(leader),
+                               name=f"{scenario.name}-perturbed")

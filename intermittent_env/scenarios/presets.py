@@ -1,0 +1,67 @@
+"""The paper's two scenarios (Section V), with the box-size reading of DESIGN 3.1.
+
+The paper gives each box by its centre and "length, width and height". Read as full
+extents, Scenario 1 is infeasible four ways (the leader starts outside D, G1 and G2 lie
+outside D, follower 3 cannot be reached in time, and z >= 4 in D leaves a single service
+point). We read them as **half-extents** by default; ``extents="full"`` keeps the literal
+reading (the MILP expert then reports the infeasibility).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from ..mtl import Box
+from .scenario import Follower, Scenario
+
+__all__ = ["paper_scenario", "PRESETS", "PHI_P1", "PHI_P2"]
+
+Extents = Literal["half", "full"]
+
+# centre, (length, width, height) as printed in the paper
+PAPER_BOXES = {
+    "D": ((0.0, 0.0, 7.0), (30.0, 30.0, 6.0)),
+    "G1": ((-20.0, 10.0, 2.5), (2.0, 2.0, 5.0)),
+    "G2": ((25.0, 0.0, 2.5), (2.0, 2.0, 5.0)),
+    "E": ((0.0, 0.0, 6.0), (15.0, 15.0, 4.0)),
+}
+PHI_P1 = "G F[0,6] (in(y0, G1) | in(y0, G2)) & G in(y0, D)"
+PHI_P2 = PHI_P1 + " & !F G[0,2] in(y0, E)"
+PAPER_FOLLOWERS = (
+    Follower((-20.0, -20.0, 0.0), k=0.1, dbar=0.04),
+    Follower((20.0, 30.0, 0.0), k=0.15, dbar=0.03),
+    Follower((40.0, -40.0, 0.0), k=0.2, dbar=0.02),
+)
+
+
+def paper_box(name: str, extents: Extents = "half") -> Box:
+    center, size = PAPER_BOXES[name]
+    if extents not in ("half", "full"):
+        raise ValueError(f"extents must be 'half' or 'full', got {extents!r}")
+    half = size if extents == "half" else tuple(s / 2 for s in size)
+    return Box.from_center(center, half)
+
+
+def paper_scenario(number: int, extents: Extents = "half") -> Scenario:
+    """Scenario 1 (``phi_p^1``: recharge every 6 samples, stay in D) or 2 (also never more
+    than 2 samples in E), with R = Rg = 5, V_T = 1, eta = 4, Ts = 0.5, N = 20."""
+    if number not in (1, 2):
+        raise ValueError(f"the paper has scenarios 1 and 2, got {number!r}")
+    names = ("D", "G1", "G2") + (("E",) if number == 2 else ())
+    suffix = "" if extents == "half" else "-full"
+    return Scenario(
+        name=f"paper-{number}{suffix}",
+        followers=PAPER_FOLLOWERS,
+        leader_start=(-5.0, -30.0, 5.0),
+        regions={n: paper_box(n, extents) for n in names},
+        spec=PHI_P1 if number == 1 else PHI_P2,
+        description=f"Scenario {number} of the paper, box sizes read as {extents} extents",
+    )
+
+
+PRESETS = {
+    "paper-1": lambda: paper_scenario(1),
+    "paper-2": lambda: paper_scenario(2),
+    "paper-1-full": lambda: paper_scenario(1, "full"),
+    "paper-2-full": lambda: paper_scenario(2, "full"),
+}

@@ -1,0 +1,251 @@
+"""The :class:`Scenario`: everything that defines one mission, validated field by field."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+from types import MappingProxyType
+
+import numpy as np
+
+from ..dwell import lambda_max, max_dwell_samples, min_dwell_samples, vt_upper_bound
+from ..mtl import Box, Formula, MTLSyntaxError, parse
+from ..mtl.predicates import is_atom
+from ..mtl.syntax import Distance, InRegion, Linear, subformulas
+
+__all__ = ["Follower", "Scenario", "ScenarioError", "TheoremWarning", "MAX_FOLLOWERS"]
+
+MAX_FOLLOWERS = 6  # observation spaces are padded to this many followers
+LEADER_SIGNAL = "y0"
+
+
+class ScenarioError(ValueError):
+    """An invalid scenario; the message names the field and the rule it breaks."""
+
+    def __init__(self, field_name: str, rule: str):
+        self.field_name, self.rule = field_name, rule
+        super().__init__(f"scenario field {field_name!r}: {rule}")
+
+
+class TheoremWarning(UserWarning):
+    """The scenario breaks a condition of the paper's theorems; guarantees do not hold."""
+
+
+def _vector(name: str, value: object, length: int | None = None) -> tuple[float, ...]:
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ScenarioError(name, f"must be a list of numbers, got {value!r}") from None
+    if length is not None and arr.size != length:
+        raise ScenarioError(name, f"must have {length} entries, got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise ScenarioError(name, f"must be finite, got {arr.tolist()}")
+    return tuple(float(v) for v in arr)
+
+
+@dataclass(frozen=True)
+class Follower:
+    """A follower robot: initial state ``x_i(0)`` (m), gain ``k_i`` (1/s) of law (6) and
+    disturbance bound ``dbar_i`` (m/s, Assumption 3)."""
+
+    position: tuple[float, ...]
+    k: float
+    dbar: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "position", _vector("followers[].position", self.position))
+        if not (isinstance(self.k, (int, float)) and self.k > 0 and math.isfinite(self.k)):
+            raise ScenarioError("followers[].k", f"must be a positive number, got {self.k!r}")
+        if not (isinstance(self.dbar, (int, float)) and self.dbar > 0
+                and math.isfinite(self.dbar)):
+            raise ScenarioError("followers[].dbar",
+                                f"must be a positive number, got {self.dbar!r}")
+
+
+def _matrix(name: str, value: object) -> tuple[tuple[float, ...], ...]:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim != 2 or not np.all(np.isfinite(arr)):
+        raise ScenarioError(name, f"must be a finite 2-D matrix, got {value!r}")
+    return tuple(tuple(float(v) for v in row) for row in arr)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One mission of the paper's Section V, generalised.
+
+    Positions are in metres, times in seconds, ``N`` and ``episode_steps`` in samples.
+    ``spec`` is the leader's practical specification ``phi_p`` as MTL text over the leader
+    position ``y0`` and the named ``regions`` (axis-aligned boxes); ``stations`` name the
+    charging stations among the regions. The followers' model is ``x' = A x + B u + d`` with
+    ``C = I`` (positions are states); the leader is the quadrotor hover model.
+    """
+
+    name: str
+    followers: tuple[Follower, ...]
+    leader_start: tuple[float, ...]
+    regions: Mapping[str, Box]
+    spec: str
+    stations: tuple[str, ...] = ("G1", "G2")
+    R: float = 5.0
+    Rg: float = 5.0
+    V_T: float = 1.0
+    eta: float = 4.0
+    Ts: float = 0.5
+    N: int = 20
+    x_goal: tuple[float, ...] = (0.0, 0.0, 0.0)
+    input_bound: tuple[float, ...] = (100.0, 100.0, 100.0, 100.0)
+    follower_input_bound: float = 100.0
+    follower_A: tuple[tuple[float, ...], ...] = ((1.0, 0, 0), (0, 1.0, 0), (0, 0, 0))
+    follower_B: tuple[tuple[float, ...], ...] = ((1.0, 0, 0), (0, 1.0, 0), (0, 0, 0))
+    gravity: float = 9.81
+    episode_steps: int = 200
+    substeps: int = 10
+    max_speed: float = 50.0
+    service_altitude: float = 2.0
+    description: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        self._normalise()
+        self._validate()
+        self._check_theorems()
+
+    # ------------------------------------------------------------------ validation
+    def _normalise(self) -> None:
+        set_ = object.__setattr__
+        if not isinstance(self.name, str) or not self.name:
+            raise ScenarioError("name", "must be a non-empty string")
+        followers = tuple(self.followers) if isinstance(self.followers, (list, tuple)) else None
+        if not followers:
+            raise ScenarioError("followers", "must be a non-empty list of followers")
+        if len(followers) > MAX_FOLLOWERS:
+            raise ScenarioError("followers", f"at most {MAX_FOLLOWERS}, got {len(followers)}")
+        if not all(isinstance(f, Follower) for f in followers):
+            raise ScenarioError("followers", "must hold Follower entries")
+        set_(self, "followers", followers)
+        leader = _vector("leader_start", self.leader_start)
+        if len(leader) == 3:
+            leader = leader + (0.0,) * 5
+        if len(leader) != 8:
+            raise ScenarioError("leader_start", "must have 3 (position) or 8 (state) entries")
+        set_(self, "leader_start", leader)
+        if not isinstance(self.regions, Mapping):
+            raise ScenarioError("regions", "must map region names to boxes")
+        boxes = {}
+        for key, box in self.regions.items():
+            if not isinstance(box, Box):
+                raise ScenarioError(f"regions.{key}", f"must be a Box, got {box!r}")
+            if len(box.lo) != 3:
+                raise ScenarioError(f"regions.{key}", "must be a 3-D box")
+            boxes[str(key)] = box
+        set_(self, "regions", MappingProxyType(boxes))
+        set_(self, "stations", tuple(self.stations))
+        set_(self, "x_goal", _vector("x_goal", self.x_goal))
+        set_(self, "input_bound", _vector("input_bound", self.input_bound, 4))
+        set_(self, "follower_A", _matrix("follower_A", self.follower_A))
+        set_(self, "follower_B", _matrix("follower_B", self.follower_B))
+
+    def _validate(self) -> None:
+        positive = ("R", "Rg", "V_T", "Ts", "follower_input_bound", "gravity", "max_speed")
+        for name in positive:
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ScenarioError(name, f"must be a positive number, got {v!r}")
+        for name in ("N", "episode_steps", "substeps"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ScenarioError(name, f"must be a positive integer, got {v!r}")
+        if not (isinstance(self.eta, (int, float)) and 0 <= self.eta < self.R):
+            raise ScenarioError("eta", f"must satisfy 0 <= eta < R = {self.R}, got {self.eta!r}")
+        if any(b <= 0 for b in self.input_bound):
+            raise ScenarioError("input_bound", f"must be positive, got {self.input_bound}")
+        A, B = np.array(self.follower_A), np.array(self.follower_B)
+        m = A.shape[0]
+        if A.shape != (m, m):
+            raise ScenarioError("follower_A", f"must be square, got shape {A.shape}")
+        if B.shape[0] != m:
+            raise ScenarioError("follower_B", f"must have {m} rows as follower_A, got {B.shape}")
+        if m != 3:
+            raise ScenarioError("follower_A", "followers move in 3-D: the state has 3 entries")
+        if lambda_max(A) <= 0:
+            raise ScenarioError("follower_A", "needs lambda_max(A) > 0 (Section II-A)")
+        # Law (6) needs B B^+ A = A and B B^+ = I where the goal is held (paper: B full row
+        # rank); we accept rank-deficient B when the unactuated rows of A are zero.
+        P = B @ np.linalg.pinv(B)
+        if not np.allclose(P @ A, A):
+            raise ScenarioError("follower_B", "its range must contain the range of A (law 6)")
+        for i, f in enumerate(self.followers):
+            if len(f.position) != m:
+                raise ScenarioError(f"followers[{i}].position", f"must have {m} entries")
+        missing = [s for s in self.stations if s not in self.regions]
+        if missing:
+            raise ScenarioError("stations", f"name regions that do not exist: {missing}")
+        try:
+            phi = parse(self.spec)
+        except MTLSyntaxError as err:
+            raise ScenarioError("spec", str(err)) from None
+        for atom in (a for a in subformulas(phi) if is_atom(a)):
+            if isinstance(atom, InRegion):
+                if atom.signal != LEADER_SIGNAL:
+                    raise ScenarioError("spec", f"in(...) must test {LEADER_SIGNAL}, got {atom}")
+                if atom.region not in self.regions:
+                    raise ScenarioError("spec", f"region {atom.region!r} is not in regions "
+                                                f"({', '.join(self.regions)})")
+            elif isinstance(atom, Linear):
+                bad = [str(r) for r, _ in atom.terms if r.name != LEADER_SIGNAL]
+                if bad:
+                    raise ScenarioError("spec", f"only {LEADER_SIGNAL} can appear; got {bad}")
+            elif isinstance(atom, Distance):
+                raise ScenarioError("spec", "dist(...) belongs in the dwell specs, not phi_p")
+
+    def _check_theorems(self) -> None:
+        bound = vt_upper_bound(self.R, self.Rg, self.eta, np.eye(3))
+        if self.V_T > bound + 1e-12:
+            warnings.warn(
+                f"scenario {self.name!r}: V_T = {self.V_T} exceeds Theorem 4's bound "
+                f"min(Rg/2, R - eta) = {bound}; consensus is not guaranteed",
+                TheoremWarning, stacklevel=3)
+        for i, (n, m) in enumerate(zip(self.max_dwell, self.initial_min_dwell, strict=True)):
+            if n < 1:
+                raise ScenarioError(
+                    f"followers[{i}].dbar",
+                    f"gives T_max < Ts (n_{i + 1} = 0): no service schedule can meet Theorem 1")
+            if m > n:
+                warnings.warn(
+                    f"scenario {self.name!r}: follower {i + 1} has m = {m} > n = {n} at the "
+                    "start: the dwell-time pair of Theorems 1-2 cannot be met (Remark 2)",
+                    TheoremWarning, stacklevel=3)
+
+    # ------------------------------------------------------------------ derived
+    @property
+    def n_followers(self) -> int:
+        return len(self.followers)
+
+    @cached_property
+    def phi_p(self) -> Formula:
+        """The practical specification, parsed."""
+        return parse(self.spec)
+
+    @property
+    def lambda_A(self) -> float:
+        return lambda_max(np.array(self.follower_A))
+
+    @property
+    def max_dwell(self) -> tuple[int, ...]:
+        """``n_i`` for every follower (Theorem 1), in samples."""
+        lam = self.lambda_A
+        return tuple(max_dwell_samples(lam, self.V_T, f.dbar, self.Ts) for f in self.followers)
+
+    @property
+    def initial_min_dwell(self) -> tuple[int, ...]:
+        """``m_i`` at the start (Theorem 2 with ``e2(0) = x_g - x_i(0)``), in samples."""
+        goal = np.array(self.x_goal)
+        return tuple(
+            min_dwell_samples(float(np.linalg.norm(goal - np.array(f.position))), self.V_T, f.k,
+                              self.Ts)
+            for f in self.followers)
+
+    def __hash__(self) -> int:
+        return hash((self.name, self.followers, self.leader_start, self.spec))
