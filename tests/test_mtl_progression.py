@@ -112,3 +112,21 @@ def test_monitor_verdicts():
     m2 = Monitor(parse("G x < 5"))
     m2.update({"x": 7.0})
     assert m2.verdict == "violated" and m2.weak_robustness == -2.0
+
+
+def test_monitor_on_region_only_spec_matches_offline():
+    """The all-boxes fast path of the monitor against offline evaluation (paper's phi_p^2)."""
+    phi = parse("G F[0,6] (in(y0,G1) | in(y0,G2)) & G in(y0,D) & !F G[0,2] in(y0,E)")
+    rng = np.random.default_rng(5)
+    y0 = rng.uniform(-35, 35, size=(300, 3)) * np.array([1, 1, 0.2]) + np.array([0, 0, 6])
+    m = Monitor(phi, PAPER_REGIONS)
+    for j in range(len(y0)):
+        m.update({"y0": y0[j]})
+        if j % 37 == 0 or j == len(y0) - 1:
+            head = {"y0": y0[: j + 1]}
+            for view in ("weak", "strong"):
+                assert getattr(m, f"{view}_robustness") == robustness(phi, head, 0, view,
+                                                                      PAPER_REGIONS)
+                assert getattr(m, view) == satisfies(phi, head, 0, view, PAPER_REGIONS)
+    with pytest.raises(ValueError, match="finite"):
+        m.update({"y0": [0.0, np.nan, 1.0]})

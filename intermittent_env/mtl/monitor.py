@@ -2,9 +2,15 @@
 a time, in memory bounded by the formula's windows rather than the trace length.
 
 It keeps two residuals (:mod:`.progression`): a Boolean one for exact verdicts and a
-quantitative one, whose tail value is the robustness so far. For a trace ``y^{0:H}`` fed
-sample by sample, ``weak_robustness == robustness(phi, y, 0, "weak")`` and likewise for the
+quantitative one whose tail value is the robustness so far. For a trace ``y^{0:H}`` fed
+sample by sample, ``weak_robustness == robustness(phi, y, 0, "weak")``, likewise for the
 strong view and the verdicts.
+
+Both progressions are *compiled*: residuals of formulas with bounded windows form a finite
+set, so each transition is computed once and cached. The quantitative residual is kept as a
+skeleton whose robustness leaves are numbered slots, plus the slot values; a cached
+transition maps the old slots and the new sample's atom margins to the new slots by a few
+``min``/``max`` (progression is structural: the rewriting never depends on the values).
 """
 
 from __future__ import annotations
@@ -13,11 +19,78 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .predicates import Box, as_trace, atom_holds, atom_margin, is_atom
-from .progression import formula_size, step, tail_value
-from .syntax import FALSE, TRUE, Formula, Value, subformulas
+from .predicates import Box, atom_margin, is_atom
+from .progression import Rho, formula_size, step, tail_value
+from .syntax import (
+    FALSE,
+    TRUE,
+    Always,
+    And,
+    Eventually,
+    Formula,
+    Implies,
+    InRegion,
+    Not,
+    Or,
+    Until,
+    Value,
+    subformulas,
+)
 
 __all__ = ["Monitor"]
+
+
+def _evaluate(expr: Rho, slots: list[float], margins: list[float]) -> float:
+    if not isinstance(expr, tuple):
+        return expr
+    kind, arg = expr
+    if kind == "slot":
+        return slots[arg]
+    if kind == "atom":
+        return margins[arg]
+    if kind == "neg":
+        return -_evaluate(arg, slots, margins)
+    values = [_evaluate(a, slots, margins) for a in arg]
+    return min(values) if kind == "min" else max(values)
+
+
+def _number_slots(phi: Formula, exprs: dict[Rho, int]) -> Formula:
+    """Replace every symbolic :class:`Value` by a numbered slot (first-seen order)."""
+    if isinstance(phi, Value):
+        if not isinstance(phi.rho, tuple):
+            return phi
+        k = exprs.setdefault(phi.rho, len(exprs))
+        return Value(("slot", k))  # type: ignore[arg-type]
+    if isinstance(phi, Not):
+        return Not(_number_slots(phi.child, exprs))
+    if isinstance(phi, (And, Or)):
+        return type(phi)(tuple(_number_slots(a, exprs) for a in phi.args))
+    if isinstance(phi, Implies):
+        return Implies(_number_slots(phi.left, exprs), _number_slots(phi.right, exprs))
+    if isinstance(phi, (Always, Eventually)):
+        return type(phi)(_number_slots(phi.child, exprs), phi.lo, phi.hi)
+    if isinstance(phi, Until):
+        return Until(_number_slots(phi.left, exprs), _number_slots(phi.right, exprs), phi.lo,
+                     phi.hi)
+    return phi
+
+
+def _fill_slots(phi: Formula, slots: list[float]) -> Formula:
+    """The skeleton with its slots replaced by their values."""
+    if isinstance(phi, Value):
+        return Value(slots[phi.rho[1]]) if isinstance(phi.rho, tuple) else phi
+    if isinstance(phi, Not):
+        return Not(_fill_slots(phi.child, slots))
+    if isinstance(phi, (And, Or)):
+        return type(phi)(tuple(_fill_slots(a, slots) for a in phi.args))
+    if isinstance(phi, Implies):
+        return Implies(_fill_slots(phi.left, slots), _fill_slots(phi.right, slots))
+    if isinstance(phi, (Always, Eventually)):
+        return type(phi)(_fill_slots(phi.child, slots), phi.lo, phi.hi)
+    if isinstance(phi, Until):
+        return Until(_fill_slots(phi.left, slots), _fill_slots(phi.right, slots), phi.lo,
+                     phi.hi)
+    return phi
 
 
 class Monitor:
@@ -37,42 +110,108 @@ class Monitor:
         self.phi = phi
         self.regions = regions
         self._atoms = [a for a in subformulas(phi) if is_atom(a)]
-        self._transitions: dict[tuple[Formula, tuple[bool, ...]], Formula] = {}
+        self._index = {a: i for i, a in enumerate(self._atoms)}
+        self._strict = np.array([getattr(a, "op", "<=") in ("<", ">") for a in self._atoms],
+                                dtype=bool)
+        self._boxes = self._box_table()
+        self._boolean: dict[tuple[Formula, tuple[bool, ...]], tuple[Formula, bool, bool]] = {}
+        self._quantitative: dict[Formula, tuple[Formula, list[Rho], Rho, Rho]] = {}
         self.reset()
 
     def reset(self) -> None:
         """Forget every sample."""
         self.t = 0
         self.boolean_residual: Formula = self.phi
-        self.residual: Formula = self.phi
+        self._skeleton: Formula = self.phi
+        self._slots: list[float] = []
+        self._verdicts = (tail_value(self.phi, "strong") > 0, tail_value(self.phi, "weak") > 0)
+        self._robustness = (float(tail_value(self.phi, "strong", boolean=False)),
+                            float(tail_value(self.phi, "weak", boolean=False)))
+
+    def margins(self, sample: Mapping[str, object]) -> np.ndarray:
+        """Robustness of every atom of ``phi`` at this sample, ``(n_atoms,)``."""
+        arrays = {}
+        for name, value in sample.items():
+            arr = np.asarray(value, dtype=float)
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"sample value of {name!r} must be finite, got {value!r}")
+            arrays[name] = arr[None, ...]
+        if self._boxes is not None and set(arrays) == {self._boxes[0]}:
+            p = arrays[self._boxes[0]]  # every atom is in(signal, box): one numpy call
+            return np.minimum(p - self._boxes[1], self._boxes[2] - p).min(axis=1)
+        return np.array([atom_margin(a, arrays, self.regions)[0] for a in self._atoms])
 
     def update(self, sample: Mapping[str, object]) -> None:
         """Consume one sample: signal name -> scalar or vector value at this time step."""
-        arrays, _ = as_trace({k: np.asarray(v, float)[None, ...] for k, v in sample.items()})
-        margins = {a: float(atom_margin(a, arrays, self.regions)[0]) for a in self._atoms}
-        truth = tuple(bool(atom_holds(a, np.array([margins[a]]))[0]) for a in self._atoms)
-        # The Boolean residuals form a finite set: cache their transitions.
-        key = (self.boolean_residual, truth)
-        nxt = self._transitions.get(key)
-        if nxt is None:
-            values = dict(zip(self._atoms, truth, strict=True))
-            nxt = step(self.boolean_residual, lambda a: TRUE if values[a] else FALSE)
-            if len(self._transitions) >= self.max_cached_transitions:
-                self._transitions.clear()
-            self._transitions[key] = nxt
-        self.boolean_residual = nxt
-        self.residual = step(self.residual, lambda a: Value(margins[a]))
+        values = self.margins(sample)
+        truth = tuple((np.where(self._strict, values > 0, values >= 0)).tolist())
+        margins = values.tolist()
+        self._step_boolean(truth)
+        self._step_quantitative(margins)
         self.t += 1
+
+    def _box_table(self) -> tuple[str, np.ndarray, np.ndarray] | None:
+        """When every atom is ``in(s, box)`` over one signal: the signal and stacked bounds."""
+        if not self._atoms or not all(isinstance(a, InRegion) for a in self._atoms):
+            return None
+        if len({a.signal for a in self._atoms}) != 1 or self.regions is None:  # type: ignore[attr-defined]
+            return None
+        try:
+            boxes = [self.regions[a.region] for a in self._atoms]  # type: ignore[attr-defined]
+        except KeyError:
+            return None  # the generic path names the missing region
+        boxes = [b if isinstance(b, Box) else Box(*b) for b in boxes]
+        return (self._atoms[0].signal, np.array([b.lo for b in boxes]),  # type: ignore[attr-defined]
+                np.array([b.hi for b in boxes]))
+
+    def _step_boolean(self, truth: tuple[bool, ...]) -> None:
+        key = (self.boolean_residual, truth)
+        hit = self._boolean.get(key)
+        if hit is None:
+            nxt = step(self.boolean_residual,
+                       lambda a: TRUE if truth[self._index[a]] else FALSE)
+            hit = (nxt, tail_value(nxt, "strong") > 0, tail_value(nxt, "weak") > 0)
+            self._cache(self._boolean, key, hit)
+        self.boolean_residual, strong, weak = hit
+        self._verdicts = (strong, weak)
+
+    def _step_quantitative(self, margins: list[float]) -> None:
+        hit = self._quantitative.get(self._skeleton)
+        if hit is None:
+            symbolic = step(self._skeleton,
+                            lambda a: Value(("atom", self._index[a])))  # type: ignore[arg-type]
+            exprs: dict[Rho, int] = {}
+            nxt = _number_slots(symbolic, exprs)
+            programs = sorted(exprs, key=exprs.__getitem__)
+            hit = (nxt, programs, tail_value(nxt, "strong", boolean=False),
+                   tail_value(nxt, "weak", boolean=False))
+            self._cache(self._quantitative, self._skeleton, hit)
+        nxt, programs, strong, weak = hit
+        old = self._slots
+        self._slots = [_evaluate(p, old, margins) for p in programs]
+        self._skeleton = nxt
+        self._robustness = (float(_evaluate(strong, self._slots, margins)),
+                            float(_evaluate(weak, self._slots, margins)))
+
+    def _cache(self, table: dict, key, value) -> None:
+        if len(table) >= self.max_cached_transitions:
+            table.clear()
+        table[key] = value
+
+    @property
+    def residual(self) -> Formula:
+        """The quantitative residual (robustness leaves as :class:`Value` nodes)."""
+        return _fill_slots(self._skeleton, self._slots)
 
     @property
     def strong(self) -> bool:
         """The samples so far strongly satisfy ``phi`` (every extension satisfies it)."""
-        return tail_value(self.boolean_residual, "strong") > 0
+        return self._verdicts[0]
 
     @property
     def weak(self) -> bool:
         """The samples so far weakly satisfy ``phi`` (not violated yet)."""
-        return tail_value(self.boolean_residual, "weak") > 0
+        return self._verdicts[1]
 
     @property
     def verdict(self) -> str:
@@ -81,13 +220,15 @@ class Monitor:
 
     @property
     def strong_robustness(self) -> float:
-        return tail_value(self.residual, "strong", boolean=False)
+        return self._robustness[0]
 
     @property
     def weak_robustness(self) -> float:
-        return tail_value(self.residual, "weak", boolean=False)
+        return self._robustness[1]
 
     @property
     def size(self) -> int:
-        """Nodes held in the residuals: bounded by the windows, not by the samples seen."""
-        return formula_size(self.boolean_residual) + formula_size(self.residual)
+        """Nodes and values held: bounded by the windows, not by the samples seen."""
+        return formula_size(self.boolean_residual) + formula_size(self._skeleton) + len(
+            self._slots)
+

@@ -48,7 +48,7 @@ __all__ = ["progress", "step", "tail_value", "simplify_and", "simplify_or", "neg
 AtomValue = Callable[[Formula], Formula]
 
 
-def _rho(phi: Formula) -> float | None:
+def _rho(phi: Formula) -> Rho | None:
     """The robustness of a constant node, else ``None``."""
     if isinstance(phi, Const):
         return math.inf if phi.value else -math.inf
@@ -57,18 +57,42 @@ def _rho(phi: Formula) -> float | None:
     return None
 
 
-def _constant(rho: float) -> Formula:
+def _constant(rho: Rho) -> Formula:
     if rho == math.inf:
         return TRUE
     if rho == -math.inf:
         return FALSE
-    return Value(rho)
+    return Value(rho)  # type: ignore[arg-type]
+
+
+# Robustness values are floats, or - for the monitor's compiled progression - symbolic
+# expressions: ("atom", i), ("slot", k), ("neg", e), ("min", (e, ...)), ("max", (e, ...)).
+Rho = float | tuple
+
+
+def _neg(rho: Rho) -> Rho:
+    if isinstance(rho, tuple):
+        return rho[1] if rho[0] == "neg" else ("neg", rho)
+    return -rho
+
+
+def _pick(op: str, a: Rho, b: Rho) -> Rho:
+    """``min(a, b)`` or ``max(a, b)``, symbolically when either is an expression."""
+    if not isinstance(a, tuple) and not isinstance(b, tuple):
+        return min(a, b) if op == "min" else max(a, b)
+    absorbing = -math.inf if op == "min" else math.inf
+    for x, y in ((a, b), (b, a)):
+        if not isinstance(x, tuple) and math.isinf(x):
+            return x if x == absorbing else y
+    parts = tuple(x for y in (a, b) for x in (y[1] if isinstance(y, tuple) and y[0] == op
+                                              else (y,)))
+    return (op, parts)
 
 
 def negate(phi: Formula) -> Formula:
     rho = _rho(phi)
     if rho is not None:
-        return _constant(-rho)
+        return _constant(_neg(rho))
     return phi.child if isinstance(phi, Not) else Not(phi)
 
 
@@ -114,8 +138,8 @@ def _merge_windows(args: list[Formula], conjunctive: bool) -> list[Formula]:
 
 def _simplify(args: tuple[Formula, ...] | list[Formula], conjunctive: bool) -> Formula:
     kind, absorbing = (And, -math.inf) if conjunctive else (Or, math.inf)
-    pick = min if conjunctive else max
-    rho: float | None = None
+    op = "min" if conjunctive else "max"
+    rho: Rho | None = None
     rest: dict[Formula, None] = {}
     for a in args:
         for b in a.args if isinstance(a, kind) else (a,):  # type: ignore[attr-defined]
@@ -123,7 +147,7 @@ def _simplify(args: tuple[Formula, ...] | list[Formula], conjunctive: bool) -> F
             if r is None:
                 rest.setdefault(b, None)
             else:
-                rho = r if rho is None else pick(rho, r)
+                rho = r if rho is None else _pick(op, rho, r)
     if rho == absorbing:
         return _constant(absorbing)
     parts = _merge_windows(list(rest), conjunctive)
@@ -189,34 +213,43 @@ def step(phi: Formula, atom_value: AtomValue) -> Formula:
     return go(phi)
 
 
-def tail_value(phi: Formula, view: str, boolean: bool = True) -> float:
+def tail_value(phi: Formula, view: str, boolean: bool = True) -> Rho:
     """Value of ``phi`` past the end of a trace (on the empty trace), in a finite view.
 
     Atoms are ``+1``/``+inf`` (weak) or ``-1``/``-inf`` (strong); ``G``/``F`` keep their
-    child's value; ``f U[a,b] g`` is ``g`` when ``a = 0``, else ``min(f, g)``.
+    child's value; ``f U[a,b] g`` is ``g`` when ``a = 0``, else ``min(f, g)``. Symbolic
+    :class:`Value` leaves give a symbolic result (used by the compiled monitor).
     """
     top = 1.0 if boolean else math.inf
     flip = {"strong": "weak", "weak": "strong"}
 
-    def go(f: Formula, v: str) -> float:
+    def fold(op: str, values) -> Rho:
+        out = None
+        for v in values:
+            out = v if out is None else _pick(op, out, v)
+        return out  # type: ignore[return-value]
+
+    def go(f: Formula, v: str) -> Rho:
         rho = _rho(f)
         if rho is not None:
-            return (1.0 if rho > 0 else -1.0) if boolean else rho
+            if boolean and not isinstance(rho, tuple):
+                return 1.0 if rho > 0 else -1.0
+            return rho
         if is_atom(f):
             return top if v == "weak" else -top
         if isinstance(f, Not):
-            return -go(f.child, flip[v])
+            return _neg(go(f.child, flip[v]))
         if isinstance(f, And):
-            return min(go(a, v) for a in f.args)
+            return fold("min", (go(a, v) for a in f.args))
         if isinstance(f, Or):
-            return max(go(a, v) for a in f.args)
+            return fold("max", (go(a, v) for a in f.args))
         if isinstance(f, Implies):
-            return max(-go(f.left, flip[v]), go(f.right, v))
+            return _pick("max", _neg(go(f.left, flip[v])), go(f.right, v))
         if isinstance(f, (Always, Eventually)):
             return go(f.child, v)
         if isinstance(f, Until):
             right = go(f.right, v)
-            return right if f.lo == 0 else min(go(f.left, v), right)
+            return right if f.lo == 0 else _pick("min", go(f.left, v), right)
         raise TypeError(f"not an MTL formula: {f!r}")
 
     if view not in flip:

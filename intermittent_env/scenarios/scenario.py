@@ -105,6 +105,7 @@ class Scenario:
     substeps: int = 10
     max_speed: float = 50.0
     service_altitude: float = 2.0
+    recharge_period: int = 6
     description: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
@@ -153,7 +154,7 @@ class Scenario:
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise ScenarioError(name, f"must be a positive number, got {v!r}")
-        for name in ("N", "episode_steps", "substeps"):
+        for name in ("N", "episode_steps", "substeps", "recharge_period"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ScenarioError(name, f"must be a positive integer, got {v!r}")
@@ -202,7 +203,7 @@ class Scenario:
 
     def _check_theorems(self) -> None:
         bound = vt_upper_bound(self.R, self.Rg, self.eta, np.eye(3))
-        if self.V_T > bound + 1e-12:
+        if bound + 1e-12 < self.V_T:
             warnings.warn(
                 f"scenario {self.name!r}: V_T = {self.V_T} exceeds Theorem 4's bound "
                 f"min(Rg/2, R - eta) = {bound}; consensus is not guaranteed",

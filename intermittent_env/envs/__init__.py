@@ -1,0 +1,12 @@
+"""Environments: PettingZoo parallel env, Gymnasium leader env, and their parts."""
+
+from .actions import ACTION_TYPES, LeaderActions
+from .leader import IntermittentMASEnv
+from .mission import Mission, StepResult
+from .parallel import IntermittentMASParallelEnv, parallel_env
+from .rewards import RewardWeights
+
+__all__ = [
+    "ACTION_TYPES", "IntermittentMASEnv", "IntermittentMASParallelEnv", "LeaderActions",
+    "Mission", "RewardWeights", "StepResult", "parallel_env",
+]

@@ -1,0 +1,176 @@
+"""Gymnasium single-agent view: the leader, with followers on the paper's control law."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+
+from ..scenarios import Scenario, get_scenario, perturb, random_scenario
+from ..simulation import Disturbance
+from .actions import ActionType, LeaderActions
+from .mission import Mission
+from .observations import leader_observation_space
+from .rendering import Renderer
+from .rewards import RewardWeights
+
+__all__ = ["IntermittentMASEnv"]
+
+
+class IntermittentMASEnv(gym.Env):
+    """
+    ## Description
+
+    A quadrotor **leader** with absolute position sensing services ground-robot
+    **followers** that only dead-reckon (Xu, Zegers, Wu, Dixon, Topcu). Whenever the leader
+    comes within ``eta`` of a follower's position estimate (and within ``R`` of the robot)
+    the estimate is reset to the truth. Followers drive to the consensus point ``x_g`` with
+    the paper's law (6) on their estimates. The leader must service each follower at most
+    ``n_i`` samples after the last service (Theorem 1), not again within ``m_i`` samples
+    (Theorem 2), and meet its practical spec ``phi_p`` (an MTL formula: recharge at a station
+    every few samples, stay in ``D``, and in scenario 2 never linger in ``E``).
+
+    ## Action Space
+
+    Set by ``action_type`` (see :mod:`intermittent_env.envs.actions`): ``"input"`` (default,
+    the paper's model) is ``Box(-1, 1, (4,))``, the quadrotor's vertical velocity and roll,
+    pitch, yaw rates scaled to ``input_bound`` (100); ``"velocity"`` is ``Box(-1, 1, (3,))``,
+    a velocity set-point scaled to ``max_speed`` (50 m/s); ``"target"`` is
+    ``Discrete(12)``: fly to follower ``i``'s estimate (0-5) or station ``s`` (6-11).
+
+    ## Observation Space
+
+    ``Box(-inf, inf, (94,), float32)``, padded to 6 followers and 6 regions so one policy
+    fits every scenario; layout in :mod:`intermittent_env.envs.observations`:
+
+    | index | content |
+    |-------|---------|
+    | 0-7   | leader state (positions and velocities / 50 m) |
+    | 8-55  | 6 follower slots x (present, estimate - leader, samples since service / n_i, lockout left / n_i, in feedback region, ||e2||) |
+    | 56    | samples since the last recharge / recharge period |
+    | 57-92 | 6 region slots x (present, is station, signed margin, centre - leader) |
+    | 93    | elapsed samples / episode_steps |
+
+    The leader sees only what it knows: estimates, never a follower's true position.
+
+    ## Rewards
+
+    The sum of named terms, each weighted by ``reward_weights`` and copied into
+    ``info["reward_terms"]`` (see :mod:`intermittent_env.envs.rewards`): ``spec`` (change of
+    the negative part of ``phi_p``'s weak robustness, from the online monitor), ``overdue``
+    (-1 per follower past ``n_i``), ``lockout`` (-1 per service inside ``m_i``), ``service``
+    (+1 per service), ``effort`` (-mean |normalised input|) and ``consensus`` (+1 at success).
+    ``info["cost"]`` counts the step's spec violations.
+
+    ## Starting State
+
+    The scenario's initial states; estimates equal the truth (Assumption 1). With
+    ``start_shift`` > 0 every start is shifted by up to that many metres at each reset, and
+    ``scenario="random"`` draws a new random scenario at each reset.
+
+    ## Episode End
+
+    - Termination (success): every follower is in the feedback region (Algorithm 1 stops).
+    - Truncation: the registered ``max_episode_steps`` (200 samples, 100 s).
+
+    ## Info
+
+    ``services``, ``service_count``, ``e1``, ``e2`` (per follower), ``dwell_slack``,
+    ``lockout_left``, ``spec_weak``, ``spec_strong``, ``spec_robustness``,
+    ``reward_terms``, ``cost``, ``is_success`` and more (see ``Mission.info``).
+
+    ## Arguments
+
+    ``gym.make("IntermittentMAS-v0", scenario="paper-1", action_type="input",
+    disturbance="uniform", reward_weights=None, start_shift=0.0, disturbance_scale=1.0,
+    render_mode=None)``: ``scenario`` is a preset name, a YAML/JSON path, a ``Scenario`` or
+    ``"random"``; ``disturbance`` is ``"uniform"``, ``"worst-case"`` or ``"zero"``.
+
+    ## Version History
+
+    - v0: initial release.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
+
+    def __init__(
+        self,
+        scenario: Scenario | str = "paper-1",
+        action_type: ActionType = "input",
+        disturbance: Disturbance = "uniform",
+        reward_weights: RewardWeights | None = None,
+        start_shift: float = 0.0,
+        disturbance_scale: float = 1.0,
+        render_mode: str | None = None,
+    ):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
+        if start_shift < 0 or disturbance_scale <= 0:
+            raise ValueError("need start_shift >= 0 and disturbance_scale > 0")
+        self.random_scenarios = scenario == "random"
+        self.base_scenario = random_scenario(0) if self.random_scenarios else get_scenario(
+            scenario)
+        self.action_type, self.disturbance = action_type, disturbance
+        self.reward_weights = reward_weights
+        self.start_shift, self.disturbance_scale = float(start_shift), float(disturbance_scale)
+        self.render_mode = render_mode
+        self.action_space = LeaderActions(self.base_scenario, action_type).space
+        self.observation_space = leader_observation_space()
+        self.mission = self._mission(self.base_scenario)
+        self._renderer: Renderer | None = None
+
+    def _mission(self, scenario: Scenario) -> Mission:
+        return Mission(scenario, 1, self.action_type, self.disturbance, self.reward_weights)
+
+    @property
+    def scenario(self) -> Scenario:
+        return self.mission.scenario
+
+    def _episode_scenario(self) -> Scenario:
+        scenario = (random_scenario(self.np_random) if self.random_scenarios
+                    else self.base_scenario)
+        if self.start_shift > 0 or self.disturbance_scale != 1.0:
+            scenario = perturb(scenario, self.np_random, self.start_shift,
+                               self.disturbance_scale)
+        return scenario
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        scenario = self._episode_scenario()
+        if scenario is not self.mission.scenario:
+            self.mission = self._mission(scenario)
+        self.mission.reset([int(self.np_random.integers(2**63))])
+        if self._renderer is not None:
+            self._renderer.clear()
+        self._record()
+        return self.mission.leader_observation()[0], self.mission.info(0)
+
+    def step(self, action):
+        if not hasattr(self.mission, "last_events"):
+            raise RuntimeError("call reset() before step()")
+        a = self.mission.actions.validate(action)
+        result = self.mission.step(a[None])
+        self._record()
+        if self.render_mode == "human":
+            self.render()
+        return (self.mission.leader_observation()[0], float(result.leader_reward[0]),
+                bool(result.success[0]), False, self.mission.info(0))
+
+    def _record(self) -> None:
+        if self.render_mode is not None:
+            if self._renderer is None:
+                self._renderer = Renderer(self.render_mode)
+            self._renderer.record(self.mission, 0)
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode= to make")
+            return None
+        if self._renderer is None:
+            self._record()
+        return self._renderer.draw(self.mission, 0)  # type: ignore[union-attr]
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -1,0 +1,136 @@
+"""One step of the mission for a batch: simulation, spec monitor, rewards, infos.
+
+Shared by the PettingZoo parallel env and the Gymnasium leader env, so that both give the
+same trajectories, rewards and infos for the same seed and actions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..mtl import Monitor
+from ..scenarios import Scenario
+from ..simulation import Disturbance, SampleEvents, Simulation
+from .actions import ActionType, LeaderActions
+from .observations import LeaderObserver, follower_observations
+from .rewards import TERMS, RewardWeights
+
+__all__ = ["Mission", "StepResult"]
+
+
+@dataclass(frozen=True)
+class StepResult:
+    leader_reward: np.ndarray  # (E,)
+    follower_rewards: np.ndarray  # (E, Q)
+    terms: dict[str, np.ndarray]  # weighted leader terms, each (E,)
+    cost: np.ndarray  # (E,)
+    success: np.ndarray  # (E,) every follower in the feedback region
+    events: SampleEvents
+
+
+class Mission:
+    """A batch of ``n_envs`` missions of one scenario."""
+
+    def __init__(self, scenario: Scenario, n_envs: int = 1, action_type: ActionType = "input",
+                 disturbance: Disturbance = "uniform",
+                 reward_weights: RewardWeights | None = None):
+        self.scenario = scenario
+        self.sim = Simulation(scenario, n_envs, disturbance)
+        self.actions = LeaderActions(scenario, action_type)
+        self.observe_leader = LeaderObserver(scenario)
+        self.weights = reward_weights or RewardWeights()
+        if not isinstance(self.weights, RewardWeights):
+            raise TypeError("reward_weights must be a RewardWeights")
+        regions = dict(scenario.regions)
+        self.monitors = [Monitor(scenario.phi_p, regions) for _ in range(n_envs)]
+        self._stations = [scenario.regions[s] for s in scenario.stations]
+
+    @property
+    def n_envs(self) -> int:
+        return self.sim.n_envs
+
+    def reset(self, seeds: list[int | None] | None = None) -> SampleEvents:
+        events = self.sim.reset(seeds)
+        for m in self.monitors:
+            m.reset()
+        self.since_recharge = np.zeros(self.n_envs, dtype=np.int64)
+        self._spec_penalty = np.zeros(self.n_envs)
+        self._observe_spec()
+        self.last_events = events
+        self.last_terms = {k: np.zeros(self.n_envs) for k in TERMS}
+        self.last_cost = np.zeros(self.n_envs)
+        return events
+
+    def _observe_spec(self) -> np.ndarray:
+        """Feed the new sample to the monitors; returns the change of ``min(rho_weak, 0)``."""
+        y0 = self.sim.leader_pos
+        change = np.zeros(self.n_envs)
+        for e, m in enumerate(self.monitors):
+            m.update({"y0": y0[e]})
+            penalty = min(m.weak_robustness, 0.0)
+            change[e] = penalty - self._spec_penalty[e]
+            self._spec_penalty[e] = penalty
+        charged = np.zeros(self.n_envs, dtype=bool)
+        for box in self._stations:
+            charged |= box.contains(y0)
+        self.since_recharge = np.where(charged, 0, self.since_recharge + 1)
+        return change
+
+    def step(self, leader_actions: np.ndarray, follower_u: np.ndarray | None = None) -> StepResult:
+        """Advance by one sample. ``leader_actions`` are validated actions, one per env."""
+        sim, w = self.sim, self.weights
+        u = self.actions.inputs(sim, leader_actions)
+        e2_before = sim.e2
+        events = sim.step(u, follower_u)
+        spec_change = self._observe_spec()
+        success = events.in_feedback.all(axis=1)
+        effort = np.abs(u / self.actions.bound).mean(axis=1)
+        raw = {
+            "spec": spec_change,
+            "overdue": -events.overdue.sum(axis=1).astype(float),
+            "lockout": -events.lockout_violation.sum(axis=1).astype(float),
+            "service": events.serviced.sum(axis=1).astype(float),
+            "effort": -effort,
+            "consensus": success.astype(float),
+        }
+        terms = {k: getattr(w, k) * v for k, v in raw.items()}
+        cost = (events.newly_overdue.sum(axis=1) + events.lockout_violation.sum(axis=1)
+                + (spec_change < 0)).astype(float)
+        self.last_events, self.last_terms, self.last_cost = events, terms, cost
+        return StepResult(
+            leader_reward=sum(terms.values()), follower_rewards=e2_before - sim.e2,
+            terms=terms, cost=cost, success=success, events=events)
+
+    # ------------------------------------------------------------------ views
+    def leader_observation(self) -> np.ndarray:
+        return self.observe_leader(self.sim, self.since_recharge)
+
+    def follower_observations(self) -> np.ndarray:
+        return follower_observations(self.sim)
+
+    def info(self, e: int) -> dict:
+        """The info dict of environment ``e`` after the last reset or step."""
+        sim, ev, m = self.sim, self.last_events, self.monitors[e]
+        return {
+            "t": int(sim.t[e]),
+            "services": ev.serviced[e].copy(),
+            "missed_services": ev.missed[e].copy(),
+            "service_count": sim.service_count[e].copy(),
+            "in_feedback": ev.in_feedback[e].copy(),
+            "e1": sim.e1[e],
+            "e2": sim.e2[e],
+            "dwell_slack": sim.dwell_slack[e],
+            "lockout_left": sim.lockout_left[e],
+            "min_dwell": sim.m[e].copy(),
+            "overdue": ev.overdue[e].copy(),
+            "lockout_violations": ev.lockout_violation[e].copy(),
+            "spec_weak": m.weak,
+            "spec_strong": m.strong,
+            "spec_robustness": m.weak_robustness,
+            "since_recharge": int(self.since_recharge[e]),
+            "reward_terms": {k: float(v[e]) for k, v in self.last_terms.items()},
+            "cost": float(self.last_cost[e]),
+            "is_success": bool(ev.in_feedback[e].all()),
+        }

@@ -1,0 +1,113 @@
+"""Observations: what each agent knows, padded to fixed sizes.
+
+The leader knows its own state, every follower's estimate (it runs the same observers,
+Assumption 2) and the service events; never a follower's true position between services.
+Lengths are in units of ``LENGTH_SCALE`` metres, times in samples divided by the relevant
+bound, so values stay of order one. Layout of the leader's vector (94 entries):
+
+=========  =====  ================================================================
+index      count  content
+=========  =====  ================================================================
+0-7        8      leader state ``[p1, p2, p3, v1, v2, roll, pitch, yaw]`` (p, v scaled)
+8-55       6 x 8  per follower slot: present, estimate - leader ``(dx, dy, dz)``,
+                  samples since service / n_i, lockout left / n_i, in feedback region,
+                  ``||e2||`` (scaled); zeros for empty slots
+56         1      samples since the last recharge / recharge period
+57-92      6 x 6  per region slot (sorted by name): present, is a station, signed margin
+                  of the leader to the box, box centre - leader ``(dx, dy, dz)``
+93         1      elapsed samples / episode_steps
+=========  =====  ================================================================
+
+A follower observes (12 entries): its estimate (3), ``x_g - xhat`` (3), the leader's
+relative position if within the sensing radius R, else 0 (3), a flag for that (1), whether
+it is in the feedback region (1), samples since its last service / n_i (1).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+
+from ..scenarios import MAX_FOLLOWERS, Scenario
+from ..simulation import Simulation
+
+__all__ = [
+    "LENGTH_SCALE", "MAX_REGIONS", "LEADER_OBS_SIZE", "FOLLOWER_OBS_SIZE",
+    "leader_observation_space", "follower_observation_space", "LeaderObserver",
+    "follower_observations",
+]
+
+LENGTH_SCALE = 50.0
+MAX_REGIONS = 6
+FOLLOWER_FEATURES = 8
+REGION_FEATURES = 6
+LEADER_OBS_SIZE = 8 + MAX_FOLLOWERS * FOLLOWER_FEATURES + 1 + MAX_REGIONS * REGION_FEATURES + 1
+FOLLOWER_OBS_SIZE = 12
+
+
+def leader_observation_space() -> spaces.Box:
+    return spaces.Box(-np.inf, np.inf, (LEADER_OBS_SIZE,), np.float32)
+
+
+def follower_observation_space() -> spaces.Box:
+    return spaces.Box(-np.inf, np.inf, (FOLLOWER_OBS_SIZE,), np.float32)
+
+
+class LeaderObserver:
+    """Builds the leader's observation for a batch, ``(E, LEADER_OBS_SIZE)``."""
+
+    def __init__(self, scenario: Scenario):
+        if len(scenario.regions) > MAX_REGIONS:
+            raise ValueError(f"at most {MAX_REGIONS} regions fit the observation, "
+                             f"scenario has {len(scenario.regions)}")
+        self.scenario = scenario
+        names = sorted(scenario.regions)
+        self.boxes = [scenario.regions[n] for n in names]
+        self.is_station = np.array([n in scenario.stations for n in names], float)
+        self.lo = np.array([b.lo for b in self.boxes])
+        self.hi = np.array([b.hi for b in self.boxes])
+        self.centers = (self.lo + self.hi) / 2
+        self.n_max = np.array(scenario.max_dwell, float)
+
+    def __call__(self, sim: Simulation, since_recharge: np.ndarray) -> np.ndarray:
+        E, Q, L = sim.n_envs, sim.Q, LENGTH_SCALE
+        obs = np.zeros((E, LEADER_OBS_SIZE))
+        x0 = sim.x0
+        obs[:, 0:3] = x0[:, 0:3] / L
+        obs[:, 3:5] = x0[:, 3:5] / L
+        obs[:, 5:8] = x0[:, 5:8]
+        y0 = sim.leader_pos
+        f = np.zeros((E, MAX_FOLLOWERS, FOLLOWER_FEATURES))
+        f[:, :Q, 0] = 1.0
+        f[:, :Q, 1:4] = (sim.follower_est - y0[:, None, :]) / L
+        f[:, :Q, 4] = (sim.t[:, None] - sim.last_service) / self.n_max
+        f[:, :Q, 5] = sim.lockout_left / self.n_max
+        f[:, :Q, 6] = sim.in_feedback
+        f[:, :Q, 7] = sim.e2 / L
+        obs[:, 8:56] = f.reshape(E, -1)
+        obs[:, 56] = since_recharge / self.scenario.recharge_period
+        r = np.zeros((E, MAX_REGIONS, REGION_FEATURES))
+        k = len(self.boxes)
+        r[:, :k, 0] = 1.0
+        r[:, :k, 1] = self.is_station
+        p = y0[:, None, :]
+        r[:, :k, 2] = np.minimum(p - self.lo, self.hi - p).min(axis=-1) / L
+        r[:, :k, 3:6] = (self.centers - p) / L
+        obs[:, 57:93] = r.reshape(E, -1)
+        obs[:, 93] = sim.t / self.scenario.episode_steps
+        return obs.astype(np.float32)
+
+
+def follower_observations(sim: Simulation) -> np.ndarray:
+    """Every follower's observation, ``(E, Q, FOLLOWER_OBS_SIZE)``."""
+    E, Q, L, s = sim.n_envs, sim.Q, LENGTH_SCALE, sim.scenario
+    obs = np.zeros((E, Q, FOLLOWER_OBS_SIZE))
+    obs[..., 0:3] = sim.follower_est / L
+    obs[..., 3:6] = (sim.x_goal - sim.follower_est) / L
+    rel = sim.leader_pos[:, None, :] - sim.follower_pos  # relative sensing, no absolute fix
+    seen = np.linalg.norm(rel, axis=-1) <= s.R
+    obs[..., 6:9] = np.where(seen[..., None], rel / L, 0.0)
+    obs[..., 9] = seen
+    obs[..., 10] = sim.in_feedback
+    obs[..., 11] = (sim.t[:, None] - sim.last_service) / np.array(s.max_dwell, float)
+    return obs.astype(np.float32)

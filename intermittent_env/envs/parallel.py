@@ -1,0 +1,185 @@
+"""PettingZoo parallel env: the leader and every follower as agents."""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from ..scenarios import Scenario, get_scenario
+from ..simulation import Disturbance
+from .actions import ActionType
+from .mission import Mission
+from .observations import follower_observation_space, leader_observation_space
+from .rendering import Renderer
+from .rewards import RewardWeights
+
+__all__ = ["IntermittentMASParallelEnv", "parallel_env"]
+
+
+class IntermittentMASParallelEnv(ParallelEnv):
+    """
+    ## Description
+
+    The multi-agent mission of :class:`~intermittent_env.envs.leader.IntermittentMASEnv`
+    with every robot an agent: ``"leader"`` and ``"follower_1"`` ... ``"follower_Q"``.
+    Followers choose their own inputs (the paper's law (6) is the policy
+    ``policies.FollowerLaw``, or :meth:`follower_law_actions`).
+
+    ## Action Spaces
+
+    | agent | space |
+    |-------|-------|
+    | leader | by ``action_type``: ``"input"`` ``Box(-1, 1, (4,))`` (default, the paper's model), ``"velocity"`` ``Box(-1, 1, (3,))``, ``"target"`` ``Discrete(12)`` |
+    | follower_i | ``Box(-1, 1, (3,))``: its input ``u_i`` scaled to ``follower_input_bound`` (m/s) |
+
+    ## Observation Spaces
+
+    | agent | space |
+    |-------|-------|
+    | leader | ``Box(-inf, inf, (94,))``: its state, every estimate, dwell clocks, region margins |
+    | follower_i | ``Box(-inf, inf, (12,))``: its estimate, ``x_g - xhat``, the leader's relative position when within R, feedback-region flag, samples since its last service |
+
+    A follower never observes its true position. ``state()`` gives the global true state:
+    leader state (8), true follower positions (Q x 3), estimates (Q x 3) and the time step.
+
+    ## Rewards
+
+    Leader: the weighted terms of :mod:`intermittent_env.envs.rewards`, copied into
+    ``infos["leader"]["reward_terms"]``; follower ``i``: the reduction of ``||e2_i||`` (m).
+
+    ## Episode End
+
+    - Termination (success): every follower is in the feedback region.
+    - Truncation: after ``scenario.episode_steps`` samples (200).
+
+    ## Arguments
+
+    ``parallel_env(scenario="paper-1", action_type="input", disturbance="uniform",
+    reward_weights=None, render_mode=None)``.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "name": "intermittent_mas_v0",
+                "is_parallelizable": True, "render_fps": 4}
+
+    def __init__(self, scenario: Scenario | str = "paper-1", action_type: ActionType = "input",
+                 disturbance: Disturbance = "uniform", reward_weights: RewardWeights | None = None,
+                 render_mode: str | None = None):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
+        self.scenario = get_scenario(scenario)
+        self.mission = Mission(self.scenario, 1, action_type, disturbance, reward_weights)
+        q = self.scenario.n_followers
+        self.possible_agents = ["leader"] + [f"follower_{i + 1}" for i in range(q)]
+        self.agents: list[str] = []
+        self.render_mode = render_mode
+        self._renderer: Renderer | None = None
+        self._rng = np.random.default_rng()
+        self.state_space = spaces.Box(-np.inf, np.inf, (9 + 6 * q,), np.float64)
+
+    @functools.cache  # noqa: B019 - one space object per agent, as the API asks
+    def observation_space(self, agent: str) -> spaces.Space:
+        self._check_agent(agent)
+        return leader_observation_space() if agent == "leader" else follower_observation_space()
+
+    @functools.cache  # noqa: B019
+    def action_space(self, agent: str) -> spaces.Space:
+        self._check_agent(agent)
+        if agent == "leader":
+            return self.mission.actions.space
+        return spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+    def _check_agent(self, agent: str) -> None:
+        if agent not in self.possible_agents:
+            raise KeyError(f"unknown agent {agent!r}; agents: {self.possible_agents}")
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        self.agents = list(self.possible_agents)
+        self.mission.reset([int(self._rng.integers(2**63))])
+        if self._renderer is not None:
+            self._renderer.clear()
+        self._record()
+        return self._observations(), self._infos()
+
+    def follower_law_actions(self) -> dict[str, np.ndarray]:
+        """Law (6) for every follower, as normalised actions."""
+        u = self.mission.sim.follower_law_inputs()[0] / self.scenario.follower_input_bound
+        return {f"follower_{i + 1}": np.clip(u[i], -1, 1).astype(np.float32)
+                for i in range(self.scenario.n_followers)}
+
+    def step(self, actions: dict[str, Any]):
+        if not self.agents:
+            raise RuntimeError("the episode is over: call reset()")
+        missing = [a for a in self.agents if a not in actions]
+        unknown = [a for a in actions if a not in self.possible_agents]
+        if missing or unknown:
+            raise ValueError(f"actions needed for {self.agents}; missing {missing}, "
+                             f"unknown {unknown}")
+        leader = self.mission.actions.validate(actions["leader"])
+        u = np.empty((1, self.scenario.n_followers, 3))
+        for i in range(self.scenario.n_followers):
+            a = np.asarray(actions[f"follower_{i + 1}"], dtype=float)
+            if a.shape != (3,) or not np.all(np.isfinite(a)):
+                raise ValueError(f"follower_{i + 1}'s action must be 3 finite numbers, got {a}")
+            u[0, i] = np.clip(a, -1, 1) * self.scenario.follower_input_bound
+        result = self.mission.step(leader[None], u)
+        self._record()
+        done = bool(result.success[0])
+        truncated = not done and self.mission.sim.t[0] >= self.scenario.episode_steps
+        rewards = {"leader": float(result.leader_reward[0])}
+        rewards |= {f"follower_{i + 1}": float(r) for i, r in enumerate(result.follower_rewards[0])}
+        observations, infos = self._observations(), self._infos()
+        terminations = {a: done for a in self.agents}
+        truncations = {a: truncated for a in self.agents}
+        if done or truncated:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        obs = {"leader": self.mission.leader_observation()[0]}
+        f = self.mission.follower_observations()[0]
+        obs |= {f"follower_{i + 1}": f[i] for i in range(self.scenario.n_followers)}
+        return obs
+
+    def _infos(self) -> dict[str, dict]:
+        info = self.mission.info(0)
+        infos: dict[str, dict] = {"leader": info}
+        for i in range(self.scenario.n_followers):
+            infos[f"follower_{i + 1}"] = {"e2": float(info["e2"][i]),
+                                          "serviced": bool(info["services"][i])}
+        return infos
+
+    def state(self) -> np.ndarray:
+        sim = self.mission.sim
+        return np.concatenate([sim.x0[0], sim.follower_pos[0].ravel(),
+                               sim.follower_est[0].ravel(), [float(sim.t[0])]])
+
+    def _record(self) -> None:
+        if self.render_mode is not None:
+            if self._renderer is None:
+                self._renderer = Renderer(self.render_mode)
+            self._renderer.record(self.mission, 0)
+
+    def render(self):
+        if self.render_mode is None:
+            return None
+        if self._renderer is None:
+            self._record()
+        return self._renderer.draw(self.mission, 0)  # type: ignore[union-attr]
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def parallel_env(**kwargs: Any) -> IntermittentMASParallelEnv:
+    """The PettingZoo parallel env (see :class:`IntermittentMASParallelEnv`)."""
+    return IntermittentMASParallelEnv(**kwargs)

@@ -1,0 +1,114 @@
+"""Top view of a mission with matplotlib (the paper's Fig. 2(b)), headless-safe.
+
+``rgb_array`` draws on an off-screen Agg canvas; ``human`` opens a pyplot window when a
+display backend is available and otherwise draws off-screen too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["Renderer", "draw_top_view"]
+
+FOLLOWER_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink")
+
+
+def draw_top_view(ax, scenario, leader_trail, follower_trails, estimates, serviced_points=(),
+                  title: str = "") -> None:
+    """Draw D, stations, E, the feedback region, trails, estimates and the service radius."""
+    from matplotlib.patches import Circle, Rectangle
+
+    for name, box in scenario.regions.items():
+        station = name in scenario.stations
+        style = dict(fill=station, alpha=0.35 if station else 1.0, lw=1.5,
+                     ec="goldenrod" if name == "D" else ("tab:red" if not station else "k"),
+                     fc="tab:cyan" if station else "none", ls="-" if station else "--")
+        ax.add_patch(Rectangle(box.lo[:2], box.hi[0] - box.lo[0], box.hi[1] - box.lo[1],
+                               **style))
+        ax.annotate(name, (box.lo[0], box.hi[1]), fontsize=8, va="bottom")
+    goal = scenario.x_goal
+    ax.add_patch(Circle(goal[:2], scenario.Rg, color="tab:green", alpha=0.2,
+                        label="feedback region"))
+    for i, trail in enumerate(follower_trails):
+        c = FOLLOWER_COLORS[i % len(FOLLOWER_COLORS)]
+        trail = np.asarray(trail)
+        ax.plot(trail[:, 0], trail[:, 1], color=c, lw=1.5, label=f"follower {i + 1}")
+        ax.plot(*trail[-1, :2], "o", color=c)
+        ax.plot(*np.asarray(estimates[i])[:2], "o", mfc="none", color=c)
+    trail = np.asarray(leader_trail)
+    ax.plot(trail[:, 0], trail[:, 1], "k-", lw=1, label="leader")
+    ax.plot(*trail[-1, :2], "k^", ms=8)
+    ax.add_patch(Circle(trail[-1, :2], scenario.eta, fill=False, ls=":", color="k"))
+    for p in serviced_points:
+        ax.plot(p[0], p[1], "k*", ms=7)
+    d = scenario.regions.get("D")
+    lim = max(55.0, float(np.abs(np.concatenate([trail[:, :2].ravel(),
+                                                 np.asarray(follower_trails)[..., :2].ravel()])
+                                 ).max()) + 5)
+    if d is not None:
+        lim = max(lim, float(np.abs(np.array(d.lo[:2] + d.hi[:2])).max()) + 5)
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x1 (m)")
+    ax.set_ylabel("x2 (m)")
+    ax.legend(loc="upper right", fontsize=7)
+    if title:
+        ax.set_title(title, fontsize=9)
+
+
+class Renderer:
+    """Keeps the trails of one environment of a mission and draws frames."""
+
+    def __init__(self, mode: str):
+        self.mode = mode
+        self.fig = None
+        self.clear()
+
+    def clear(self) -> None:
+        self.leader: list[np.ndarray] = []
+        self.followers: list[np.ndarray] = []
+        self.serviced: list[np.ndarray] = []
+
+    def record(self, mission, e: int) -> None:
+        sim = mission.sim
+        self.leader.append(sim.leader_pos[e].copy())
+        self.followers.append(sim.follower_pos[e].copy())
+        if mission.last_events.serviced[e].any():
+            self.serviced.append(sim.leader_pos[e].copy())
+
+    def draw(self, mission, e: int):
+        import matplotlib
+
+        if self.fig is None:
+            if self.mode == "human" and matplotlib.get_backend().lower() != "agg":
+                import matplotlib.pyplot as plt
+
+                self.fig = plt.figure(figsize=(6, 6))
+            else:
+                from matplotlib.backends.backend_agg import FigureCanvasAgg
+                from matplotlib.figure import Figure
+
+                self.fig = Figure(figsize=(6, 6), dpi=80)
+                FigureCanvasAgg(self.fig)
+        self.fig.clear()
+        ax = self.fig.add_subplot(111)
+        sim = mission.sim
+        trails = np.stack(self.followers, axis=1)  # (Q, T, 3)
+        draw_top_view(ax, mission.scenario, np.array(self.leader), trails,
+                      sim.follower_est[e], self.serviced,
+                      title=f"{mission.scenario.name}  t = {sim.t[e] * mission.scenario.Ts:.1f} s")
+        canvas = self.fig.canvas
+        canvas.draw()
+        if self.mode == "human" and matplotlib.get_backend().lower() != "agg":
+            import matplotlib.pyplot as plt
+
+            plt.pause(1e-3)
+        return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+    def close(self) -> None:
+        if self.fig is not None and self.mode == "human":
+            import matplotlib.pyplot as plt
+
+            plt.close(self.fig)
+        self.fig = None

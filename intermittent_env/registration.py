@@ -1,0 +1,19 @@
+"""Every Gymnasium id, registered in one place, with its time limit."""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+MAX_EPISODE_STEPS = 200  # samples (100 s at Ts = 0.5 s)
+ENV_IDS = {
+    "IntermittentMAS-v0": {"scenario": "paper-1"},
+    "IntermittentMAS-Scenario2-v0": {"scenario": "paper-2"},
+    "IntermittentMAS-Random-v0": {"scenario": "random"},
+}
+
+
+def register_envs() -> None:
+    for env_id, kwargs in ENV_IDS.items():
+        if env_id not in registry:
+            register(id=env_id, entry_point="intermittent_env.envs.leader:IntermittentMASEnv",
+                     max_episode_steps=MAX_EPISODE_STEPS, kwargs=kwargs)

@@ -1,0 +1,246 @@
+"""The simulation engine: one scenario, a batch of environments, stepped together.
+
+Every state array has a leading axis of environments (a single environment is a batch of
+one), so a vector env can step many in one numpy call. The engine is scenario-agnostic: it
+knows the models, the observers, the servicing rule and the dwell bookkeeping, nothing of
+rewards or observations.
+
+Per sample ``j -> j + 1`` (Section II):
+
+1. the leader applies ``u0`` (ZOH): ``x0 <- Ad0 x0 + Bd0 u0``;
+2. each follower applies ``u_i`` (ZOH); its estimate follows the observer (4) exactly,
+   ``xhat <- Ad xhat + Bd u``, and its true state ``x' = A x + B u + d`` is integrated exactly
+   with the disturbance ``d`` held on each of ``substeps`` sub-steps;
+3. at the new sample, follower ``i`` is **serviced** when ``||y0 - yhat_i|| <= eta`` (the
+   switching signal zeta_i, eq. 17) and ``||y0 - y_i|| <= R``; an attempt within ``eta`` but
+   out of reach ``R`` is a *missed* service. A follower with ``||y_i - C x_g|| <= Rg`` is
+   serviced by the **feedback region** itself at every sample (``e1 = 0`` there) and is
+   released from the dwell conditions (DESIGN 3.3). A service resets ``xhat_i := x_i``.
+4. dwell bookkeeping: ``m_i`` is recomputed at each leader service from ``||e2||`` after the
+   reset and held until the next (DESIGN 3.3); a leader service within ``m_i`` samples of
+   the last is a *lockout violation*; a gap of more than ``n_i`` samples since the last
+   service is *overdue* (DESIGN 3.2).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from .dwell import min_dwell_samples
+from .dynamics import LinearSystem, follower_law, quadrotor_hover, zoh
+from .scenarios import Scenario
+
+__all__ = ["Simulation", "SampleEvents", "DISTURBANCES"]
+
+Disturbance = Literal["uniform", "worst-case", "zero"]
+DISTURBANCES: tuple[str, ...] = ("uniform", "worst-case", "zero")
+
+
+@dataclass(frozen=True)
+class SampleEvents:
+    """What happened at one sample, per environment and follower (arrays ``(E, Q)``)."""
+
+    serviced: np.ndarray  # the leader serviced the follower (estimate reset)
+    missed: np.ndarray  # within eta of the estimate but farther than R from the robot
+    in_feedback: np.ndarray  # inside the feedback region (serviced by it, released)
+    lockout_violation: np.ndarray  # a leader service inside the m_i lockout
+    overdue: np.ndarray  # more than n_i samples since the last service
+    newly_overdue: np.ndarray  # overdue from this sample on (one event per late gap)
+
+
+class Simulation:
+    """Batch of ``n_envs`` copies of one scenario.
+
+    Args:
+        scenario: the mission.
+        n_envs: batch size ``E``.
+        disturbance: ``"uniform"`` (uniform in the ball of radius ``dbar_i`` in the span of
+            ``B``, the default), ``"worst-case"`` (full magnitude ``dbar_i``, aligned so that
+            ``||e1||`` grows fastest) or ``"zero"``.
+    """
+
+    def __init__(self, scenario: Scenario, n_envs: int = 1, disturbance: Disturbance = "uniform"):
+        if disturbance not in DISTURBANCES:
+            raise ValueError(f"disturbance must be one of {DISTURBANCES}, got {disturbance!r}")
+        if not isinstance(n_envs, int) or n_envs < 1:
+            raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
+        self.scenario, self.n_envs, self.disturbance = scenario, n_envs, disturbance
+        s = scenario
+        self.Q = s.n_followers
+        self.leader_model: LinearSystem = quadrotor_hover(s.gravity)
+        self.leader_discrete = self.leader_model.discretize(s.Ts)
+        A, B = np.array(s.follower_A), np.array(s.follower_B)
+        self.follower_model = LinearSystem(A, B, np.eye(3))
+        self.follower_discrete = self.follower_model.discretize(s.Ts)
+        h = s.Ts / s.substeps
+        self._phi_h, self._gamma_h = zoh(A, np.eye(3), h)  # x(t+h) = Phi x + Gamma (B u + d)
+        # disturbance subspace: the span of B (the paper's d_i = [d1, d2, 0])
+        U, sv, _ = np.linalg.svd(B)
+        self.disturbance_basis = U[:, sv > 1e-12 * sv.max()]  # (m, kd), orthonormal
+        self.k = np.array([f.k for f in s.followers])
+        self.dbar = np.array([f.dbar for f in s.followers])
+        self.n_max = np.array(s.max_dwell)
+        self.x_goal = np.array(s.x_goal)
+        self.input_bound = np.array(s.input_bound)
+        self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n_envs)]
+
+    # ------------------------------------------------------------------ state
+    def reset(self, seeds: Sequence[int | None] | None = None) -> SampleEvents:
+        """Start every environment from the scenario's initial state; ``seeds[e]`` seeds the
+        disturbance of environment ``e`` (``None`` keeps its generator running)."""
+        E, Q, s = self.n_envs, self.Q, self.scenario
+        if seeds is not None:
+            if len(seeds) != E:
+                raise ValueError(f"need {E} seeds, got {len(seeds)}")
+            self._rngs = [self._rngs[e] if seeds[e] is None else np.random.default_rng(seeds[e])
+                          for e in range(E)]
+        self.t = np.zeros(E, dtype=np.int64)
+        self.x0 = np.tile(np.array(s.leader_start), (E, 1))
+        self.x = np.tile(np.array([f.position for f in s.followers]), (E, 1, 1))
+        self.xhat = self.x.copy()  # Assumption 1
+        self.last_service = np.zeros((E, Q), dtype=np.int64)  # t_0 = 0
+        goal_dist = np.linalg.norm(self.x_goal - self.x, axis=-1)
+        self.m = np.vectorize(lambda d, k: min_dwell_samples(d, s.V_T, k, s.Ts))(
+            goal_dist, np.broadcast_to(self.k, (E, Q))).astype(np.int64)
+        # Theorem 2 constrains t_{s+1} - t_s for s >= 1 only: no lockout after t_0 = 0.
+        self.lockout_until = np.zeros((E, Q), dtype=np.int64)
+        self.service_count = np.zeros((E, Q), dtype=np.int64)
+        return self._sample_events()
+
+    def set_state(self, env: int, x0: np.ndarray, x: np.ndarray, xhat: np.ndarray) -> None:
+        """Overwrite one environment's states (leader ``(8,)``, followers ``(Q, 3)``)."""
+        self.x0[env], self.x[env], self.xhat[env] = x0, x, xhat
+
+    @property
+    def leader_pos(self) -> np.ndarray:
+        """``y0 = C0 x0``, shape ``(E, 3)`` (m)."""
+        return self.x0[:, :3]
+
+    @property
+    def follower_pos(self) -> np.ndarray:
+        """True positions ``y_i = C x_i``, shape ``(E, Q, 3)`` (m)."""
+        return self.x
+
+    @property
+    def follower_est(self) -> np.ndarray:
+        """Estimates ``yhat_i = C xhat_i``, shape ``(E, Q, 3)`` (m)."""
+        return self.xhat
+
+    @property
+    def e1(self) -> np.ndarray:
+        """``||xhat_i - x_i||`` (eq. 7), shape ``(E, Q)`` (m)."""
+        return np.linalg.norm(self.xhat - self.x, axis=-1)
+
+    @property
+    def e2(self) -> np.ndarray:
+        """``||x_g - xhat_i||`` (eq. 8), shape ``(E, Q)`` (m)."""
+        return np.linalg.norm(self.x_goal - self.xhat, axis=-1)
+
+    @property
+    def in_feedback(self) -> np.ndarray:
+        return np.linalg.norm(self.x - self.x_goal, axis=-1) <= self.scenario.Rg
+
+    @property
+    def dwell_slack(self) -> np.ndarray:
+        """Samples left before follower ``i`` is overdue (``n_i - gap``), ``(E, Q)``."""
+        return self.n_max - (self.t[:, None] - self.last_service)
+
+    @property
+    def lockout_left(self) -> np.ndarray:
+        """Samples during which a new service would break the ``m_i`` lockout, ``(E, Q)``."""
+        return np.maximum(self.lockout_until - self.t[:, None], 0)
+
+    def follower_law_inputs(self) -> np.ndarray:
+        """The paper's law (6) for every follower, from its estimate, ``(E, Q, n_u)``."""
+        return follower_law(self.follower_model.A, self.follower_model.B, self.k, self.xhat,
+                            self.x_goal)
+
+    # ------------------------------------------------------------------ dynamics
+    def step(self, leader_u: np.ndarray, follower_u: np.ndarray | None = None) -> SampleEvents:
+        """Advance every environment by one sample ``Ts``.
+
+        Args:
+            leader_u: ``(E, 4)`` leader inputs in the model's units, clipped to the bounds.
+            follower_u: ``(E, Q, n_u)`` follower inputs; ``None`` applies law (6).
+        """
+        E, Q = self.n_envs, self.Q
+        leader_u = np.clip(np.asarray(leader_u, float).reshape(E, 4), -self.input_bound,
+                           self.input_bound)
+        u = self.follower_law_inputs() if follower_u is None else np.asarray(follower_u, float)
+        if u.shape != (E, Q, self.follower_model.n_inputs):
+            raise ValueError(f"follower inputs must have shape {(E, Q, 3)}, got {u.shape}")
+        ld, fd = self.leader_discrete, self.follower_discrete
+        self.x0 = self.x0 @ ld.Ad.T + leader_u @ ld.Bd.T
+        Bu = u @ self.follower_model.B.T
+        xhat_next = self.xhat @ fd.Ad.T + u @ fd.Bd.T
+        self._integrate_true_state(Bu)
+        self.xhat = xhat_next
+        self.t += 1
+        return self._sample_events()
+
+    def _integrate_true_state(self, Bu: np.ndarray) -> None:
+        S = self.scenario.substeps
+        if self.disturbance == "worst-case":
+            xhat = self.xhat.copy()
+            for _ in range(S):
+                d = self._worst_case(xhat - self.x)
+                self.x = self.x @ self._phi_h.T + (Bu + d) @ self._gamma_h.T
+                xhat = xhat @ self._phi_h.T + Bu @ self._gamma_h.T
+            return
+        ds = self._uniform() if self.disturbance == "uniform" else None
+        for s in range(S):
+            forcing = Bu if ds is None else Bu + ds[:, s]
+            self.x = self.x @ self._phi_h.T + forcing @ self._gamma_h.T
+
+    def _uniform(self) -> np.ndarray:
+        """Uniform in the ball of radius dbar_i of the disturbance subspace, ``(E, S, Q, m)``."""
+        S, Q = self.scenario.substeps, self.Q
+        kd = self.disturbance_basis.shape[1]
+        w = np.empty((self.n_envs, S, Q, kd))
+        r = np.empty((self.n_envs, S, Q, 1))
+        for e, rng in enumerate(self._rngs):
+            w[e] = rng.standard_normal((S, Q, kd))
+            r[e] = rng.random((S, Q, 1))
+        w *= self.dbar[:, None] * r ** (1.0 / kd) / np.linalg.norm(w, axis=-1, keepdims=True)
+        return w @ self.disturbance_basis.T
+
+    def _worst_case(self, e1: np.ndarray) -> np.ndarray:
+        """``d = -dbar e1 / ||e1||`` in the disturbance subspace (so ``e1' = A e1 - d`` grows
+        fastest); along the first basis direction while ``e1 = 0``."""
+        P = self.disturbance_basis
+        proj = e1 @ P  # (E, Q, kd)
+        norm = np.linalg.norm(proj, axis=-1, keepdims=True)
+        first = np.zeros_like(proj)
+        first[..., 0] = 1.0
+        direction = np.where(norm > 1e-12, proj / np.maximum(norm, 1e-300), first)
+        return -(self.dbar[:, None] * direction) @ P.T
+
+    # ------------------------------------------------------------------ servicing
+    def _sample_events(self) -> SampleEvents:
+        s = self.scenario
+        y0 = self.leader_pos[:, None, :]
+        near = np.linalg.norm(y0 - self.xhat, axis=-1) <= s.eta
+        reach = np.linalg.norm(y0 - self.x, axis=-1) <= s.R
+        region = self.in_feedback
+        serviced = near & reach
+        t = self.t[:, None]
+        lockout = serviced & ~region & (t <= self.lockout_until)
+        reset = serviced | region
+        self.xhat = np.where(reset[..., None], self.x, self.xhat)
+        self.last_service = np.where(reset, t, self.last_service)
+        self.service_count += serviced
+        if serviced.any():
+            e2 = self.e2
+            for e, i in zip(*np.nonzero(serviced), strict=True):
+                self.m[e, i] = min_dwell_samples(float(e2[e, i]), s.V_T, float(self.k[i]), s.Ts)
+                self.lockout_until[e, i] = self.t[e] + self.m[e, i]
+        gap = t - self.last_service
+        overdue = (gap > self.n_max) & ~region
+        return SampleEvents(
+            serviced=serviced, missed=near & ~reach, in_feedback=region,
+            lockout_violation=lockout, overdue=overdue,
+            newly_overdue=overdue & (gap == self.n_max + 1))
