@@ -110,13 +110,16 @@ def planar_follower() -> LinearSystem:
 
 
 def follower_law(
-    A: np.ndarray, B: np.ndarray, k: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray
+    A: np.ndarray, B: np.ndarray, k: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray,
+    B_pinv: np.ndarray | None = None,
 ) -> np.ndarray:
     """Follower control law (6): ``u = -B^+ A xhat + k B^+ (x_g - xhat)``.
 
     ``xhat`` has shape ``(..., Q, m)``, ``k`` shape ``(Q,)``; returns ``(..., Q, n_u)``.
+    ``B_pinv`` may pass a precomputed pseudo-inverse of ``B``.
     """
-    B_pinv = np.linalg.pinv(B)
+    if B_pinv is None:
+        B_pinv = np.linalg.pinv(B)
     e2 = x_goal - xhat
     return -xhat @ (B_pinv @ A).T + (k[:, None] * e2) @ B_pinv.T
 
@@ -134,35 +137,51 @@ def deadbeat_gain(Ad: np.ndarray, Bd: np.ndarray) -> np.ndarray:
 class Autopilot:
     """Inner loops for the quadrotor leader: velocity set-points and fly-to targets.
 
-    Horizontal axes: a deadbeat loop on ``(v - v_ref, tilt)`` (the velocity set-point is
-    reached in 2 samples when the inputs do not saturate); vertical: ``u1 = vz_ref``
-    (``p3' = u1``); yaw is driven back to 0. Fly-to: velocity ``(target - p) / (2 Ts)``
-    capped at ``max_speed``. All arrays carry a leading batch axis.
+    Each horizontal axis is the chain ``p' = v, v' = g tilt, tilt' = rate``. Velocity mode: a
+    deadbeat loop on ``(v - v_ref, tilt)`` reaches the set-point in 2 samples when the inputs
+    do not saturate. Fly-to mode: a deadbeat loop on ``(p - p_ref, v, tilt)`` reaches a
+    waypoint at rest in 3 samples, the waypoint being the target clipped to
+    ``2 Ts max_speed`` from the leader (so long flights go in legs, without overshoot).
+    Vertically ``u1 = (z_ref - z) / Ts`` or ``vz_ref`` (``p3' = u1``); yaw is driven to 0.
+    All arrays carry a leading batch axis.
     """
 
-    def __init__(self, system: LinearSystem, dt: float, input_bound: np.ndarray,
-                 max_speed: float):
-        gravity = system.A[3, 6]
-        sub = LinearSystem(np.array([[0.0, gravity], [0.0, 0.0]]), np.array([[0.0], [1.0]]),
-                           np.eye(2))
-        d = sub.discretize(dt)
-        self.gain = deadbeat_gain(d.Ad, d.Bd)[0]  # on (v - v_ref, g-signed tilt)
+    def __init__(self, gravity: float, dt: float, input_bound: np.ndarray, max_speed: float):
+        g = gravity
+        vel = LinearSystem(np.array([[0.0, g], [0.0, 0.0]]), np.array([[0.0], [1.0]]),
+                           np.eye(2)).discretize(dt)
+        pos = LinearSystem(np.array([[0.0, 1.0, 0.0], [0.0, 0.0, g], [0.0, 0.0, 0.0]]),
+                           np.array([[0.0], [0.0], [1.0]]), np.eye(3)).discretize(dt)
+        self.velocity_gain = deadbeat_gain(vel.Ad, vel.Bd)[0]  # on (v - v_ref, tilt)
+        self.position_gain = deadbeat_gain(pos.Ad, pos.Bd)[0]  # on (p - p_ref, v, tilt)
         self.dt, self.max_speed = dt, float(max_speed)
         self.input_bound = np.asarray(input_bound, float)
 
-    def velocity_inputs(self, x0: np.ndarray, v_ref: np.ndarray) -> np.ndarray:
-        """Inputs ``(E, 4)`` tracking velocity set-points ``v_ref`` ``(E, 3)`` (m/s)."""
+    @staticmethod
+    def _tilts(x0: np.ndarray) -> np.ndarray:
+        """Tilt per horizontal axis with ``v' = g tilt``: ``(pitch, -roll)``, ``(E, 2)``."""
+        return np.stack([x0[:, 6], -x0[:, 5]], axis=1)
+
+    def _inputs(self, x0: np.ndarray, tilt_rate: np.ndarray, vz: np.ndarray) -> np.ndarray:
         u = np.empty((x0.shape[0], 4))
-        # axis 1: v1' = g pitch, pitch' = u3;  axis 2: v2' = -g roll, roll' = u2
-        u[:, 2] = -(self.gain[0] * (x0[:, 3] - v_ref[:, 0]) + self.gain[1] * x0[:, 6])
-        u[:, 1] = (self.gain[0] * (x0[:, 4] - v_ref[:, 1]) + self.gain[1] * -x0[:, 5])
-        u[:, 0] = v_ref[:, 2]
+        u[:, 2] = tilt_rate[:, 0]  # pitch rate
+        u[:, 1] = -tilt_rate[:, 1]  # roll rate
+        u[:, 0] = vz
         u[:, 3] = -x0[:, 7] / self.dt
         return np.clip(u, -self.input_bound, self.input_bound)
 
+    def velocity_inputs(self, x0: np.ndarray, v_ref: np.ndarray) -> np.ndarray:
+        """Inputs ``(E, 4)`` tracking velocity set-points ``v_ref`` ``(E, 3)`` (m/s)."""
+        k = self.velocity_gain
+        rate = -(k[0] * (x0[:, 3:5] - v_ref[:, :2]) + k[1] * self._tilts(x0))
+        return self._inputs(x0, rate, v_ref[:, 2])
+
     def goto_inputs(self, x0: np.ndarray, target: np.ndarray) -> np.ndarray:
         """Inputs ``(E, 4)`` flying towards ``target`` positions ``(E, 3)`` (m)."""
-        v = (target - x0[:, :3]) / (2 * self.dt)
-        speed = np.linalg.norm(v, axis=1, keepdims=True)
-        v = v * np.minimum(1.0, self.max_speed / np.maximum(speed, 1e-12))
-        return self.velocity_inputs(x0, v)
+        delta = target[:, :2] - x0[:, :2]
+        reach = 2 * self.dt * self.max_speed
+        dist = np.linalg.norm(delta, axis=1, keepdims=True)
+        delta = delta * np.minimum(1.0, reach / np.maximum(dist, 1e-12))
+        k = self.position_gain
+        rate = -(k[0] * -delta + k[1] * x0[:, 3:5] + k[2] * self._tilts(x0))
+        return self._inputs(x0, rate, (target[:, 2] - x0[:, 2]) / self.dt)

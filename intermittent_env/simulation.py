@@ -40,6 +40,11 @@ Disturbance = Literal["uniform", "worst-case", "zero"]
 DISTURBANCES: tuple[str, ...] = ("uniform", "worst-case", "zero")
 
 
+def _norm(v: np.ndarray) -> np.ndarray:
+    """Euclidean norm over the last axis."""
+    return np.sqrt(np.einsum("...i,...i->...", v, v))
+
+
 @dataclass(frozen=True)
 class SampleEvents:
     """What happened at one sample, per environment and follower (arrays ``(E, Q)``)."""
@@ -76,6 +81,7 @@ class Simulation:
         A, B = np.array(s.follower_A), np.array(s.follower_B)
         self.follower_model = LinearSystem(A, B, np.eye(3))
         self.follower_discrete = self.follower_model.discretize(s.Ts)
+        self._B_pinv = np.linalg.pinv(B)
         h = s.Ts / s.substeps
         self._phi_h, self._gamma_h = zoh(A, np.eye(3), h)  # x(t+h) = Phi x + Gamma (B u + d)
         # disturbance subspace: the span of B (the paper's d_i = [d1, d2, 0])
@@ -103,7 +109,7 @@ class Simulation:
         self.x = np.tile(np.array([f.position for f in s.followers]), (E, 1, 1))
         self.xhat = self.x.copy()  # Assumption 1
         self.last_service = np.zeros((E, Q), dtype=np.int64)  # t_0 = 0
-        goal_dist = np.linalg.norm(self.x_goal - self.x, axis=-1)
+        goal_dist = _norm(self.x_goal - self.x)
         self.m = np.vectorize(lambda d, k: min_dwell_samples(d, s.V_T, k, s.Ts))(
             goal_dist, np.broadcast_to(self.k, (E, Q))).astype(np.int64)
         # Theorem 2 constrains t_{s+1} - t_s for s >= 1 only: no lockout after t_0 = 0.
@@ -133,16 +139,17 @@ class Simulation:
     @property
     def e1(self) -> np.ndarray:
         """``||xhat_i - x_i||`` (eq. 7), shape ``(E, Q)`` (m)."""
-        return np.linalg.norm(self.xhat - self.x, axis=-1)
+        return _norm(self.xhat - self.x)
 
     @property
     def e2(self) -> np.ndarray:
         """``||x_g - xhat_i||`` (eq. 8), shape ``(E, Q)`` (m)."""
-        return np.linalg.norm(self.x_goal - self.xhat, axis=-1)
+        return _norm(self.x_goal - self.xhat)
 
     @property
     def in_feedback(self) -> np.ndarray:
-        return np.linalg.norm(self.x - self.x_goal, axis=-1) <= self.scenario.Rg
+        """``||y_i - C x_g|| <= Rg``, shape ``(E, Q)``."""
+        return _norm(self.x - self.x_goal) <= self.scenario.Rg
 
     @property
     def dwell_slack(self) -> np.ndarray:
@@ -157,7 +164,7 @@ class Simulation:
     def follower_law_inputs(self) -> np.ndarray:
         """The paper's law (6) for every follower, from its estimate, ``(E, Q, n_u)``."""
         return follower_law(self.follower_model.A, self.follower_model.B, self.k, self.xhat,
-                            self.x_goal)
+                            self.x_goal, self._B_pinv)
 
     # ------------------------------------------------------------------ dynamics
     def step(self, leader_u: np.ndarray, follower_u: np.ndarray | None = None) -> SampleEvents:
@@ -223,8 +230,8 @@ class Simulation:
     def _sample_events(self) -> SampleEvents:
         s = self.scenario
         y0 = self.leader_pos[:, None, :]
-        near = np.linalg.norm(y0 - self.xhat, axis=-1) <= s.eta
-        reach = np.linalg.norm(y0 - self.x, axis=-1) <= s.R
+        near = _norm(y0 - self.xhat) <= s.eta
+        reach = _norm(y0 - self.x) <= s.R
         region = self.in_feedback
         serviced = near & reach
         t = self.t[:, None]

@@ -21,7 +21,7 @@ from typing import Literal
 import numpy as np
 from gymnasium import spaces
 
-from ..dynamics import Autopilot, quadrotor_hover
+from ..dynamics import Autopilot
 from ..scenarios import MAX_FOLLOWERS, Scenario
 from ..simulation import Simulation
 
@@ -40,7 +40,7 @@ class LeaderActions:
             raise ValueError(f"action_type must be one of {ACTION_TYPES}, got {action_type!r}")
         self.scenario, self.action_type = scenario, action_type
         self.bound = np.array(scenario.input_bound)
-        self.autopilot = Autopilot(quadrotor_hover(scenario.gravity), scenario.Ts, self.bound,
+        self.autopilot = Autopilot(scenario.gravity, scenario.Ts, self.bound,
                                    scenario.max_speed)
         self.stations = np.array([scenario.regions[s].center for s in scenario.stations])
         if action_type == "input":
