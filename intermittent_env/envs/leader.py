@@ -40,7 +40,7 @@ class IntermittentMASEnv(gym.Env):
 
     ## Observation Space
 
-    ``Box(-inf, inf, (94,), float32)``, padded to 6 followers and 6 regions so one policy
+    ``Box(-1000, 1000, (94,), float32)``, padded to 6 followers and 6 regions so one policy
     fits every scenario; layout in :mod:`intermittent_env.envs.observations`:
 
     | index | content |

@@ -3,7 +3,8 @@
 The leader knows its own state, every follower's estimate (it runs the same observers,
 Assumption 2) and the service events; never a follower's true position between services.
 Lengths are in units of ``LENGTH_SCALE`` metres, times in samples divided by the relevant
-bound, so values stay of order one. Layout of the leader's vector (94 entries):
+bound, so values stay of order one; every entry is clipped to ``[-1000, 1000]``.
+Layout of the leader's vector (94 entries):
 
 =========  =====  ================================================================
 index      count  content
@@ -45,12 +46,15 @@ LEADER_OBS_SIZE = 8 + MAX_FOLLOWERS * FOLLOWER_FEATURES + 1 + MAX_REGIONS * REGI
 FOLLOWER_OBS_SIZE = 12
 
 
+OBS_BOUND = 1000.0  # every entry is clipped to [-OBS_BOUND, OBS_BOUND]
+
+
 def leader_observation_space() -> spaces.Box:
-    return spaces.Box(-np.inf, np.inf, (LEADER_OBS_SIZE,), np.float32)
+    return spaces.Box(-OBS_BOUND, OBS_BOUND, (LEADER_OBS_SIZE,), np.float32)
 
 
 def follower_observation_space() -> spaces.Box:
-    return spaces.Box(-np.inf, np.inf, (FOLLOWER_OBS_SIZE,), np.float32)
+    return spaces.Box(-OBS_BOUND, OBS_BOUND, (FOLLOWER_OBS_SIZE,), np.float32)
 
 
 class LeaderObserver:
@@ -95,7 +99,7 @@ class LeaderObserver:
         r[:, :k, 3:6] = (self.centers - p) / L
         obs[:, 57:93] = r.reshape(E, -1)
         obs[:, 93] = sim.t / self.scenario.episode_steps
-        return obs.astype(np.float32)
+        return np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)
 
 
 def follower_observations(sim: Simulation) -> np.ndarray:
@@ -110,4 +114,4 @@ def follower_observations(sim: Simulation) -> np.ndarray:
     obs[..., 9] = seen
     obs[..., 10] = sim.in_feedback
     obs[..., 11] = (sim.t[:, None] - sim.last_service) / np.array(s.max_dwell, float)
-    return obs.astype(np.float32)
+    return np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)

@@ -40,8 +40,8 @@ class IntermittentMASParallelEnv(ParallelEnv):
 
     | agent | space |
     |-------|-------|
-    | leader | ``Box(-inf, inf, (94,))``: its state, every estimate, dwell clocks, region margins |
-    | follower_i | ``Box(-inf, inf, (12,))``: its estimate, ``x_g - xhat``, the leader's relative position when within R, feedback-region flag, samples since its last service |
+    | leader | ``Box(-1000, 1000, (94,))``: its state, every estimate, dwell clocks, region margins |
+    | follower_i | ``Box(-1000, 1000, (12,))``: its estimate, ``x_g - xhat``, the leader's relative position when within R, feedback-region flag, samples since its last service |
 
     A follower never observes its true position. ``state()`` gives the global true state:
     leader state (8), true follower positions (Q x 3), estimates (Q x 3) and the time step.

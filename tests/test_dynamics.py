@@ -1,0 +1,148 @@
+"""Models and theorems: ZOH against scipy and analytic answers, dwell times of the paper,
+Theorem 1 in simulation, the inner loops."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.signal import cont2discrete
+
+from intermittent_env.dwell import (
+    e1_bound,
+    max_dwell_samples,
+    max_dwell_time,
+    min_dwell_samples,
+    vt_upper_bound,
+)
+from intermittent_env.dynamics import (
+    Autopilot,
+    LinearSystem,
+    planar_follower,
+    quadrotor_hover,
+    zoh,
+)
+from intermittent_env.scenarios import paper_scenario
+from intermittent_env.simulation import Simulation
+
+
+@pytest.mark.parametrize("system", [quadrotor_hover(), planar_follower()])
+def test_zoh_matches_scipy(system):
+    Ad, Bd, *_ = cont2discrete((system.A, system.B, system.C, np.zeros((3, system.n_inputs))),
+                               0.5, method="zoh")
+    d = system.discretize(0.5)
+    np.testing.assert_allclose(d.Ad, Ad, atol=1e-12)
+    np.testing.assert_allclose(d.Bd, Bd, atol=1e-12)
+
+
+def test_zoh_analytic_cases():
+    # follower A = B = diag(1, 1, 0): Ad = diag(e^T, e^T, 1), Bd = diag(e^T - 1, e^T - 1, 0)
+    T = 0.5
+    d = planar_follower().discretize(T)
+    np.testing.assert_allclose(d.Ad, np.diag([math.exp(T), math.exp(T), 1.0]), atol=1e-14)
+    np.testing.assert_allclose(d.Bd, np.diag([math.expm1(T), math.expm1(T), 0.0]), atol=1e-14)
+    # quadrotor, pitch rate u3 held: p1 = g u3 T^3 / 6, v1 = g u3 T^2 / 2, pitch = u3 T
+    q = quadrotor_hover(9.81).discretize(T)
+    g = 9.81
+    np.testing.assert_allclose(q.Bd[[0, 3, 6], 2], [g * T**3 / 6, g * T**2 / 2, T], atol=1e-14)
+    np.testing.assert_allclose(q.Bd[[1, 4, 5], 1], [-g * T**3 / 6, -g * T**2 / 2, T], atol=1e-14)
+    assert q.Bd[2, 0] == pytest.approx(T)
+    with pytest.raises(ValueError):
+        zoh(np.eye(2), np.eye(2), 0.0)
+
+
+def test_linear_system_validates_shapes():
+    with pytest.raises(ValueError, match="square"):
+        LinearSystem(np.zeros((2, 3)), np.zeros((2, 1)), np.zeros((1, 2)))
+    with pytest.raises(ValueError, match="rows"):
+        LinearSystem(np.zeros((2, 2)), np.zeros((3, 1)), np.zeros((1, 2)))
+    with pytest.raises(ValueError, match="finite"):
+        LinearSystem(np.full((2, 2), np.nan), np.zeros((2, 1)), np.zeros((1, 2)))
+
+
+def test_paper_dwell_numbers():
+    s = paper_scenario(1)
+    assert s.max_dwell == (6, 7, 7)
+    assert s.initial_min_dwell == (1, 1, 1)
+    assert max_dwell_time(1.0, 1.0, 0.04) == pytest.approx(math.log(26.0))
+    assert max_dwell_samples(1.0, 1.0, 0.04, 0.5) == 6
+    # T_min in [(m-1) Ts, m Ts)
+    t_min = math.log(28.284 / 27.284) / 0.1
+    assert min_dwell_samples(28.284, 1.0, 0.1, 0.5) == math.floor(t_min / 0.5) + 1 == 1
+    assert min_dwell_samples(1.5, 1.0, 0.1, 0.5) == 22  # ln 3 / 0.1 = 10.99 s
+    assert min_dwell_samples(0.9, 1.0, 0.1, 0.5) == 0  # |e2| <= V_T: released
+    assert vt_upper_bound(5.0, 5.0, 4.0, np.eye(3)) == 1.0  # Theorem 4
+
+
+def _serviced_every(gap: int, follower: int) -> float:
+    """Worst-case disturbance, the estimate of one follower reset every ``gap`` samples;
+    returns the largest ||e1|| seen at any sub-step."""
+    sim = Simulation(paper_scenario(1), disturbance="worst-case")
+    sim.reset([0])
+    worst = 0.0
+    for j in range(1, 4 * gap + 1):
+        # sub-step resolution: integrate the sample in pieces through the engine itself
+        sim.step(np.zeros((1, 4)))
+        worst = max(worst, float(sim.e1[0, follower]))
+        if j % gap == 0:
+            sim.xhat[0, follower] = sim.x[0, follower]  # a service
+    return worst
+
+
+@pytest.mark.parametrize("follower", [0, 1, 2])
+def test_theorem_1_in_simulation(follower):
+    """Service every n_i samples keeps ||e1|| <= V_T under worst-case disturbance; every
+    n_i + 1 samples breaks it (the theorem's bound is tight for A = I in the plane)."""
+    s = paper_scenario(1)
+    n = s.max_dwell[follower]
+    dbar = s.followers[follower].dbar
+    within = _serviced_every(n, follower)
+    beyond = _serviced_every(n + 1, follower)
+    assert within <= s.V_T
+    assert beyond > s.V_T
+    # and the worst case reaches the proof's bound dbar/lam (e^{lam t} - 1)
+    assert beyond == pytest.approx(e1_bound(1.0, dbar, (n + 1) * s.Ts), rel=1e-9)
+
+
+def test_uniform_disturbance_respects_bound_and_e2_decays_like_theorem_2():
+    s = paper_scenario(1)
+    sim = Simulation(s, n_envs=4, disturbance="uniform")
+    sim.reset([1, 2, 3, 4])
+    e2 = sim.e2.copy()
+    for j in range(1, 7):
+        sim.step(np.zeros((4, 4)))
+        assert np.all(sim.e1 <= np.array([e1_bound(1.0, f.dbar, j * s.Ts) for f in s.followers]))
+        # ZOH law (6): e2 shrinks at least as fast as e^{-k Ts} per sample between resets
+        ratio = sim.e2 / e2
+        assert np.all(ratio <= np.exp(-sim.k * s.Ts) + 1e-12)
+        e2 = sim.e2.copy()
+
+
+def test_disturbance_samples_lie_in_the_ball_and_plane():
+    sim = Simulation(paper_scenario(1), n_envs=2)
+    sim.reset([5, 6])
+    d = sim._uniform()
+    assert d.shape == (2, 10, 3, 3)
+    assert np.all(np.linalg.norm(d, axis=-1) <= sim.dbar + 1e-15)
+    assert np.all(d[..., 2] == 0)  # the paper's d_i = [d1, d2, 0]
+
+
+def test_autopilot_reaches_targets_without_overshoot():
+    s = paper_scenario(1)
+    sim = Simulation(s, disturbance="zero")
+    sim.reset([0])
+    pilot = Autopilot(s.gravity, s.Ts, np.array(s.input_bound), s.max_speed)
+    target = np.array([[20.0, 30.0, 2.0]])
+    start = sim.leader_pos.copy()
+    dists = []
+    for _ in range(8):
+        sim.step(pilot.goto_inputs(sim.x0, target))
+        dists.append(float(np.linalg.norm(sim.leader_pos - target)))
+    assert dists[-1] < 1e-6
+    assert all(b <= a + 1e-9 for a, b in zip(dists, dists[1:], strict=False))
+    # projection on the flight line never passes the target
+    line = (target - start)[0] / np.linalg.norm(target - start)
+    assert np.dot(sim.leader_pos[0] - target[0], line) <= 1e-6
+    v_ref = np.array([[10.0, -5.0, 1.0]])
+    for _ in range(3):
+        sim.step(pilot.velocity_inputs(sim.x0, v_ref))
+    np.testing.assert_allclose(sim.x0[0, 3:5], v_ref[0, :2], atol=1e-9)

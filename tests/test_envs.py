@@ -1,0 +1,226 @@
+"""Gymnasium, SB3 and PettingZoo API checks, determinism, info/reward contract, bad input."""
+
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from pettingzoo.test import parallel_api_test
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import intermittent_env
+from intermittent_env import ENV_IDS, parallel_env
+from intermittent_env.envs import RewardWeights
+from intermittent_env.scenarios import ScenarioError
+
+ACTION_TYPES = ("input", "velocity", "target")
+
+
+@pytest.mark.parametrize("env_id", list(ENV_IDS))
+@pytest.mark.parametrize("action_type", ACTION_TYPES)
+def test_gymnasium_check_env_without_warnings(env_id, action_type):
+    env = gym.make(env_id, action_type=action_type)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        gym_check_env(env.unwrapped, skip_render_check=True)
+    assert [str(w.message) for w in caught] == []
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", list(ENV_IDS))
+def test_sb3_check_env(env_id):
+    for action_type in ACTION_TYPES:
+        env = gym.make(env_id, action_type=action_type)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            sb3_check_env(env, warn=True)
+        assert [str(w.message) for w in caught] == []
+
+
+@pytest.mark.parametrize("action_type", ACTION_TYPES)
+def test_pettingzoo_parallel_api(action_type):
+    parallel_api_test(parallel_env(action_type=action_type), num_cycles=1000)
+    parallel_api_test(parallel_env(scenario="paper-2", action_type=action_type), num_cycles=200)
+
+
+def _rollout(env, seed, steps, action_seed):
+    space = env.action_space
+    space.seed(action_seed)
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for _ in range(steps):
+        obs, reward, term, trunc, info = env.step(space.sample())
+        out += [obs, np.array([reward]), info["e1"], info["e2"]]
+        if term or trunc:
+            obs, _ = env.reset()
+            out.append(obs)
+    return np.concatenate([np.ravel(a) for a in out])
+
+
+@pytest.mark.parametrize("env_id", list(ENV_IDS))
+def test_same_seed_same_trajectory_500_steps(env_id):
+    for action_type in ("input", "target"):
+        a = _rollout(gym.make(env_id, action_type=action_type), 7, 500, 3)
+        b = _rollout(gym.make(env_id, action_type=action_type), 7, 500, 3)
+        np.testing.assert_array_equal(a, b)
+        c = _rollout(gym.make(env_id, action_type=action_type), 8, 500, 3)
+        assert not np.array_equal(a, c)
+
+
+def test_vector_env_matches_single_envs():
+    n, steps = 3, 300
+    vec = gym.make_vec("IntermittentMAS-v0", num_envs=n, vectorization_mode="sync",
+                       action_type="target")
+    singles = [gym.make("IntermittentMAS-v0", action_type="target") for _ in range(n)]
+    obs, _ = vec.reset(seed=[10, 11, 12])
+    single_obs = [e.reset(seed=10 + i)[0] for i, e in enumerate(singles)]
+    np.testing.assert_array_equal(obs, np.stack(single_obs))
+    rng = np.random.default_rng(0)
+    done = np.zeros(n, dtype=bool)
+    for _ in range(steps):
+        actions = rng.integers(0, 12, size=n)
+        obs, rew, term, trunc, _ = vec.step(actions)
+        for i, env in enumerate(singles):
+            if done[i]:  # the vector env autoresets on this step; mirror it
+                o, _ = env.reset()
+                r = 0.0
+            else:
+                o, r, t, tr, _ = env.step(actions[i])
+            np.testing.assert_array_equal(obs[i], o)
+            assert rew[i] == r
+        done = term | trunc
+
+
+def test_parallel_env_same_seed_same_trajectory_500_steps():
+    def run(seed):
+        env = parallel_env(action_type="target")
+        obs, _ = env.reset(seed=seed)
+        rng = np.random.default_rng(1)
+        out = []
+        for _ in range(500):
+            if not env.agents:
+                obs, _ = env.reset()
+            actions = env.follower_law_actions() | {"leader": int(rng.integers(12))}
+            obs, rewards, *_ = env.step(actions)
+            out += [env.state(), np.array(list(rewards.values()))] + list(obs.values())
+        return np.concatenate([np.ravel(a) for a in out])
+
+    np.testing.assert_array_equal(run(3), run(3))
+    assert not np.array_equal(run(3), run(4))
+
+
+def test_module_prefixed_id_works_without_import():
+    code = ("import gymnasium as gym; env = gym.make('intermittent_env:IntermittentMAS-v0'); "
+            "obs, _ = env.reset(seed=0); print(obs.shape, env.spec.max_episode_steps)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "(94,) 200"
+
+
+def test_reward_terms_sum_to_reward_and_info_contract():
+    weights = RewardWeights(spec=2.0, overdue=0.5, lockout=3.0, service=1.5, effort=0.1,
+                            consensus=7.0)
+    env = gym.make("IntermittentMAS-v0", action_type="target", reward_weights=weights)
+    env.reset(seed=0)
+    for j in range(60):
+        _, reward, term, trunc, info = env.step(j % 9)
+        assert reward == pytest.approx(sum(info["reward_terms"].values()))
+        assert set(info["reward_terms"]) == {"spec", "overdue", "lockout", "service", "effort",
+                                             "consensus"}
+        for key in ("services", "e1", "e2", "dwell_slack", "lockout_left", "service_count"):
+            assert np.shape(info[key]) == (3,), key
+        assert isinstance(info["is_success"], bool) and isinstance(info["cost"], float)
+        assert info["cost"] >= 0
+        assert info["reward_terms"]["overdue"] == -0.5 * info["overdue"].sum()
+        if term or trunc:
+            break
+
+
+def test_success_terminates_when_every_follower_is_in_the_feedback_region():
+    env = gym.make("IntermittentMAS-v0").unwrapped
+    env.reset(seed=0)
+    sim = env.mission.sim
+    x = np.array([[1.0, 1.0, 0.0], [-2.0, 0.5, 0.0], [0.5, -3.0, 0.0]])
+    sim.set_state(0, sim.x0[0], x, x)
+    _, reward, term, trunc, info = env.step(np.zeros(4, np.float32))
+    assert term and info["is_success"] and info["reward_terms"]["consensus"] == 10.0
+    assert np.all(info["in_feedback"])
+
+
+def test_leader_observation_never_sees_true_positions():
+    env = gym.make("IntermittentMAS-v0").unwrapped
+    env.reset(seed=0)
+    sim = env.mission.sim
+    obs = env.mission.leader_observation()
+    sim.x[0] += 3.0  # move the robots, not their estimates
+    np.testing.assert_array_equal(env.mission.leader_observation(), obs)
+
+
+def test_random_env_keeps_spaces_fixed_across_follower_counts():
+    env = gym.make("IntermittentMAS-Random-v0", action_type="target")
+    counts = set()
+    for seed in range(12):
+        obs, info = env.reset(seed=seed)
+        assert obs.shape == (94,) and env.observation_space.contains(obs)
+        counts.add(len(info["e2"]))
+        obs, *_ = env.step(env.action_space.sample())
+        assert env.observation_space.contains(obs)
+    assert len(counts) > 2
+
+
+def test_render_rgb_array():
+    env = gym.make("IntermittentMAS-Scenario2-v0", action_type="target", render_mode="rgb_array")
+    env.reset(seed=0)
+    for a in (0, 1, 6):
+        env.step(a)
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    assert frame.std() > 0  # something was drawn
+    env.close()
+    penv = parallel_env(render_mode="rgb_array")
+    penv.reset(seed=0)
+    assert penv.render().shape == frame.shape
+
+
+def test_bad_input_gives_clear_errors():
+    env = gym.make("IntermittentMAS-v0")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([0.0, np.nan, 0.0, 0.0], np.float32))
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(3, np.float32))
+    tenv = gym.make("IntermittentMAS-v0", action_type="target")
+    tenv.reset(seed=0)
+    with pytest.raises(ValueError, match="outside"):
+        tenv.step(12)
+    with pytest.raises(ValueError, match="integer"):
+        tenv.step(1.5)
+    with pytest.raises(ValueError, match="action_type"):
+        gym.make("IntermittentMAS-v0", action_type="teleport")
+    with pytest.raises(ValueError, match="disturbance"):
+        gym.make("IntermittentMAS-v0", disturbance="gale")
+    with pytest.raises(ScenarioError, match="unknown scenario"):
+        gym.make("IntermittentMAS-v0", scenario="paper-3")
+    with pytest.raises(gym.error.Error, match="IntermittentMAS"):
+        gym.make("IntermittentMAS-v9")
+    penv = parallel_env()
+    penv.reset(seed=0)
+    with pytest.raises(ValueError, match="missing"):
+        penv.step({"leader": np.zeros(4)})
+    with pytest.raises(KeyError, match="unknown agent"):
+        penv.observation_space("follower_9")
+    bad = penv.follower_law_actions() | {"leader": np.zeros(4)}
+    bad["follower_1"] = np.array([np.inf, 0.0, 0.0])
+    with pytest.raises(ValueError, match="follower_1"):
+        penv.step(bad)
+    with pytest.raises(RuntimeError, match="reset"):
+        gym.make("IntermittentMAS-v0").unwrapped.step(np.zeros(4))
+
+
+def test_package_exports():
+    assert intermittent_env.parallel_env is parallel_env
+    assert {"IntermittentMAS-v0", "IntermittentMAS-Scenario2-v0",
+            "IntermittentMAS-Random-v0"} <= set(gym.registry)
