@@ -139,9 +139,9 @@ class Autopilot:
 
     Each horizontal axis is the chain ``p' = v, v' = g tilt, tilt' = rate``. Velocity mode: a
     deadbeat loop on ``(v - v_ref, tilt)`` reaches the set-point in 2 samples when the inputs
-    do not saturate. Fly-to mode: a deadbeat loop on ``(p - p_ref, v, tilt)`` reaches a
-    waypoint at rest in 3 samples, the waypoint being the target clipped to
-    ``2 Ts max_speed`` from the leader (so long flights go in legs, without overshoot).
+    do not saturate. Fly-to mode: a deadbeat loop on ``(p - target, v, tilt)`` reaches the
+    target at rest in 3 samples, without overshoot, from anywhere within ``100 / K_p``
+    (about 120 m with the paper's bounds; farther targets saturate and take longer).
     Vertically ``u1 = (z_ref - z) / Ts`` or ``vz_ref`` (``p3' = u1``); yaw is driven to 0.
     All arrays carry a leading batch axis.
     """
@@ -179,9 +179,6 @@ class Autopilot:
     def goto_inputs(self, x0: np.ndarray, target: np.ndarray) -> np.ndarray:
         """Inputs ``(E, 4)`` flying towards ``target`` positions ``(E, 3)`` (m)."""
         delta = target[:, :2] - x0[:, :2]
-        reach = 2 * self.dt * self.max_speed
-        dist = np.linalg.norm(delta, axis=1, keepdims=True)
-        delta = delta * np.minimum(1.0, reach / np.maximum(dist, 1e-12))
         k = self.position_gain
         rate = -(k[0] * -delta + k[1] * x0[:, 3:5] + k[2] * self._tilts(x0))
         return self._inputs(x0, rate, (target[:, 2] - x0[:, 2]) / self.dt)
