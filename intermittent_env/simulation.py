@@ -84,6 +84,10 @@ class Simulation:
         self._B_pinv = np.linalg.pinv(B)
         h = s.Ts / s.substeps
         self._phi_h, self._gamma_h = zoh(A, np.eye(3), h)  # x(t+h) = Phi x + Gamma (B u + d)
+        # over a whole sample: x+ = Phi_T x + Gamma_T B u + sum_s G_s d_s (exact, linear)
+        self._phi_T, self._gamma_T = zoh(A, np.eye(3), s.Ts)
+        self._G = np.stack([np.linalg.matrix_power(self._phi_h, s.substeps - 1 - k)
+                            @ self._gamma_h for k in range(s.substeps)])
         # disturbance subspace: the span of B (the paper's d_i = [d1, d2, 0])
         U, sv, _ = np.linalg.svd(B)
         self.disturbance_basis = U[:, sv > 1e-12 * sv.max()]  # (m, kd), orthonormal
@@ -115,11 +119,13 @@ class Simulation:
         # Theorem 2 constrains t_{s+1} - t_s for s >= 1 only: no lockout after t_0 = 0.
         self.lockout_until = np.zeros((E, Q), dtype=np.int64)
         self.service_count = np.zeros((E, Q), dtype=np.int64)
+        self._memo: dict[str, np.ndarray] = {}
         return self._sample_events()
 
     def set_state(self, env: int, x0: np.ndarray, x: np.ndarray, xhat: np.ndarray) -> None:
         """Overwrite one environment's states (leader ``(8,)``, followers ``(Q, 3)``)."""
         self.x0[env], self.x[env], self.xhat[env] = x0, x, xhat
+        self._memo = {}
 
     @property
     def leader_pos(self) -> np.ndarray:
@@ -136,20 +142,29 @@ class Simulation:
         """Estimates ``yhat_i = C xhat_i``, shape ``(E, Q, 3)`` (m)."""
         return self.xhat
 
+    # Derived quantities are computed once per sample (states change only in reset, step
+    # and set_state, which clear the memo).
+    def _derived(self, name: str, compute) -> np.ndarray:
+        value = self._memo.get(name)
+        if value is None:
+            value = self._memo[name] = compute()
+        return value
+
     @property
     def e1(self) -> np.ndarray:
         """``||xhat_i - x_i||`` (eq. 7), shape ``(E, Q)`` (m)."""
-        return _norm(self.xhat - self.x)
+        return self._derived("e1", lambda: _norm(self.xhat - self.x))
 
     @property
     def e2(self) -> np.ndarray:
         """``||x_g - xhat_i||`` (eq. 8), shape ``(E, Q)`` (m)."""
-        return _norm(self.x_goal - self.xhat)
+        return self._derived("e2", lambda: _norm(self.x_goal - self.xhat))
 
     @property
     def in_feedback(self) -> np.ndarray:
         """``||y_i - C x_g|| <= Rg``, shape ``(E, Q)``."""
-        return _norm(self.x - self.x_goal) <= self.scenario.Rg
+        return self._derived("in_feedback",
+                             lambda: _norm(self.x - self.x_goal) <= self.scenario.Rg)
 
     @property
     def dwell_slack(self) -> np.ndarray:
@@ -175,8 +190,9 @@ class Simulation:
             follower_u: ``(E, Q, n_u)`` follower inputs; ``None`` applies law (6).
         """
         E, Q = self.n_envs, self.Q
-        leader_u = np.clip(np.asarray(leader_u, float).reshape(E, 4), -self.input_bound,
-                           self.input_bound)
+        bound = self.input_bound
+        leader_u = np.minimum(np.maximum(np.asarray(leader_u, float).reshape(E, 4), -bound),
+                              bound)
         u = self.follower_law_inputs() if follower_u is None else np.asarray(follower_u, float)
         if u.shape != (E, Q, self.follower_model.n_inputs):
             raise ValueError(f"follower inputs must have shape {(E, Q, 3)}, got {u.shape}")
@@ -187,6 +203,7 @@ class Simulation:
         self._integrate_true_state(Bu)
         self.xhat = xhat_next
         self.t += 1
+        self._memo = {}
         return self._sample_events()
 
     def _integrate_true_state(self, Bu: np.ndarray) -> None:
@@ -198,10 +215,10 @@ class Simulation:
                 self.x = self.x @ self._phi_h.T + (Bu + d) @ self._gamma_h.T
                 xhat = xhat @ self._phi_h.T + Bu @ self._gamma_h.T
             return
-        ds = self._uniform() if self.disturbance == "uniform" else None
-        for s in range(S):
-            forcing = Bu if ds is None else Bu + ds[:, s]
-            self.x = self.x @ self._phi_h.T + forcing @ self._gamma_h.T
+        x = self.x @ self._phi_T.T + Bu @ self._gamma_T.T
+        if self.disturbance == "uniform":
+            x += np.einsum("esqi,sji->eqj", self._uniform(), self._G)
+        self.x = x
 
     def _uniform(self) -> np.ndarray:
         """Uniform in the ball of radius dbar_i of the disturbance subspace, ``(E, S, Q, m)``."""
@@ -238,6 +255,7 @@ class Simulation:
         lockout = serviced & ~region & (t <= self.lockout_until)
         reset = serviced | region
         self.xhat = np.where(reset[..., None], self.x, self.xhat)
+        self._memo = {"in_feedback": region}
         self.last_service = np.where(reset, t, self.last_service)
         self.service_count += serviced
         if serviced.any():

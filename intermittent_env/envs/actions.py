@@ -69,7 +69,7 @@ class LeaderActions:
             raise ValueError(f"leader action must have shape {self.space.shape}, got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"leader action must be finite, got {a.tolist()}")
-        return np.clip(a, -1.0, 1.0)
+        return np.minimum(np.maximum(a, -1.0), 1.0)
 
     def inputs(self, sim: Simulation, actions: np.ndarray) -> np.ndarray:
         """Quadrotor inputs for a batch of validated actions."""

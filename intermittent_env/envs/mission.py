@@ -45,7 +45,9 @@ class Mission:
             raise TypeError("reward_weights must be a RewardWeights")
         regions = dict(scenario.regions)
         self.monitors = [Monitor(scenario.phi_p, regions) for _ in range(n_envs)]
-        self._stations = [scenario.regions[s] for s in scenario.stations]
+        boxes = [scenario.regions[s] for s in scenario.stations]
+        self._station_lo = np.array([b.lo for b in boxes]).reshape(-1, 3)
+        self._station_hi = np.array([b.hi for b in boxes]).reshape(-1, 3)
 
     @property
     def n_envs(self) -> int:
@@ -72,9 +74,8 @@ class Mission:
             penalty = min(m.weak_robustness, 0.0)
             change[e] = penalty - self._spec_penalty[e]
             self._spec_penalty[e] = penalty
-        charged = np.zeros(self.n_envs, dtype=bool)
-        for box in self._stations:
-            charged |= box.contains(y0)
+        p = y0[:, None, :]
+        charged = ((p >= self._station_lo) & (p <= self._station_hi)).all(axis=2).any(axis=1)
         self.since_recharge = np.where(charged, 0, self.since_recharge + 1)
         return change
 

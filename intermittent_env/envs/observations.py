@@ -99,7 +99,7 @@ class LeaderObserver:
         r[:, :k, 3:6] = (self.centers - p) / L
         obs[:, 57:93] = r.reshape(E, -1)
         obs[:, 93] = sim.t / self.scenario.episode_steps
-        return np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)
+        return np.minimum(np.maximum(obs, -OBS_BOUND), OBS_BOUND).astype(np.float32)
 
 
 def follower_observations(sim: Simulation) -> np.ndarray:
@@ -114,4 +114,4 @@ def follower_observations(sim: Simulation) -> np.ndarray:
     obs[..., 9] = seen
     obs[..., 10] = sim.in_feedback
     obs[..., 11] = (sim.t[:, None] - sim.last_service) / np.array(s.max_dwell, float)
-    return np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)
+    return np.minimum(np.maximum(obs, -OBS_BOUND), OBS_BOUND).astype(np.float32)

@@ -121,12 +121,16 @@ class IntermittentMASParallelEnv(ParallelEnv):
             raise ValueError(f"actions needed for {self.agents}; missing {missing}, "
                              f"unknown {unknown}")
         leader = self.mission.actions.validate(actions["leader"])
-        u = np.empty((1, self.scenario.n_followers, 3))
-        for i in range(self.scenario.n_followers):
-            a = np.asarray(actions[f"follower_{i + 1}"], dtype=float)
-            if a.shape != (3,) or not np.all(np.isfinite(a)):
-                raise ValueError(f"follower_{i + 1}'s action must be 3 finite numbers, got {a}")
-            u[0, i] = np.clip(a, -1, 1) * self.scenario.follower_input_bound
+        try:
+            u = np.array([actions[a] for a in self.possible_agents[1:]], dtype=float)
+        except ValueError:
+            u = np.empty(0)
+        if u.shape != (self.scenario.n_followers, 3) or not np.isfinite(u).all():
+            for a in self.possible_agents[1:]:
+                value = np.asarray(actions[a], dtype=float)
+                if value.shape != (3,) or not np.all(np.isfinite(value)):
+                    raise ValueError(f"{a}'s action must be 3 finite numbers, got {value}")
+        u = np.minimum(np.maximum(u, -1.0), 1.0)[None] * self.scenario.follower_input_bound
         result = self.mission.step(leader[None], u)
         self._record()
         done = bool(result.success[0])

@@ -41,12 +41,10 @@ def draw_top_view(ax, scenario, leader_trail, follower_trails, estimates, servic
     ax.add_patch(Circle(trail[-1, :2], scenario.eta, fill=False, ls=":", color="k"))
     for p in serviced_points:
         ax.plot(p[0], p[1], "k*", ms=7)
-    d = scenario.regions.get("D")
-    lim = max(55.0, float(np.abs(np.concatenate([trail[:, :2].ravel(),
-                                                 np.asarray(follower_trails)[..., :2].ravel()])
-                                 ).max()) + 5)
-    if d is not None:
-        lim = max(lim, float(np.abs(np.array(d.lo[:2] + d.hi[:2])).max()) + 5)
+    # the map: every region and start, not the trails (a lost follower's drift is unbounded)
+    corners = [abs(v) for box in scenario.regions.values() for v in box.lo[:2] + box.hi[:2]]
+    starts = [abs(v) for f in scenario.followers for v in f.position[:2]]
+    lim = max(corners + starts + [abs(v) for v in scenario.leader_start[:2]]) + 8.0
     ax.set_xlim(-lim, lim)
     ax.set_ylim(-lim, lim)
     ax.set_aspect("equal")

@@ -229,17 +229,17 @@ class Scenario:
         """The practical specification, parsed."""
         return parse(self.spec)
 
-    @property
+    @cached_property
     def lambda_A(self) -> float:
         return lambda_max(np.array(self.follower_A))
 
-    @property
+    @cached_property
     def max_dwell(self) -> tuple[int, ...]:
         """``n_i`` for every follower (Theorem 1), in samples."""
         lam = self.lambda_A
         return tuple(max_dwell_samples(lam, self.V_T, f.dbar, self.Ts) for f in self.followers)
 
-    @property
+    @cached_property
     def initial_min_dwell(self) -> tuple[int, ...]:
         """``m_i`` at the start (Theorem 2 with ``e2(0) = x_g - x_i(0)``), in samples."""
         goal = np.array(self.x_goal)
