@@ -3,7 +3,8 @@
 
     python benchmarks/bench_envs.py [--steps 5000]
 
-Random actions; resets are counted inside the timed loop for every env alike.
+Random actions, drawn before the timed loop for every env alike (so the figure is the
+env's, not the action spaces' sampling); resets are counted inside the timed loop.
 """
 
 from __future__ import annotations
@@ -38,11 +39,12 @@ def parallel_steps_per_second(make, steps: int) -> float:
     spaces = {a: env.action_space(a) for a in env.possible_agents}
     for s in spaces.values():
         s.seed(int(rng.integers(2**31)))
+    actions = [{a: s.sample() for a, s in spaces.items()} for _ in range(steps)]
     t = time.perf_counter()
-    for _ in range(steps):
+    for joint in actions:
         if not env.agents:
             env.reset()
-        env.step({a: spaces[a].sample() for a in env.agents})
+        env.step({a: joint[a] for a in env.agents})
     return steps / (time.perf_counter() - t)
 
 

@@ -75,7 +75,7 @@ def main() -> None:
         spec.parse()
         data = {"time": list(range(n))} | {k: v.tolist() for k, v in flat.items()}
         theirs: list = []
-        rt_s = best_of(lambda spec=spec, data=data: theirs.append(spec.evaluate(data)),
+        rt_s = best_of(lambda spec=spec, data=data, out=theirs: out.append(spec.evaluate(data)),
                        args.repeats)
         ours = robustness_signal(phi, trace, "weak", regions)
         print(f"{name:<8} {ours_s:>10.4f} {rt_s:>10.4f} {rt_s / ours_s:>10.1f}x  "

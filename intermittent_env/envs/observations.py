@@ -76,42 +76,38 @@ class LeaderObserver:
     def __call__(self, sim: Simulation, since_recharge: np.ndarray) -> np.ndarray:
         E, Q, L = sim.n_envs, sim.Q, LENGTH_SCALE
         obs = np.zeros((E, LEADER_OBS_SIZE))
-        x0 = sim.x0
-        obs[:, 0:3] = x0[:, 0:3] / L
-        obs[:, 3:5] = x0[:, 3:5] / L
+        x0, y0 = sim.x0, sim.leader_pos
+        obs[:, 0:5] = x0[:, 0:5] / L
         obs[:, 5:8] = x0[:, 5:8]
-        y0 = sim.leader_pos
-        f = np.zeros((E, MAX_FOLLOWERS, FOLLOWER_FEATURES))
-        f[:, :Q, 0] = 1.0
-        f[:, :Q, 1:4] = (sim.follower_est - y0[:, None, :]) / L
-        f[:, :Q, 4] = (sim.t[:, None] - sim.last_service) / self.n_max
-        f[:, :Q, 5] = sim.lockout_left / self.n_max
-        f[:, :Q, 6] = sim.in_feedback
-        f[:, :Q, 7] = sim.e2 / L
-        obs[:, 8:56] = f.reshape(E, -1)
+        f = obs[:, 8:56].reshape(E, MAX_FOLLOWERS, FOLLOWER_FEATURES)[:, :Q]  # a view
+        f[..., 0] = 1.0
+        f[..., 1:4] = (sim.follower_est - y0[:, None, :]) / L
+        f[..., 4] = (sim.t[:, None] - sim.last_service) / self.n_max
+        f[..., 5] = sim.lockout_left / self.n_max
+        f[..., 6] = sim.in_feedback
+        f[..., 7] = sim.e2 / L
         obs[:, 56] = since_recharge / self.scenario.recharge_period
-        r = np.zeros((E, MAX_REGIONS, REGION_FEATURES))
         k = len(self.boxes)
-        r[:, :k, 0] = 1.0
-        r[:, :k, 1] = self.is_station
+        r = obs[:, 57:93].reshape(E, MAX_REGIONS, REGION_FEATURES)[:, :k]  # a view
+        r[..., 0] = 1.0
+        r[..., 1] = self.is_station
         p = y0[:, None, :]
-        r[:, :k, 2] = np.minimum(p - self.lo, self.hi - p).min(axis=-1) / L
-        r[:, :k, 3:6] = (self.centers - p) / L
-        obs[:, 57:93] = r.reshape(E, -1)
+        r[..., 2] = np.minimum(p - self.lo, self.hi - p).min(axis=-1) / L
+        r[..., 3:6] = (self.centers - p) / L
         obs[:, 93] = sim.t / self.scenario.episode_steps
         return np.minimum(np.maximum(obs, -OBS_BOUND), OBS_BOUND).astype(np.float32)
 
 
 def follower_observations(sim: Simulation) -> np.ndarray:
     """Every follower's observation, ``(E, Q, FOLLOWER_OBS_SIZE)``."""
-    E, Q, L, s = sim.n_envs, sim.Q, LENGTH_SCALE, sim.scenario
-    obs = np.zeros((E, Q, FOLLOWER_OBS_SIZE))
+    L, s = LENGTH_SCALE, sim.scenario
+    obs = np.empty((sim.n_envs, sim.Q, FOLLOWER_OBS_SIZE))
     obs[..., 0:3] = sim.follower_est / L
     obs[..., 3:6] = (sim.x_goal - sim.follower_est) / L
     rel = sim.leader_pos[:, None, :] - sim.follower_pos  # relative sensing, no absolute fix
-    seen = np.linalg.norm(rel, axis=-1) <= s.R
-    obs[..., 6:9] = np.where(seen[..., None], rel / L, 0.0)
+    seen = np.einsum("...i,...i->...", rel, rel) <= s.R**2
+    obs[..., 6:9] = rel * (seen[..., None] / L)
     obs[..., 9] = seen
     obs[..., 10] = sim.in_feedback
-    obs[..., 11] = (sim.t[:, None] - sim.last_service) / np.array(s.max_dwell, float)
+    obs[..., 11] = (sim.t[:, None] - sim.last_service) / sim.n_max
     return np.minimum(np.maximum(obs, -OBS_BOUND), OBS_BOUND).astype(np.float32)

@@ -135,8 +135,8 @@ class IntermittentMASParallelEnv(ParallelEnv):
         self._record()
         done = bool(result.success[0])
         truncated = not done and self.mission.sim.t[0] >= self.scenario.episode_steps
-        rewards = {"leader": float(result.leader_reward[0])}
-        rewards |= {f"follower_{i + 1}": float(r) for i, r in enumerate(result.follower_rewards[0])}
+        rewards = dict(zip(self.possible_agents, [float(result.leader_reward[0])]
+                           + result.follower_rewards[0].tolist(), strict=True))
         observations, infos = self._observations(), self._infos()
         terminations = {a: done for a in self.agents}
         truncations = {a: truncated for a in self.agents}
@@ -147,18 +147,15 @@ class IntermittentMASParallelEnv(ParallelEnv):
         return observations, rewards, terminations, truncations, infos
 
     def _observations(self) -> dict[str, np.ndarray]:
-        obs = {"leader": self.mission.leader_observation()[0]}
-        f = self.mission.follower_observations()[0]
-        obs |= {f"follower_{i + 1}": f[i] for i in range(self.scenario.n_followers)}
-        return obs
+        return dict(zip(self.possible_agents, [self.mission.leader_observation()[0],
+                                               *self.mission.follower_observations()[0]],
+                        strict=True))
 
     def _infos(self) -> dict[str, dict]:
         info = self.mission.info(0)
-        infos: dict[str, dict] = {"leader": info}
-        for i in range(self.scenario.n_followers):
-            infos[f"follower_{i + 1}"] = {"e2": float(info["e2"][i]),
-                                          "serviced": bool(info["services"][i])}
-        return infos
+        followers = [{"e2": e2, "serviced": s}
+                     for e2, s in zip(info["e2"].tolist(), info["services"].tolist(), strict=True)]
+        return dict(zip(self.possible_agents, [info, *followers], strict=True))
 
     def state(self) -> np.ndarray:
         sim = self.mission.sim

@@ -15,7 +15,7 @@ transition maps the old slots and the new sample's atom margins to the new slots
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
@@ -40,18 +40,34 @@ from .syntax import (
 __all__ = ["Monitor"]
 
 
-def _evaluate(expr: Rho, slots: list[float], margins: list[float]) -> float:
+Program = Callable[[list[float], list[float]], float]
+
+
+def _compile(expr: Rho) -> Program:
+    """A function ``(slots, margins) -> value`` computing a symbolic robustness ``expr``."""
     if not isinstance(expr, tuple):
-        return expr
+        value = float(expr)
+        return lambda slots, margins: value
     kind, arg = expr
     if kind == "slot":
-        return slots[arg]
+        return lambda slots, margins: slots[arg]
     if kind == "atom":
-        return margins[arg]
+        return lambda slots, margins: margins[arg]
     if kind == "neg":
-        return -_evaluate(arg, slots, margins)
-    values = [_evaluate(a, slots, margins) for a in arg]
-    return min(values) if kind == "min" else max(values)
+        inner = _compile(arg)
+        return lambda slots, margins: -inner(slots, margins)
+    reduce = min if kind == "min" else max
+    slot_ids = [a[1] for a in arg if isinstance(a, tuple) and a[0] == "slot"]
+    atom_ids = [a[1] for a in arg if isinstance(a, tuple) and a[0] == "atom"]
+    others = [_compile(a) for a in arg
+              if not (isinstance(a, tuple) and a[0] in ("slot", "atom"))]
+    if not others and not atom_ids:
+        return lambda slots, margins: reduce([slots[i] for i in slot_ids])
+    if not others and not slot_ids:
+        return lambda slots, margins: reduce([margins[i] for i in atom_ids])
+    return lambda slots, margins: reduce(
+        [slots[i] for i in slot_ids] + [margins[i] for i in atom_ids]
+        + [f(slots, margins) for f in others])
 
 
 def _number_slots(phi: Formula, exprs: dict[Rho, int]) -> Formula:
@@ -115,7 +131,7 @@ class Monitor:
                                 dtype=bool)
         self._boxes = self._box_table()
         self._boolean: dict[tuple[Formula, tuple[bool, ...]], tuple[Formula, bool, bool]] = {}
-        self._quantitative: dict[Formula, tuple[Formula, list[Rho], Rho, Rho]] = {}
+        self._quantitative: dict[Formula, tuple[Formula, list[Program], Program, Program]] = {}
         self.reset()
 
     def reset(self) -> None:
@@ -182,16 +198,16 @@ class Monitor:
                             lambda a: Value(("atom", self._index[a])))  # type: ignore[arg-type]
             exprs: dict[Rho, int] = {}
             nxt = _number_slots(symbolic, exprs)
-            programs = sorted(exprs, key=exprs.__getitem__)
-            hit = (nxt, programs, tail_value(nxt, "strong", boolean=False),
-                   tail_value(nxt, "weak", boolean=False))
+            programs = [_compile(e) for e in sorted(exprs, key=exprs.__getitem__)]
+            hit = (nxt, programs, _compile(tail_value(nxt, "strong", boolean=False)),
+                   _compile(tail_value(nxt, "weak", boolean=False)))
             self._cache(self._quantitative, self._skeleton, hit)
         nxt, programs, strong, weak = hit
         old = self._slots
-        self._slots = [_evaluate(p, old, margins) for p in programs]
+        self._slots = [program(old, margins) for program in programs]
         self._skeleton = nxt
-        self._robustness = (float(_evaluate(strong, self._slots, margins)),
-                            float(_evaluate(weak, self._slots, margins)))
+        self._robustness = (float(strong(self._slots, margins)),
+                            float(weak(self._slots, margins)))
 
     def _cache(self, table: dict, key, value) -> None:
         if len(table) >= self.max_cached_transitions:
