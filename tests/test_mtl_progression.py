@@ -96,6 +96,8 @@ def test_monitor_equals_offline(seed, length):
         assert monitor.strong_robustness == pytest.approx(
             robustness(phi, head, 0, "strong", REGIONS))
         assert monitor.weak_robustness == pytest.approx(robustness(phi, head, 0, "weak", REGIONS))
+        assert tail_value(monitor.residual, "weak", boolean=False) == pytest.approx(
+            monitor.weak_robustness)
     assert monitor.t == length
     monitor.reset()
     assert monitor.t == 0 and monitor.residual == phi

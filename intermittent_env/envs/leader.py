@@ -11,13 +11,13 @@ from ..simulation import Disturbance
 from .actions import ActionType, LeaderActions
 from .mission import Mission
 from .observations import leader_observation_space
-from .rendering import Renderer
+from .rendering import RenderMixin
 from .rewards import RewardWeights
 
 __all__ = ["IntermittentMASEnv"]
 
 
-class IntermittentMASEnv(gym.Env):
+class IntermittentMASEnv(RenderMixin, gym.Env):
     """
     ## Description
 
@@ -117,7 +117,6 @@ class IntermittentMASEnv(gym.Env):
         self.action_space = LeaderActions(self.base_scenario, action_type).space
         self.observation_space = leader_observation_space()
         self.mission = self._mission(self.base_scenario)
-        self._renderer: Renderer | None = None
 
     def _mission(self, scenario: Scenario) -> Mission:
         return Mission(scenario, 1, self.action_type, self.disturbance, self.reward_weights)
@@ -155,22 +154,3 @@ class IntermittentMASEnv(gym.Env):
             self.render()
         return (self.mission.leader_observation()[0], float(result.leader_reward[0]),
                 bool(result.success[0]), False, self.mission.info(0))
-
-    def _record(self) -> None:
-        if self.render_mode is not None:
-            if self._renderer is None:
-                self._renderer = Renderer(self.render_mode)
-            self._renderer.record(self.mission, 0)
-
-    def render(self):
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode= to make")
-            return None
-        if self._renderer is None:
-            self._record()
-        return self._renderer.draw(self.mission, 0)  # type: ignore[union-attr]
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None

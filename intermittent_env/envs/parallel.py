@@ -14,13 +14,13 @@ from ..simulation import Disturbance
 from .actions import ActionType
 from .mission import Mission
 from .observations import follower_observation_space, leader_observation_space
-from .rendering import Renderer
+from .rendering import RenderMixin
 from .rewards import RewardWeights
 
 __all__ = ["IntermittentMASParallelEnv", "parallel_env"]
 
 
-class IntermittentMASParallelEnv(ParallelEnv):
+class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
     """
     ## Description
 
@@ -76,7 +76,6 @@ class IntermittentMASParallelEnv(ParallelEnv):
         self.possible_agents = ["leader"] + [f"follower_{i + 1}" for i in range(q)]
         self.agents: list[str] = []
         self.render_mode = render_mode
-        self._renderer: Renderer | None = None
         self._rng = np.random.default_rng()
         self.state_space = spaces.Box(-np.inf, np.inf, (9 + 6 * q,), np.float64)
 
@@ -161,24 +160,6 @@ class IntermittentMASParallelEnv(ParallelEnv):
         sim = self.mission.sim
         return np.concatenate([sim.x0[0], sim.follower_pos[0].ravel(),
                                sim.follower_est[0].ravel(), [float(sim.t[0])]])
-
-    def _record(self) -> None:
-        if self.render_mode is not None:
-            if self._renderer is None:
-                self._renderer = Renderer(self.render_mode)
-            self._renderer.record(self.mission, 0)
-
-    def render(self):
-        if self.render_mode is None:
-            return None
-        if self._renderer is None:
-            self._record()
-        return self._renderer.draw(self.mission, 0)  # type: ignore[union-attr]
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
 
 
 def parallel_env(**kwargs: Any) -> IntermittentMASParallelEnv:

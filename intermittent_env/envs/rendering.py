@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["Renderer", "draw_top_view"]
+__all__ = ["Renderer", "RenderMixin", "draw_top_view"]
 
 FOLLOWER_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink")
 
@@ -110,3 +110,32 @@ class Renderer:
 
             plt.close(self.fig)
         self.fig = None
+
+
+class RenderMixin:
+    """``render``/``close`` for an env holding ``self.mission`` and ``self.render_mode``;
+    call ``_record()`` after every reset and step."""
+
+    _renderer: Renderer | None = None
+    render_mode: str | None
+
+    def _record(self) -> None:
+        if self.render_mode is not None:
+            if self._renderer is None:
+                self._renderer = Renderer(self.render_mode)
+            self._renderer.record(self.mission, 0)  # type: ignore[attr-defined]
+
+    def render(self):
+        if self.render_mode is None:
+            import gymnasium as gym
+
+            gym.logger.warn("render() called without a render_mode; pass render_mode=")
+            return None
+        if self._renderer is None:
+            self._record()
+        return self._renderer.draw(self.mission, 0)  # type: ignore[union-attr,attr-defined]
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -70,43 +70,37 @@ def _compile(expr: Rho) -> Program:
         + [f(slots, margins) for f in others])
 
 
+def _map_values(phi: Formula, fn: Callable[[Value], Formula]) -> Formula:
+    """``phi`` with every :class:`Value` leaf replaced by ``fn(leaf)``."""
+    if isinstance(phi, Value):
+        return fn(phi)
+    if isinstance(phi, Not):
+        return Not(_map_values(phi.child, fn))
+    if isinstance(phi, (And, Or)):
+        return type(phi)(tuple(_map_values(a, fn) for a in phi.args))
+    if isinstance(phi, Implies):
+        return Implies(_map_values(phi.left, fn), _map_values(phi.right, fn))
+    if isinstance(phi, (Always, Eventually)):
+        return type(phi)(_map_values(phi.child, fn), phi.lo, phi.hi)
+    if isinstance(phi, Until):
+        return Until(_map_values(phi.left, fn), _map_values(phi.right, fn), phi.lo, phi.hi)
+    return phi
+
+
 def _number_slots(phi: Formula, exprs: dict[Rho, int]) -> Formula:
     """Replace every symbolic :class:`Value` by a numbered slot (first-seen order)."""
-    if isinstance(phi, Value):
-        if not isinstance(phi.rho, tuple):
-            return phi
-        k = exprs.setdefault(phi.rho, len(exprs))
-        return Value(("slot", k))  # type: ignore[arg-type]
-    if isinstance(phi, Not):
-        return Not(_number_slots(phi.child, exprs))
-    if isinstance(phi, (And, Or)):
-        return type(phi)(tuple(_number_slots(a, exprs) for a in phi.args))
-    if isinstance(phi, Implies):
-        return Implies(_number_slots(phi.left, exprs), _number_slots(phi.right, exprs))
-    if isinstance(phi, (Always, Eventually)):
-        return type(phi)(_number_slots(phi.child, exprs), phi.lo, phi.hi)
-    if isinstance(phi, Until):
-        return Until(_number_slots(phi.left, exprs), _number_slots(phi.right, exprs), phi.lo,
-                     phi.hi)
-    return phi
+    def slot(leaf: Value) -> Formula:
+        if not isinstance(leaf.rho, tuple):
+            return leaf
+        return Value(("slot", exprs.setdefault(leaf.rho, len(exprs))))  # type: ignore[arg-type]
+
+    return _map_values(phi, slot)
 
 
 def _fill_slots(phi: Formula, slots: list[float]) -> Formula:
     """The skeleton with its slots replaced by their values."""
-    if isinstance(phi, Value):
-        return Value(slots[phi.rho[1]]) if isinstance(phi.rho, tuple) else phi
-    if isinstance(phi, Not):
-        return Not(_fill_slots(phi.child, slots))
-    if isinstance(phi, (And, Or)):
-        return type(phi)(tuple(_fill_slots(a, slots) for a in phi.args))
-    if isinstance(phi, Implies):
-        return Implies(_fill_slots(phi.left, slots), _fill_slots(phi.right, slots))
-    if isinstance(phi, (Always, Eventually)):
-        return type(phi)(_fill_slots(phi.child, slots), phi.lo, phi.hi)
-    if isinstance(phi, Until):
-        return Until(_fill_slots(phi.left, slots), _fill_slots(phi.right, slots), phi.lo,
-                     phi.hi)
-    return phi
+    return _map_values(phi, lambda leaf: Value(slots[leaf.rho[1]])
+                       if isinstance(leaf.rho, tuple) else leaf)
 
 
 class Monitor:
