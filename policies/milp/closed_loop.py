@@ -1,0 +1,139 @@
+"""Run the MILP expert in closed loop on the simulation core and summarise the episode."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from intermittent_env.mtl import satisfies
+from intermittent_env.scenarios import Scenario
+from intermittent_env.simulation import Simulation
+
+from .planner import LeaderKnowledge, MILPExpert
+from .problem import MILPConfig, SolveRecord
+
+log = logging.getLogger(__name__)
+
+__all__ = ["Episode", "run_expert"]
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One closed-loop episode: trajectories at samples ``0..T`` and the solve records."""
+
+    scenario: Scenario
+    seed: int
+    disturbance: str
+    t: np.ndarray  # (T+1,) seconds
+    leader_state: np.ndarray  # (T+1, 8)
+    leader_input: np.ndarray  # (T+1, 4), the input applied from each sample (0 at the end)
+    follower_pos: np.ndarray  # (T+1, Q, 3) true
+    follower_est: np.ndarray  # (T+1, Q, 3) after resets
+    serviced: np.ndarray  # (T+1, Q)
+    in_feedback: np.ndarray  # (T+1, Q)
+    e1: np.ndarray  # (T+1, Q) at the samples
+    e1_max_between: np.ndarray  # (Q,) the largest ||e1|| seen, sub-steps included
+    e2: np.ndarray  # (T+1, Q)
+    records: tuple[SolveRecord, ...]
+    fallback_steps: tuple[int, ...]
+    consensus: bool
+
+    @property
+    def steps(self) -> int:
+        return len(self.t) - 1
+
+    @property
+    def leader_pos(self) -> np.ndarray:
+        return self.leader_state[:, :3]
+
+    def service_steps(self) -> list[list[int]]:
+        return [np.flatnonzero(self.serviced[:, i]).tolist()
+                for i in range(self.serviced.shape[1])]
+
+    def service_gaps_ok(self) -> list[bool]:
+        """Every gap between consecutive services (``t_0 = 0`` included) of a follower
+        outside the feedback region is at most ``n_i`` samples."""
+        out = []
+        for i, n in enumerate(self.scenario.max_dwell):
+            resets = np.flatnonzero(self.serviced[:, i] | self.in_feedback[:, i])
+            times = np.concatenate([[0], resets])
+            first_free = np.flatnonzero(self.in_feedback[:, i])
+            end = first_free[0] if len(first_free) else len(self.t) - 1
+            times = np.append(times[times <= end], end)
+            out.append(bool(np.all(np.diff(times) <= n)))
+        return out
+
+    def spec_satisfied_weak(self) -> bool:
+        """``phi_p`` on the realised leader trajectory, weak view (the MTL library)."""
+        return satisfies(self.scenario.phi_p, {"y0": self.leader_pos}, 0, "weak",
+                         dict(self.scenario.regions))
+
+    def replan_wall(self) -> dict[str, float]:
+        walls = np.array([r.wall_s for r in self.records])
+        if not len(walls):
+            return {"median": float("nan"), "max": float("nan"), "count": 0}
+        return {"median": float(np.median(walls)), "max": float(walls.max()),
+                "count": int(len(walls))}
+
+
+def run_expert(scenario: Scenario, config: MILPConfig = MILPConfig(), seed: int = 0,
+               disturbance: str = "uniform", max_steps: int | None = None,
+               expert: MILPExpert | None = None) -> Episode:
+    """Algorithm 1 until every follower is in the feedback region (or ``max_steps``)."""
+    max_steps = scenario.episode_steps if max_steps is None else max_steps
+    sim = Simulation(scenario, disturbance=disturbance)
+    events = sim.reset([seed])
+    expert = expert or MILPExpert(scenario, config)
+
+    def knowledge(ev) -> LeaderKnowledge:
+        return LeaderKnowledge(sim.x0[0].copy(), sim.follower_est[0].copy(),
+                               ev.serviced[0].copy(), ev.in_feedback[0].copy())
+
+    expert.reset(knowledge(events))
+    rows = {k: [] for k in ("x0", "u", "x", "xhat", "serv", "fb", "e1", "e2")}
+    e1_max = np.zeros(sim.Q)
+
+    def record(ev, u) -> None:
+        rows["x0"].append(sim.x0[0].copy())
+        rows["u"].append(u)
+        rows["x"].append(sim.follower_pos[0].copy())
+        rows["xhat"].append(sim.follower_est[0].copy())
+        rows["serv"].append(ev.serviced[0].copy())
+        rows["fb"].append(ev.in_feedback[0].copy())
+        rows["e1"].append(sim.e1[0].copy())
+        rows["e2"].append(sim.e2[0].copy())
+
+    consensus = bool(events.in_feedback[0].all())
+    step = 0
+    while not consensus and step < max_steps:
+        u = expert.act()
+        record(events, u)
+        before = sim.xhat.copy()
+        events = sim.step(u[None])
+        # the largest e1 of this interval is reached just before the sample's resets
+        pre_reset = np.linalg.norm(sim.x[0] - _propagate(sim, before)[0], axis=1)
+        e1_max = np.maximum(e1_max, pre_reset)
+        expert.observe(knowledge(events))
+        consensus = bool(events.in_feedback[0].all())
+        step += 1
+    record(events, np.zeros(4))
+    e1_max = np.maximum(e1_max, np.max(rows["e1"], axis=0))
+    arr = {k: np.array(v) for k, v in rows.items()}
+    return Episode(
+        scenario=scenario, seed=seed, disturbance=disturbance,
+        t=np.arange(len(arr["x0"])) * scenario.Ts, leader_state=arr["x0"],
+        leader_input=arr["u"], follower_pos=arr["x"], follower_est=arr["xhat"],
+        serviced=arr["serv"].astype(bool), in_feedback=arr["fb"].astype(bool), e1=arr["e1"],
+        e1_max_between=e1_max, e2=arr["e2"], records=tuple(expert.records),
+        fallback_steps=tuple(expert.fallback_steps), consensus=consensus)
+
+
+def _propagate(sim: Simulation, xhat: np.ndarray) -> np.ndarray:
+    """The estimate one sample on from ``xhat`` under law (6), before any reset."""
+    from intermittent_env.dynamics import follower_law
+
+    fd = sim.follower_discrete
+    u = follower_law(sim.follower_model.A, sim.follower_model.B, sim.k, xhat, sim.x_goal)
+    return xhat @ fd.Ad.T + u @ fd.Bd.T

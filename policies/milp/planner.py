@@ -1,0 +1,177 @@
+"""Algorithm 1: receding-horizon MILP control of the leader from what it knows.
+
+The leader knows its own state, every estimate ``xhat_i`` (it runs the followers' observers,
+Assumption 2), the service events and the feedback-region events; it never uses a
+follower's true state between services. It solves MILP-sol at the start, re-solves at every
+service (estimates reset, ``m_i`` updated), when the plan runs out, and optionally at every
+step. A sample with no plan at all (main and relaxed problems both failed) falls back to
+holding the leader in place (the inner loop's fly-to on its own position); such steps are
+recorded in ``fallback_steps``.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from intermittent_env.dwell import min_dwell_samples
+from intermittent_env.dynamics import Autopilot, follower_law, zoh
+from intermittent_env.scenarios import Scenario
+
+from .problem import LeaderProblem, MILPConfig, Plan, SolveRecord
+
+log = logging.getLogger(__name__)
+
+__all__ = ["MILPExpert", "LeaderKnowledge"]
+
+
+@dataclass
+class LeaderKnowledge:
+    """What the leader knows at one sample (all in the model's units)."""
+
+    x0: np.ndarray  # (8,) its own state
+    estimates: np.ndarray  # (Q, 3) the estimates after this sample's resets
+    serviced: np.ndarray  # (Q,) the leader serviced follower i at this sample
+    in_feedback: np.ndarray  # (Q,) follower i is in the feedback region
+
+
+@dataclass
+class _History:
+    length: int
+    y0: deque = field(default_factory=deque)
+    yhat: deque = field(default_factory=deque)
+    reset: deque = field(default_factory=deque)
+    free: deque = field(default_factory=deque)
+    lock: deque = field(default_factory=deque)
+
+    def push(self, y0, yhat, reset, free, lock) -> None:
+        for buf, v in ((self.y0, y0), (self.yhat, yhat), (self.reset, reset),
+                       (self.free, free), (self.lock, lock)):
+            buf.append(np.array(v, dtype=float))
+            while len(buf) > self.length:
+                buf.popleft()
+
+    def padded(self, buf: deque) -> np.ndarray:
+        arr = np.array(buf)
+        if len(arr) < self.length:  # before the start: repeat the first sample
+            arr = np.concatenate([np.repeat(arr[:1], self.length - len(arr), axis=0), arr])
+        return arr
+
+
+class MILPExpert:
+    """The paper's controller for one episode at a time."""
+
+    def __init__(self, scenario: Scenario, config: MILPConfig = MILPConfig()):
+        self.scenario, self.config = scenario, config
+        self.problem = LeaderProblem(scenario, config)
+        s = scenario
+        self.A, self.B = np.array(s.follower_A), np.array(s.follower_B)
+        self.Ad, self.Bd = zoh(self.A, self.B, s.Ts)
+        self.B_pinv = np.linalg.pinv(self.B)
+        self.k = np.array([f.k for f in s.followers])
+        self.x_goal = np.array(s.x_goal)
+        self.autopilot = Autopilot(s.gravity, s.Ts, np.array(s.input_bound), s.max_speed)
+        self.records: list[SolveRecord] = []
+        self.fallback_steps: list[int] = []
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, knowledge: LeaderKnowledge) -> None:
+        """Start an episode at sample 0 (estimates equal the truth, Assumption 1)."""
+        self.t = 0
+        self.records, self.fallback_steps = [], []
+        self.plan: Plan | None = None
+        self.plan_step = 0
+        self.history = _History(self.problem.P + 1)
+        Q = self.scenario.n_followers
+        goal_dist = np.linalg.norm(self.x_goal - knowledge.estimates, axis=1)
+        self.m = np.array([min_dwell_samples(d, self.scenario.V_T, k, self.scenario.Ts)
+                           for d, k in zip(goal_dist, self.k, strict=True)])
+        self.xhat = knowledge.estimates.copy()
+        reset = np.ones(Q)  # t_0 = 0 counts as a service
+        self.history.push(knowledge.x0[:3], knowledge.estimates, reset,
+                          knowledge.in_feedback, self.m)
+        self.x0 = knowledge.x0.copy()
+        self._replan_reason = "start"
+
+    def observe(self, knowledge: LeaderKnowledge) -> None:
+        """The next sample's knowledge (call after each env step)."""
+        self.t += 1
+        predicted = self._predict(self.xhat)  # the estimate before this sample's resets
+        for i in np.flatnonzero(knowledge.serviced):
+            e2 = float(np.linalg.norm(self.x_goal - knowledge.estimates[i]))
+            self.m[i] = min_dwell_samples(e2, self.scenario.V_T, float(self.k[i]),
+                                          self.scenario.Ts)
+        region_reset = knowledge.in_feedback & ~knowledge.serviced
+        self.history.push(knowledge.x0[:3], predicted, region_reset.astype(float),
+                          knowledge.in_feedback, self.m)
+        self.xhat = knowledge.estimates.copy()
+        self.x0 = knowledge.x0.copy()
+        self.plan_step += 1
+        if knowledge.serviced.any():
+            self._replan_reason = "service"
+        elif self.plan is None or self.plan_step >= len(self.plan.inputs):
+            self._replan_reason = "plan exhausted"
+        elif self.config.replan_every_step:
+            self._replan_reason = "every step"
+
+    def act(self) -> np.ndarray:
+        """The leader's input ``(4,)`` for the current sample."""
+        if self._replan_reason:
+            self._replan(self._replan_reason)
+            self._replan_reason = ""
+        if self.plan is None or self.plan_step >= len(self.plan.inputs):
+            self.fallback_steps.append(self.t)
+            return self.autopilot.goto_inputs(self.x0[None], self.x0[None, :3])[0]
+        return self.plan.inputs[self.plan_step]
+
+    # ------------------------------------------------------------------ planning
+    def _predict(self, xhat: np.ndarray) -> np.ndarray:
+        """One sample of the observers under law (6) (no resets)."""
+        u = follower_law(self.A, self.B, self.k, xhat, self.x_goal, self.B_pinv)
+        return xhat @ self.Ad.T + u @ self.Bd.T
+
+    def future_data(self, in_feedback: np.ndarray) -> dict[str, np.ndarray]:
+        """The data signals at positions 1..N: predicted estimates, no resets, the current
+        release flags and ``m_i``."""
+        N = self.problem.N
+        xhat = self.xhat.copy()
+        out: dict[str, np.ndarray] = {}
+        preds = []
+        for _ in range(N):
+            xhat = self._predict(xhat)
+            preds.append(xhat)
+        preds = np.array(preds)  # (N, Q, 3)
+        for i in range(self.scenario.n_followers):
+            out[f"yhat{i + 1}"] = preds[:, i]
+            out[f"reset{i + 1}"] = np.zeros(N)
+            out[f"free{i + 1}"] = np.full(N, float(in_feedback[i]))
+            out[f"lock{i + 1}"] = np.full(N, float(self.m[i]))
+        return out
+
+    def past_data(self) -> dict[str, np.ndarray]:
+        h = self.history
+        yhat, reset, free, lock = (h.padded(b) for b in (h.yhat, h.reset, h.free, h.lock))
+        out = {"y0": h.padded(h.y0)}
+        for i in range(self.scenario.n_followers):
+            out[f"yhat{i + 1}"] = yhat[:, i]
+            out[f"reset{i + 1}"] = reset[:, i]
+            out[f"free{i + 1}"] = free[:, i]
+            out[f"lock{i + 1}"] = lock[:, i]
+        return out
+
+    def _replan(self, reason: str) -> None:
+        in_feedback = np.array(self.history.free[-1], dtype=bool)
+        if (self.m > self.config.lock_window).any():
+            log.warning("m = %s exceeds the encoded lockout window %d at sample %d",
+                        self.m.tolist(), self.config.lock_window, self.t)
+        plan = self.problem.solve(self.x0, self.past_data(), self.future_data(in_feedback),
+                                  self.t, reason)
+        self.records.extend(self.problem.records)
+        if plan is not None:
+            self.plan, self.plan_step = plan, 0
+            if plan.record.relaxed:
+                log.warning("sample %d: spec could not be met; slack needed by %s", self.t,
+                            ", ".join(f"{n} ({v:.3g})" for n, v in plan.record.slack))

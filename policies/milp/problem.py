@@ -1,0 +1,346 @@
+"""MILP-sol (Section IV): the leader's receding-horizon problem, built once per scenario.
+
+Variables: inputs ``u = u+ - u-`` (``|u| <= bound``), states ``x^{1..N}`` of the ZOH quadrotor
+model, and the encoder's literals and binaries. Objective: the L1 norm of the inputs (HiGHS
+has no mixed-integer QP, DESIGN 3.5). Every re-solve only sets Parameters (DPP).
+
+Two backends solve it: ``"cvxpy"`` (``problem.solve(solver=HIGHS)``) and ``"highspy"``, which
+takes cvxpy's canonical data (``get_problem_data``) and runs HiGHS directly, so that it can
+pass a **warm start** (the previous plan shifted by one step, its binaries re-derived from the
+shifted trajectory with a tolerance, DESIGN 3.7) and read the MIP gap.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import cvxpy as cp
+import numpy as np
+
+from intermittent_env.dynamics import quadrotor_hover
+from intermittent_env.scenarios import Scenario
+
+from .encoding import HorizonEncoder
+from .spec import MissionSpec, mission_spec
+
+log = logging.getLogger(__name__)
+
+__all__ = ["MILPConfig", "SolveRecord", "Plan", "LeaderProblem"]
+
+
+@dataclass(frozen=True)
+class MILPConfig:
+    """Settings of the MILP expert.
+
+    ``horizon`` is ``N`` (samples); ``time_limit`` per solve in seconds (``None``: ``Ts``;
+    ``0``: no limit); ``lock_window`` is the largest ``m_i`` encoded; ``objective`` is
+    ``"l1"`` or ``"l2"`` (needs a mixed-integer QP solver such as Gurobi or SCIP).
+    """
+
+    horizon: int = 20
+    time_limit: float | None = None
+    backend: str = "highspy"
+    objective: str = "l1"
+    mip_rel_gap: float = 1e-4
+    warm_start: bool = True
+    replan_every_step: bool = False
+    lock_window: int = 10
+    polytope_sides: int = 6
+    within_height: float = 0.5
+    relax_weight: float = 1e3
+    threads: int = 1
+
+    def __post_init__(self) -> None:
+        if self.horizon < 1:
+            raise ValueError(f"horizon must be >= 1, got {self.horizon}")
+        if self.backend not in ("highspy", "cvxpy"):
+            raise ValueError(f"backend must be 'highspy' or 'cvxpy', got {self.backend!r}")
+        if self.objective not in ("l1", "l2"):
+            raise ValueError(f"objective must be 'l1' or 'l2', got {self.objective!r}")
+        if self.time_limit is not None and self.time_limit < 0:
+            raise ValueError("time_limit must be >= 0 (0: no limit)")
+
+
+@dataclass(frozen=True)
+class SolveRecord:
+    """One solve: why, how long, what came out."""
+
+    step: int
+    reason: str
+    wall_s: float
+    solver_s: float
+    status: str
+    objective: float | None
+    mip_gap: float | None
+    rows: int
+    cols: int
+    binaries: int
+    warm_start: str  # "none" | "accepted" | "rejected"
+    relaxed: bool = False
+    slack: tuple[tuple[str, float], ...] = field(default=())
+
+    @property
+    def has_plan(self) -> bool:
+        return self.status in ("optimal", "time_limit_feasible", "feasible")
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A planned input sequence ``(N, 4)`` and the predicted positions ``(N, 3)``."""
+
+    inputs: np.ndarray
+    positions: np.ndarray
+    record: SolveRecord
+
+
+class LeaderProblem:
+    """The MILP of one scenario, with its relaxed (minimum violation) twin built lazily."""
+
+    def __init__(self, scenario: Scenario, config: MILPConfig = MILPConfig()):
+        self.scenario, self.config = scenario, config
+        self.spec: MissionSpec = mission_spec(scenario, config.lock_window)
+        self.N = config.horizon
+        self.P = max(max(scenario.max_dwell), config.lock_window, scenario.recharge_period) - 1
+        self.system = quadrotor_hover(scenario.gravity).discretize(scenario.Ts)
+        self.bound = np.array(scenario.input_bound)
+        self._impulse = self._reach_weights()
+        self._main = self._build(relaxed=False)
+        self._relaxed: _Built | None = None
+        self._previous: np.ndarray | None = None  # last plan's positions, for warm starts
+
+    # ------------------------------------------------------------------ building
+    def _reach_weights(self) -> np.ndarray:
+        """``W[j, k] = sum_i |(C A^{j-i} B)_{k,:}| bound``: the reach of the inputs."""
+        A, B, C = self.system.Ad, self.system.Bd, self.system.C
+        W = np.zeros((self.N, 3))
+        acc = np.zeros(3)
+        Ak = np.eye(8)
+        for j in range(self.N):
+            acc = acc + np.abs(C @ Ak @ B) @ self.bound
+            W[j] = acc
+            Ak = A @ Ak
+        return W
+
+    def _build(self, relaxed: bool) -> _Built:
+        t = time.perf_counter()
+        N, A, B = self.N, self.system.Ad, self.system.Bd
+        x0 = cp.Parameter(8, name="x0")
+        up = cp.Variable((N, 4), nonneg=True, name="u_pos")
+        un = cp.Variable((N, 4), nonneg=True, name="u_neg")
+        X = cp.Variable((N, 8), name="x")
+        u = up - un
+        cons = [up <= self.bound[None, :], un <= self.bound[None, :],
+                X[0] == A @ x0 + B @ u[0]]
+        if N > 1:
+            cons.append(X[1:] == X[:-1] @ A.T + u[1:] @ B.T)
+        enc = HorizonEncoder(self.spec.formula, X[:, :3], "y0", self.scenario.regions, self.P,
+                             relaxed=relaxed, polytope_sides=self.config.polytope_sides,
+                             within_height=self.config.within_height)
+        cons += enc.constraints
+        if self.config.objective == "l1":
+            cost = cp.sum(up + un)
+        else:
+            cost = cp.sum_squares(u)
+        if relaxed:
+            cost = cost + self.config.relax_weight * cp.sum(
+                cp.hstack([cp.sum(r.slack) for r in enc.requirements if r.slack is not None]))
+        problem = cp.Problem(cp.Minimize(cost), cons)
+        built = _Built(problem, enc, x0, up, un, X)
+        log.info("built %s MILP in %.2f s", "relaxed" if relaxed else "main",
+                 time.perf_counter() - t)
+        return built
+
+    # ------------------------------------------------------------------ solving
+    def bounds(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Reachable box of the leader position at steps ``1..N``, within the hard region."""
+        A, C = self.system.Ad, self.system.C
+        free = np.array([C @ np.linalg.matrix_power(A, j + 1) @ x0 for j in range(self.N)])
+        lo, hi = free - self._impulse, free + self._impulse
+        box = self._main.encoder.hard_box()
+        if box is not None:
+            lo, hi = np.maximum(lo, box[0]), np.minimum(hi, box[1])
+            lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
+        return lo, hi
+
+    def solve(self, x0: np.ndarray, past: Mapping[str, np.ndarray],
+              future: Mapping[str, np.ndarray], now: int, reason: str = "") -> Plan | None:
+        """Plan from leader state ``x0`` at sample ``now``; ``past`` holds every signal at
+        positions ``-P..0`` and ``future`` every data signal at ``1..N``. Falls back to the
+        relaxed problem when the main one has no plan; ``None`` if neither has."""
+        lo, hi = self.bounds(x0)
+        self.records: list[SolveRecord] = []
+        plan = self._solve(self._main, x0, past, future, lo, hi, now, reason)
+        if plan is not None:
+            return plan
+        if self._relaxed is None:
+            self._relaxed = self._build(relaxed=True)
+        return self._solve(self._relaxed, x0, past, future, lo, hi, now, reason + "+relaxed")
+
+    def _solve(self, built: _Built, x0, past, future, lo, hi, now, reason) -> Plan | None:
+        t = time.perf_counter()
+        built.x0.value = np.asarray(x0, float)
+        built.encoder.set_values(past, future, lo, hi, now)
+        limit = self.config.time_limit
+        limit = self.scenario.Ts if limit is None else limit
+        if self.config.backend == "cvxpy":
+            status, obj, gap, solver_s, warm = self._solve_cvxpy(built, limit)
+            rows = cols = 0
+        else:
+            status, obj, gap, solver_s, warm, rows, cols = self._solve_highspy(built, limit)
+        relaxed = built.encoder.relaxed
+        slack = tuple(built.encoder.slack_report()) if relaxed else ()
+        record = SolveRecord(step=now, reason=reason, wall_s=time.perf_counter() - t,
+                             solver_s=solver_s, status=status, objective=obj, mip_gap=gap,
+                             rows=rows, cols=cols, binaries=built.encoder.binaries,
+                             warm_start=warm, relaxed=relaxed, slack=slack)
+        self.records.append(record)
+        if not record.has_plan:
+            log.info("solve at %d (%s): %s", now, reason, status)
+            return None
+        u = built.up.value - built.un.value
+        y = built.X.value[:, :3]
+        self._previous = y
+        return Plan(u, y, record)
+
+    def _solve_cvxpy(self, built: _Built, limit: float):
+        opts = {"mip_rel_gap": self.config.mip_rel_gap, "threads": self.config.threads}
+        if limit > 0:
+            opts["time_limit"] = limit
+        try:
+            built.problem.solve(solver=cp.HIGHS, **opts)
+        except cp.error.SolverError as err:
+            return f"error: {err}", None, None, 0.0, "none"
+        stats = built.problem.solver_stats
+        status = {"optimal": "optimal", "user_limit": "time_limit_feasible",
+                  "optimal_inaccurate": "feasible"}.get(built.problem.status,
+                                                         built.problem.status)
+        if status == "time_limit_feasible" and built.X.value is None:
+            status = "time_limit"
+        return status, built.problem.value, None, float(stats.solve_time or 0.0), "none"
+
+    def _solve_highspy(self, built: _Built, limit: float):
+        import highspy as hp
+
+        data, chain, inverse = built.problem.get_problem_data(cp.HIGHS)
+        h = built.highs_model(data)
+        h.setOptionValue("time_limit", float(limit) if limit > 0 else math.inf)
+        h.setOptionValue("mip_rel_gap", self.config.mip_rel_gap)
+        h.setOptionValue("threads", self.config.threads)
+        warm = "none"
+        if self.config.warm_start and self._previous is not None:
+            start = built.warm_start(self._previous, data)
+            if start is not None:
+                idx, val = start
+                ok = h.setSolution(len(idx), idx.astype(np.int32), val)
+                warm = "accepted" if ok == hp.HighsStatus.kOk else "rejected"
+        h.run()
+        model_status = h.getModelStatus()
+        info = h.getInfo()
+        rows, cols = h.getNumRow(), h.getNumCol()
+        has_solution = info.primal_solution_status == 2  # kSolutionStatusFeasible
+        name = h.modelStatusToString(model_status).lower()
+        if model_status == hp.HighsModelStatus.kOptimal:
+            status = "optimal"
+        elif has_solution:
+            status = "time_limit_feasible" if "time" in name else "feasible"
+        elif model_status == hp.HighsModelStatus.kInfeasible:
+            status = "infeasible"
+        else:
+            status = "time_limit" if "time" in name else name
+        if warm == "accepted" and info.mip_node_count == 0 and not has_solution:
+            warm = "rejected"
+        if not has_solution:
+            return status, None, None, h.getRunTime(), warm, rows, cols
+        x = np.array(h.getSolution().col_value)
+        built.unpack(x, data)
+        obj = float(info.objective_function_value)
+        gap = float(info.mip_gap) if math.isfinite(info.mip_gap) else None
+        _ = chain, inverse
+        return status, obj, gap, h.getRunTime(), warm, rows, cols
+
+
+class _Built:
+    """A built cvxpy problem and its pieces."""
+
+    def __init__(self, problem, encoder, x0, up, un, X):
+        self.problem, self.encoder, self.x0, self.up, self.un, self.X = (
+            problem, encoder, x0, up, un, X)
+        self._highs = None
+
+    def columns(self, data, var) -> np.ndarray:
+        start = data[cp.settings.PARAM_PROB].var_id_to_col[var.id]
+        return start + np.arange(var.size)
+
+    def highs_model(self, data):
+        """A HiGHS instance holding the canonical model (the structure never changes; the
+        numbers are refreshed at every solve)."""
+        import highspy as hp
+
+        s = cp.settings
+        inf = hp.kHighsInf
+        A = data[s.A].tocsc()
+        dims = data[s.DIMS]
+        n_eq, n_leq = dims.zero, dims.nonneg
+        b = data[s.B]
+        lower = np.concatenate([b[:n_eq], np.full(n_leq, -inf)])
+        lb = data[s.LOWER_BOUNDS]
+        ub = data[s.UPPER_BOUNDS]
+        ncol = A.shape[1]
+        col_lo = np.full(ncol, -inf) if lb is None else lb.copy()
+        col_hi = np.full(ncol, inf) if ub is None else ub.copy()
+        ints = np.array(data[s.BOOL_IDX], dtype=np.int64)
+        col_lo[ints] = np.maximum(col_lo[ints], 0)
+        col_hi[ints] = np.minimum(col_hi[ints], 1)
+        model = hp.HighsModel()
+        lp = model.lp_
+        lp.num_col_, lp.num_row_ = ncol, A.shape[0]
+        lp.col_cost_ = data[s.C]
+        lp.row_lower_, lp.row_upper_ = lower, b
+        lp.col_lower_, lp.col_upper_ = col_lo, col_hi
+        lp.a_matrix_.format_ = hp.MatrixFormat.kColwise
+        lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = (
+            A.indptr, A.indices, A.data)
+        integrality = [hp.HighsVarType.kContinuous] * ncol
+        for i in ints:
+            integrality[i] = hp.HighsVarType.kInteger
+        lp.integrality_ = integrality
+        h = hp.Highs()
+        h.setOptionValue("output_flag", False)
+        h.passModel(model)
+        return h
+
+    def unpack(self, x: np.ndarray, data) -> None:
+        """Write the canonical solution back into the cvxpy variables."""
+        for var in self.problem.variables():
+            cols = self.columns(data, var)
+            var.value = x[cols].reshape(var.shape, order="F")
+
+    def warm_start(self, previous: np.ndarray, data):
+        """Binaries for the previous plan shifted by one step, classified geometrically
+        (with a 1e-6 tolerance: optimal plans sit on faces) from the shifted positions."""
+        y = np.vstack([previous[1:], previous[-1:]])
+        idx, val = [], []
+        for prim in self.encoder._prims.values():  # noqa: SLF001 - the encoder's own parts
+            G = prim.G.value
+            rows = y @ prim.H.T  # (N, F)
+            if prim.kind == "within":
+                inside = (rows <= G + 1e-6).all(axis=1)
+                idx.append(self.columns(data, prim.binary))
+                val.append(inside.astype(float))
+            else:
+                margin = rows - G  # >= 0 on a face that proves "outside"
+                best = np.argmax(margin, axis=1)
+                outside = margin[np.arange(len(best)), best] >= -1e-6
+                idx.append(self.columns(data, prim.binary))
+                val.append(outside.astype(float))
+                w = prim.bits
+                codes = (best[:, None] >> np.arange(w.shape[1])[None, :]) & 1
+                idx.append(self.columns(data, w))  # column-major, as cvxpy stores it
+                val.append(codes.astype(float).ravel(order="F"))
+        if not idx:
+            return None
+        return np.concatenate(idx), np.concatenate(val)

@@ -1,0 +1,68 @@
+"""The leader's full specification ``phi = phi_1 & phi_2 & phi_p`` (Section IV), as MTL text.
+
+Written over the leader position ``y0`` (the decision signal) and data signals the leader
+knows (Assumption 2), for follower ``i``:
+
+- ``yhat<i>``: the estimate ``yhat_i`` (predicted by the observer into the future);
+- ``reset<i>``: 1 at samples where the estimate was reset without a planned pass within
+  ``eta`` (``t_0 = 0``, feedback-region resets), else 0;
+- ``free<i>``: 1 while the follower is in the feedback region (released, DESIGN 3.3);
+- ``lock<i>``: the minimum dwell ``m_i`` in force (recomputed at each service, constant
+  between; DESIGN 3.3).
+
+``phi_1`` (Theorem 1, DESIGN 3.2): after every service the next comes at most ``n_i``
+samples later: ``G ((near_i | reset_i) -> F[1,n_i] (near_i | free_i))``.
+``phi_2`` (Theorem 2): no new pass within ``eta`` during the ``m_i`` samples after one:
+``G (near_i -> G[k,k] (far_i | free_i | lock_i < k))`` for ``k = 1..M`` (``M`` bounds
+``m_i``). ``near_i`` is ``dist(y0, yhat_i) <= eta``; its negation ``far_i`` is what the
+encoder enforces whenever the leader is not planned near, so an unplanned pass within eta
+(a real service) can never slip through (DESIGN 3.7).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from intermittent_env.mtl import Formula, parse
+from intermittent_env.scenarios import Scenario
+
+__all__ = ["MissionSpec", "mission_spec"]
+
+
+@dataclass(frozen=True)
+class MissionSpec:
+    """The parsed specification and the names of its parts."""
+
+    formula: Formula
+    parts: tuple[tuple[str, str], ...]  # (name, MTL text) of every top-level conjunct
+    data_signals: tuple[str, ...]
+    lock_window: int
+
+    @property
+    def text(self) -> str:
+        return " & ".join(f"({t})" for _, t in self.parts)
+
+
+def mission_spec(scenario: Scenario, lock_window: int) -> MissionSpec:
+    """``phi`` for ``scenario``; ``lock_window`` = ``M``, the largest ``m_i`` encoded."""
+    if lock_window < 1:
+        raise ValueError(f"lock_window must be >= 1, got {lock_window}")
+    eta = scenario.eta
+    parts: list[tuple[str, str]] = []
+    data: list[str] = []
+    for i, n in enumerate(scenario.max_dwell, start=1):
+        near = f"dist(y0, yhat{i}) <= {eta!r}"
+        far = f"dist(y0, yhat{i}) > {eta!r}"
+        parts.append((f"phi_1 (follower {i}: next service within n_{i} = {n})",
+                      f"G (({near} | reset{i} > 0.5) -> F[1,{n}] ({near} | free{i} > 0.5))"))
+        lockout = " & ".join(f"G[{k},{k}] ({far} | free{i} > 0.5 | lock{i} < {k})"
+                             for k in range(1, lock_window + 1))
+        parts.append((f"phi_2 (follower {i}: no service within m_{i})",
+                      f"G ({near} -> ({lockout}))"))
+        data += [f"yhat{i}", f"reset{i}", f"free{i}", f"lock{i}"]
+    phi_p = scenario.phi_p
+    conjuncts = phi_p.args if type(phi_p).__name__ == "And" else (phi_p,)
+    for c in conjuncts:
+        parts.append((f"phi_p: {c}", str(c)))
+    formula = parse(" & ".join(f"({t})" for _, t in parts))
+    return MissionSpec(formula, tuple(parts), tuple(data), lock_window)
