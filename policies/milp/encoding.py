@@ -157,6 +157,7 @@ class HorizonEncoder:
         self._aux_used = 0
         self.formula = formula
         self._encode(formula)
+        self._exclusive_pairs()
 
     # ------------------------------------------------------------------ structure
     def _conjuncts(self, phi: Formula) -> list[Formula]:
@@ -192,6 +193,18 @@ class HorizonEncoder:
                 lhs = lit + slack[idx] if slack is not None else lit
                 self.constraints.append(lhs >= active[idx])
             self.requirements.append(Requirement(name, c, lo, first, active, slack))
+
+    def _exclusive_pairs(self) -> None:
+        """An atom and its negation cannot both hold: ``b + b' <= 1`` (a valid cut that
+        tightens the LP relaxation, e.g. "within eta" against "farther than eta")."""
+        done: set[frozenset] = set()
+        for atom, prim in self._prims.items():
+            neg = to_nnf(Not(atom))
+            other = self._prims.get(neg)
+            pair = frozenset((atom, neg))
+            if other is not None and pair not in done:
+                done.add(pair)
+                self.constraints.append(prim.binary + other.binary <= 1)
 
     def _is_hard_set(self, psi: Formula) -> bool:
         atoms = psi.args if isinstance(psi, And) else (psi,)
@@ -409,10 +422,15 @@ class HorizonEncoder:
             G = np.asarray(prim.compute_G(future), float)  # type: ignore[operator]
             prim.G.value = G
             prim.M.value = self._big_m(prim, G, y_lo, y_hi)
+        self.now = now
         for req in self.requirements:
             if req.active is not None:
-                absolute = now + np.arange(req.first, req.first + req.active.size)
-                req.active.value = (absolute >= req.lo).astype(float)
+                req.active.value = self.active_positions(req).astype(float)
+
+    def active_positions(self, req: Requirement) -> np.ndarray:
+        """Which of the requirement's positions ``first..N`` are in force at ``now``."""
+        absolute = self.now + np.arange(req.first, self.N + 1)
+        return absolute >= req.lo
 
     def _truth(self, atom: Formula, trace: Mapping[str, np.ndarray]) -> np.ndarray:
         """0/1 truth of an atom (or ``!in(...)``) at every sample of ``trace``."""

@@ -76,12 +76,16 @@ class MILPExpert:
         self.autopilot = Autopilot(s.gravity, s.Ts, np.array(s.input_bound), s.max_speed)
         self.records: list[SolveRecord] = []
         self.fallback_steps: list[int] = []
+        self.kept_steps: list[int] = []
+        self.relaxed_steps: list[int] = []
 
     # ------------------------------------------------------------------ episode
     def reset(self, knowledge: LeaderKnowledge) -> None:
         """Start an episode at sample 0 (estimates equal the truth, Assumption 1)."""
         self.t = 0
         self.records, self.fallback_steps = [], []
+        self.kept_steps: list[int] = []
+        self.relaxed_steps: list[int] = []
         self.plan: Plan | None = None
         self.plan_step = 0
         self.history = _History(self.problem.P + 1)
@@ -167,11 +171,25 @@ class MILPExpert:
         if (self.m > self.config.lock_window).any():
             log.warning("m = %s exceeds the encoded lockout window %d at sample %d",
                         self.m.tolist(), self.config.lock_window, self.t)
-        plan = self.problem.solve(self.x0, self.past_data(), self.future_data(in_feedback),
-                                  self.t, reason)
-        self.records.extend(self.problem.records)
+        past, future = self.past_data(), self.future_data(in_feedback)
+        problem = self.problem
+        start = len(problem.records)
+        plan = problem.solve(self.x0, past, future, self.t, reason)
+        if plan is None and self._remainder_valid(past, future):
+            self.kept_steps.append(self.t)  # no new plan in time; the old one still holds
+        elif plan is None:
+            plan = problem.solve(self.x0, past, future, self.t, reason + " (relaxed)",
+                                 relaxed=True)
+            if plan is not None:
+                self.relaxed_steps.append(self.t)
+                log.warning("sample %d: the spec could not be met; slack needed by %s", self.t,
+                            "; ".join(f"{n} ({v:.3g})" for n, v in plan.record.slack))
+        self.records.extend(problem.records[start:])
         if plan is not None:
             self.plan, self.plan_step = plan, 0
-            if plan.record.relaxed:
-                log.warning("sample %d: spec could not be met; slack needed by %s", self.t,
-                            ", ".join(f"{n} ({v:.3g})" for n, v in plan.record.slack))
+
+    def _remainder_valid(self, past, future) -> bool:
+        if self.plan is None or self.plan_step >= len(self.plan.inputs):
+            return False
+        rest = self.plan.positions[self.plan_step:]
+        return not self.problem.verify(rest, past, future)

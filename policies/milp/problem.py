@@ -22,6 +22,7 @@ import cvxpy as cp
 import numpy as np
 
 from intermittent_env.dynamics import quadrotor_hover
+from intermittent_env.mtl import satisfaction_signal
 from intermittent_env.scenarios import Scenario
 
 from .encoding import HorizonEncoder
@@ -36,13 +37,16 @@ __all__ = ["MILPConfig", "SolveRecord", "Plan", "LeaderProblem"]
 class MILPConfig:
     """Settings of the MILP expert.
 
-    ``horizon`` is ``N`` (samples); ``time_limit`` per solve in seconds (``None``: ``Ts``;
-    ``0``: no limit); ``lock_window`` is the largest ``m_i`` encoded; ``objective`` is
+    ``horizon`` is ``N`` (samples; the paper uses 20, which HiGHS cannot solve in real time,
+    DESIGN 3.6); ``time_limit`` per re-solve in seconds (``None``: ``Ts``, real time; ``0``:
+    no limit); ``initial_time_limit`` for the first solve, made before the mission starts
+    (Algorithm 1, line 3); ``lock_window`` is the largest ``m_i`` encoded; ``objective`` is
     ``"l1"`` or ``"l2"`` (needs a mixed-integer QP solver such as Gurobi or SCIP).
     """
 
-    horizon: int = 20
+    horizon: int = 10
     time_limit: float | None = None
+    initial_time_limit: float = 60.0
     backend: str = "highspy"
     objective: str = "l1"
     mip_rel_gap: float = 1e-4
@@ -53,6 +57,7 @@ class MILPConfig:
     within_height: float = 0.5
     relax_weight: float = 1e3
     threads: int = 1
+    heuristic_effort: float = 0.05
 
     def __post_init__(self) -> None:
         if self.horizon < 1:
@@ -110,6 +115,7 @@ class LeaderProblem:
         self._impulse = self._reach_weights()
         self._main = self._build(relaxed=False)
         self._relaxed: _Built | None = None
+        self.records: list[SolveRecord] = []
         self._previous: np.ndarray | None = None  # last plan's positions, for warm starts
 
     # ------------------------------------------------------------------ building
@@ -167,18 +173,37 @@ class LeaderProblem:
         return lo, hi
 
     def solve(self, x0: np.ndarray, past: Mapping[str, np.ndarray],
-              future: Mapping[str, np.ndarray], now: int, reason: str = "") -> Plan | None:
+              future: Mapping[str, np.ndarray], now: int, reason: str = "",
+              relaxed: bool = False) -> Plan | None:
         """Plan from leader state ``x0`` at sample ``now``; ``past`` holds every signal at
-        positions ``-P..0`` and ``future`` every data signal at ``1..N``. Falls back to the
-        relaxed problem when the main one has no plan; ``None`` if neither has."""
+        positions ``-P..0`` and ``future`` every data signal at ``1..N``. ``relaxed`` solves
+        the minimum-violation problem instead. ``None`` when no plan was found in time; the
+        solve's :class:`SolveRecord` is appended to ``records`` either way."""
         lo, hi = self.bounds(x0)
-        self.records: list[SolveRecord] = []
-        plan = self._solve(self._main, x0, past, future, lo, hi, now, reason)
-        if plan is not None:
-            return plan
-        if self._relaxed is None:
-            self._relaxed = self._build(relaxed=True)
-        return self._solve(self._relaxed, x0, past, future, lo, hi, now, reason + "+relaxed")
+        if relaxed:
+            if self._relaxed is None:
+                self._relaxed = self._build(relaxed=True)
+            return self._solve(self._relaxed, x0, past, future, lo, hi, now, reason)
+        return self._solve(self._main, x0, past, future, lo, hi, now, reason)
+
+    def verify(self, positions: np.ndarray, past: Mapping[str, np.ndarray],
+               future: Mapping[str, np.ndarray]) -> list[str]:
+        """The requirements a planned trajectory ``(L, 3)``, ``L <= N``, breaks, judged by the
+        MTL library's exact semantics (true 2-norm, weak view past the plan's end)."""
+        L = len(positions)
+        trace = {k: np.concatenate([np.asarray(past[k], float),
+                                    np.asarray(future[k], float)[:L]]) for k in future}
+        trace["y0"] = np.concatenate([np.asarray(past["y0"], float), positions])
+        regions = dict(self.scenario.regions)
+        broken = []
+        for req in self._main.encoder.requirements:
+            psi = req.formula.child  # type: ignore[attr-defined]
+            sat = satisfaction_signal(psi, trace, "weak", regions)
+            first = req.first + self.P
+            active = self._main.encoder.active_positions(req)[: len(sat) - first]
+            if not np.all(sat[first:][active]):
+                broken.append(req.name)
+        return broken
 
     def _solve(self, built: _Built, x0, past, future, lo, hi, now, reason) -> Plan | None:
         t = time.perf_counter()
@@ -186,11 +211,13 @@ class LeaderProblem:
         built.encoder.set_values(past, future, lo, hi, now)
         limit = self.config.time_limit
         limit = self.scenario.Ts if limit is None else limit
+        if self._previous is None and built is self._main:
+            limit = self.config.initial_time_limit
         if self.config.backend == "cvxpy":
             status, obj, gap, solver_s, warm = self._solve_cvxpy(built, limit)
             rows = cols = 0
         else:
-            status, obj, gap, solver_s, warm, rows, cols = self._solve_highspy(built, limit)
+            status, obj, gap, solver_s, warm, rows, cols = self._solve_highspy(built, limit, now)
         relaxed = built.encoder.relaxed
         slack = tuple(built.encoder.slack_report()) if relaxed else ()
         record = SolveRecord(step=now, reason=reason, wall_s=time.perf_counter() - t,
@@ -203,7 +230,7 @@ class LeaderProblem:
             return None
         u = built.up.value - built.un.value
         y = built.X.value[:, :3]
-        self._previous = y
+        self._previous, self._previous_time = y, now
         return Plan(u, y, record)
 
     def _solve_cvxpy(self, built: _Built, limit: float):
@@ -222,7 +249,32 @@ class LeaderProblem:
             status = "time_limit"
         return status, built.problem.value, None, float(stats.solve_time or 0.0), "none"
 
-    def _solve_highspy(self, built: _Built, limit: float):
+    def _repair(self, h, built: _Built, data, idx: np.ndarray, val: np.ndarray, limit: float
+                ) -> np.ndarray | None:
+        """Complete the shifted plan's binaries into a feasible point: fix them and solve the
+        rest (an LP after presolve); if that fails, free the last steps' binaries (a small
+        sub-MIP). Returns the full column vector, or ``None``."""
+        import highspy as hp
+
+        lower = np.array(h.getLp().col_lower_)
+        upper = np.array(h.getLp().col_upper_)
+        step_of = built.step_of_columns(data, idx)
+        budget = max(0.05, 0.25 * limit) if limit > 0 else 5.0
+        for free_from in (self.N, self.N - 2, self.N // 2):
+            fix = step_of < free_from
+            h.changeColsBounds(int(fix.sum()), idx[fix].astype(np.int32), val[fix], val[fix])
+            h.setOptionValue("time_limit", budget)
+            h.run()
+            ok = h.getInfo().primal_solution_status == 2
+            x = np.array(h.getSolution().col_value) if ok else None
+            h.changeColsBounds(len(idx), idx.astype(np.int32), lower[idx], upper[idx])
+            h.clearSolver()
+            if ok:
+                return x
+        _ = hp
+        return None
+
+    def _solve_highspy(self, built: _Built, limit: float, now: int):
         import highspy as hp
 
         data, chain, inverse = built.problem.get_problem_data(cp.HIGHS)
@@ -230,13 +282,22 @@ class LeaderProblem:
         h.setOptionValue("time_limit", float(limit) if limit > 0 else math.inf)
         h.setOptionValue("mip_rel_gap", self.config.mip_rel_gap)
         h.setOptionValue("threads", self.config.threads)
+        h.setOptionValue("mip_heuristic_effort", self.config.heuristic_effort)
         warm = "none"
+        t0 = time.perf_counter()
         if self.config.warm_start and self._previous is not None:
-            start = built.warm_start(self._previous, data)
+            shift = min(now - self._previous_time, self.N)  # prev[k] is at previous + 1 + k
+            prev = self._previous
+            shifted = np.vstack([prev[shift:], np.repeat(prev[-1:], shift, axis=0)])
+            start = built.warm_start(shifted, data)
             if start is not None:
-                idx, val = start
-                ok = h.setSolution(len(idx), idx.astype(np.int32), val)
-                warm = "accepted" if ok == hp.HighsStatus.kOk else "rejected"
+                repaired = self._repair(h, built, data, *start, limit)
+                warm = "rejected"
+                if repaired is not None:
+                    h.setSolution(_highs_solution(repaired))
+                    warm = "accepted"
+        if limit > 0:
+            h.setOptionValue("time_limit", max(1e-3, float(limit) - (time.perf_counter() - t0)))
         h.run()
         model_status = h.getModelStatus()
         info = h.getInfo()
@@ -261,6 +322,15 @@ class LeaderProblem:
         gap = float(info.mip_gap) if math.isfinite(info.mip_gap) else None
         _ = chain, inverse
         return status, obj, gap, h.getRunTime(), warm, rows, cols
+
+
+def _highs_solution(x: np.ndarray):
+    import highspy as hp
+
+    sol = hp.HighsSolution()
+    sol.col_value = list(x)
+    sol.value_valid = True
+    return sol
 
 
 class _Built:
@@ -319,10 +389,24 @@ class _Built:
             cols = self.columns(data, var)
             var.value = x[cols].reshape(var.shape, order="F")
 
+    def step_of_columns(self, data, idx: np.ndarray) -> np.ndarray:
+        """The plan step (0-based) each binary column belongs to."""
+        if not hasattr(self, "_step_of"):
+            step_of = {}
+            for prim in self.encoder._prims.values():  # noqa: SLF001
+                for var in (prim.binary, prim.bits):
+                    if var is None:
+                        continue
+                    cols = self.columns(data, var)
+                    steps = np.indices(var.shape)[0].ravel(order="F")
+                    step_of.update(zip(cols.tolist(), steps.tolist(), strict=True))
+            self._step_of = step_of
+        return np.array([self._step_of[int(i)] for i in idx])
+
     def warm_start(self, previous: np.ndarray, data):
-        """Binaries for the previous plan shifted by one step, classified geometrically
-        (with a 1e-6 tolerance: optimal plans sit on faces) from the shifted positions."""
-        y = np.vstack([previous[1:], previous[-1:]])
+        """Binaries for a previous plan's positions ``(N, 3)`` (already shifted to the current
+        steps), classified geometrically with a 1e-6 tolerance (optimal plans sit on faces)."""
+        y = previous
         idx, val = [], []
         for prim in self.encoder._prims.values():  # noqa: SLF001 - the encoder's own parts
             G = prim.G.value
