@@ -4,12 +4,12 @@ the quadrotor leader, the followers, their observers and control law.
 Units: metres, seconds, radians; inputs in the model's own units (the leader's are a
 vertical velocity in m/s and body rates in rad/s).
 
-Sampled-data convention (ours; the paper's MILP uses the same discrete model): every agent
-applies its input at the samples ``t[j] = j Ts`` and holds it (zero-order hold). A
-follower's input is computed by law (6) from its estimate at the sample. The estimate error
-``e1 = xhat - x`` does not depend on the input (``e1' = A e1 - d``, eq. (8)), so Theorem 1
-holds exactly; ``e2`` decays by at least ``e^{-k Ts}`` per sample, so the minimum dwell time
-of Theorem 2 stays sufficient.
+Time: the leader applies its input at the samples ``t[j] = j Ts`` and holds it (zero-order
+hold). Followers on the paper's law (6) run it in continuous time, as the paper's model
+(and the proof of Theorem 2, ``||e2(t)|| = ||e2(t_s)|| e^{-k (t - t_s)}``) has it; followers
+driven by external inputs (the PettingZoo env's agents) hold them over the sample. The
+estimate error ``e1 = xhat - x`` does not depend on the input (``e1' = A e1 - d``, eq. (8)),
+so Theorem 1 holds exactly either way.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from scipy.linalg import expm
 
 __all__ = [
     "LinearSystem", "DiscreteSystem", "zoh", "quadrotor_hover", "planar_follower",
-    "follower_law", "deadbeat_gain", "Autopilot",
+    "follower_law", "closed_loop_propagator", "deadbeat_gain", "Autopilot",
 ]
 
 
@@ -122,6 +122,28 @@ def follower_law(
         B_pinv = np.linalg.pinv(B)
     e2 = x_goal - xhat
     return -xhat @ (B_pinv @ A).T + (k[:, None] * e2) @ B_pinv.T
+
+
+def closed_loop_propagator(A: np.ndarray, B: np.ndarray, k: np.ndarray, x_goal: np.ndarray,
+                           dt: float) -> np.ndarray:
+    """Exact map over ``dt`` of a follower and its observer under the continuous law (6).
+
+    With ``w = [x, xhat, 1]``: ``xhat' = A xhat + B u``, ``x' = A x + B u`` (plus ``d``) and
+    ``u = -B^+ A xhat + k B^+ (x_g - xhat)`` make ``w' = M w``; returns ``e^{M dt}`` for
+    every follower, shape ``(Q, 2m + 1, 2m + 1)``. The disturbance enters the ``x`` block
+    only, through ``e^{A t}``, so it is added separately. ``e2 = x_g - xhat`` then decays as
+    ``e^{-k t}`` on the actuated coordinates, exactly as in the proof of Theorem 2.
+    """
+    m = A.shape[0]
+    P = B @ np.linalg.pinv(B)
+    out = []
+    for ki in np.atleast_1d(k):
+        K = -P @ A - ki * P  # u's effect, B u = K xhat + ki P x_g
+        M = np.zeros((2 * m + 1, 2 * m + 1))
+        M[:m, :m], M[:m, m:2 * m], M[:m, -1] = A, K, ki * P @ x_goal
+        M[m:2 * m, m:2 * m], M[m:2 * m, -1] = A + K, ki * P @ x_goal
+        out.append(expm(M * dt))
+    return np.array(out)
 
 
 def deadbeat_gain(Ad: np.ndarray, Bd: np.ndarray) -> np.ndarray:

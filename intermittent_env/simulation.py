@@ -8,9 +8,9 @@ rewards or observations.
 Per sample ``j -> j + 1`` (Section II):
 
 1. the leader applies ``u0`` (ZOH): ``x0 <- Ad0 x0 + Bd0 u0``;
-2. each follower applies ``u_i`` (ZOH); its estimate follows the observer (4) exactly,
-   ``xhat <- Ad xhat + Bd u``, and its true state ``x' = A x + B u + d`` is integrated exactly
-   with the disturbance ``d`` held on each of ``substeps`` sub-steps;
+2. each follower runs law (6) in continuous time (or holds an external input ``u_i``); its
+   estimate follows the observer (4) and its true state ``x' = A x + B u + d``, both
+   integrated exactly, the disturbance ``d`` held on each of ``substeps`` sub-steps;
 3. at the new sample, follower ``i`` is **serviced** when ``||y0 - yhat_i|| <= eta`` (the
    switching signal zeta_i, eq. 17) and ``||y0 - y_i|| <= R``; an attempt within ``eta`` but
    out of reach ``R`` is a *missed* service. A follower with ``||y_i - C x_g|| <= Rg`` is
@@ -31,7 +31,7 @@ from typing import Literal
 import numpy as np
 
 from .dwell import min_dwell_samples
-from .dynamics import LinearSystem, follower_law, quadrotor_hover, zoh
+from .dynamics import LinearSystem, closed_loop_propagator, follower_law, quadrotor_hover, zoh
 from .scenarios import Scenario
 
 __all__ = ["Simulation", "SampleEvents", "DISTURBANCES"]
@@ -96,6 +96,9 @@ class Simulation:
         self.n_max = np.array(s.max_dwell)
         self.x_goal = np.array(s.x_goal)
         self.input_bound = np.array(s.input_bound)
+        # law (6) in continuous time: w = [x, xhat, 1] evolves by e^{M_i t}, per follower
+        self._law_T = closed_loop_propagator(A, B, self.k, self.x_goal, s.Ts)
+        self._law_h = closed_loop_propagator(A, B, self.k, self.x_goal, h)
         self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n_envs)]
 
     # ------------------------------------------------------------------ state
@@ -176,6 +179,13 @@ class Simulation:
         """Samples during which a new service would break the ``m_i`` lockout, ``(E, Q)``."""
         return np.maximum(self.lockout_until - self.t[:, None], 0)
 
+    def predict_estimates(self, xhat: np.ndarray) -> np.ndarray:
+        """Estimates one sample on from ``xhat`` ``(E, Q, m)`` under law (6), before any reset
+        (what the leader's copy of the observers predicts, Assumption 2)."""
+        m = xhat.shape[-1]
+        w = np.concatenate([xhat, np.ones(xhat.shape[:-1] + (1,))], axis=-1)
+        return np.einsum("qab,eqb->eqa", self._law_T[:, m:2 * m, m:], w)
+
     def follower_law_inputs(self) -> np.ndarray:
         """The paper's law (6) for every follower, from its estimate, ``(E, Q, n_u)``."""
         return follower_law(self.follower_model.A, self.follower_model.B, self.k, self.xhat,
@@ -187,38 +197,59 @@ class Simulation:
 
         Args:
             leader_u: ``(E, 4)`` leader inputs in the model's units, clipped to the bounds.
-            follower_u: ``(E, Q, n_u)`` follower inputs; ``None`` applies law (6).
+            follower_u: ``(E, Q, n_u)`` follower inputs held over the sample; ``None`` runs
+                law (6) in continuous time (the paper's model).
         """
         E, Q = self.n_envs, self.Q
         bound = self.input_bound
         leader_u = np.minimum(np.maximum(np.asarray(leader_u, float).reshape(E, 4), -bound),
                               bound)
-        u = self.follower_law_inputs() if follower_u is None else np.asarray(follower_u, float)
-        if u.shape != (E, Q, self.follower_model.n_inputs):
-            raise ValueError(f"follower inputs must have shape {(E, Q, 3)}, got {u.shape}")
-        ld, fd = self.leader_discrete, self.follower_discrete
+        ld = self.leader_discrete
         self.x0 = self.x0 @ ld.Ad.T + leader_u @ ld.Bd.T
-        Bu = u @ self.follower_model.B.T
-        xhat_next = self.xhat @ fd.Ad.T + u @ fd.Bd.T
-        self._integrate_true_state(Bu)
-        self.xhat = xhat_next
+        if follower_u is None:
+            self._step_law()
+        else:
+            u = np.asarray(follower_u, float)
+            if u.shape != (E, Q, self.follower_model.n_inputs):
+                raise ValueError(f"follower inputs must have shape {(E, Q, 3)}, got {u.shape}")
+            self._step_held(u)
         self.t += 1
         self._memo = {}
         return self._sample_events()
 
-    def _integrate_true_state(self, Bu: np.ndarray) -> None:
-        S = self.scenario.substeps
+    def _step_law(self) -> None:
+        """Followers on law (6) in continuous time, integrated exactly (disturbance held on
+        each sub-step)."""
+        m = self.x.shape[-1]
+        w = np.concatenate([self.x, self.xhat, np.ones(self.x.shape[:-1] + (1,))], axis=-1)
+        if self.disturbance == "worst-case":
+            for _ in range(self.scenario.substeps):
+                d = self._worst_case(w[..., m:2 * m] - w[..., :m])
+                w = np.einsum("qab,eqb->eqa", self._law_h, w)
+                w[..., :m] += d @ self._gamma_h.T
+        else:
+            w = np.einsum("qab,eqb->eqa", self._law_T, w)
+            if self.disturbance == "uniform":
+                w[..., :m] += np.einsum("esqi,sji->eqj", self._uniform(), self._G)
+        self.x, self.xhat = w[..., :m], w[..., m:2 * m]
+
+    def _step_held(self, u: np.ndarray) -> None:
+        """Followers holding inputs ``u`` over the sample (ZOH), integrated exactly."""
+        fd = self.follower_discrete
+        Bu = u @ self.follower_model.B.T
+        xhat_next = self.xhat @ fd.Ad.T + u @ fd.Bd.T
         if self.disturbance == "worst-case":
             xhat = self.xhat.copy()
-            for _ in range(S):
+            for _ in range(self.scenario.substeps):
                 d = self._worst_case(xhat - self.x)
                 self.x = self.x @ self._phi_h.T + (Bu + d) @ self._gamma_h.T
                 xhat = xhat @ self._phi_h.T + Bu @ self._gamma_h.T
-            return
-        x = self.x @ self._phi_T.T + Bu @ self._gamma_T.T
-        if self.disturbance == "uniform":
-            x += np.einsum("esqi,sji->eqj", self._uniform(), self._G)
-        self.x = x
+        else:
+            x = self.x @ self._phi_T.T + Bu @ self._gamma_T.T
+            if self.disturbance == "uniform":
+                x += np.einsum("esqi,sji->eqj", self._uniform(), self._G)
+            self.x = x
+        self.xhat = xhat_next
 
     def _uniform(self) -> np.ndarray:
         """Uniform in the ball of radius dbar_i of the disturbance subspace, ``(E, S, Q, m)``."""

@@ -103,18 +103,18 @@ def test_theorem_1_in_simulation(follower):
     assert beyond == pytest.approx(e1_bound(1.0, dbar, (n + 1) * s.Ts), rel=1e-9)
 
 
-def test_uniform_disturbance_respects_bound_and_e2_decays_like_theorem_2():
+def test_uniform_disturbance_respects_bound_and_e2_decays_as_in_theorem_2():
     s = paper_scenario(1)
     sim = Simulation(s, n_envs=4, disturbance="uniform")
     sim.reset([1, 2, 3, 4])
-    e2 = sim.e2.copy()
+    e2, xhat = sim.e2.copy(), sim.follower_est.copy()
     for j in range(1, 7):
         sim.step(np.zeros((4, 4)))
         assert np.all(sim.e1 <= np.array([e1_bound(1.0, f.dbar, j * s.Ts) for f in s.followers]))
-        # ZOH law (6): e2 shrinks at least as fast as e^{-k Ts} per sample between resets
-        ratio = sim.e2 / e2
-        assert np.all(ratio <= np.exp(-sim.k * s.Ts) + 1e-12)
-        e2 = sim.e2.copy()
+        # law (6) in continuous time: ||e2|| = ||e2(t_s)|| e^{-k (t - t_s)} between resets
+        np.testing.assert_allclose(sim.e2 / e2, np.tile(np.exp(-sim.k * s.Ts), (4, 1)), rtol=1e-10)
+        np.testing.assert_allclose(sim.follower_est, sim.predict_estimates(xhat), atol=1e-10)
+        e2, xhat = sim.e2.copy(), sim.follower_est.copy()
 
 
 def test_disturbance_samples_lie_in_the_ball_and_plane():

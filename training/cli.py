@@ -19,6 +19,22 @@ def _rollout(args: argparse.Namespace) -> int:
     return 0
 
 
+def _reproduce(args: argparse.Namespace) -> int:
+    from policies.milp import MILPConfig
+
+    from .reproduce import reproduce
+
+    config = MILPConfig(horizon=args.horizon, time_limit=args.time_limit, backend=args.backend)
+    scenarios = ["paper-1", "paper-2"] if args.all else [args.scenario]
+    for name in scenarios:
+        out = Path(args.out) / name if args.all else Path(args.out)
+        info = reproduce(name, out, seed=args.seed, disturbance=args.disturbance, config=config)
+        keys = ("scenario", "consensus_reached", "steps", "max_e1", "service_gaps_within_n",
+                "spec_satisfied_weak", "replan_wall_s", "fallback_steps")
+        print(json.dumps({k: info[k] for k in keys}))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="intermittent-mas",
@@ -32,6 +48,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--disturbance", default="uniform", choices=["uniform", "worst-case", "zero"])
     p.add_argument("--out", default="out/rollout", help="folder for rollout.png/.json")
     p.set_defaults(func=_rollout)
+
+    p = sub.add_parser("reproduce", help="run the MILP expert (Algorithm 1) on the paper's "
+                                         "scenarios; write summary, trajectory, figures")
+    p.add_argument("--scenario", default="paper-1",
+                   help="a preset (paper-1, paper-2, paper-1-full, ...) or a YAML/JSON file")
+    p.add_argument("--all", action="store_true", help="both paper scenarios, in OUT/<name>")
+    p.add_argument("--disturbance", default="uniform", choices=["uniform", "worst-case", "zero"])
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--horizon", type=int, default=10, help="N, samples (the paper: 20)")
+    p.add_argument("--time-limit", type=float, default=None,
+                   help="seconds per re-solve (default: Ts, real time; 0: none)")
+    p.add_argument("--backend", default="highspy", choices=["highspy", "cvxpy"])
+    p.add_argument("--out", default="out/reproduce")
+    p.set_defaults(func=_reproduce)
     return parser
 
 

@@ -33,11 +33,12 @@ class Episode:
     follower_est: np.ndarray  # (T+1, Q, 3) after resets
     serviced: np.ndarray  # (T+1, Q)
     in_feedback: np.ndarray  # (T+1, Q)
-    e1: np.ndarray  # (T+1, Q) at the samples
-    e1_max_between: np.ndarray  # (Q,) the largest ||e1|| seen, sub-steps included
+    e1: np.ndarray  # (T+1, Q) at the samples, after resets
+    e1_pre: np.ndarray  # (T+1, Q) at the samples, before resets
     e2: np.ndarray  # (T+1, Q)
     records: tuple[SolveRecord, ...]
     fallback_steps: tuple[int, ...]
+    kept_steps: tuple[int, ...]  # re-solves that found nothing in time; the old plan held
     consensus: bool
 
     @property
@@ -47,6 +48,11 @@ class Episode:
     @property
     def leader_pos(self) -> np.ndarray:
         return self.leader_state[:, :3]
+
+    @property
+    def max_e1(self) -> np.ndarray:
+        """The largest ``||e1_i||`` at the samples (before and after resets), per follower."""
+        return np.maximum(self.e1_pre.max(axis=0), self.e1.max(axis=0))
 
     def service_steps(self) -> list[list[int]]:
         return [np.flatnonzero(self.serviced[:, i]).tolist()
@@ -78,14 +84,14 @@ class Episode:
                 "count": int(len(walls))}
 
 
-def run_expert(scenario: Scenario, config: MILPConfig = MILPConfig(), seed: int = 0,
+def run_expert(scenario: Scenario, config: MILPConfig | None = None, seed: int = 0,
                disturbance: str = "uniform", max_steps: int | None = None,
                expert: MILPExpert | None = None) -> Episode:
     """Algorithm 1 until every follower is in the feedback region (or ``max_steps``)."""
     max_steps = scenario.episode_steps if max_steps is None else max_steps
     sim = Simulation(scenario, disturbance=disturbance)
     events = sim.reset([seed])
-    expert = expert or MILPExpert(scenario, config)
+    expert = expert or MILPExpert(scenario, config or MILPConfig())
 
     def knowledge(ev) -> LeaderKnowledge:
         return LeaderKnowledge(sim.x0[0].copy(), sim.follower_est[0].copy(),
@@ -93,7 +99,7 @@ def run_expert(scenario: Scenario, config: MILPConfig = MILPConfig(), seed: int 
 
     expert.reset(knowledge(events))
     rows = {k: [] for k in ("x0", "u", "x", "xhat", "serv", "fb", "e1", "e2")}
-    e1_max = np.zeros(sim.Q)
+    e1_pre = [np.zeros(sim.Q)]
 
     def record(ev, u) -> None:
         rows["x0"].append(sim.x0[0].copy())
@@ -112,28 +118,19 @@ def run_expert(scenario: Scenario, config: MILPConfig = MILPConfig(), seed: int 
         record(events, u)
         before = sim.xhat.copy()
         events = sim.step(u[None])
-        # the largest e1 of this interval is reached just before the sample's resets
-        pre_reset = np.linalg.norm(sim.x[0] - _propagate(sim, before)[0], axis=1)
-        e1_max = np.maximum(e1_max, pre_reset)
+        # ||e1|| just before this sample's resets: Theorem 1's bound grows over the interval,
+        # so this is where it is tightest
+        e1_pre.append(np.linalg.norm(sim.x[0] - sim.predict_estimates(before)[0], axis=1))
         expert.observe(knowledge(events))
         consensus = bool(events.in_feedback[0].all())
         step += 1
     record(events, np.zeros(4))
-    e1_max = np.maximum(e1_max, np.max(rows["e1"], axis=0))
     arr = {k: np.array(v) for k, v in rows.items()}
     return Episode(
         scenario=scenario, seed=seed, disturbance=disturbance,
         t=np.arange(len(arr["x0"])) * scenario.Ts, leader_state=arr["x0"],
         leader_input=arr["u"], follower_pos=arr["x"], follower_est=arr["xhat"],
         serviced=arr["serv"].astype(bool), in_feedback=arr["fb"].astype(bool), e1=arr["e1"],
-        e1_max_between=e1_max, e2=arr["e2"], records=tuple(expert.records),
-        fallback_steps=tuple(expert.fallback_steps), consensus=consensus)
-
-
-def _propagate(sim: Simulation, xhat: np.ndarray) -> np.ndarray:
-    """The estimate one sample on from ``xhat`` under law (6), before any reset."""
-    from intermittent_env.dynamics import follower_law
-
-    fd = sim.follower_discrete
-    u = follower_law(sim.follower_model.A, sim.follower_model.B, sim.k, xhat, sim.x_goal)
-    return xhat @ fd.Ad.T + u @ fd.Bd.T
+        e1_pre=np.array(e1_pre), e2=arr["e2"], records=tuple(expert.records),
+        fallback_steps=tuple(expert.fallback_steps), kept_steps=tuple(expert.kept_steps),
+        consensus=consensus)

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from intermittent_env.dwell import min_dwell_samples
-from intermittent_env.dynamics import Autopilot, follower_law, zoh
+from intermittent_env.dynamics import Autopilot, closed_loop_propagator
 from intermittent_env.scenarios import Scenario
 
 from .problem import LeaderProblem, MILPConfig, Plan, SolveRecord
@@ -64,15 +64,18 @@ class _History:
 class MILPExpert:
     """The paper's controller for one episode at a time."""
 
-    def __init__(self, scenario: Scenario, config: MILPConfig = MILPConfig()):
+    def __init__(self, scenario: Scenario, config: MILPConfig | None = None):
+        config = config or MILPConfig()
         self.scenario, self.config = scenario, config
         self.problem = LeaderProblem(scenario, config)
         s = scenario
         self.A, self.B = np.array(s.follower_A), np.array(s.follower_B)
-        self.Ad, self.Bd = zoh(self.A, self.B, s.Ts)
-        self.B_pinv = np.linalg.pinv(self.B)
         self.k = np.array([f.k for f in s.followers])
         self.x_goal = np.array(s.x_goal)
+        m = self.A.shape[0]
+        # the observers' closed loop under law (6), exact over one sample: [xhat, 1] -> xhat
+        self._estimate_map = closed_loop_propagator(self.A, self.B, self.k, self.x_goal,
+                                                    s.Ts)[:, m:2 * m, m:]
         self.autopilot = Autopilot(s.gravity, s.Ts, np.array(s.input_bound), s.max_speed)
         self.records: list[SolveRecord] = []
         self.fallback_steps: list[int] = []
@@ -83,6 +86,7 @@ class MILPExpert:
     def reset(self, knowledge: LeaderKnowledge) -> None:
         """Start an episode at sample 0 (estimates equal the truth, Assumption 1)."""
         self.t = 0
+        self.problem.reset()
         self.records, self.fallback_steps = [], []
         self.kept_steps: list[int] = []
         self.relaxed_steps: list[int] = []
@@ -133,9 +137,9 @@ class MILPExpert:
 
     # ------------------------------------------------------------------ planning
     def _predict(self, xhat: np.ndarray) -> np.ndarray:
-        """One sample of the observers under law (6) (no resets)."""
-        u = follower_law(self.A, self.B, self.k, xhat, self.x_goal, self.B_pinv)
-        return xhat @ self.Ad.T + u @ self.Bd.T
+        """One sample of the observers under law (6) (no resets), ``(Q, m)``."""
+        w = np.concatenate([xhat, np.ones((len(xhat), 1))], axis=1)
+        return np.einsum("qab,qb->qa", self._estimate_map, w)
 
     def future_data(self, in_feedback: np.ndarray) -> dict[str, np.ndarray]:
         """The data signals at positions 1..N: predicted estimates, no resets, the current

@@ -105,8 +105,10 @@ class Plan:
 class LeaderProblem:
     """The MILP of one scenario, with its relaxed (minimum violation) twin built lazily."""
 
-    def __init__(self, scenario: Scenario, config: MILPConfig = MILPConfig()):
+    def __init__(self, scenario: Scenario, config: MILPConfig | None = None):
+        config = config or MILPConfig()
         self.scenario, self.config = scenario, config
+        self.miqp_solver = miqp_solver() if config.objective == "l2" else None
         self.spec: MissionSpec = mission_spec(scenario, config.lock_window)
         self.N = config.horizon
         self.P = max(max(scenario.max_dwell), config.lock_window, scenario.recharge_period) - 1
@@ -147,10 +149,7 @@ class LeaderProblem:
                              relaxed=relaxed, polytope_sides=self.config.polytope_sides,
                              within_height=self.config.within_height)
         cons += enc.constraints
-        if self.config.objective == "l1":
-            cost = cp.sum(up + un)
-        else:
-            cost = cp.sum_squares(u)
+        cost = cp.sum(up + un) if self.config.objective == "l1" else cp.sum_squares(u)
         if relaxed:
             cost = cost + self.config.relax_weight * cp.sum(
                 cp.hstack([cp.sum(r.slack) for r in enc.requirements if r.slack is not None]))
@@ -161,6 +160,10 @@ class LeaderProblem:
         return built
 
     # ------------------------------------------------------------------ solving
+    def reset(self) -> None:
+        """Forget the previous plan (a new episode: the next solve is the initial one)."""
+        self._previous = None
+
     def bounds(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Reachable box of the leader position at steps ``1..N``, within the hard region."""
         A, C = self.system.Ad, self.system.C
@@ -213,7 +216,7 @@ class LeaderProblem:
         limit = self.scenario.Ts if limit is None else limit
         if self._previous is None and built is self._main:
             limit = self.config.initial_time_limit
-        if self.config.backend == "cvxpy":
+        if self.config.backend == "cvxpy" or self.miqp_solver is not None:
             status, obj, gap, solver_s, warm = self._solve_cvxpy(built, limit)
             rows = cols = 0
         else:
@@ -234,6 +237,14 @@ class LeaderProblem:
         return Plan(u, y, record)
 
     def _solve_cvxpy(self, built: _Built, limit: float):
+        if self.miqp_solver is not None:  # the paper's 2-norm objective
+            try:
+                built.problem.solve(solver=self.miqp_solver)
+            except cp.error.SolverError as err:
+                return f"error: {err}", None, None, 0.0, "none"
+            status = "optimal" if built.problem.status == "optimal" else built.problem.status
+            stats = built.problem.solver_stats
+            return status, built.problem.value, None, float(stats.solve_time or 0.0), "none"
         opts = {"mip_rel_gap": self.config.mip_rel_gap, "threads": self.config.threads}
         if limit > 0:
             opts["time_limit"] = limit
@@ -324,6 +335,19 @@ class LeaderProblem:
         return status, obj, gap, h.getRunTime(), warm, rows, cols
 
 
+MIQP_SOLVERS = ("GUROBI", "CPLEX", "MOSEK", "XPRESS", "SCIP")
+
+
+def miqp_solver() -> str:
+    """An installed cvxpy solver for mixed-integer QPs (the paper's 2-norm objective)."""
+    for name in MIQP_SOLVERS:
+        if name in cp.installed_solvers():
+            return name
+    raise ValueError(
+        "objective='l2' (the paper's 2-norm) needs a mixed-integer QP solver; none of "
+        f"{', '.join(MIQP_SOLVERS)} is installed (HiGHS has no MIQP). Use objective='l1'.")
+
+
 def _highs_solution(x: np.ndarray):
     import highspy as hp
 
@@ -387,7 +411,7 @@ class _Built:
         """Write the canonical solution back into the cvxpy variables."""
         for var in self.problem.variables():
             cols = self.columns(data, var)
-            var.value = x[cols].reshape(var.shape, order="F")
+            var.save_value(x[cols].reshape(var.shape, order="F"))  # as the solver gave it
 
     def step_of_columns(self, data, idx: np.ndarray) -> np.ndarray:
         """The plan step (0-based) each binary column belongs to."""

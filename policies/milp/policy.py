@@ -1,0 +1,65 @@
+"""The MILP expert behind SB3's ``predict``, reading only the leader's observation."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from intermittent_env.envs.observations import FOLLOWER_FEATURES, LENGTH_SCALE
+from intermittent_env.scenarios import MAX_FOLLOWERS, Scenario, get_scenario
+
+from ..base import Policy
+from .planner import LeaderKnowledge, MILPExpert
+from .problem import MILPConfig
+
+__all__ = ["MILPPolicy"]
+
+
+class MILPPolicy(Policy):
+    """Algorithm 1 as a policy for ``IntermittentMAS-v0`` with ``action_type="input"``.
+
+    It rebuilds what the leader knows from each observation (its state, the estimates,
+    the service and feedback-region events) and keeps the history its MILP needs. One
+    environment at a time (``n_envs = 1``); ``episode_start`` (as SB3's
+    ``evaluate_policy`` passes it) starts a new episode.
+    """
+
+    action_type = "input"
+
+    def __init__(self, scenario: Scenario | str = "paper-1", config: MILPConfig | None = None):
+        self.scenario = get_scenario(scenario)
+        self.expert = MILPExpert(self.scenario, config)
+        self.bound = np.array(self.scenario.input_bound)
+        self._started = False
+
+    def knowledge(self, obs: np.ndarray) -> LeaderKnowledge:
+        L, Q = LENGTH_SCALE, self.scenario.n_followers
+        o = np.asarray(obs, dtype=np.float64)
+        x0 = np.concatenate([o[0:5] * L, o[5:8]])
+        f = o[8:8 + MAX_FOLLOWERS * FOLLOWER_FEATURES].reshape(MAX_FOLLOWERS, FOLLOWER_FEATURES)
+        estimates = f[:Q, 1:4] * L + x0[:3]
+        in_feedback = f[:Q, 6] > 0.5
+        just_reset = f[:Q, 4] == 0.0
+        return LeaderKnowledge(x0, estimates, just_reset & ~in_feedback, in_feedback)
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation)
+        batched = obs.ndim > 1
+        if batched and obs.shape[0] != 1:
+            raise ValueError("MILPPolicy drives one environment at a time (n_envs = 1)")
+        o = obs.reshape(-1)
+        start = episode_start is not None and bool(np.asarray(episode_start).reshape(-1)[0])
+        k = self.knowledge(o)
+        if start or not self._started or o[93] == 0.0:
+            self.expert.reset(k)
+            self._started = True
+        else:
+            self.expert.observe(k)
+        action = np.clip(self.expert.act() / self.bound, -1, 1).astype(np.float32)
+        return (action[None] if batched else action), state
+
+    def act(self, observation: np.ndarray) -> np.ndarray:
+        return self.predict(observation)[0]

@@ -1,0 +1,125 @@
+"""``intermittent-mas reproduce``: the paper's experiments with the MILP expert."""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from intermittent_env.envs.rendering import draw_top_view
+from intermittent_env.scenarios import get_scenario
+from policies.milp import MILPConfig
+from policies.milp.closed_loop import Episode, run_expert
+
+log = logging.getLogger(__name__)
+
+__all__ = ["reproduce", "summary", "save_episode"]
+
+
+def summary(ep: Episode, config: MILPConfig) -> dict:
+    s = ep.scenario
+    records = ep.records
+    initial = [r for r in records if r.reason == "start"]
+    replans = [r for r in records if r.reason != "start"]
+    walls = np.array([r.wall_s for r in replans]) if replans else np.array([np.nan])
+    statuses: dict[str, int] = {}
+    for r in records:
+        statuses[r.status] = statuses.get(r.status, 0) + 1
+    return {
+        "scenario": s.name,
+        "seed": ep.seed,
+        "disturbance": ep.disturbance,
+        "consensus_reached": ep.consensus,
+        "steps": ep.steps,
+        "max_e1": [float(v) for v in ep.max_e1],
+        "V_T": s.V_T,
+        "n": list(s.max_dwell),
+        "service_gaps_within_n": ep.service_gaps_ok(),
+        "spec_satisfied_weak": ep.spec_satisfied_weak(),
+        "service_steps": ep.service_steps(),
+        "replan_wall_s": {"median": float(np.nanmedian(walls)), "max": float(np.nanmax(walls)),
+                          "count": len(replans)},
+        "initial_solve_s": float(initial[0].wall_s) if initial else None,
+        "fallback_steps": list(ep.fallback_steps),
+        "kept_plan_steps": list(ep.kept_steps),
+        "relaxed_steps": [r.step for r in records if r.relaxed],
+        "solve_statuses": statuses,
+        "horizon": config.horizon,
+        "time_limit_s": config.time_limit if config.time_limit is not None else s.Ts,
+        "backend": config.backend,
+    }
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    with os.fdopen(fd, "wb") as fh:
+        fh.write(data)
+    os.replace(tmp, path)
+
+
+def save_episode(ep: Episode, config: MILPConfig, out: Path) -> dict:
+    """Write ``summary.json``, ``trajectory.npz`` and the figure panels (a)-(d)."""
+    out.mkdir(parents=True, exist_ok=True)
+    info = summary(ep, config)
+    _atomic_write(out / "summary.json", json.dumps(info, indent=2).encode())
+    tmp = out / ".trajectory.npz"
+    np.savez(tmp, t=ep.t, leader_pos=ep.leader_pos, follower_pos=ep.follower_pos,
+             follower_est=ep.follower_est, leader_input=ep.leader_input, serviced=ep.serviced)
+    os.replace(tmp, out / "trajectory.npz")
+    _figures(ep, out)
+    return info
+
+
+def _figures(ep: Episode, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    s, t = ep.scenario, ep.t
+    q = s.n_followers
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for k, name in enumerate(("u1 (vertical velocity)", "u2 (roll rate)", "u3 (pitch rate)",
+                              "u4 (yaw rate)")):
+        ax.step(t, ep.leader_input[:, k], where="post", label=name)
+    ax.set(xlabel="t (s)", ylabel="input", title=f"(a) leader inputs, {s.name}")
+    ax.legend(fontsize=7)
+    fig.savefig(out / "a_inputs.png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 6))
+    served = ep.leader_pos[ep.serviced.any(axis=1)]
+    draw_top_view(ax, s, ep.leader_pos, np.transpose(ep.follower_pos, (1, 0, 2)),
+                  ep.follower_est[-1], served, title=f"(b) trajectories, {s.name}")
+    fig.savefig(out / "b_trajectories.png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+    for tag, title, series in (("c_e1", "(c) ||e1||", None), ("d_e2", "(d) ||e2||", ep.e2)):
+        fig, ax = plt.subplots(figsize=(6, 3.5))
+        for i in range(q):
+            if series is None:  # sawtooth: value before the sample's reset, then after
+                tt = np.repeat(t, 2)
+                yy = np.column_stack([ep.e1_pre[:, i], ep.e1[:, i]]).ravel()
+                ax.plot(tt, yy, label=f"follower {i + 1}")
+            else:
+                ax.plot(t, series[:, i], label=f"follower {i + 1}")
+        if series is None:
+            ax.axhline(s.V_T, color="k", ls="--", lw=1, label="V_T")
+        ax.set(xlabel="t (s)", ylabel="m", title=f"{title}, {s.name}")
+        ax.legend(fontsize=7)
+        fig.savefig(out / f"{tag}.png", dpi=110, bbox_inches="tight")
+        plt.close(fig)
+
+
+def reproduce(scenario: str, out: Path, seed: int = 0, disturbance: str = "uniform",
+              config: MILPConfig | None = None) -> dict:
+    """One closed-loop run of the MILP expert, saved into ``out``."""
+    config = config or MILPConfig()
+    ep = run_expert(get_scenario(scenario), config, seed=seed, disturbance=disturbance)
+    info = save_episode(ep, config, out)
+    log.info("%s: consensus %s after %d steps", scenario, ep.consensus, ep.steps)
+    return info
