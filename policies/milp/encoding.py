@@ -134,13 +134,14 @@ class HorizonEncoder:
         regions: named boxes.
         past: ``P``, samples of history the windows can reach back to.
         relaxed: add a non-negative slack to every requirement (minimum-violation problem).
+        names: a name for each top-level conjunct, for reports (default: its text).
         polytope_sides, within_height, margin: geometry of the 2-norm balls (see geometry).
     """
 
     def __init__(self, formula: Formula, y: cp.Expression, decision: str,
                  regions: Mapping[str, Box], past: int, relaxed: bool = False,
                  polytope_sides: int = 6, within_height: float = 0.5, margin: float = 1e-3,
-                 tolerance: float = 1e-6):
+                 tolerance: float = 1e-6, names: list[str] | None = None):
         self.N, self.d = y.shape
         self.y, self.decision, self.regions = y, decision, dict(regions)
         self.P, self.relaxed = past, relaxed
@@ -156,6 +157,7 @@ class HorizonEncoder:
         self._aux: list[cp.Variable] = []
         self._aux_used = 0
         self.formula = formula
+        self._names = names
         self._encode(formula)
         self._exclusive_pairs()
 
@@ -167,7 +169,8 @@ class HorizonEncoder:
         nnf = to_nnf(formula)
         originals = self._conjuncts(formula)
         for k, c in enumerate(self._conjuncts(nnf)):
-            name = str(originals[k]) if len(originals) == len(self._conjuncts(nnf)) else str(c)
+            name = (self._names[k] if self._names and len(self._names) == len(originals)
+                    else str(originals[k]))
             if isinstance(c, Const):
                 if c.value:
                     continue

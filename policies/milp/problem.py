@@ -147,7 +147,8 @@ class LeaderProblem:
             cons.append(X[1:] == X[:-1] @ A.T + u[1:] @ B.T)
         enc = HorizonEncoder(self.spec.formula, X[:, :3], "y0", self.scenario.regions, self.P,
                              relaxed=relaxed, polytope_sides=self.config.polytope_sides,
-                             within_height=self.config.within_height)
+                             within_height=self.config.within_height,
+                             names=[name for name, _ in self.spec.parts])
         cons += enc.constraints
         cost = cp.sum(up + un) if self.config.objective == "l1" else cp.sum_squares(u)
         if relaxed:
@@ -164,15 +165,19 @@ class LeaderProblem:
         """Forget the previous plan (a new episode: the next solve is the initial one)."""
         self._previous = None
 
-    def bounds(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Reachable box of the leader position at steps ``1..N``, within the hard region."""
+    def bounds(self, x0: np.ndarray, hard: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Box of the leader position at steps ``1..N``: the reachable set under the input
+        bounds, intersected with the hard region (``G in(y0, D)``) where they meet. Every
+        big-M is computed from it, so it must hold for every plan of the problem solved:
+        the relaxed problem, where D may be left, passes ``hard=False``."""
         A, C = self.system.Ad, self.system.C
         free = np.array([C @ np.linalg.matrix_power(A, j + 1) @ x0 for j in range(self.N)])
         lo, hi = free - self._impulse, free + self._impulse
         box = self._main.encoder.hard_box()
-        if box is not None:
-            lo, hi = np.maximum(lo, box[0]), np.minimum(hi, box[1])
-            lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
+        if hard and box is not None:
+            clo, chi = np.maximum(lo, box[0]), np.minimum(hi, box[1])
+            meet = (clo <= chi).all(axis=1)  # where they do not, the problem is infeasible
+            lo[meet], hi[meet] = clo[meet], chi[meet]
         return lo, hi
 
     def solve(self, x0: np.ndarray, past: Mapping[str, np.ndarray],
@@ -182,7 +187,7 @@ class LeaderProblem:
         positions ``-P..0`` and ``future`` every data signal at ``1..N``. ``relaxed`` solves
         the minimum-violation problem instead. ``None`` when no plan was found in time; the
         solve's :class:`SolveRecord` is appended to ``records`` either way."""
-        lo, hi = self.bounds(x0)
+        lo, hi = self.bounds(x0, hard=not relaxed)
         if relaxed:
             if self._relaxed is None:
                 self._relaxed = self._build(relaxed=True)
@@ -260,19 +265,17 @@ class LeaderProblem:
             status = "time_limit"
         return status, built.problem.value, None, float(stats.solve_time or 0.0), "none"
 
-    def _repair(self, h, built: _Built, data, idx: np.ndarray, val: np.ndarray, limit: float
-                ) -> np.ndarray | None:
-        """Complete the shifted plan's binaries into a feasible point: fix them and solve the
-        rest (an LP after presolve); if that fails, free the last steps' binaries (a small
-        sub-MIP). Returns the full column vector, or ``None``."""
-        import highspy as hp
-
+    def _repair(self, h, built: _Built, data, idx: np.ndarray, val: np.ndarray,
+                fixable: np.ndarray, limit: float) -> np.ndarray | None:
+        """Complete the shifted plan's binaries into a feasible point: fix those whose data
+        is unchanged and solve for the rest (a small sub-MIP); if that fails, free the last
+        steps' binaries too. Returns the full column vector, or ``None``."""
         lower = np.array(h.getLp().col_lower_)
         upper = np.array(h.getLp().col_upper_)
         step_of = built.step_of_columns(data, idx)
         budget = max(0.05, 0.25 * limit) if limit > 0 else 5.0
         for free_from in (self.N, self.N - 2, self.N // 2):
-            fix = step_of < free_from
+            fix = fixable & (step_of < free_from)
             h.changeColsBounds(int(fix.sum()), idx[fix].astype(np.int32), val[fix], val[fix])
             h.setOptionValue("time_limit", budget)
             h.run()
@@ -282,7 +285,6 @@ class LeaderProblem:
             h.clearSolver()
             if ok:
                 return x
-        _ = hp
         return None
 
     def _solve_highspy(self, built: _Built, limit: float, now: int):
@@ -300,7 +302,7 @@ class LeaderProblem:
             shift = min(now - self._previous_time, self.N)  # prev[k] is at previous + 1 + k
             prev = self._previous
             shifted = np.vstack([prev[shift:], np.repeat(prev[-1:], shift, axis=0)])
-            start = built.warm_start(shifted, data)
+            start = built.warm_start(shifted, data, shift)
             if start is not None:
                 repaired = self._repair(h, built, data, *start, limit)
                 warm = "rejected"
@@ -329,6 +331,7 @@ class LeaderProblem:
             return status, None, None, h.getRunTime(), warm, rows, cols
         x = np.array(h.getSolution().col_value)
         built.unpack(x, data)
+        built.remember_data()
         obj = float(info.objective_function_value)
         gap = float(info.mip_gap) if math.isfinite(info.mip_gap) else None
         _ = chain, inverse
@@ -363,7 +366,7 @@ class _Built:
     def __init__(self, problem, encoder, x0, up, un, X):
         self.problem, self.encoder, self.x0, self.up, self.un, self.X = (
             problem, encoder, x0, up, un, X)
-        self._highs = None
+        self._last_G: dict[int, np.ndarray] = {}
 
     def columns(self, data, var) -> np.ndarray:
         start = data[cp.settings.PARAM_PROB].var_id_to_col[var.id]
@@ -427,28 +430,49 @@ class _Built:
             self._step_of = step_of
         return np.array([self._step_of[int(i)] for i in idx])
 
-    def warm_start(self, previous: np.ndarray, data):
+    def warm_start(self, previous: np.ndarray, data, shift: int):
         """Binaries for a previous plan's positions ``(N, 3)`` (already shifted to the current
-        steps), classified geometrically with a 1e-6 tolerance (optimal plans sit on faces)."""
+        steps), classified geometrically with a 1e-6 tolerance (optimal plans sit on faces).
+
+        Also says which of them may be fixed when repairing: those whose atom's data did not
+        change since the previous solve (a reset moves one follower's predicted estimates,
+        and only its binaries need to be chosen again). Returns ``(columns, values,
+        fixable)`` or ``None``.
+        """
         y = previous
-        idx, val = [], []
+        idx, val, fixable = [], [], []
         for prim in self.encoder._prims.values():  # noqa: SLF001 - the encoder's own parts
             G = prim.G.value
+            old = self._last_G.get(id(prim))
+            if old is None:
+                same = np.zeros(len(G), dtype=bool)
+            else:
+                old = np.vstack([old[shift:], np.repeat(old[-1:], shift, axis=0)])
+                same = np.all(np.abs(old - G) <= 1e-9, axis=1)
+                same[len(G) - shift:] = False  # steps the previous plan never saw
             rows = y @ prim.H.T  # (N, F)
             if prim.kind == "within":
                 inside = (rows <= G + 1e-6).all(axis=1)
                 idx.append(self.columns(data, prim.binary))
                 val.append(inside.astype(float))
+                fixable.append(same)
             else:
                 margin = rows - G  # >= 0 on a face that proves "outside"
                 best = np.argmax(margin, axis=1)
                 outside = margin[np.arange(len(best)), best] >= -1e-6
                 idx.append(self.columns(data, prim.binary))
                 val.append(outside.astype(float))
+                fixable.append(same)
                 w = prim.bits
                 codes = (best[:, None] >> np.arange(w.shape[1])[None, :]) & 1
                 idx.append(self.columns(data, w))  # column-major, as cvxpy stores it
                 val.append(codes.astype(float).ravel(order="F"))
+                fixable.append(np.tile(same, w.shape[1]))
         if not idx:
             return None
-        return np.concatenate(idx), np.concatenate(val)
+        return np.concatenate(idx), np.concatenate(val), np.concatenate(fixable)
+
+    def remember_data(self) -> None:
+        """Keep this solve's data to tell, next time, which binaries it still fits."""
+        self._last_G = {id(p): p.G.value.copy()
+                        for p in self.encoder._prims.values()}  # noqa: SLF001

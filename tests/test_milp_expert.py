@@ -1,0 +1,96 @@
+"""The MILP expert in closed loop: the paper's guarantees on the realised trajectories."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.monitor import Monitor
+
+import intermittent_env  # noqa: F401
+from intermittent_env.scenarios import get_scenario
+from policies.milp import MILPConfig, MILPExpert
+from policies.milp.closed_loop import run_expert
+from policies.milp.policy import MILPPolicy
+
+
+def _verified_expert(scenario, config=None):
+    """An expert whose every plan is re-checked with the MTL library's exact semantics."""
+    expert = MILPExpert(scenario, config)
+    problem = expert.problem
+    solve = problem.solve
+    expert.broken_plans = []
+
+    def checked(x0, past, future, now, reason="", relaxed=False):
+        plan = solve(x0, past, future, now, reason, relaxed)
+        if plan is not None and not relaxed:
+            broken = problem.verify(plan.positions, past, future)
+            if broken:
+                expert.broken_plans.append((now, broken))
+        return plan
+
+    problem.solve = checked
+    return expert
+
+
+def check_episode(ep):
+    s = ep.scenario
+    assert ep.consensus, "no consensus"
+    assert np.all(ep.max_e1 <= s.V_T), ep.max_e1
+    assert all(ep.service_gaps_ok()), ep.service_steps()
+    assert s.regions["D"].contains(ep.leader_pos).all(), "left D"
+    stations = np.zeros(len(ep.t), dtype=bool)
+    for name in s.stations:
+        stations |= s.regions[name].contains(ep.leader_pos)
+    runs = np.convolve(stations.astype(int), np.ones(7, dtype=int), mode="valid")
+    assert np.all(runs >= 1), "a 7-sample window without a station"
+    if "E" in s.regions:
+        in_e = s.regions["E"].contains(ep.leader_pos).astype(int)
+        assert np.all(np.convolve(in_e, np.ones(3, dtype=int), mode="valid") < 3), "3 in E"
+    assert ep.spec_satisfied_weak()
+    assert ep.fallback_steps == ()
+    assert not any(r.relaxed for r in ep.records)
+
+
+def test_paper_1_closed_loop_meets_the_theorems():
+    scenario = get_scenario("paper-1")
+    expert = _verified_expert(scenario)
+    ep = run_expert(scenario, seed=0, expert=expert)
+    check_episode(ep)
+    assert expert.broken_plans == []
+    assert 25 <= ep.steps <= 60  # the paper's run reached consensus in about 35 steps
+    assert all(r.binaries > 0 and r.rows > 0 for r in ep.records)
+
+
+def test_evaluate_policy_drives_the_gymnasium_env():
+    policy = MILPPolicy("paper-1", MILPConfig(initial_time_limit=10.0))
+    env = Monitor(gym.make("IntermittentMAS-v0", max_episode_steps=6))
+    rewards, lengths = evaluate_policy(policy, env, n_eval_episodes=2,
+                                       return_episode_rewards=True)
+    assert lengths == [6, 6]
+    assert len(policy.expert.records) >= 1 and policy.expert.fallback_steps == []
+
+
+def test_infeasible_full_extent_reading_is_reported_not_fatal(caplog):
+    scenario = get_scenario("paper-1-full")
+    ep = run_expert(scenario, MILPConfig(initial_time_limit=5.0, time_limit=0.5), seed=0,
+                    max_steps=3)
+    relaxed = [r for r in ep.records if r.relaxed]
+    assert relaxed, "the literal box sizes should make the spec unmeetable"
+    names = [n for r in relaxed for n, _ in r.slack]
+    # the stations lie outside D, so recharging and staying in D cannot both hold
+    assert any(n.startswith("phi_p") for n in names), names
+    assert "spec could not be met" in caplog.text
+    assert ep.steps == 3
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["paper-1", "paper-2"])
+@pytest.mark.parametrize("seed,disturbance", [(0, "uniform"), (1, "uniform"), (2, "uniform"),
+                                              (3, "uniform"), (4, "uniform"),
+                                              (0, "worst-case")])
+def test_paper_scenarios_reach_consensus(scenario, seed, disturbance):
+    s = get_scenario(scenario)
+    expert = _verified_expert(s)
+    ep = run_expert(s, seed=seed, disturbance=disturbance, expert=expert)
+    check_episode(ep)
+    assert expert.broken_plans == []
