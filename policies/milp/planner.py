@@ -108,13 +108,15 @@ class MILPExpert:
         """The next sample's knowledge (call after each env step)."""
         self.t += 1
         predicted = self._predict(self.xhat)  # the estimate before this sample's resets
+        region_reset = knowledge.in_feedback & ~knowledge.serviced
+        # lock<i> at a sample is the m_i of the last service *before* it: the lockout that a
+        # pass at this sample is judged against; this sample's service sets the next one
+        self.history.push(knowledge.x0[:3], predicted, region_reset.astype(float),
+                          knowledge.in_feedback, self.m)
         for i in np.flatnonzero(knowledge.serviced):
             e2 = float(np.linalg.norm(self.x_goal - knowledge.estimates[i]))
             self.m[i] = min_dwell_samples(e2, self.scenario.V_T, float(self.k[i]),
                                           self.scenario.Ts)
-        region_reset = knowledge.in_feedback & ~knowledge.serviced
-        self.history.push(knowledge.x0[:3], predicted, region_reset.astype(float),
-                          knowledge.in_feedback, self.m)
         self.xhat = knowledge.estimates.copy()
         self.x0 = knowledge.x0.copy()
         self.plan_step += 1

@@ -7,8 +7,8 @@ knows (Assumption 2), for follower ``i``:
 - ``reset<i>``: 1 at samples where the estimate was reset without a planned pass within
   ``eta`` (``t_0 = 0``, feedback-region resets), else 0;
 - ``free<i>``: 1 while the follower is in the feedback region (released, DESIGN 3.3);
-- ``lock<i>``: the minimum dwell ``m_i`` in force (recomputed at each service, constant
-  between; DESIGN 3.3).
+- ``lock<i>``: the minimum dwell ``m_i`` of the last service before the sample (recomputed
+  at each service, constant between; DESIGN 3.3).
 
 ``phi_1`` (Theorem 1, DESIGN 3.2): after every service the next comes at most ``n_i``
 samples later: ``G ((near_i | reset_i) -> F[1,n_i] (near_i | free_i))``.

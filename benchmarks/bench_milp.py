@@ -1,0 +1,108 @@
+"""MILP expert: real-time re-solves vs a naive rebuild-every-step formulation, and plan cost
+against the optimum, all in one run.
+
+    python benchmarks/bench_milp.py [--scenario paper-1] [--horizon 10] [--optimum 4]
+
+1. Algorithm 1 in closed loop with the real-time settings (one cvxpy problem with
+   Parameters, a time limit of Ts per re-solve, warm starts): replan wall time.
+2. The same re-solves by a naive formulation that rebuilds the cvxpy problem at every step
+   (new ``LeaderProblem``, cold start, same time limit): wall time, build included.
+3. A few of the same re-solves solved to optimality (no time limit): the real-time plan's
+   cost against the optimum.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+
+import numpy as np
+
+from intermittent_env.scenarios import get_scenario
+from policies.milp import MILPConfig, MILPExpert
+from policies.milp.closed_loop import run_expert
+from policies.milp.problem import LeaderProblem
+
+
+def recording_expert(scenario, config):
+    expert = MILPExpert(scenario, config)
+    solve = expert.problem.solve
+    expert.snapshots = []
+
+    def record(x0, past, future, now, reason="", relaxed=False):
+        plan = solve(x0, past, future, now, reason, relaxed)
+        if not relaxed:
+            expert.snapshots.append(dict(x0=x0.copy(), past=past, future=future, now=now,
+                                         record=expert.problem.records[-1]))
+        return plan
+
+    expert.problem.solve = record
+    return expert
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="paper-1")
+    ap.add_argument("--horizon", type=int, default=10)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--optimum", type=int, default=4, help="re-solves solved to optimality")
+    ap.add_argument("--naive", type=int, default=3, help="re-solves by the naive rebuild")
+    ap.add_argument("--optimum-time-limit", type=float, default=600.0)
+    args = ap.parse_args()
+    logging.basicConfig(level=logging.WARNING)
+    scenario = get_scenario(args.scenario)
+    config = MILPConfig(horizon=args.horizon)
+    limit = scenario.Ts
+
+    expert = recording_expert(scenario, config)
+    ep = run_expert(scenario, config, seed=args.seed, expert=expert)
+    shots = [s for s in expert.snapshots if s["now"] > 0]
+    walls = np.array([s["record"].wall_s for s in shots])
+    first = expert.snapshots[0]["record"]
+    print(f"{args.scenario}, N = {args.horizon}, time limit {limit} s per re-solve, 2 cores")
+    print(f"closed loop: consensus {ep.consensus} after {ep.steps} steps, "
+          f"{len(shots)} re-solves, fallback steps {list(ep.fallback_steps)}")
+    print(f"initial solve (before the mission, Algorithm 1 line 3): {first.wall_s:.2f} s, "
+          f"{first.status}")
+    print(f"real-time re-solve wall:  median {np.median(walls):.3f} s, max {walls.max():.3f} s")
+
+    picks = np.linspace(0, len(shots) - 1, min(args.naive, len(shots))).round().astype(int)
+    naive = []
+    for i in picks:
+        s = shots[i]
+        t = time.perf_counter()
+        fresh = LeaderProblem(scenario, MILPConfig(horizon=args.horizon, warm_start=False,
+                                                   initial_time_limit=limit))
+        fresh.solve(s["x0"], s["past"], s["future"], s["now"], "naive")
+        naive.append(time.perf_counter() - t)
+    naive = np.array(naive)
+    print(f"naive rebuild-every-step: median {np.median(naive):.3f} s, max {naive.max():.3f} s "
+          f"({len(naive)} re-solves); real-time/naive median ratio "
+          f"{np.median(walls) / np.median(naive):.2f}")
+
+    picks = np.linspace(0, len(shots) - 1, min(args.optimum, len(shots))).round().astype(int)
+    ratios = []
+    print("plan cost against the optimum (same problem instances):")
+    for i in picks:
+        s = shots[i]
+        exact = LeaderProblem(scenario, MILPConfig(
+            horizon=args.horizon, warm_start=False, time_limit=0,
+            initial_time_limit=args.optimum_time_limit))
+        t = time.perf_counter()
+        plan = exact.solve(s["x0"], s["past"], s["future"], s["now"], "optimum")
+        rec = exact.records[-1]
+        got = s["record"].objective
+        if plan is None or got is None:
+            print(f"  step {s['now']:3d}: no comparison ({rec.status})")
+            continue
+        ratio = got / rec.objective if rec.objective > 1e-9 else 1.0
+        ratios.append(ratio)
+        print(f"  step {s['now']:3d}: real-time {got:8.2f}  optimum {rec.objective:8.2f} "
+              f"({rec.status}, {time.perf_counter() - t:.1f} s)  ratio {ratio:.3f}")
+    if ratios:
+        print(f"cost ratio: median {np.median(ratios):.3f}, max {max(ratios):.3f}")
+
+
+if __name__ == "__main__":
+    main()
