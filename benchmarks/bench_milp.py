@@ -7,8 +7,10 @@ against the optimum, all in one run.
    Parameters, a time limit of Ts per re-solve, warm starts): replan wall time.
 2. The same re-solves by a naive formulation that rebuilds the cvxpy problem at every step
    (new ``LeaderProblem``, cold start, same time limit): wall time, build included.
-3. A few of the same re-solves solved to optimality (no time limit): the real-time plan's
-   cost against the optimum.
+3. The same re-solves solved to optimality (no time limit): the real-time plan's cost
+   against the optimum.
+
+Solve times depend on the machine's load, so the plan costs vary between runs.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ def recording_expert(scenario, config):
 
     def record(x0, past, future, now, reason="", relaxed=False):
         plan = solve(x0, past, future, now, reason, relaxed)
-        if not relaxed:
+        if not relaxed and reason != "anticipate":  # the re-solves Algorithm 1 calls for
             expert.snapshots.append(dict(x0=x0.copy(), past=past, future=future, now=now,
                                          record=expert.problem.records[-1]))
         return plan
@@ -46,26 +48,35 @@ def main() -> None:
     ap.add_argument("--scenario", default="paper-1")
     ap.add_argument("--horizon", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--optimum", type=int, default=4, help="re-solves solved to optimality")
+    ap.add_argument("--optimum", type=int, default=0,
+                    help="re-solves solved to optimality (0: every one)")
     ap.add_argument("--naive", type=int, default=3, help="re-solves by the naive rebuild")
     ap.add_argument("--optimum-time-limit", type=float, default=600.0)
+    ap.add_argument("--every-step", action="store_true", help="re-solve at every sample")
+    ap.add_argument("--time-limit", type=float, default=None, help="s per re-solve")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
     scenario = get_scenario(args.scenario)
-    config = MILPConfig(horizon=args.horizon)
-    limit = scenario.Ts
+    config = MILPConfig(horizon=args.horizon, replan_every_step=args.every_step,
+                        time_limit=args.time_limit)
+    limit = config.time_limit if config.time_limit is not None else 0.9 * scenario.Ts
 
     expert = recording_expert(scenario, config)
     ep = run_expert(scenario, config, seed=args.seed, expert=expert)
     shots = [s for s in expert.snapshots if s["now"] > 0]
     walls = np.array([s["record"].wall_s for s in shots])
     first = expert.snapshots[0]["record"]
-    print(f"{args.scenario}, N = {args.horizon}, time limit {limit} s per re-solve, 2 cores")
+    print(f"{args.scenario}, N = {args.horizon}, time limit {limit} s per re-solve, "
+          f"re-solve {'every step' if args.every_step else 'at services'}, 2 cores")
     print(f"closed loop: consensus {ep.consensus} after {ep.steps} steps, "
           f"{len(shots)} re-solves, fallback steps {list(ep.fallback_steps)}")
     print(f"initial solve (before the mission, Algorithm 1 line 3): {first.wall_s:.2f} s, "
           f"{first.status}")
     print(f"real-time re-solve wall:  median {np.median(walls):.3f} s, max {walls.max():.3f} s")
+    ahead = [r.wall_s for r in ep.records if r.reason == "anticipate"]
+    if ahead:
+        print(f"solves ahead of time (samples between re-solves): {len(ahead)}, "
+              f"max {max(ahead):.3f} s; at most one solve runs in any sample")
 
     picks = np.linspace(0, len(shots) - 1, min(args.naive, len(shots))).round().astype(int)
     naive = []
@@ -81,14 +92,16 @@ def main() -> None:
           f"({len(naive)} re-solves); real-time/naive median ratio "
           f"{np.median(walls) / np.median(naive):.2f}")
 
-    picks = np.linspace(0, len(shots) - 1, min(args.optimum, len(shots))).round().astype(int)
+    count = len(shots) if args.optimum <= 0 else min(args.optimum, len(shots))
+    picks = np.linspace(0, len(shots) - 1, count).round().astype(int)
     ratios = []
-    print("plan cost against the optimum (same problem instances):")
+    print("plan cost against the optimum (the same problem instances, no time limit):")
+    exact = LeaderProblem(scenario, MILPConfig(horizon=args.horizon, warm_start=False,
+                                               time_limit=0, anticipate=False,
+                                               initial_time_limit=args.optimum_time_limit))
     for i in picks:
         s = shots[i]
-        exact = LeaderProblem(scenario, MILPConfig(
-            horizon=args.horizon, warm_start=False, time_limit=0,
-            initial_time_limit=args.optimum_time_limit))
+        exact.reset()
         t = time.perf_counter()
         plan = exact.solve(s["x0"], s["past"], s["future"], s["now"], "optimum")
         rec = exact.records[-1]
@@ -101,7 +114,9 @@ def main() -> None:
         print(f"  step {s['now']:3d}: real-time {got:8.2f}  optimum {rec.objective:8.2f} "
               f"({rec.status}, {time.perf_counter() - t:.1f} s)  ratio {ratio:.3f}")
     if ratios:
-        print(f"cost ratio: median {np.median(ratios):.3f}, max {max(ratios):.3f}")
+        within = np.mean(np.array(ratios) <= 1.25)
+        print(f"cost ratio: median {np.median(ratios):.3f}, max {max(ratios):.3f}, "
+              f"{within:.0%} of re-solves within 25% of the optimum")
 
 
 if __name__ == "__main__":

@@ -24,7 +24,8 @@ def summary(ep: Episode, config: MILPConfig) -> dict:
     s = ep.scenario
     records = ep.records
     initial = [r for r in records if r.reason == "start"]
-    replans = [r for r in records if r.reason != "start"]
+    replans = [r for r in records if r.reason not in ("start", "anticipate")]
+    ahead = [r.wall_s for r in records if r.reason == "anticipate"]
     walls = np.array([r.wall_s for r in replans]) if replans else np.array([np.nan])
     statuses: dict[str, int] = {}
     for r in records:
@@ -44,12 +45,15 @@ def summary(ep: Episode, config: MILPConfig) -> dict:
         "replan_wall_s": {"median": float(np.nanmedian(walls)), "max": float(np.nanmax(walls)),
                           "count": len(replans)},
         "initial_solve_s": float(initial[0].wall_s) if initial else None,
+        "anticipation_solves": {"count": len(ahead), "max_s": max(ahead, default=0.0)},
         "fallback_steps": list(ep.fallback_steps),
         "kept_plan_steps": list(ep.kept_steps),
         "relaxed_steps": [r.step for r in records if r.relaxed],
         "solve_statuses": statuses,
         "horizon": config.horizon,
-        "time_limit_s": config.time_limit if config.time_limit is not None else s.Ts,
+        "time_limit_s": config.time_limit if config.time_limit is not None else 0.9 * s.Ts,
+        "anticipate": config.anticipate,
+        "portfolio": config.portfolio,
         "backend": config.backend,
     }
 

@@ -91,6 +91,7 @@ class MILPExpert:
         self.kept_steps: list[int] = []
         self.relaxed_steps: list[int] = []
         self.plan: Plan | None = None
+        self._anticipated: Plan | None = None
         self.plan_step = 0
         self.history = _History(self.problem.P + 1)
         Q = self.scenario.n_followers
@@ -132,6 +133,8 @@ class MILPExpert:
         if self._replan_reason:
             self._replan(self._replan_reason)
             self._replan_reason = ""
+        elif self.config.anticipate and self.plan is not None:
+            self._anticipate()
         if self.plan is None or self.plan_step >= len(self.plan.inputs):
             self.fallback_steps.append(self.t)
             return self.autopilot.goto_inputs(self.x0[None], self.x0[None, :3])[0]
@@ -180,6 +183,12 @@ class MILPExpert:
         past, future = self.past_data(), self.future_data(in_feedback)
         problem = self.problem
         start = len(problem.records)
+        ahead = self._anticipated
+        if ahead is not None and ahead.time == self.t:
+            problem.warm_start_from(ahead)  # solved ahead for this very sample
+        elif self.plan is not None:
+            problem.warm_start_from(self.plan)
+        self._anticipated = None
         plan = problem.solve(self.x0, past, future, self.t, reason)
         if plan is None and self._remainder_valid(past, future):
             self.kept_steps.append(self.t)  # no new plan in time; the old one still holds
@@ -193,6 +202,42 @@ class MILPExpert:
         self.records.extend(problem.records[start:])
         if plan is not None:
             self.plan, self.plan_step = plan, 0
+
+    def _anticipate(self) -> None:
+        """Solve now the problem expected at the plan's next service (this sample's compute
+        budget would otherwise go unused), so that re-solve starts from a better plan."""
+        plan, t = self.plan, self.t
+        steps = len(plan.inputs)  # type: ignore[union-attr]
+        xhat, hist = self.xhat.copy(), _History(self.history.length)
+        for name in ("y0", "yhat", "reset", "free", "lock"):
+            getattr(hist, name).extend(getattr(self.history, name))
+        free = np.array(self.history.free[-1], dtype=bool)
+        m = self.m.copy()
+        for tau in range(t + 1, plan.time + steps + 1):  # type: ignore[union-attr]
+            state = plan.states[tau - plan.time - 1]  # type: ignore[union-attr]
+            xhat = self._predict(xhat)
+            near = (np.linalg.norm(state[:3] - xhat, axis=1) <= self.scenario.eta) & ~free
+            hist.push(state[:3], xhat, np.zeros(len(m)), free, m)
+            if near.any() or tau == plan.time + steps:  # type: ignore[union-attr]
+                for i in np.flatnonzero(near):
+                    e2 = float(np.linalg.norm(self.x_goal - xhat[i]))
+                    m[i] = min_dwell_samples(e2, self.scenario.V_T, float(self.k[i]),
+                                             self.scenario.Ts)
+                break
+        else:
+            return
+        saved = (self.history, self.xhat, self.m)
+        self.history, self.xhat, self.m = hist, xhat, m
+        past, future = self.past_data(), self.future_data(free)
+        self.history, self.xhat, self.m = saved
+        start = len(self.problem.records)
+        base = self._anticipated if (self._anticipated is not None
+                                     and self._anticipated.time == tau) else plan
+        self.problem.warm_start_from(base)  # type: ignore[arg-type]
+        ahead = self.problem.solve(state, past, future, tau, "anticipate")
+        self.records.extend(self.problem.records[start:])
+        if ahead is not None:
+            self._anticipated = ahead
 
     def _remainder_valid(self, past, future) -> bool:
         if self.plan is None or self.plan_step >= len(self.plan.inputs):

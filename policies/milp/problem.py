@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -37,11 +38,18 @@ __all__ = ["MILPConfig", "SolveRecord", "Plan", "LeaderProblem"]
 class MILPConfig:
     """Settings of the MILP expert.
 
-    ``horizon`` is ``N`` (samples; the paper uses 20, which HiGHS cannot solve in real time,
-    DESIGN 3.6); ``time_limit`` per re-solve in seconds (``None``: ``Ts``, real time; ``0``:
-    no limit); ``initial_time_limit`` for the first solve, made before the mission starts
-    (Algorithm 1, line 3); ``lock_window`` is the largest ``m_i`` encoded; ``objective`` is
-    ``"l1"`` or ``"l2"`` (needs a mixed-integer QP solver such as Gurobi or SCIP).
+    - ``horizon``: ``N`` in samples (the paper uses 20, which HiGHS cannot solve in real
+      time, DESIGN 3.6).
+    - ``time_limit``: seconds per re-solve (``None``: ``0.9 Ts``, so the re-solve, overheads
+      included, fits in one sample; ``0``: no limit). ``initial_time_limit``: for the first
+      solve, made before the mission starts (Algorithm 1, line 3).
+    - ``anticipate``: spend the samples between re-solves solving, ahead of time, the problem
+      expected at the plan's next service (the reset assumed to move nothing), and
+      warm-start that re-solve from it.
+    - ``portfolio``: HiGHS runs with different seeds sharing each solve's time, one per
+      core; the best incumbent is kept (``highspy`` backend).
+    - ``lock_window``: the largest ``m_i`` encoded; ``objective``: ``"l1"`` or ``"l2"``
+      (the paper's 2-norm; needs a mixed-integer QP solver such as Gurobi or SCIP).
     """
 
     horizon: int = 10
@@ -52,11 +60,12 @@ class MILPConfig:
     mip_rel_gap: float = 1e-4
     warm_start: bool = True
     replan_every_step: bool = False
+    anticipate: bool = True
     lock_window: int = 10
     polytope_sides: int = 6
     within_height: float = 0.5
     relax_weight: float = 1e3
-    threads: int = 1
+    portfolio: int = 2
     heuristic_effort: float = 0.05
 
     def __post_init__(self) -> None:
@@ -95,11 +104,17 @@ class SolveRecord:
 
 @dataclass(frozen=True)
 class Plan:
-    """A planned input sequence ``(N, 4)`` and the predicted positions ``(N, 3)``."""
+    """A plan made at sample ``time``: inputs ``(N, 4)`` for samples ``time..time+N-1`` and
+    the leader states ``(N, 8)`` (positions ``(N, 3)``) at samples ``time+1..time+N``."""
 
     inputs: np.ndarray
-    positions: np.ndarray
+    states: np.ndarray
     record: SolveRecord
+    time: int
+
+    @property
+    def positions(self) -> np.ndarray:
+        return self.states[:, :3]
 
 
 class LeaderProblem:
@@ -165,6 +180,10 @@ class LeaderProblem:
         """Forget the previous plan (a new episode: the next solve is the initial one)."""
         self._previous = None
 
+    def warm_start_from(self, plan: Plan) -> None:
+        """Warm-start the next solve from ``plan`` (shifted to the solve's sample)."""
+        self._previous, self._previous_time = plan.positions, plan.time
+
     def bounds(self, x0: np.ndarray, hard: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Box of the leader position at steps ``1..N``: the reachable set under the input
         bounds, intersected with the hard region (``G in(y0, D)``) where they meet. Every
@@ -218,7 +237,7 @@ class LeaderProblem:
         built.x0.value = np.asarray(x0, float)
         built.encoder.set_values(past, future, lo, hi, now)
         limit = self.config.time_limit
-        limit = self.scenario.Ts if limit is None else limit
+        limit = 0.9 * self.scenario.Ts if limit is None else limit
         if self._previous is None and built is self._main:
             limit = self.config.initial_time_limit
         if self.config.backend == "cvxpy" or self.miqp_solver is not None:
@@ -237,9 +256,9 @@ class LeaderProblem:
             log.info("solve at %d (%s): %s", now, reason, status)
             return None
         u = built.up.value - built.un.value
-        y = built.X.value[:, :3]
-        self._previous, self._previous_time = y, now
-        return Plan(u, y, record)
+        states = built.X.value.copy()
+        self._previous, self._previous_time = states[:, :3], now
+        return Plan(u, states, record, now)
 
     def _solve_cvxpy(self, built: _Built, limit: float):
         if self.miqp_solver is not None:  # the paper's 2-norm objective
@@ -250,7 +269,7 @@ class LeaderProblem:
             status = "optimal" if built.problem.status == "optimal" else built.problem.status
             stats = built.problem.solver_stats
             return status, built.problem.value, None, float(stats.solve_time or 0.0), "none"
-        opts = {"mip_rel_gap": self.config.mip_rel_gap, "threads": self.config.threads}
+        opts = {"mip_rel_gap": self.config.mip_rel_gap}
         if limit > 0:
             opts["time_limit"] = limit
         try:
@@ -264,6 +283,13 @@ class LeaderProblem:
         if status == "time_limit_feasible" and built.X.value is None:
             status = "time_limit"
         return status, built.problem.value, None, float(stats.solve_time or 0.0), "none"
+
+    def _options(self, h, limit: float, seed: int) -> None:
+        h.setOptionValue("time_limit", float(limit) if limit > 0 else math.inf)
+        h.setOptionValue("mip_rel_gap", self.config.mip_rel_gap)
+        h.setOptionValue("threads", 1)
+        h.setOptionValue("random_seed", seed)
+        h.setOptionValue("mip_heuristic_effort", self.config.heuristic_effort)
 
     def _repair(self, h, built: _Built, data, idx: np.ndarray, val: np.ndarray,
                 fixable: np.ndarray, limit: float) -> np.ndarray | None:
@@ -292,32 +318,40 @@ class LeaderProblem:
 
         data, chain, inverse = built.problem.get_problem_data(cp.HIGHS)
         h = built.highs_model(data)
-        h.setOptionValue("time_limit", float(limit) if limit > 0 else math.inf)
-        h.setOptionValue("mip_rel_gap", self.config.mip_rel_gap)
-        h.setOptionValue("threads", self.config.threads)
-        h.setOptionValue("mip_heuristic_effort", self.config.heuristic_effort)
+        self._options(h, limit, seed=0)
         warm = "none"
         t0 = time.perf_counter()
-        if self.config.warm_start and self._previous is not None:
+        start_point = None
+        if self.config.warm_start and self._previous is not None and now >= self._previous_time:
             shift = min(now - self._previous_time, self.N)  # prev[k] is at previous + 1 + k
             prev = self._previous
             shifted = np.vstack([prev[shift:], np.repeat(prev[-1:], shift, axis=0)])
             start = built.warm_start(shifted, data, shift)
             if start is not None:
-                repaired = self._repair(h, built, data, *start, limit)
-                warm = "rejected"
-                if repaired is not None:
-                    h.setSolution(_highs_solution(repaired))
-                    warm = "accepted"
-        if limit > 0:
-            h.setOptionValue("time_limit", max(1e-3, float(limit) - (time.perf_counter() - t0)))
-        h.run()
+                start_point = self._repair(h, built, data, *start, limit)
+                warm = "rejected" if start_point is None else "accepted"
+        left = max(1e-3, float(limit) - (time.perf_counter() - t0)) if limit > 0 else 0.0
+        # a portfolio over the cores: the same model, different random seeds, best kept
+        solvers = [h] + [built.highs_model(data) for _ in range(self.config.portfolio - 1)]
+        for k, solver in enumerate(solvers):
+            self._options(solver, left, seed=k)
+            if start_point is not None:
+                solver.setSolution(_highs_solution(start_point))
+        if len(solvers) == 1:
+            h.run()
+        else:
+            threads = [threading.Thread(target=solver.run) for solver in solvers]
+            for th in threads:
+                th.start()
+            for th in threads:
+                th.join()
+        h = min(solvers, key=_incumbent)
         model_status = h.getModelStatus()
         info = h.getInfo()
         rows, cols = h.getNumRow(), h.getNumCol()
         has_solution = info.primal_solution_status == 2  # kSolutionStatusFeasible
         name = h.modelStatusToString(model_status).lower()
-        if model_status == hp.HighsModelStatus.kOptimal:
+        if any(sv.getModelStatus() == hp.HighsModelStatus.kOptimal for sv in solvers):
             status = "optimal"
         elif has_solution:
             status = "time_limit_feasible" if "time" in name else "feasible"
@@ -325,8 +359,6 @@ class LeaderProblem:
             status = "infeasible"
         else:
             status = "time_limit" if "time" in name else name
-        if warm == "accepted" and info.mip_node_count == 0 and not has_solution:
-            warm = "rejected"
         if not has_solution:
             return status, None, None, h.getRunTime(), warm, rows, cols
         x = np.array(h.getSolution().col_value)
@@ -349,6 +381,12 @@ def miqp_solver() -> str:
     raise ValueError(
         "objective='l2' (the paper's 2-norm) needs a mixed-integer QP solver; none of "
         f"{', '.join(MIQP_SOLVERS)} is installed (HiGHS has no MIQP). Use objective='l1'.")
+
+
+def _incumbent(h) -> float:
+    """A solver's objective, ``inf`` without a feasible point."""
+    info = h.getInfo()
+    return info.objective_function_value if info.primal_solution_status == 2 else math.inf
 
 
 def _highs_solution(x: np.ndarray):
