@@ -24,11 +24,13 @@ def _reproduce(args: argparse.Namespace) -> int:
 
     from .reproduce import reproduce
 
-    config = MILPConfig(horizon=args.horizon, time_limit=args.time_limit, backend=args.backend)
+    config = MILPConfig(horizon=args.horizon, time_limit=args.time_limit, backend=args.backend,
+                        initial_time_limit=args.initial_time_limit)
     scenarios = ["paper-1", "paper-2"] if args.all else [args.scenario]
     for name in scenarios:
         out = Path(args.out) / name if args.all else Path(args.out)
-        info = reproduce(name, out, seed=args.seed, disturbance=args.disturbance, config=config)
+        info = reproduce(name, out, seed=args.seed, disturbance=args.disturbance, config=config,
+                         max_steps=args.max_steps)
         keys = ("scenario", "consensus_reached", "steps", "max_e1", "service_gaps_within_n",
                 "spec_satisfied_weak", "replan_wall_s", "fallback_steps")
         print(json.dumps({k: info[k] for k in keys}))
@@ -59,7 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--horizon", type=int, default=10, help="N, samples (the paper: 20)")
     p.add_argument("--time-limit", type=float, default=None,
                    help="seconds per re-solve (default: Ts, real time; 0: none)")
+    p.add_argument("--initial-time-limit", type=float, default=60.0,
+                   help="seconds for the first solve, before the mission starts")
     p.add_argument("--backend", default="highspy", choices=["highspy", "cvxpy"])
+    p.add_argument("--max-steps", type=int, default=None,
+                   help="stop after this many samples (default: the scenario's episode length)")
     p.add_argument("--out", default="out/reproduce")
     p.set_defaults(func=_reproduce)
     return parser

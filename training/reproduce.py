@@ -120,10 +120,11 @@ def _figures(ep: Episode, out: Path) -> None:
 
 
 def reproduce(scenario: str, out: Path, seed: int = 0, disturbance: str = "uniform",
-              config: MILPConfig | None = None) -> dict:
+              config: MILPConfig | None = None, max_steps: int | None = None) -> dict:
     """One closed-loop run of the MILP expert, saved into ``out``."""
     config = config or MILPConfig()
-    ep = run_expert(get_scenario(scenario), config, seed=seed, disturbance=disturbance)
+    ep = run_expert(get_scenario(scenario), config, seed=seed, disturbance=disturbance,
+                    max_steps=max_steps)
     info = save_episode(ep, config, out)
     log.info("%s: consensus %s after %d steps", scenario, ep.consensus, ep.steps)
     return info

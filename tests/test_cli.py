@@ -1,0 +1,35 @@
+"""The command line: reproduce and rollout write what the README promises."""
+
+import json
+
+import numpy as np
+
+from training.cli import main
+
+
+def test_reproduce_writes_summary_trajectory_and_figures(tmp_path):
+    out = tmp_path / "rep"
+    assert main(["reproduce", "--scenario", "paper-2", "--max-steps", "4",
+                 "--initial-time-limit", "5", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("scenario", "seed", "disturbance", "consensus_reached", "steps", "max_e1",
+                "V_T", "n", "spec_satisfied_weak", "service_steps", "replan_wall_s",
+                "fallback_steps"):
+        assert key in summary, key
+    assert summary["scenario"] == "paper-2" and summary["steps"] == 4
+    assert summary["n"] == [6, 7, 7] and len(summary["max_e1"]) == 3
+    assert set(summary["replan_wall_s"]) == {"median", "max", "count"}
+    traj = np.load(out / "trajectory.npz")
+    T = summary["steps"] + 1
+    assert traj["t"].shape == (T,) and traj["leader_pos"].shape == (T, 3)
+    assert traj["follower_pos"].shape == (T, 3, 3) and traj["follower_est"].shape == (T, 3, 3)
+    assert traj["leader_input"].shape == (T, 4) and traj["serviced"].dtype == bool
+    for name in ("a_inputs", "b_trajectories", "c_e1", "d_e2"):
+        assert (out / f"{name}.png").stat().st_size > 1000
+
+
+def test_rollout_and_errors(tmp_path, capsys):
+    assert main(["rollout", "--policy", "random", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "rollout.png").exists()
+    assert main(["reproduce", "--scenario", "paper-9", "--out", str(tmp_path)]) == 2
+    assert "unknown scenario" in capsys.readouterr().err
