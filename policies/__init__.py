@@ -1,7 +1,11 @@
-"""Leader and follower policies: the paper's follower law and baseline leaders."""
+"""Leader and follower policies: the MILP expert (Algorithm 1), the paper's follower law
+and baseline leaders."""
 
 from .base import Policy
 from .follower_law import FollowerLaw
 from .heuristic import EarliestDeadlineFirst, RandomTargets
+from .milp import MILPConfig, MILPExpert
+from .milp.policy import MILPPolicy
 
-__all__ = ["EarliestDeadlineFirst", "FollowerLaw", "Policy", "RandomTargets"]
+__all__ = ["EarliestDeadlineFirst", "FollowerLaw", "MILPConfig", "MILPExpert", "MILPPolicy",
+           "Policy", "RandomTargets"]

@@ -53,7 +53,8 @@ def check_episode(ep):
 
 def test_paper_1_closed_loop_meets_the_theorems():
     scenario = get_scenario("paper-1")
-    expert = _verified_expert(scenario)
+    # a generous time limit: this checks the guarantees, not real time (see the benchmark)
+    expert = _verified_expert(scenario, MILPConfig(time_limit=1.0))
     ep = run_expert(scenario, seed=0, expert=expert)
     check_episode(ep)
     assert expert.broken_plans == []
