@@ -316,7 +316,7 @@ class LeaderProblem:
     def _solve_highspy(self, built: _Built, limit: float, now: int):
         import highspy as hp
 
-        data, chain, inverse = built.problem.get_problem_data(cp.HIGHS)
+        data, _, _ = built.problem.get_problem_data(cp.HIGHS)
         h = built.highs_model(data)
         self._options(h, limit, seed=0)
         warm = "none"
@@ -366,7 +366,6 @@ class LeaderProblem:
         built.remember_data()
         obj = float(info.objective_function_value)
         gap = float(info.mip_gap) if math.isfinite(info.mip_gap) else None
-        _ = chain, inverse
         return status, obj, gap, h.getRunTime(), warm, rows, cols
 
 
