@@ -37,6 +37,17 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train(args: argparse.Namespace) -> int:
+    from .train import load_config, train
+
+    config = load_config(args.config or f"training/configs/{args.algo}.yaml", args.algo,
+                         args.env)
+    result = train(config, args.timesteps, args.seed, Path(args.out), resume=args.resume,
+                   vec=args.vec, progress_bar=not args.no_progress)
+    print(json.dumps(result))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="intermittent-mas",
@@ -68,6 +79,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stop after this many samples (default: the scenario's episode length)")
     p.add_argument("--out", default="out/reproduce")
     p.set_defaults(func=_reproduce)
+
+    p = sub.add_parser("train", help="train a learned leader with Stable-Baselines3")
+    p.add_argument("--algo", default="ppo", choices=["ppo", "sac", "td3"])
+    p.add_argument("--env", default="IntermittentMAS-v0")
+    p.add_argument("--config", default=None,
+                   help="zoo-style YAML (default: training/configs/<algo>.yaml)")
+    p.add_argument("--timesteps", type=int, default=200_000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="runs/ppo")
+    p.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
+    p.add_argument("--vec", default="subproc", choices=["subproc", "dummy"])
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_train)
     return parser
 
 

@@ -1,0 +1,183 @@
+"""``intermittent-mas train``: Stable-Baselines3 on the Gymnasium envs, resumable.
+
+A run folder holds everything: ``config.yaml`` (the resolved hyperparameters), TensorBoard
+logs in ``tb/``, checkpoints in ``checkpoints/`` (model and VecNormalize statistics every
+``checkpoint_freq`` steps), ``eval/`` (EvalCallback: ``evaluations.npz``, ``best_model.zip``),
+the final ``model.zip`` and ``vecnormalize.pkl``, and ``evaluation.json``.
+
+SB3 model files are pickles: loading one runs code. Load only your own.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import re
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+import intermittent_env  # noqa: F401  (registers the ids)
+
+log = logging.getLogger(__name__)
+
+__all__ = ["TrainConfig", "load_config", "train", "ALGOS"]
+
+ALGOS = ("ppo", "sac", "td3")
+_TRAINING_KEYS = {"policy", "n_envs", "normalize", "env_kwargs", "eval_freq", "eval_episodes",
+                  "checkpoint_freq"}
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One algorithm's settings on one env id (an entry of a zoo-style YAML file)."""
+
+    algo: str
+    env_id: str
+    policy: str = "MlpPolicy"
+    n_envs: int = 2
+    normalize: dict[str, Any] = field(default_factory=dict)  # VecNormalize kwargs; {} = off
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    eval_freq: int = 10_000
+    eval_episodes: int = 10
+    checkpoint_freq: int = 10_000
+    hyperparams: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGOS:
+            raise ValueError(f"algo must be one of {ALGOS}, got {self.algo!r}")
+        if self.n_envs < 1 or self.eval_freq < 1 or self.checkpoint_freq < 1:
+            raise ValueError("n_envs, eval_freq and checkpoint_freq must be >= 1")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"algo": self.algo, "env_id": self.env_id, "policy": self.policy,
+                "n_envs": self.n_envs, "normalize": self.normalize,
+                "env_kwargs": self.env_kwargs, "eval_freq": self.eval_freq,
+                "eval_episodes": self.eval_episodes, "checkpoint_freq": self.checkpoint_freq,
+                "hyperparams": self.hyperparams}
+
+
+def load_config(path: str | os.PathLike, algo: str, env_id: str) -> TrainConfig:
+    """The entry for ``env_id`` of a zoo-style YAML file (data only, ``safe_load``)."""
+    path = Path(path)
+    data = yaml.safe_load(path.read_text())
+    if not isinstance(data, dict) or env_id not in data:
+        known = ", ".join(data) if isinstance(data, dict) else "none"
+        raise ValueError(f"{path}: no entry for {env_id!r} (entries: {known})")
+    entry = dict(data[env_id])
+    normalize = _vecnormalize_kwargs(entry.pop("normalize", False))
+    kwargs = {k: entry.pop(k) for k in list(entry) if k in _TRAINING_KEYS}
+    return TrainConfig(algo=algo, env_id=env_id, normalize=normalize, hyperparams=entry,
+                       **kwargs)
+
+
+def _vecnormalize_kwargs(raw: bool | dict) -> dict[str, Any]:
+    """``normalize: true`` (observations and rewards), ``false``, or VecNormalize kwargs."""
+    if raw is True:
+        return {"norm_obs": True, "norm_reward": True}
+    return dict(raw) if raw else {}
+
+
+def _algo_class(name: str):
+    from stable_baselines3 import PPO, SAC, TD3
+
+    return {"ppo": PPO, "sac": SAC, "td3": TD3}[name]
+
+
+def _make_vec(config: TrainConfig, n_envs: int, seed: int, vec: str):
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    cls = SubprocVecEnv if vec == "subproc" and n_envs > 1 else DummyVecEnv
+    return make_vec_env(config.env_id, n_envs=n_envs, seed=seed, vec_env_cls=cls,
+                        env_kwargs=config.env_kwargs)
+
+
+def _latest_checkpoint(folder: Path) -> tuple[Path, Path | None, int] | None:
+    best = None
+    for p in folder.glob("rl_model_*_steps.zip"):
+        steps = int(re.search(r"_(\d+)_steps", p.name).group(1))  # type: ignore[union-attr]
+        if best is None or steps > best[2]:
+            norm = folder / f"rl_model_vecnormalize_{steps}_steps.pkl"
+            best = (p, norm if norm.exists() else None, steps)
+    return best
+
+
+def _atomic_json(path: Path, data: dict) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    with os.fdopen(fd, "w") as fh:
+        json.dump(data, fh, indent=2)
+    os.replace(tmp, path)
+
+
+def train(config: TrainConfig, timesteps: int, seed: int, out: str | os.PathLike,
+          resume: bool = False, vec: str = "subproc", progress_bar: bool = True) -> dict:
+    """Train (or resume) a run; returns the final evaluation."""
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    out = Path(out)
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    (out / "config.yaml").write_text(yaml.safe_dump(
+        config.to_dict() | {"timesteps": timesteps, "seed": seed}, sort_keys=False))
+    env = _make_vec(config, config.n_envs, seed, vec)
+    eval_env = _make_vec(config, 1, seed + 10_000, "dummy")
+    checkpoint = _latest_checkpoint(out / "checkpoints") if resume else None
+    if config.normalize:
+        if checkpoint is not None and checkpoint[1] is not None:
+            env = VecNormalize.load(str(checkpoint[1]), env)
+        else:
+            env = VecNormalize(env, **config.normalize)
+        eval_env = VecNormalize(eval_env, training=False, norm_reward=False,
+                                norm_obs=config.normalize.get("norm_obs", True))
+    algo = _algo_class(config.algo)
+    if checkpoint is not None:
+        model = algo.load(str(checkpoint[0]), env=env, tensorboard_log=str(out / "tb"))
+        log.info("resumed from %s (%d steps)", checkpoint[0].name, checkpoint[2])
+    else:
+        model = algo(config.policy, env, seed=seed, verbose=0, tensorboard_log=str(out / "tb"),
+                     **config.hyperparams)
+    per_env = max(1, config.n_envs)
+    callbacks = CallbackList([
+        CheckpointCallback(save_freq=max(1, config.checkpoint_freq // per_env),
+                           save_path=str(out / "checkpoints"),
+                           save_vecnormalize=bool(config.normalize)),
+        EvalCallback(eval_env, n_eval_episodes=config.eval_episodes,
+                     eval_freq=max(1, config.eval_freq // per_env),
+                     best_model_save_path=str(out / "eval"), log_path=str(out / "eval"),
+                     deterministic=True, verbose=0),
+    ])
+    if config.normalize:  # the evaluation env must see the training statistics
+        callbacks.callbacks[1].eval_env.obs_rms = env.obs_rms  # type: ignore[attr-defined]
+    remaining = max(0, timesteps - model.num_timesteps)
+    if remaining:
+        model.learn(total_timesteps=remaining, callback=callbacks, progress_bar=progress_bar,
+                    reset_num_timesteps=checkpoint is None, tb_log_name=config.algo)
+    model.save(out / "model.zip")
+    if config.normalize:
+        env.save(str(out / "vecnormalize.pkl"))
+        eval_env.obs_rms = env.obs_rms
+    successes: list[bool] = []
+
+    def count(local: dict, _global: dict) -> None:
+        if local["done"]:
+            successes.append(bool(local["info"].get("is_success", False)))
+
+    rewards, lengths = evaluate_policy(model, eval_env, n_eval_episodes=config.eval_episodes,
+                                       deterministic=True, return_episode_rewards=True,
+                                       callback=count)
+    result = {"timesteps": int(model.num_timesteps), "mean_reward": float(np.mean(rewards)),
+              "std_reward": float(np.std(rewards)), "mean_length": float(np.mean(lengths)),
+              "success_rate": float(np.mean(successes)) if successes else 0.0,
+              "episodes": len(rewards)}
+    _atomic_json(out / "evaluation.json", result)
+    env.close()
+    eval_env.close()
+    return result
+
