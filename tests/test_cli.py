@@ -33,3 +33,19 @@ def test_rollout_and_errors(tmp_path, capsys):
     assert (tmp_path / "rollout.png").exists()
     assert main(["reproduce", "--scenario", "paper-9", "--out", str(tmp_path)]) == 2
     assert "unknown scenario" in capsys.readouterr().err
+
+
+def test_evaluate_writes_tables_and_figures(tmp_path):
+    out = tmp_path / "eval"
+    assert main(["evaluate", "--policy", "heuristic", "--policy", "random", "--episodes", "2",
+                 "--seed", "1000", "--out", str(out)]) == 0
+    results = json.loads((out / "results.json").read_text())
+    assert [r["policy"] for r in results["results"]] == ["heuristic", "random"]
+    for r in results["results"]:
+        assert 0 <= r["success_rate"] <= 1 and r["episodes"] == 2
+        assert r["latency_p95_ms"] >= r["latency_median_ms"] > 0
+    assert [e["seed"] for e in results["per_episode"]["random"]] == [1000, 1001]
+    assert (out / "results.csv").read_text().startswith("policy,")
+    assert "| heuristic |" in (out / "results.md").read_text()
+    for name in ("metrics.png", "trajectory_heuristic.png", "trajectory_random.png"):
+        assert (out / name).stat().st_size > 1000

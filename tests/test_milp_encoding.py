@@ -11,7 +11,7 @@ from intermittent_env.mtl import Box, necessary_length, parse, satisfaction_sign
 from policies.milp.encoding import EncodingError, HorizonEncoder, to_nnf
 from policies.milp.geometry import circumscribed, inscribed
 
-STRICT = 1e-3 + 1e-6  # the encoder's margin for strict comparisons (and its tolerance)
+STRICT = 1e-3 + 1e-3  # the encoder's margin for strict comparisons plus its tolerance
 LEVELS = (0.0, 2.0, 2.0 + STRICT, 5.0, 8.0)  # every threshold below, and just past 2
 
 
@@ -69,7 +69,9 @@ def test_optimum_matches_enumeration(text, past):
             assert problem.status == "infeasible"
             continue
         assert problem.status == "optimal", (text, now)
-        assert problem.value == pytest.approx(expected, abs=1e-4), (text, now)
+        # every atom is enforced 1 mm inside (the encoder's tolerance): at most 2 mm a sample
+        assert problem.value == pytest.approx(expected, abs=horizon * 2 * STRICT), (text, now)
+        assert problem.value >= expected - 1e-9
 
 
 def test_infeasible_spec_is_infeasible():

@@ -48,6 +48,16 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _evaluate(args: argparse.Namespace) -> int:
+    from .evaluate import evaluate
+
+    env_kwargs = {"start_shift": args.start_shift, "disturbance_scale": args.disturbance_scale}
+    rows = evaluate(args.policy or ["heuristic"], args.env, args.scenario, args.episodes,
+                    args.seed, Path(args.out), env_kwargs)
+    print((Path(args.out) / "results.md").read_text())
+    return 0 if rows else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="intermittent-mas",
@@ -92,6 +102,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--vec", default="subproc", choices=["subproc", "dummy"])
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
+
+    p = sub.add_parser("evaluate", help="evaluate policies on the same held-out seeds")
+    p.add_argument("--policy", action="append",
+                   help="milp, heuristic, random or ppo|sac|td3:PATH (repeat the option)")
+    p.add_argument("--env", default="IntermittentMAS-v0")
+    p.add_argument("--scenario", default="paper-1")
+    p.add_argument("--episodes", type=int, default=50)
+    p.add_argument("--seed", type=int, default=1000)
+    p.add_argument("--start-shift", type=float, default=0.0, help="perturbed starts (m)")
+    p.add_argument("--disturbance-scale", type=float, default=1.0)
+    p.add_argument("--out", default="out/evaluate")
+    p.set_defaults(func=_evaluate)
     return parser
 
 

@@ -63,6 +63,7 @@ class Mission:
         self.last_events = events
         self.last_terms = {k: np.zeros(self.n_envs) for k in TERMS}
         self.last_cost = np.zeros(self.n_envs)
+        self.last_input = np.zeros((self.n_envs, 4))
         return events
 
     def _observe_spec(self) -> np.ndarray:
@@ -83,6 +84,7 @@ class Mission:
         """Advance by one sample. ``leader_actions`` are validated actions, one per env."""
         sim, w = self.sim, self.weights
         u = self.actions.inputs(sim, leader_actions)
+        self.last_input = np.minimum(np.maximum(u, -self.actions.bound), self.actions.bound)
         e2_before = sim.e2
         events = sim.step(u, follower_u)
         spec_change = self._observe_spec()
@@ -126,6 +128,8 @@ class Mission:
             "lockout_left": sim.lockout_left[e],
             "min_dwell": sim.m[e].copy(),
             "overdue": ev.overdue[e].copy(),
+            "newly_overdue": ev.newly_overdue[e].copy(),
+            "leader_input": self.last_input[e].copy(),
             "lockout_violations": ev.lockout_violation[e].copy(),
             "spec_weak": m.weak,
             "spec_strong": m.strong,

@@ -135,13 +135,16 @@ class HorizonEncoder:
         past: ``P``, samples of history the windows can reach back to.
         relaxed: add a non-negative slack to every requirement (minimum-violation problem).
         names: a name for each top-level conjunct, for reports (default: its text).
+        tolerance: every atom is enforced this much inside (1 mm by default), so plans stay
+            right when the state they start from is known only to float32 precision (the
+            Gymnasium observation) or sit on a face.
         polytope_sides, within_height, margin: geometry of the 2-norm balls (see geometry).
     """
 
     def __init__(self, formula: Formula, y: cp.Expression, decision: str,
                  regions: Mapping[str, Box], past: int, relaxed: bool = False,
                  polytope_sides: int = 6, within_height: float = 0.5, margin: float = 1e-3,
-                 tolerance: float = 1e-6, names: list[str] | None = None):
+                 tolerance: float = 1e-3, names: list[str] | None = None):
         self.N, self.d = y.shape
         self.y, self.decision, self.regions = y, decision, dict(regions)
         self.P, self.relaxed = past, relaxed
