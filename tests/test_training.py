@@ -5,6 +5,7 @@ import json
 import gymnasium as gym
 from stable_baselines3 import PPO
 from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.monitor import Monitor
 
 from training.train import TrainConfig, load_config, train
 
@@ -26,7 +27,7 @@ def test_train_resume_save_load_evaluate(tmp_path):
     assert json.loads((out / "evaluation.json").read_text())["timesteps"] == 2048
     model = PPO.load(out / "model.zip")
     assert model.num_timesteps == 2048
-    env = gym.make("IntermittentMAS-v0", action_type="target", max_episode_steps=20)
+    env = Monitor(gym.make("IntermittentMAS-v0", action_type="target", max_episode_steps=20))
     rewards, lengths = evaluate_policy(model, env, n_eval_episodes=1,
                                        return_episode_rewards=True)
     assert lengths == [20]
