@@ -58,6 +58,16 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0 if rows else 1
 
 
+def _imitate(args: argparse.Namespace) -> int:
+    from .imitation import imitate
+
+    summary = imitate(args.scenario, args.action_type, args.episodes, args.seed, Path(args.out),
+                      args.dagger_rounds, args.dagger_episodes, args.finetune_timesteps,
+                      args.epochs, args.workers, args.max_steps)
+    print(json.dumps(summary))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="intermittent-mas",
@@ -114,6 +124,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--disturbance-scale", type=float, default=1.0)
     p.add_argument("--out", default="out/evaluate")
     p.set_defaults(func=_evaluate)
+
+    p = sub.add_parser("imitate", help="clone the MILP expert (demonstrations, BC, DAgger, "
+                                       "PPO fine-tuning)")
+    p.add_argument("--scenario", default="paper-1")
+    p.add_argument("--action-type", default="velocity", choices=["input", "velocity", "target"])
+    p.add_argument("--episodes", type=int, default=10, help="expert episodes to record")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--dagger-rounds", type=int, default=0)
+    p.add_argument("--dagger-episodes", type=int, default=2)
+    p.add_argument("--finetune-timesteps", type=int, default=0)
+    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--workers", type=int, default=2, help="processes recording episodes")
+    p.add_argument("--max-steps", type=int, default=None, help="cap each episode (samples)")
+    p.add_argument("--out", default="runs/imitate")
+    p.set_defaults(func=_imitate)
     return parser
 
 

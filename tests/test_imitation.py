@@ -1,0 +1,53 @@
+"""Behavioural cloning: a cloned policy reproduces its demonstrator on held-out states."""
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3 import PPO
+
+from policies import EarliestDeadlineFirst
+from training.cli import main
+from training.imitation import Demonstrations, behaviour_cloning, load_demonstrations
+
+
+def _demos(policy, seeds, steps=60):
+    env = gym.make("IntermittentMAS-v0", action_type="target", start_shift=10.0)
+    obs_all, act_all = [], []
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        for _ in range(steps):
+            action, _ = policy.predict(obs)
+            obs_all.append(obs)
+            act_all.append(int(action))
+            obs, _, term, trunc, _ = env.step(action)
+            if term or trunc:
+                break
+    return Demonstrations(np.array(obs_all, np.float32), np.array(act_all))
+
+
+def test_cloned_policy_matches_its_demonstrator_on_held_out_states():
+    """Threshold: at least 80% of held-out decisions of the earliest-deadline-first leader
+    (a deterministic function of the observation) are reproduced after cloning."""
+    teacher = EarliestDeadlineFirst()
+    train, held_out = _demos(teacher, range(20)), _demos(teacher, range(100, 103))
+    env = gym.make("IntermittentMAS-v0", action_type="target")
+    model = PPO("MlpPolicy", env, seed=0, policy_kwargs={"net_arch": [128, 128]})
+    before = np.mean(model.predict(held_out.observations, deterministic=True)[0]
+                     == held_out.actions)
+    losses = behaviour_cloning(model, train, epochs=100)
+    after = np.mean(model.predict(held_out.observations, deterministic=True)[0]
+                    == held_out.actions)
+    assert losses[-1] < losses[0]
+    assert after >= 0.8, (before, after)
+    assert after > before
+
+
+def test_imitate_records_the_expert_and_writes_a_model(tmp_path):
+    out = tmp_path / "bc"
+    assert main(["imitate", "--action-type", "target", "--episodes", "1", "--max-steps", "4",
+                 "--epochs", "2", "--workers", "1", "--finetune-timesteps", "64",
+                 "--out", str(out)]) == 0
+    demos = load_demonstrations(out / "demos")
+    assert len(demos) == 4 and demos.observations.shape == (4, 94)
+    assert set(demos.actions.tolist()) <= set(range(12))
+    for name in ("model_bc.zip", "model.zip", "config.yaml"):
+        assert (out / name).exists()
