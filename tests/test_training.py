@@ -38,3 +38,13 @@ def test_zoo_configs_load():
         config = load_config(f"training/configs/{algo}.yaml", algo, "IntermittentMAS-v0")
         assert config.algo == algo and "action_type" in config.env_kwargs
         assert config.normalize == {"norm_obs": True, "norm_reward": False}
+
+
+def test_subprocess_workers_find_the_env_ids(tmp_path):
+    config = TrainConfig(algo="ppo", env_id="IntermittentMAS-v0", n_envs=2,
+                         env_kwargs={"action_type": "target"}, eval_freq=10_000,
+                         eval_episodes=1, checkpoint_freq=10_000,
+                         hyperparams={"n_steps": 64, "batch_size": 64, "n_epochs": 1})
+    result = train(config, 128, seed=1, out=tmp_path / "sub", vec="subproc",
+                   progress_bar=False)
+    assert result["timesteps"] == 128

@@ -94,7 +94,9 @@ def _make_vec(config: TrainConfig, n_envs: int, seed: int, vec: str):
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     cls = SubprocVecEnv if vec == "subproc" and n_envs > 1 else DummyVecEnv
-    return make_vec_env(config.env_id, n_envs=n_envs, seed=seed, vec_env_cls=cls,
+    # "module:id" so that worker processes (forkserver) import the package and its ids
+    env_id = config.env_id if ":" in config.env_id else f"intermittent_env:{config.env_id}"
+    return make_vec_env(env_id, n_envs=n_envs, seed=seed, vec_env_cls=cls,
                         env_kwargs=config.env_kwargs)
 
 
