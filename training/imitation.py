@@ -167,7 +167,7 @@ def behaviour_cloning(model, demos: Demonstrations, epochs: int = 30, batch_size
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
-            total += float(loss) * len(idx)
+            total += float(loss.detach()) * len(idx)
         losses.append(total / len(obs))
     policy.set_training_mode(False)
     return losses
