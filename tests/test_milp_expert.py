@@ -73,7 +73,7 @@ def test_evaluate_policy_drives_the_gymnasium_env():
 
 def test_infeasible_full_extent_reading_is_reported_not_fatal(caplog):
     scenario = get_scenario("paper-1-full")
-    ep = run_expert(scenario, MILPConfig(initial_time_limit=5.0, time_limit=0.5), seed=0,
+    ep = run_expert(scenario, MILPConfig(initial_time_limit=5.0, time_limit=2.0), seed=0,
                     max_steps=3)
     relaxed = [r for r in ep.records if r.relaxed]
     assert relaxed, "the literal box sizes should make the spec unmeetable"
