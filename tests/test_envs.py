@@ -183,6 +183,11 @@ def test_render_rgb_array():
     penv = parallel_env(render_mode="rgb_array")
     penv.reset(seed=0)
     assert penv.render().shape == frame.shape
+    # "human" on a headless machine (the Agg backend) draws off-screen instead of failing
+    human = gym.make("IntermittentMAS-v0", action_type="target", render_mode="human")
+    human.reset(seed=0)
+    human.step(0)
+    human.close()
 
 
 def test_bad_input_gives_clear_errors():
