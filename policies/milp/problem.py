@@ -23,10 +23,10 @@ import cvxpy as cp
 import numpy as np
 
 from intermittent_env.dynamics import quadrotor_hover
-from intermittent_env.mtl import satisfaction_signal
+from intermittent_env.mtl import Always, And, necessary_length, satisfaction_signal
 from intermittent_env.scenarios import Scenario
 
-from .encoding import HorizonEncoder
+from .encoding import HorizonEncoder, to_nnf
 from .spec import MissionSpec, mission_spec
 
 log = logging.getLogger(__name__)
@@ -126,7 +126,7 @@ class LeaderProblem:
         self.miqp_solver = miqp_solver() if config.objective == "l2" else None
         self.spec: MissionSpec = mission_spec(scenario, config.lock_window)
         self.N = config.horizon
-        self.P = max(max(scenario.max_dwell), config.lock_window, scenario.recharge_period) - 1
+        self.P = _history_length(self.spec.formula)
         self.system = quadrotor_hover(scenario.gravity).discretize(scenario.Ts)
         self.bound = np.array(scenario.input_bound)
         self._impulse = self._reach_weights()
@@ -367,6 +367,16 @@ class LeaderProblem:
         obj = float(info.objective_function_value)
         gap = float(info.mip_gap) if math.isfinite(info.mip_gap) else None
         return status, obj, gap, h.getRunTime(), warm, rows, cols
+
+
+def _history_length(formula) -> int:
+    """Samples of the past the windows of ``G psi`` can reach back to: ``max ||psi|| - 1``
+    over the top-level conjuncts with bounded windows (at least 1)."""
+    conjuncts = formula.args if isinstance(formula, And) else (formula,)
+    needs = [necessary_length(to_nnf(c).child) for c in conjuncts
+             if isinstance(to_nnf(c), Always)]
+    finite = [int(n) for n in needs if n != math.inf]
+    return max([1] + [n - 1 for n in finite])
 
 
 MIQP_SOLVERS = ("GUROBI", "CPLEX", "MOSEK", "XPRESS", "SCIP")
