@@ -95,3 +95,21 @@ def test_paper_scenarios_reach_consensus(scenario, seed, disturbance):
     ep = run_expert(s, seed=seed, disturbance=disturbance, expert=expert)
     check_episode(ep)
     assert expert.broken_plans == []
+
+
+def test_policy_follows_the_scenario_of_a_random_env():
+    policy = MILPPolicy("paper-1", MILPConfig(initial_time_limit=5.0))
+    env = gym.make("IntermittentMAS-Random-v0", max_episode_steps=3)
+    obs, _ = env.reset(seed=4)
+    scenario = env.unwrapped.scenario
+    policy.use_scenario(scenario)
+    assert policy.expert.scenario is scenario
+    built = policy.expert
+    policy.use_scenario(scenario)
+    assert policy.expert is built  # unchanged scenario: no rebuild
+    done, start = False, True
+    while not done:
+        action, _ = policy.predict(obs, episode_start=np.array([start]))
+        assert env.action_space.contains(action)
+        obs, _, term, trunc, _ = env.step(action)
+        done, start = term or trunc, False

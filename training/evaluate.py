@@ -92,6 +92,8 @@ def load_policy(spec: str, scenario: str):
 def _run(policy, env, seed: int) -> tuple[EpisodeMetrics, dict]:
     obs, info = env.reset(seed=seed)
     mission = env.unwrapped.mission
+    if hasattr(policy, "use_scenario"):  # random or perturbed scenarios change every episode
+        policy.use_scenario(mission.scenario)
     trail = {"leader": [mission.sim.leader_pos[0].copy()],
              "followers": [mission.sim.follower_pos[0].copy()]}
     latency, dwell, effort, max_e1 = [], 0, 0.0, float(np.max(info["e1"]))

@@ -28,9 +28,17 @@ class MILPPolicy(Policy):
     action_type = "input"
 
     def __init__(self, scenario: Scenario | str = "paper-1", config: MILPConfig | None = None):
-        self.scenario = get_scenario(scenario)
-        self.expert = MILPExpert(self.scenario, config)
-        self.bound = np.array(self.scenario.input_bound)
+        self.config = config
+        self.use_scenario(get_scenario(scenario))
+
+    def use_scenario(self, scenario: Scenario) -> None:
+        """Plan for ``scenario`` from now on (a random or perturbed env changes it at every
+        reset; the expert's MILP is rebuilt only when it differs)."""
+        if getattr(self, "scenario", None) == scenario:
+            return
+        self.scenario = scenario
+        self.expert = MILPExpert(scenario, self.config)
+        self.bound = np.array(scenario.input_bound)
         self._started = False
 
     def knowledge(self, obs: np.ndarray) -> LeaderKnowledge:
