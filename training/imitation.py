@@ -90,11 +90,7 @@ def record_episode(scenario: str, seed: int, action_type: str, path: Path,
     observations, labels = [], []
     done, steps, start = False, 0, True
     while not done and (max_steps is None or steps < max_steps):
-        k = expert.knowledge(obs)
-        if start:
-            expert.expert.reset(k)
-        else:
-            expert.expert.observe(k)
+        expert.see(obs, start)
         label, own = expert_label(expert, action_type)
         observations.append(obs)
         labels.append(label)
@@ -187,11 +183,7 @@ def dagger(model, expert_factory: Callable, env_kwargs: dict, demos: Demonstrati
             obs, _ = env.reset(seed=seed + 7919 * (r + 1))
             done, steps, start = False, 0, True
             while not done and (max_steps is None or steps < max_steps):
-                k = expert.knowledge(obs)
-                if start:
-                    expert.expert.reset(k)
-                else:
-                    expert.expert.observe(k)
+                expert.see(obs, start)
                 new_obs.append(obs)
                 new_act.append(expert_label(expert, action_type)[0])
                 action, _ = model.predict(obs, deterministic=True)

@@ -51,6 +51,16 @@ class MILPPolicy(Policy):
         just_reset = f[:Q, 4] == 0.0
         return LeaderKnowledge(x0, estimates, just_reset & ~in_feedback, in_feedback)
 
+    def see(self, obs: np.ndarray, episode_start: bool = False) -> None:
+        """Feed one observation to the expert: a new episode starts on ``episode_start``, on
+        the first call, or when the observation's elapsed-time entry is 0."""
+        k = self.knowledge(obs)
+        if episode_start or not self._started or obs[93] == 0.0:
+            self.expert.reset(k)
+            self._started = True
+        else:
+            self.expert.observe(k)
+
     def predict(self, observation: np.ndarray, state: Any = None,
                 episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
@@ -58,14 +68,8 @@ class MILPPolicy(Policy):
         batched = obs.ndim > 1
         if batched and obs.shape[0] != 1:
             raise ValueError("MILPPolicy drives one environment at a time (n_envs = 1)")
-        o = obs.reshape(-1)
         start = episode_start is not None and bool(np.asarray(episode_start).reshape(-1)[0])
-        k = self.knowledge(o)
-        if start or not self._started or o[93] == 0.0:
-            self.expert.reset(k)
-            self._started = True
-        else:
-            self.expert.observe(k)
+        self.see(obs.reshape(-1), start)
         action = np.clip(self.expert.act() / self.bound, -1, 1).astype(np.float32)
         return (action[None] if batched else action), state
 
