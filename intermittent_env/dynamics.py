@@ -21,7 +21,7 @@ from scipy.linalg import expm
 
 __all__ = [
     "LinearSystem", "DiscreteSystem", "zoh", "quadrotor_hover", "planar_follower",
-    "follower_law", "closed_loop_propagator", "deadbeat_gain", "Autopilot",
+    "follower_law", "closed_loop_propagator", "deadbeat_gain", "Autopilot", "Interceptor",
 ]
 
 
@@ -204,3 +204,116 @@ class Autopilot:
         k = self.position_gain
         rate = -(k[0] * -delta + k[1] * x0[:, 3:5] + k[2] * self._tilts(x0))
         return self._inputs(x0, rate, (target[:, 2] - x0[:, 2]) / self.dt)
+
+
+def _tilt_chain(gravity: float, dt: float) -> DiscreteSystem:
+    """One horizontal axis of the hover model, ``p' = v, v' = g tilt, tilt' = rate``."""
+    return LinearSystem(np.array([[0.0, 1.0, 0.0], [0.0, 0.0, gravity], [0.0, 0.0, 0.0]]),
+                        np.array([[0.0], [0.0], [1.0]]), np.eye(3)).discretize(dt)
+
+
+class Interceptor:
+    """Fly-through plans for the ``target`` action: be *at* a point at a sample, not at rest.
+
+    The leader services a follower by being within ``eta`` of its estimate at a sample
+    (Section III), so it need not stop there. For each arrival time ``h = 1..horizon``
+    samples, per horizontal axis with state ``s = (p - p*, v, tilt)``, the plan minimises
+    ``sum_j rate_j^2 + speed_weight v_h^2 + tilt_weight tilt_h^2`` subject to ``p_h = p*``
+    (an equality-constrained least squares: its KKT solution is linear in ``s``, so every
+    gain is computed once). The altitude reaches the target's in one sample
+    (``p3' = u1``) and the yaw is driven to 0. :meth:`plan` takes the shortest ``h`` whose
+    rates are within the bound, whose arrival speed is at most ``max_speed``, and whose
+    samples lie in ``keep_in`` (the operating region ``D``, when given) *including* those of
+    a deadbeat stop after arrival (3 samples back to the target point): so from the end of
+    every plan the leader can always stop inside ``D``. Units: m, s, rad; all arrays carry a
+    leading batch axis ``E``.
+    """
+
+    def __init__(self, gravity: float, dt: float, input_bound: np.ndarray, max_speed: float,
+                 horizon: int = 4, speed_weight: float = 1.0, tilt_weight: float = 10.0):
+        axis = _tilt_chain(gravity, dt)
+        A, b = axis.Ad, axis.Bd[:, 0]
+        W = np.diag([0.0, speed_weight, tilt_weight])
+        c = np.array([1.0, 0.0, 0.0])
+        self.gains: list[np.ndarray] = []  # gains[h-1]: (h, 3), rates = gains @ s
+        for h in range(1, horizon + 1):
+            F = np.column_stack([np.linalg.matrix_power(A, h - 1 - j) @ b for j in range(h)])
+            Ah = np.linalg.matrix_power(A, h)
+            kkt = np.zeros((h + 1, h + 1))
+            kkt[:h, :h] = np.eye(h) + F.T @ W @ F
+            kkt[:h, h] = kkt[h, :h] = F.T @ c
+            rhs = np.vstack([-(F.T @ W @ Ah), -(c @ Ah)[None]])
+            self.gains.append(np.linalg.solve(kkt, rhs)[:h])
+        self.stop_gain = deadbeat_gain(A, b[:, None])[0]  # on (p - p_stop, v, tilt)
+        self.A, self.b, self.dt = A, b, dt
+        self.horizon, self.max_speed = horizon, float(max_speed)
+        self.input_bound = np.asarray(input_bound, float)
+        self._rate_bound = self.input_bound[[2, 1], None]  # pitch (axis 1), roll (axis 2)
+
+    @staticmethod
+    def _axes(x0: np.ndarray, point: np.ndarray) -> np.ndarray:
+        """Per-axis states ``(E, 2, 3)``: ``(p - point, v, tilt)`` with ``v' = g tilt``."""
+        tilt = np.stack([x0[:, 6], -x0[:, 5]], axis=1)
+        return np.stack([x0[:, 0:2] - point[:, :2], x0[:, 3:5], tilt], axis=2)
+
+    def _inputs(self, x0: np.ndarray, rates: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """Input sequences ``(E, len, 4)`` from per-axis rates ``(E, 2, len)``."""
+        u = np.zeros((x0.shape[0], rates.shape[2], 4))
+        u[:, :, 2], u[:, :, 1] = rates[:, 0], -rates[:, 1]
+        u[:, 0, 0] = (z - x0[:, 2]) / self.dt
+        u[:, 0, 3] = -x0[:, 7] / self.dt
+        return u
+
+    def _fly(self, s: np.ndarray, rates: np.ndarray, point: np.ndarray, z: np.ndarray,
+             keep_in: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
+        """Apply ``rates`` ``(E, 2, n)`` from ``s``: the final ``s`` and whether every rate is
+        within bound and every sample inside ``keep_in``."""
+        ok = (np.abs(rates) <= self._rate_bound).all(axis=(1, 2))
+        for j in range(rates.shape[2]):
+            s = s @ self.A.T + rates[:, :, j, None] * self.b
+            if keep_in is not None:
+                p = np.concatenate([s[:, :, 0] + point[:, :2], z[:, None]], axis=1)
+                ok &= ((p >= keep_in[0]) & (p <= keep_in[1])).all(axis=1)
+        return s, ok
+
+    def stop(self, x0: np.ndarray) -> np.ndarray:
+        """The first input ``(E, 4)`` of a deadbeat stop at the current position."""
+        s = self._axes(x0, x0[:, :3])
+        rates = -np.einsum("k,eak->ea", self.stop_gain, s)[:, :, None]
+        return np.clip(self._inputs(x0, rates, x0[:, 2])[:, 0], -self.input_bound,
+                       self.input_bound)
+
+    def plan(self, x0: np.ndarray, targets: np.ndarray,
+             keep_in: tuple[np.ndarray, np.ndarray] | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Plans from leader states ``x0`` ``(E, 8)`` to ``targets`` ``(horizon, E, 3)``
+        (row ``h-1``: where to be ``h`` samples on, e.g. a predicted estimate).
+
+        Returns inputs ``(E, horizon, 4)``, the arrival sample ``h`` ``(E,)`` and whether a
+        plan met every limit ``(E,)``. Where none does, the inputs are one sample of a
+        deadbeat stop (``h = 1``), to be re-planned at the next sample.
+        """
+        E, H = x0.shape[0], self.horizon
+        if keep_in is not None:  # a leader already outside D is not held to it
+            inside = ((x0[:, :3] >= keep_in[0]) & (x0[:, :3] <= keep_in[1])).all(axis=1)
+            lo = np.where(inside[:, None], keep_in[0], -np.inf)
+            hi = np.where(inside[:, None], keep_in[1], np.inf)
+            keep_in = (lo, hi)
+        inputs = np.zeros((E, H, 4))
+        inputs[:, 0] = self.stop(x0)
+        length = np.ones(E, dtype=np.int64)
+        found = np.zeros(E, bool)
+        for h in range(H, 0, -1):  # the shortest feasible h is written last
+            point, z = targets[h - 1], targets[h - 1, :, 2]
+            s0 = self._axes(x0, point)
+            rates = np.einsum("hk,eak->eah", self.gains[h - 1], s0)  # (E, 2, h)
+            s, ok = self._fly(s0, rates, point, z, keep_in)
+            ok &= np.hypot(s[:, 0, 1], s[:, 1, 1]) <= self.max_speed
+            stop = -np.einsum("k,eak->ea", self.stop_gain, s)[:, :, None]
+            for _ in range(3):  # deadbeat: 3 samples back to rest at the target point
+                s, ok_stop = self._fly(s, stop, point, z, keep_in)
+                ok &= ok_stop
+                stop = -np.einsum("k,eak->ea", self.stop_gain, s)[:, :, None]
+            inputs[ok, :h] = self._inputs(x0, rates, z)[ok]
+            length[ok], found = h, found | ok
+        return inputs, length, found

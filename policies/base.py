@@ -26,7 +26,7 @@ class Policy(ABC):
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
-        """Actions for one observation ``(94,)`` or a batch ``(E, 94)``."""
+        """Actions for one observation ``(107,)`` or a batch ``(E, 107)``."""
         obs = np.asarray(observation, dtype=np.float64)
         batch = obs.reshape(-1, obs.shape[-1])
         actions = np.stack([self.act(o) for o in batch])

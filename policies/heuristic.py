@@ -12,6 +12,8 @@ from intermittent_env.envs.observations import (
     FOLLOWER_FEATURES,
     LENGTH_SCALE,
     MAX_REGIONS,
+    N_TARGETS,
+    PLAN,
     REGION_FEATURES,
 )
 from intermittent_env.scenarios import MAX_FOLLOWERS
@@ -28,42 +30,50 @@ _R0 = _RECHARGE + 1
 class EarliestDeadlineFirst(Policy):
     """Fly to the station when the recharge is due, else to the follower whose service
     deadline ``n_i`` is nearest (skipping followers in their ``m_i`` lockout or in the
-    feedback region), by the ``target`` action's fly-to loop.
+    feedback region), by the ``target`` action's fly-through loop; a plan in progress is
+    always finished.
 
     Args:
         recharge_period: the ``c`` of ``phi_p`` (samples).
-        travel_samples: samples the fly-to loop needs to reach a point (3: deadbeat).
+        hop: metres the fly-through loop typically covers in a sample (to estimate the
+            samples a station is away).
     """
 
     action_type = "target"
 
-    def __init__(self, recharge_period: int = 6, travel_samples: int = 3):
+    def __init__(self, recharge_period: int = 6, hop: float = 15.0):
         self.recharge_period = recharge_period
-        self.travel_samples = travel_samples
+        self.hop = hop
 
     def _travel(self, distance: float) -> int:
-        return self.travel_samples if distance > 3.0 else 0
+        """Samples to fly ``distance`` metres (at least one)."""
+        return max(1, int(np.ceil(distance / self.hop)))
 
     def act(self, obs: np.ndarray) -> np.ndarray:
+        if obs[PLAN] > 0:  # mid-plan: keep the target
+            return np.array(int(np.argmax(obs[PLAN + 1:PLAN + 1 + N_TARGETS])))
         f = obs[_F0:_RECHARGE].reshape(MAX_FOLLOWERS, FOLLOWER_FEATURES)
         r = obs[_R0:_R0 + MAX_REGIONS * REGION_FEATURES].reshape(MAX_REGIONS, REGION_FEATURES)
-        stations = [k for k in range(MAX_REGIONS) if r[k, 0] > 0 and r[k, 1] > 0]
+        # station actions follow the stations' region slots (both sorted by name)
+        stations = r[(r[:, 0] > 0) & (r[:, 1] > 0), 3:5][:MAX_STATIONS] * LENGTH_SCALE
         since = obs[_RECHARGE] * self.recharge_period
-        if stations:
-            dist = [np.linalg.norm(r[k, 3:5]) * LENGTH_SCALE for k in stations]
-            best = int(np.argmin(dist))
-            if since + self._travel(dist[best]) >= self.recharge_period:
-                return np.array(MAX_FOLLOWERS + min(best, MAX_STATIONS - 1))
         urgency = np.full(MAX_FOLLOWERS, np.inf)
         for i in range(MAX_FOLLOWERS):
             present, locked, released = f[i, 0] > 0, f[i, 5] > 0, f[i, 6] > 0
             if present and not locked and not released:
                 urgency[i] = 1.0 - f[i, 4]  # slack as a fraction of n_i
+        nearest_station = (MAX_FOLLOWERS + int(np.argmin(np.linalg.norm(stations, axis=1)))
+                           if len(stations) else MAX_FOLLOWERS + MAX_STATIONS - 1)
         if np.isinf(urgency).all():
-            return np.array(MAX_FOLLOWERS + MAX_STATIONS - 1 if not stations
-                            else MAX_FOLLOWERS + int(np.argmin(
-                                [np.linalg.norm(r[k, 3:5]) for k in stations])))
-        return np.array(int(np.argmin(urgency)))
+            return np.array(nearest_station)
+        i = int(np.argmin(urgency))
+        if len(stations):  # after servicing i, can a station still be reached in time?
+            to_i = f[i, 1:3] * LENGTH_SCALE
+            then = np.linalg.norm(stations - to_i, axis=1).min()
+            if since + self._travel(np.linalg.norm(to_i)) + self._travel(then) \
+                    > self.recharge_period:
+                return np.array(nearest_station)
+        return np.array(i)
 
 
 class RandomTargets(Policy):

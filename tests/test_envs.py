@@ -117,7 +117,7 @@ def test_module_prefixed_id_works_without_import():
             "obs, _ = env.reset(seed=0); print(obs.shape, env.spec.max_episode_steps)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
-    assert out.stdout.strip() == "(94,) 200"
+    assert out.stdout.strip() == "(107,) 200"
 
 
 def test_reward_terms_sum_to_reward_and_info_contract():
@@ -164,7 +164,7 @@ def test_random_env_keeps_spaces_fixed_across_follower_counts():
     counts = set()
     for seed in range(12):
         obs, info = env.reset(seed=seed)
-        assert obs.shape == (94,) and env.observation_space.contains(obs)
+        assert obs.shape == (107,) and env.observation_space.contains(obs)
         counts.add(len(info["e2"]))
         obs, *_ = env.step(env.action_space.sample())
         assert env.observation_space.contains(obs)

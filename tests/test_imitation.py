@@ -47,7 +47,7 @@ def test_imitate_records_the_expert_and_writes_a_model(tmp_path):
                  "--epochs", "2", "--workers", "1", "--finetune-timesteps", "64",
                  "--out", str(out)]) == 0
     demos = load_demonstrations(out / "demos")
-    assert len(demos) == 4 and demos.observations.shape == (4, 94)
+    assert len(demos) == 4 and demos.observations.shape == (4, 107)
     assert set(demos.actions.tolist()) <= set(range(12))
     for name in ("model_bc.zip", "model.zip", "config.yaml"):
         assert (out / name).exists()

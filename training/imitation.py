@@ -37,7 +37,7 @@ __all__ = ["expert_label", "record_episode", "record_demonstrations", "load_demo
 
 @dataclass(frozen=True)
 class Demonstrations:
-    observations: np.ndarray  # (M, 94) float32
+    observations: np.ndarray  # (M, 107) float32
     actions: np.ndarray  # (M, ...) in the env's action space
 
     def __len__(self) -> int:
@@ -71,10 +71,10 @@ def _label(expert, action_type: str, u: np.ndarray) -> np.ndarray:
                 d = np.linalg.norm(state[:3] - xhat, axis=1)
                 if (d <= s.eta).any():
                     return np.array(int(np.argmin(d)))
-                for k, name in enumerate(s.stations[:MAX_STATIONS]):
+                for k, name in enumerate(sorted(s.stations)[:MAX_STATIONS]):
                     if s.regions[name].contains(state[:3]):
                         return np.array(MAX_FOLLOWERS + k)
-        return np.array(MAX_FOLLOWERS + MAX_STATIONS - 1)  # no plan: hover
+        return np.array(MAX_FOLLOWERS + MAX_STATIONS - 1)  # no plan: an empty slot, stay
     raise ValueError(f"unknown action type {action_type!r}")
 
 

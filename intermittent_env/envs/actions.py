@@ -7,11 +7,21 @@ input       ``Box(-1, 1, (4,))``        the quadrotor inputs (vertical velocity,
                                         and yaw rates), scaled to ``scenario.input_bound``
 velocity    ``Box(-1, 1, (3,))``        velocity set-point, scaled to ``max_speed`` (m/s),
                                         tracked by the deadbeat inner loop
-target      ``Discrete(12)``            fly (inner loop) to follower ``i``'s estimate at
-                                        ``service_altitude`` (``0..5``) or to charging
-                                        station ``s``'s centre (``6..11``); a slot with no
-                                        follower or station hovers in place
+target      ``Discrete(12)``            fly through follower ``i``'s estimate at
+                                        ``service_altitude`` (``0..5``) or charging station
+                                        ``s``'s centre (``6..11``, by name); a slot with no
+                                        follower or station targets the leader's position
 ==========  ==========================  ===================================================
+
+The ``target`` inner loop (:class:`~intermittent_env.dynamics.Interceptor`) plans, when a
+target is chosen, the shortest flight (1 to 4 samples) that is *at* the target at a sample
+(a follower's estimate as the leader's observers predict it for that sample), with the
+rates within bound, at most ``max_speed`` on arrival and every sample inside the region
+``D`` (when the scenario has one), a deadbeat stop after arrival included; when no flight
+meets these, the leader brakes for one sample and plans again. The plan runs while the same target stays chosen;
+choosing another target re-plans at once, and choosing the same one after arrival flies
+through it again. The samples left to arrival and the plan's target are part of the
+leader's observation (a memoryless policy can tell whether it is mid-plan).
 """
 
 from __future__ import annotations
@@ -21,7 +31,7 @@ from typing import Literal
 import numpy as np
 from gymnasium import spaces
 
-from ..dynamics import Autopilot
+from ..dynamics import Autopilot, Interceptor
 from ..scenarios import MAX_FOLLOWERS, Scenario
 from ..simulation import Simulation
 
@@ -42,13 +52,35 @@ class LeaderActions:
         self.bound = np.array(scenario.input_bound)
         self.autopilot = Autopilot(scenario.gravity, scenario.Ts, self.bound,
                                    scenario.max_speed)
-        self.stations = np.array([scenario.regions[s].center for s in scenario.stations])
+        self.interceptor = Interceptor(scenario.gravity, scenario.Ts, self.bound,
+                                       scenario.max_speed)
+        D = scenario.regions.get("D")
+        self.keep_in = None if D is None else (np.array(D.lo), np.array(D.hi))
+        # station s is the s-th station by name, as in the observation's region slots
+        self.stations = np.array([scenario.regions[s].center for s in sorted(scenario.stations)])
+        self.reset(1)
         if action_type == "input":
             self.space: spaces.Space = spaces.Box(-1.0, 1.0, (4,), np.float32)
         elif action_type == "velocity":
             self.space = spaces.Box(-1.0, 1.0, (3,), np.float32)
         else:
             self.space = spaces.Discrete(MAX_FOLLOWERS + MAX_STATIONS)
+
+    def reset(self, n_envs: int) -> None:
+        """Forget the target plans (at an episode's start)."""
+        H = self.interceptor.horizon
+        self._plan = np.zeros((n_envs, H, 4))
+        self._step = np.zeros(n_envs, dtype=np.int64)
+        self._length = np.zeros(n_envs, dtype=np.int64)
+        self._choice = np.full(n_envs, -1, dtype=np.int64)
+
+    def samples_to_arrival(self) -> np.ndarray:
+        """Samples until the current target plan arrives, ``(E,)`` (0: no plan)."""
+        return self._length - self._step
+
+    def plan_target(self) -> np.ndarray:
+        """The target action the current plan flies to, ``(E,)`` (-1: none)."""
+        return self._choice
 
     def validate(self, action: np.ndarray) -> np.ndarray:
         """One environment's action, checked: shape, finiteness, range (clear errors)."""
@@ -78,17 +110,35 @@ class LeaderActions:
         if self.action_type == "velocity":
             v = actions.reshape(sim.n_envs, 3) * self.scenario.max_speed
             return self.autopilot.velocity_inputs(sim.x0, v)
-        return self.autopilot.goto_inputs(sim.x0, self.target_points(sim, actions))
+        return self._target_inputs(sim, np.asarray(actions, dtype=np.int64).reshape(sim.n_envs))
 
-    def target_points(self, sim: Simulation, actions: np.ndarray) -> np.ndarray:
-        """The fly-to point of each target action, ``(E, 3)`` (m)."""
-        choice = np.asarray(actions, dtype=np.int64).reshape(sim.n_envs)
-        points = sim.leader_pos.copy()  # invalid slots hover
-        for e, c in enumerate(choice):
-            if c < sim.Q:
-                points[e] = sim.follower_est[e, c]
-                points[e, 2] = self.scenario.service_altitude
-            elif 0 <= c - MAX_FOLLOWERS < len(self.stations):
-                points[e] = self.stations[c - MAX_FOLLOWERS]
+    def _target_inputs(self, sim: Simulation, choice: np.ndarray) -> np.ndarray:
+        if self._choice.shape[0] != sim.n_envs:
+            self.reset(sim.n_envs)
+        new = (choice != self._choice) | (self._step >= self._length)
+        if new.any():
+            targets = self.target_points(sim, choice, self.interceptor.horizon)
+            plan, length, feasible = self.interceptor.plan(sim.x0, targets, self.keep_in)
+            self._plan[new], self._choice[new], self._step[new] = plan[new], choice[new], 0
+            self._length[new] = length[new]  # an infeasible plan is 1 sample of a stop
+        u = self._plan[np.arange(sim.n_envs), self._step]
+        self._step += 1
+        return u
+
+    def target_points(self, sim: Simulation, choice: np.ndarray, horizon: int = 1) -> np.ndarray:
+        """Where each target action's point is ``1..horizon`` samples on, ``(horizon, E, 3)``
+        (m): a follower's estimate as law (6) moves it (before any reset), a station's
+        centre, or the leader's own position for an empty slot."""
+        choice = np.asarray(choice, dtype=np.int64).reshape(sim.n_envs)
+        points = np.repeat(sim.leader_pos[None], horizon, axis=0)
+        xhat = sim.follower_est
+        for h in range(horizon):
+            xhat = sim.predict_estimates(xhat)
+            for e, c in enumerate(choice):
+                if c < sim.Q:
+                    points[h, e, :2] = xhat[e, c, :2]
+                    points[h, e, 2] = self.scenario.service_altitude
+                elif 0 <= c - MAX_FOLLOWERS < len(self.stations):
+                    points[h, e] = self.stations[c - MAX_FOLLOWERS]
         return points
 

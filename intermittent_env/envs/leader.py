@@ -36,11 +36,12 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
     the paper's model) is ``Box(-1, 1, (4,))``, the quadrotor's vertical velocity and roll,
     pitch, yaw rates scaled to ``input_bound`` (100); ``"velocity"`` is ``Box(-1, 1, (3,))``,
     a velocity set-point scaled to ``max_speed`` (50 m/s); ``"target"`` is
-    ``Discrete(12)``: fly to follower ``i``'s estimate (0-5) or station ``s`` (6-11).
+    ``Discrete(12)``: fly through follower ``i``'s estimate (0-5) or station ``s`` (6-11)
+    on the shortest feasible 1-4 sample plan (held while the same target is chosen).
 
     ## Observation Space
 
-    ``Box(-1000, 1000, (94,), float32)``, padded to 6 followers and 6 regions so one policy
+    ``Box(-1000, 1000, (107,), float32)``, padded to 6 followers and 6 regions so one policy
     fits every scenario; layout in :mod:`intermittent_env.envs.observations`:
 
     | index | content |
@@ -50,6 +51,8 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
     | 56    | samples since the last recharge / recharge period |
     | 57-92 | 6 region slots x (present, is station, signed margin, centre - leader) |
     | 93    | elapsed samples / episode_steps |
+    | 94    | samples until the ``target`` plan arrives / 4 |
+    | 95-106 | the target the plan flies to, one-hot |
 
     The leader sees only what it knows: estimates, never a follower's true position.
 

@@ -55,6 +55,7 @@ class Mission:
 
     def reset(self, seeds: list[int | None] | None = None) -> SampleEvents:
         events = self.sim.reset(seeds)
+        self.actions.reset(self.n_envs)
         for m in self.monitors:
             m.reset()
         self.since_recharge = np.zeros(self.n_envs, dtype=np.int64)
@@ -108,7 +109,8 @@ class Mission:
 
     # ------------------------------------------------------------------ views
     def leader_observation(self) -> np.ndarray:
-        return self.observe_leader(self.sim, self.since_recharge)
+        return self.observe_leader(self.sim, self.since_recharge,
+                                   self.actions.samples_to_arrival(), self.actions.plan_target())
 
     def follower_observations(self) -> np.ndarray:
         return follower_observations(self.sim)

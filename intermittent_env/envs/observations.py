@@ -4,7 +4,7 @@ The leader knows its own state, every follower's estimate (it runs the same obse
 Assumption 2) and the service events; never a follower's true position between services.
 Lengths are in units of ``LENGTH_SCALE`` metres, times in samples divided by the relevant
 bound, so values stay of order one; every entry is clipped to ``[-1000, 1000]``.
-Layout of the leader's vector (94 entries):
+Layout of the leader's vector (107 entries):
 
 =========  =====  ================================================================
 index      count  content
@@ -17,6 +17,9 @@ index      count  content
 57-92      6 x 6  per region slot (sorted by name): present, is a station, signed margin
                   of the leader to the box, box centre - leader ``(dx, dy, dz)``
 93         1      elapsed samples / episode_steps
+94         1      samples until the ``target`` plan arrives / 4 (0 with no plan or for
+                  the other action types)
+95-106     12     the target action the plan flies to, one-hot (zeros with no plan)
 =========  =====  ================================================================
 
 A follower observes (12 entries): its estimate (3), ``x_g - xhat`` (3), the leader's
@@ -39,10 +42,13 @@ __all__ = [
 ]
 
 LENGTH_SCALE = 50.0
+PLAN_SCALE = 4  # the target loop's longest plan (samples)
+N_TARGETS = 12  # the target action's choices: 6 follower slots, 6 stations
+PLAN = 94  # index of the plan features
 MAX_REGIONS = 6
 FOLLOWER_FEATURES = 8
 REGION_FEATURES = 6
-LEADER_OBS_SIZE = 8 + MAX_FOLLOWERS * FOLLOWER_FEATURES + 1 + MAX_REGIONS * REGION_FEATURES + 1
+LEADER_OBS_SIZE = 8 + MAX_FOLLOWERS * FOLLOWER_FEATURES + 1 + MAX_REGIONS * REGION_FEATURES + 2 + N_TARGETS
 FOLLOWER_OBS_SIZE = 12
 
 
@@ -73,7 +79,9 @@ class LeaderObserver:
         self.centers = (self.lo + self.hi) / 2
         self.n_max = np.array(scenario.max_dwell, float)
 
-    def __call__(self, sim: Simulation, since_recharge: np.ndarray) -> np.ndarray:
+    def __call__(self, sim: Simulation, since_recharge: np.ndarray,
+                 samples_to_arrival: np.ndarray | None = None,
+                 plan_target: np.ndarray | None = None) -> np.ndarray:
         E, Q, L = sim.n_envs, sim.Q, LENGTH_SCALE
         obs = np.zeros((E, LEADER_OBS_SIZE))
         x0, y0 = sim.x0, sim.leader_pos
@@ -95,6 +103,10 @@ class LeaderObserver:
         r[..., 2] = np.minimum(p - self.lo, self.hi - p).min(axis=-1) / L
         r[..., 3:6] = (self.centers - p) / L
         obs[:, 93] = sim.t / self.scenario.episode_steps
+        if samples_to_arrival is not None and plan_target is not None:
+            flying = samples_to_arrival > 0
+            obs[:, PLAN] = samples_to_arrival / PLAN_SCALE
+            obs[np.flatnonzero(flying), PLAN + 1 + plan_target[flying]] = 1.0
         return np.minimum(np.maximum(obs, -OBS_BOUND), OBS_BOUND).astype(np.float32)
 
 

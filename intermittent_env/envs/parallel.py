@@ -40,7 +40,7 @@ class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
 
     | agent | space |
     |-------|-------|
-    | leader | ``Box(-1000, 1000, (94,))``: its state, every estimate, dwell clocks, region margins |
+    | leader | ``Box(-1000, 1000, (107,))``: its state, every estimate, dwell clocks, region margins |
     | follower_i | ``Box(-1000, 1000, (12,))``: its estimate, ``x_g - xhat``, the leader's relative position when within R, feedback-region flag, samples since its last service |
 
     A follower never observes its true position. ``state()`` gives the global true state:
