@@ -229,13 +229,20 @@ class Interceptor:
     leading batch axis ``E``.
     """
 
+    STOP_SAMPLES = 3  # the deadbeat stop after arrival
+
     def __init__(self, gravity: float, dt: float, input_bound: np.ndarray, max_speed: float,
                  horizon: int = 4, speed_weight: float = 1.0, tilt_weight: float = 10.0):
         axis = _tilt_chain(gravity, dt)
         A, b = axis.Ad, axis.Bd[:, 0]
         W = np.diag([0.0, speed_weight, tilt_weight])
         c = np.array([1.0, 0.0, 0.0])
-        self.gains: list[np.ndarray] = []  # gains[h-1]: (h, 3), rates = gains @ s
+        self.stop_gain = deadbeat_gain(A, b[:, None])[0]  # on (p - p_stop, v, tilt)
+        # Per h, everything is linear in the initial per-axis state s0: the rates of the
+        # plan and of the stop after it, the positions at their samples, the arrival speed.
+        self.rate_maps: list[np.ndarray] = []  # (h + 3, 3)
+        self.position_maps: list[np.ndarray] = []  # (h + 3, 3), relative to the target
+        self.speed_maps: list[np.ndarray] = []  # (3,)
         for h in range(1, horizon + 1):
             F = np.column_stack([np.linalg.matrix_power(A, h - 1 - j) @ b for j in range(h)])
             Ah = np.linalg.matrix_power(A, h)
@@ -243,9 +250,18 @@ class Interceptor:
             kkt[:h, :h] = np.eye(h) + F.T @ W @ F
             kkt[:h, h] = kkt[h, :h] = F.T @ c
             rhs = np.vstack([-(F.T @ W @ Ah), -(c @ Ah)[None]])
-            self.gains.append(np.linalg.solve(kkt, rhs)[:h])
-        self.stop_gain = deadbeat_gain(A, b[:, None])[0]  # on (p - p_stop, v, tilt)
-        self.A, self.b, self.dt = A, b, dt
+            gain = np.linalg.solve(kkt, rhs)[:h]  # plan rates = gain @ s0
+            S, rates, positions = np.eye(3), [], []
+            for j in range(h + self.STOP_SAMPLES):
+                r = gain[j] if j < h else -self.stop_gain @ S
+                S = A @ S + np.outer(b, r)
+                rates.append(r)
+                positions.append(S[0].copy())
+                if j == h - 1:
+                    self.speed_maps.append(S[1].copy())
+            self.rate_maps.append(np.array(rates))
+            self.position_maps.append(np.array(positions))
+        self.dt = dt
         self.horizon, self.max_speed = horizon, float(max_speed)
         self.input_bound = np.asarray(input_bound, float)
         self._rate_bound = self.input_bound[[2, 1], None]  # pitch (axis 1), roll (axis 2)
@@ -263,18 +279,6 @@ class Interceptor:
         u[:, 0, 0] = (z - x0[:, 2]) / self.dt
         u[:, 0, 3] = -x0[:, 7] / self.dt
         return u
-
-    def _fly(self, s: np.ndarray, rates: np.ndarray, point: np.ndarray, z: np.ndarray,
-             keep_in: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
-        """Apply ``rates`` ``(E, 2, n)`` from ``s``: the final ``s`` and whether every rate is
-        within bound and every sample inside ``keep_in``."""
-        ok = (np.abs(rates) <= self._rate_bound).all(axis=(1, 2))
-        for j in range(rates.shape[2]):
-            s = s @ self.A.T + rates[:, :, j, None] * self.b
-            if keep_in is not None:
-                p = np.concatenate([s[:, :, 0] + point[:, :2], z[:, None]], axis=1)
-                ok &= ((p >= keep_in[0]) & (p <= keep_in[1])).all(axis=1)
-        return s, ok
 
     def stop(self, x0: np.ndarray) -> np.ndarray:
         """The first input ``(E, 4)`` of a deadbeat stop at the current position."""
@@ -294,26 +298,27 @@ class Interceptor:
         deadbeat stop (``h = 1``), to be re-planned at the next sample.
         """
         E, H = x0.shape[0], self.horizon
+        lo = hi = None
         if keep_in is not None:  # a leader already outside D is not held to it
             inside = ((x0[:, :3] >= keep_in[0]) & (x0[:, :3] <= keep_in[1])).all(axis=1)
             lo = np.where(inside[:, None], keep_in[0], -np.inf)
             hi = np.where(inside[:, None], keep_in[1], np.inf)
-            keep_in = (lo, hi)
         inputs = np.zeros((E, H, 4))
         inputs[:, 0] = self.stop(x0)
         length = np.ones(E, dtype=np.int64)
         found = np.zeros(E, bool)
         for h in range(H, 0, -1):  # the shortest feasible h is written last
-            point, z = targets[h - 1], targets[h - 1, :, 2]
+            point = targets[h - 1]
             s0 = self._axes(x0, point)
-            rates = np.einsum("hk,eak->eah", self.gains[h - 1], s0)  # (E, 2, h)
-            s, ok = self._fly(s0, rates, point, z, keep_in)
-            ok &= np.hypot(s[:, 0, 1], s[:, 1, 1]) <= self.max_speed
-            stop = -np.einsum("k,eak->ea", self.stop_gain, s)[:, :, None]
-            for _ in range(3):  # deadbeat: 3 samples back to rest at the target point
-                s, ok_stop = self._fly(s, stop, point, z, keep_in)
-                ok &= ok_stop
-                stop = -np.einsum("k,eak->ea", self.stop_gain, s)[:, :, None]
-            inputs[ok, :h] = self._inputs(x0, rates, z)[ok]
+            rates = np.einsum("jk,eak->eaj", self.rate_maps[h - 1], s0)  # (E, 2, h + 3)
+            ok = (np.abs(rates) <= self._rate_bound).all(axis=(1, 2))
+            v = np.einsum("k,eak->ea", self.speed_maps[h - 1], s0)
+            ok &= np.hypot(v[:, 0], v[:, 1]) <= self.max_speed
+            if lo is not None:
+                p = np.einsum("jk,eak->eaj", self.position_maps[h - 1], s0) \
+                    + point[:, :2, None]
+                ok &= ((p >= lo[:, :2, None]) & (p <= hi[:, :2, None])).all(axis=(1, 2))
+                ok &= (point[:, 2] >= lo[:, 2]) & (point[:, 2] <= hi[:, 2])
+            inputs[ok, :h] = self._inputs(x0, rates[:, :, :h], point[:, 2])[ok]
             length[ok], found = h, found | ok
         return inputs, length, found

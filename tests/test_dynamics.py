@@ -16,6 +16,7 @@ from intermittent_env.dwell import (
 )
 from intermittent_env.dynamics import (
     Autopilot,
+    Interceptor,
     LinearSystem,
     planar_follower,
     quadrotor_hover,
@@ -146,3 +147,76 @@ def test_autopilot_reaches_targets_without_overshoot():
     for _ in range(3):
         sim.step(pilot.velocity_inputs(sim.x0, v_ref))
     np.testing.assert_allclose(sim.x0[0, 3:5], v_ref[0, :2], atol=1e-9)
+
+
+def _interceptor(s):
+    return Interceptor(s.gravity, s.Ts, np.array(s.input_bound), s.max_speed)
+
+
+def _fly(s, x0, inputs):
+    """Leader states after each input, by the scenario's own discrete model."""
+    sim = Simulation(s, disturbance="zero")
+    sim.reset([0])
+    sim.set_state(0, x0, sim.x[0], sim.xhat[0])
+    out = []
+    for u in inputs:
+        sim.step(u[None])
+        out.append(sim.x0[0].copy())
+    return np.array(out)
+
+
+def test_interceptor_is_at_the_target_at_the_arrival_sample():
+    s = paper_scenario(1)
+    pilot = _interceptor(s)
+    x0 = np.array(s.leader_start, float)
+    for target in ([-20.0, -20.0, 2.0], [-3.0, -28.0, 2.0], [25.0, 0.0, 2.5]):
+        targets = np.tile(np.array(target), (pilot.horizon, 1, 1))
+        inputs, length, ok = pilot.plan(x0[None], targets)
+        assert ok[0]
+        states = _fly(s, x0, inputs[0, :length[0]])
+        np.testing.assert_allclose(states[-1, :3], target, atol=1e-9)
+        assert np.hypot(*states[-1, 3:5]) <= s.max_speed + 1e-9
+    near = np.tile(x0[:3] + [3.0, 0.0, 0.0], (pilot.horizon, 1, 1))
+    assert pilot.plan(x0[None], near)[1][0] == 1  # the shortest feasible plan
+    far = np.tile(np.array([25.0, 0.0, 2.5]), (pilot.horizon, 1, 1))
+    assert pilot.plan(x0[None], far)[1][0] > 1  # 40 m: not in one sample at 50 m/s
+
+
+def test_interceptor_plans_keep_every_sample_in_D_and_can_stop():
+    """Random moving states in D and targets in D: a feasible plan, then the deadbeat stop,
+    keeps every sample in D with rates in bound (checked on the real model)."""
+    s = paper_scenario(1)
+    pilot = _interceptor(s)
+    D = s.regions["D"]
+    lo, hi = np.array(D.lo), np.array(D.hi)
+    rng = np.random.default_rng(3)
+    E = 400
+    x0 = np.zeros((E, 8))
+    x0[:, :3] = rng.uniform(lo + [0, 0, 1], hi - [0, 0, 10], (E, 3))
+    x0[:, 3:5] = rng.uniform(-30, 30, (E, 2))
+    x0[:, 5:7] = rng.uniform(-1, 1, (E, 2))
+    targets = np.tile(rng.uniform(lo + [0, 0, 1], [hi[0], hi[1], 3.0], (E, 3)),
+                      (pilot.horizon, 1, 1))
+    inputs, length, ok = pilot.plan(x0, targets, (lo, hi))
+    assert 0.2 < ok.mean() < 1.0  # both cases occur
+    checked = 0
+    for e in np.flatnonzero(ok)[:60]:
+        plan = inputs[e, :length[e]]
+        assert np.all(np.abs(plan) <= np.array(s.input_bound) + 1e-9)
+        states = _fly(s, x0[e], plan)
+        np.testing.assert_allclose(states[-1, :3], targets[length[e] - 1, e], atol=1e-8)
+        stop = []  # the Autopilot's deadbeat back to the arrival point
+        x, point = states[-1], states[-1, None, :3].copy()
+        autopilot = Autopilot(s.gravity, s.Ts, np.array(s.input_bound), s.max_speed)
+        for _ in range(3):
+            x = _fly(s, x, autopilot.goto_inputs(x[None], point))[-1]
+            stop.append(x)
+        for x in np.concatenate([states, stop]):
+            assert np.all(x[:3] >= lo - 1e-9) and np.all(x[:3] <= hi + 1e-9)
+        assert np.linalg.norm(stop[-1][3:5]) < 1e-6  # at rest
+        checked += 1
+    assert checked == 60
+    # where no plan is feasible the first input is a stop, within bound
+    bad = np.flatnonzero(~ok)
+    assert np.all(length[bad] == 1)
+    assert np.all(np.abs(inputs[bad, 0]) <= np.array(s.input_bound))

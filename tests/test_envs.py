@@ -150,6 +150,31 @@ def test_success_terminates_when_every_follower_is_in_the_feedback_region():
     assert np.all(info["in_feedback"])
 
 
+def test_target_plan_flies_through_the_estimate_and_services_it():
+    """Holding a follower target: the observation counts the plan down with its one-hot
+    target, and at the arrival sample the leader is over the estimate and services it."""
+    from intermittent_env.envs.observations import N_TARGETS, PLAN, PLAN_SCALE
+
+    env = gym.make("IntermittentMAS-v0", action_type="target", disturbance="zero")
+    obs, _ = env.reset(seed=0)
+    assert obs[PLAN] == 0 and not obs[PLAN + 1:PLAN + 1 + N_TARGETS].any()
+    mission = env.unwrapped.mission
+    for t in range(1, 5):
+        obs, _, _, _, info = env.step(0)
+        left = round(float(obs[PLAN]) * PLAN_SCALE)
+        if left:
+            assert obs[PLAN + 1] == 1 and obs[PLAN + 1:PLAN + 1 + N_TARGETS].sum() == 1
+            assert not info["services"][0]
+            continue
+        assert info["services"][0], f"no service at the arrival sample {t}"
+        gap = mission.sim.leader_pos[0, :2] - mission.sim.x[0, 0, :2]  # over the truth
+        assert np.linalg.norm(gap) < mission.scenario.R
+        break
+    else:
+        raise AssertionError("the plan never arrived")
+    assert t >= 2  # 20 m from the start: not in one sample at 50 m/s
+
+
 def test_leader_observation_never_sees_true_positions():
     env = gym.make("IntermittentMAS-v0").unwrapped
     env.reset(seed=0)

@@ -129,16 +129,17 @@ class LeaderActions:
         """Where each target action's point is ``1..horizon`` samples on, ``(horizon, E, 3)``
         (m): a follower's estimate as law (6) moves it (before any reset), a station's
         centre, or the leader's own position for an empty slot."""
-        choice = np.asarray(choice, dtype=np.int64).reshape(sim.n_envs)
+        E = sim.n_envs
+        choice = np.asarray(choice, dtype=np.int64).reshape(E)
         points = np.repeat(sim.leader_pos[None], horizon, axis=0)
+        follower = np.flatnonzero(choice < sim.Q)
+        station = np.flatnonzero((choice >= MAX_FOLLOWERS)
+                                 & (choice < MAX_FOLLOWERS + len(self.stations)))
+        points[:, station] = self.stations[choice[station] - MAX_FOLLOWERS]
         xhat = sim.follower_est
         for h in range(horizon):
             xhat = sim.predict_estimates(xhat)
-            for e, c in enumerate(choice):
-                if c < sim.Q:
-                    points[h, e, :2] = xhat[e, c, :2]
-                    points[h, e, 2] = self.scenario.service_altitude
-                elif 0 <= c - MAX_FOLLOWERS < len(self.stations):
-                    points[h, e] = self.stations[c - MAX_FOLLOWERS]
+            points[h, follower, :2] = xhat[follower, choice[follower], :2]
+        points[:, follower, 2] = self.scenario.service_altitude
         return points
 
