@@ -198,6 +198,17 @@ class Autopilot:
         rate = -(k[0] * (x0[:, 3:5] - v_ref[:, :2]) + k[1] * self._tilts(x0))
         return self._inputs(x0, rate, v_ref[:, 2])
 
+    def velocity_reference(self, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The set-points ``(E, 3)`` (m/s) for which :meth:`velocity_inputs` applies the
+        inputs ``u`` ``(E, 4)`` (the loop is linear in ``v_ref``, so it inverts exactly when
+        nothing saturates; the yaw input is the loop's own)."""
+        k = self.velocity_gain
+        tilt_rate = np.stack([u[:, 2], -u[:, 1]], axis=1)
+        v_ref = np.empty((x0.shape[0], 3))
+        v_ref[:, :2] = x0[:, 3:5] + (tilt_rate + k[1] * self._tilts(x0)) / k[0]
+        v_ref[:, 2] = u[:, 0]
+        return v_ref
+
     def goto_inputs(self, x0: np.ndarray, target: np.ndarray) -> np.ndarray:
         """Inputs ``(E, 4)`` flying towards ``target`` positions ``(E, 3)`` (m)."""
         delta = target[:, :2] - x0[:, :2]

@@ -149,6 +149,17 @@ def test_autopilot_reaches_targets_without_overshoot():
     np.testing.assert_allclose(sim.x0[0, 3:5], v_ref[0, :2], atol=1e-9)
 
 
+def test_velocity_reference_inverts_the_velocity_loop():
+    s = paper_scenario(1)
+    pilot = Autopilot(s.gravity, s.Ts, np.array(s.input_bound), s.max_speed)
+    rng = np.random.default_rng(0)
+    x0 = rng.normal(size=(50, 8)) * [10, 10, 3, 20, 20, 0.5, 0.5, 0]
+    u = rng.uniform(-60, 60, (50, 4))
+    u[:, 3] = 0.0  # the loop drives yaw (0 here) itself
+    np.testing.assert_allclose(pilot.velocity_inputs(x0, pilot.velocity_reference(x0, u)), u,
+                               atol=1e-9)
+
+
 def _interceptor(s):
     return Interceptor(s.gravity, s.Ts, np.array(s.input_bound), s.max_speed)
 

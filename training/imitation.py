@@ -6,7 +6,8 @@ is the negative log-likelihood of the expert's action under the policy's distrib
 (``policy.evaluate_actions``), which serves Box and Discrete action spaces alike.
 
 Expert labels in each action type: ``input``, the expert's inputs normalised to the bounds;
-``velocity``, the velocity the expert's plan reaches at the next sample (over ``max_speed``);
+``velocity``, the set-point (over ``max_speed``) for which the env's velocity loop applies
+exactly the expert's input (``Autopilot.velocity_reference``, the loop inverted);
 ``target``, the slot of the follower (or station) the expert's plan reaches next.
 Demonstrations are written one episode per file, atomically, so an interrupted recording
 resumes where it stopped; episodes are recorded in parallel processes.
@@ -59,9 +60,8 @@ def _label(expert, action_type: str, u: np.ndarray) -> np.ndarray:
         return np.clip(u / expert.bound, -1, 1).astype(np.float32)
     s = expert.scenario
     plan = ex.plan
-    if action_type == "velocity":
-        nxt = ex.problem.system.Ad @ ex.x0 + ex.problem.system.Bd @ u
-        v = np.array([nxt[3], nxt[4], u[0]]) / s.max_speed
+    if action_type == "velocity":  # the set-point for which the env's loop applies u
+        v = ex.autopilot.velocity_reference(ex.x0[None], u[None])[0] / s.max_speed
         return np.clip(v, -1, 1).astype(np.float32)
     if action_type == "target":
         if plan is not None:

@@ -18,10 +18,10 @@ target is chosen, the shortest flight (1 to 4 samples) that is *at* the target a
 (a follower's estimate as the leader's observers predict it for that sample), with the
 rates within bound, at most ``max_speed`` on arrival and every sample inside the region
 ``D`` (when the scenario has one), a deadbeat stop after arrival included; when no flight
-meets these, the leader brakes for one sample and plans again. The plan runs while the same target stays chosen;
-choosing another target re-plans at once, and choosing the same one after arrival flies
-through it again. The samples left to arrival and the plan's target are part of the
-leader's observation (a memoryless policy can tell whether it is mid-plan).
+meets these, the leader brakes for one sample and chooses again. A choice commits the
+leader until the arrival: the actions taken during the flight are ignored (an option in the
+sense of temporally extended actions; random exploration then strings visits together).
+The samples left to arrival and the plan's target are part of the leader's observation.
 """
 
 from __future__ import annotations
@@ -115,7 +115,7 @@ class LeaderActions:
     def _target_inputs(self, sim: Simulation, choice: np.ndarray) -> np.ndarray:
         if self._choice.shape[0] != sim.n_envs:
             self.reset(sim.n_envs)
-        new = (choice != self._choice) | (self._step >= self._length)
+        new = self._step >= self._length  # a plan in flight runs to its arrival
         if new.any():
             targets = self.target_points(sim, choice, self.interceptor.horizon)
             plan, length, feasible = self.interceptor.plan(sim.x0, targets, self.keep_in)

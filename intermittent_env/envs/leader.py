@@ -37,7 +37,8 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
     pitch, yaw rates scaled to ``input_bound`` (100); ``"velocity"`` is ``Box(-1, 1, (3,))``,
     a velocity set-point scaled to ``max_speed`` (50 m/s); ``"target"`` is
     ``Discrete(12)``: fly through follower ``i``'s estimate (0-5) or station ``s`` (6-11)
-    on the shortest feasible 1-4 sample plan (held while the same target is chosen).
+    on the shortest feasible 1-4 sample plan, committed until arrival (actions during the
+    flight are ignored).
 
     ## Observation Space
 
