@@ -60,8 +60,8 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
     ## Rewards
 
     The sum of named terms, each weighted by ``reward_weights`` and copied into
-    ``info["reward_terms"]`` (see :mod:`intermittent_env.envs.rewards`): ``spec`` (change of
-    the negative part of ``phi_p``'s weak robustness, from the online monitor), ``overdue``
+    ``info["reward_terms"]`` (see :mod:`intermittent_env.envs.rewards`): ``spec`` (-1 per
+    invariant of ``phi_p`` whose window closes violated at the sample), ``overdue``
     (-1 per follower past ``n_i``), ``lockout`` (-1 per service inside ``m_i``), ``service``
     (+1 per service), ``effort`` (-mean |normalised input|) and ``consensus`` (+1 at success).
     ``info["cost"]`` counts the step's spec violations.

@@ -16,6 +16,7 @@ from ..simulation import Disturbance, SampleEvents, Simulation
 from .actions import ActionType, LeaderActions
 from .observations import LeaderObserver, follower_observations
 from .rewards import TERMS, RewardWeights
+from .spec_windows import SpecWindows
 
 __all__ = ["Mission", "StepResult"]
 
@@ -45,6 +46,7 @@ class Mission:
             raise TypeError("reward_weights must be a RewardWeights")
         regions = dict(scenario.regions)
         self.monitors = [Monitor(scenario.phi_p, regions) for _ in range(n_envs)]
+        self.windows = SpecWindows(scenario.phi_p, regions, n_envs)
         boxes = [scenario.regions[s] for s in scenario.stations]
         self._station_lo = np.array([b.lo for b in boxes]).reshape(-1, 3)
         self._station_hi = np.array([b.hi for b in boxes]).reshape(-1, 3)
@@ -58,6 +60,7 @@ class Mission:
         self.actions.reset(self.n_envs)
         for m in self.monitors:
             m.reset()
+        self.windows.reset()
         self.since_recharge = np.zeros(self.n_envs, dtype=np.int64)
         self._spec_penalty = np.zeros(self.n_envs)
         self._observe_spec()
@@ -67,19 +70,23 @@ class Mission:
         self.last_input = np.zeros((self.n_envs, 4))
         return events
 
-    def _observe_spec(self) -> np.ndarray:
-        """Feed the new sample to the monitors; returns the change of ``min(rho_weak, 0)``."""
+    def _observe_spec(self) -> tuple[np.ndarray, np.ndarray]:
+        """Feed the new sample to the monitors. Returns the invariant windows of ``phi_p``
+        closing violated now and, only if ``phi_p`` has conjuncts that are not bounded
+        invariants, the change of ``min(rho_weak, 0)`` (else zeros), both ``(E,)``."""
         y0 = self.sim.leader_pos
+        violations = self.windows.update(y0)
         change = np.zeros(self.n_envs)
         for e, m in enumerate(self.monitors):
             m.update({"y0": y0[e]})
-            penalty = min(m.weak_robustness, 0.0)
-            change[e] = penalty - self._spec_penalty[e]
-            self._spec_penalty[e] = penalty
+            if self.windows.rest:
+                penalty = min(m.weak_robustness, 0.0)
+                change[e] = penalty - self._spec_penalty[e]
+                self._spec_penalty[e] = penalty
         p = y0[:, None, :]
         charged = ((p >= self._station_lo) & (p <= self._station_hi)).all(axis=2).any(axis=1)
         self.since_recharge = np.where(charged, 0, self.since_recharge + 1)
-        return change
+        return violations, change
 
     def step(self, leader_actions: np.ndarray, follower_u: np.ndarray | None = None) -> StepResult:
         """Advance by one sample. ``leader_actions`` are validated actions, one per env."""
@@ -88,11 +95,11 @@ class Mission:
         self.last_input = np.minimum(np.maximum(u, -self.actions.bound), self.actions.bound)
         e2_before = sim.e2
         events = sim.step(u, follower_u)
-        spec_change = self._observe_spec()
+        violations, spec_change = self._observe_spec()
         success = events.in_feedback.all(axis=1)
         effort = np.abs(u / self.actions.bound).mean(axis=1)
         raw = {
-            "spec": spec_change,
+            "spec": spec_change - violations,
             "overdue": -events.overdue.sum(axis=1).astype(float),
             "lockout": -events.lockout_violation.sum(axis=1).astype(float),
             "service": events.serviced.sum(axis=1).astype(float),
@@ -101,7 +108,7 @@ class Mission:
         }
         terms = {k: getattr(w, k) * v for k, v in raw.items()}
         cost = (events.newly_overdue.sum(axis=1) + events.lockout_violation.sum(axis=1)
-                + (spec_change < 0)).astype(float)
+                + violations + (spec_change < 0)).astype(float)
         self.last_events, self.last_terms, self.last_cost = events, terms, cost
         return StepResult(
             leader_reward=sum(terms.values()), follower_rewards=e2_before - sim.e2,

@@ -5,8 +5,10 @@ Leader terms (each already multiplied by its weight; the reward is their sum):
 ===========  ==============================================================================
 term         value before weighting, per step
 ===========  ==============================================================================
-spec         change of ``min(rho, 0)``, rho the weak robustness of ``phi_p`` so far (online
-             monitor, metres): negative when a window of the spec closes violated
+spec         minus the invariants ``G psi`` of ``phi_p`` whose window closes violated at this
+             sample (``spec_windows``: e.g. -1 at every sample 7 samples after the last
+             recharge); conjuncts that are not bounded invariants add the change of
+             ``min(rho, 0)``, rho their weak robustness so far (online monitor, metres)
 overdue      minus the followers more than ``n_i`` samples since their last service
 lockout      minus the leader services inside a follower's ``m_i`` lockout
 service      the leader services (estimate resets) at this sample
@@ -15,8 +17,8 @@ consensus    1 on the step every follower reaches the feedback region (success)
 ===========  ==============================================================================
 
 Followers are rewarded for reducing ``||e2||`` (metres). ``info["cost"]`` counts the spec
-violations of the step (new overdue gaps, lockout breaks, a newly violated ``phi_p``
-window), for constrained RL (the safety-gymnasium convention).
+violations of the step (new overdue gaps, lockout breaks, violated ``phi_p`` windows), for
+constrained RL (the safety-gymnasium convention).
 """
 
 from __future__ import annotations
