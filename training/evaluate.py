@@ -50,7 +50,12 @@ class _SB3Policy:
     """An SB3 model behind ``predict``, with its VecNormalize statistics if it has them."""
 
     def __init__(self, algo: str, path: Path):
+        import torch
         from stable_baselines3 import PPO, SAC, TD3
+
+        # one decision is a tiny MLP: extra intra-op threads only add latency (and contend
+        # with the env and other processes on 2 cores)
+        torch.set_num_threads(1)
 
         self.model = {"ppo": PPO, "sac": SAC, "td3": TD3}[algo].load(path)
         run = path.parent
