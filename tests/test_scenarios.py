@@ -140,3 +140,7 @@ def test_perturb_shifts_starts_and_scales_disturbance():
         assert 0 < shift <= 15.0 and b.dbar == 2 * a.dbar
     assert p.max_dwell == (5, 5, 6)  # Theorem 1 with twice the disturbance
     assert perturb(base, 0, shift=0.0).followers == base.followers
+    D = base.regions["D"]
+    for seed in range(50):  # the leader starts on D's edge: a shift never takes it out
+        start = np.array(perturb(base, seed, shift=15.0).leader_start[:3])
+        assert np.all(start >= D.lo) and np.all(start <= D.hi)

@@ -60,7 +60,9 @@ def random_scenario(seed: int | np.random.Generator, n_followers: int | None = N
 def perturb(scenario: Scenario, seed: int | np.random.Generator, shift: float = 5.0,
             disturbance_scale: float = 1.0) -> Scenario:
     """Shift every start (followers and the leader, in the plane) by up to ``shift`` metres
-    and scale every ``dbar_i`` (the dwell times follow through Theorem 1)."""
+    and scale every ``dbar_i`` (the dwell times follow through Theorem 1). The leader's start
+    is kept inside the region ``D`` when the scenario has one (``G in(y0, D)`` would
+    otherwise fail at ``t = 0`` whatever the leader does)."""
     if shift < 0 or disturbance_scale <= 0:
         raise ValueError("need shift >= 0 and disturbance_scale > 0")
     rng = np.random.default_rng(seed)
@@ -74,5 +76,8 @@ def perturb(scenario: Scenario, seed: int | np.random.Generator, shift: float = 
         for f in scenario.followers)
     leader = np.array(scenario.leader_start)
     leader[:3] += offset()
+    if "D" in scenario.regions:
+        D = scenario.regions["D"]
+        leader[:3] = np.clip(leader[:3], D.lo, D.hi)
     return dataclasses.replace(scenario, followers=followers, leader_start=tuple(leader),
                                name=f"{scenario.name}-perturbed")
