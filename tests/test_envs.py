@@ -135,8 +135,14 @@ def test_reward_terms_sum_to_reward_and_info_contract():
         assert isinstance(info["is_success"], bool) and isinstance(info["cost"], float)
         assert info["cost"] >= 0
         assert info["reward_terms"]["overdue"] == -0.5 * info["overdue"].sum()
+        assert info["cost"] >= -info["reward_terms"]["spec"] / 2.0  # spec windows are costs
         if term or trunc:
             break
+    # a YAML config gives the weights as a mapping; unknown terms are named
+    env = gym.make("IntermittentMAS-v0", reward_weights={"service": 0.5})
+    assert env.unwrapped.mission.weights == RewardWeights(service=0.5)
+    with pytest.raises(ValueError, match="unknown reward terms"):
+        gym.make("IntermittentMAS-v0", reward_weights={"servce": 0.5})
 
 
 def test_success_terminates_when_every_follower_is_in_the_feedback_region():

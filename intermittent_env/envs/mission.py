@@ -6,6 +6,7 @@ same trajectories, rewards and infos for the same seed and actions.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,14 +37,12 @@ class Mission:
 
     def __init__(self, scenario: Scenario, n_envs: int = 1, action_type: ActionType = "input",
                  disturbance: Disturbance = "uniform",
-                 reward_weights: RewardWeights | None = None):
+                 reward_weights: RewardWeights | Mapping[str, float] | None = None):
         self.scenario = scenario
         self.sim = Simulation(scenario, n_envs, disturbance)
         self.actions = LeaderActions(scenario, action_type)
         self.observe_leader = LeaderObserver(scenario)
-        self.weights = reward_weights or RewardWeights()
-        if not isinstance(self.weights, RewardWeights):
-            raise TypeError("reward_weights must be a RewardWeights")
+        self.weights = RewardWeights.coerce(reward_weights)
         regions = dict(scenario.regions)
         self.monitors = [Monitor(scenario.phi_p, regions) for _ in range(n_envs)]
         self.windows = SpecWindows(scenario.phi_p, regions, n_envs)

@@ -23,6 +23,7 @@ constrained RL (the safety-gymnasium convention).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 
 __all__ = ["RewardWeights", "TERMS"]
@@ -32,12 +33,31 @@ TERMS = ("spec", "overdue", "lockout", "service", "effort", "consensus")
 
 @dataclass(frozen=True)
 class RewardWeights:
-    spec: float = 1.0
-    overdue: float = 1.0
-    lockout: float = 1.0
-    service: float = 1.0
+    """Weights of the leader's reward terms. The violations (``spec``, ``overdue``,
+    ``lockout``) outweigh the ``service`` shaping: with ``service`` as large as a missed
+    recharge, PPO learned to cycle the followers and never recharge."""
+
+    spec: float = 2.0
+    overdue: float = 2.0
+    lockout: float = 2.0
+    service: float = 0.2
     effort: float = 0.01
     consensus: float = 10.0
+
+    @classmethod
+    def coerce(cls, value: RewardWeights | Mapping[str, float] | None) -> RewardWeights:
+        """``None`` (the defaults), a ``RewardWeights`` or a mapping of some weights (as a
+        YAML config gives them)."""
+        if value is None:
+            return cls()
+        if isinstance(value, cls):
+            return value
+        if isinstance(value, Mapping):
+            unknown = set(value) - set(TERMS)
+            if unknown:
+                raise ValueError(f"unknown reward terms {sorted(unknown)}; terms are {TERMS}")
+            return cls(**value)
+        raise TypeError(f"reward_weights must be a RewardWeights or a mapping, got {value!r}")
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
