@@ -33,14 +33,12 @@ TERMS = ("spec", "overdue", "lockout", "service", "effort", "consensus")
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Weights of the leader's reward terms. The violations (``spec``, ``overdue``,
-    ``lockout``) outweigh the ``service`` shaping: with ``service`` as large as a missed
-    recharge, PPO learned to cycle the followers and never recharge."""
+    """Weights of the leader's reward terms (each violation and each service count 1)."""
 
-    spec: float = 2.0
-    overdue: float = 2.0
-    lockout: float = 2.0
-    service: float = 0.2
+    spec: float = 1.0
+    overdue: float = 1.0
+    lockout: float = 1.0
+    service: float = 1.0
     effort: float = 0.01
     consensus: float = 10.0
 
