@@ -224,64 +224,76 @@ def _tilt_chain(gravity: float, dt: float) -> DiscreteSystem:
 
 
 class Interceptor:
-    """Fly-through plans for the ``target`` action: be *at* a point at a sample, not at rest.
+    """Fly-through plans for the ``target`` action: be *at* a point ``a`` at a sample,
+    already heading for the next point ``b``.
 
     The leader services a follower by being within ``eta`` of its estimate at a sample
-    (Section III), so it need not stop there. For each arrival time ``h = 1..horizon``
-    samples, per horizontal axis with state ``s = (p - p*, v, tilt)``, the plan minimises
-    ``sum_j rate_j^2 + speed_weight v_h^2 + tilt_weight tilt_h^2`` subject to ``p_h = p*``
-    (an equality-constrained least squares: its KKT solution is linear in ``s``, so every
-    gain is computed once). The altitude reaches the target's in one sample
-    (``p3' = u1``) and the yaw is driven to 0. :meth:`plan` takes the shortest ``h`` whose
-    rates are within the bound, whose arrival speed is at most ``max_speed``, and whose
-    samples lie in ``keep_in`` (the operating region ``D``, when given) *including* those of
-    a deadbeat stop after arrival (3 samples back to the target point): so from the end of
-    every plan the leader can always stop inside ``D``. Units: m, s, rad; all arrays carry a
-    leading batch axis ``E``.
+    (Section III), so it need not stop there, and it should pass with a velocity that suits
+    the next visit (a greedy plan to ``a`` alone arrives heading the wrong way: on paper-1 no
+    such schedule met every deadline). For arrival times ``h1, h2 = 1..horizon`` samples,
+    per horizontal axis, the plan minimises ``sum_j rate_j^2 + speed_weight v^2 +
+    tilt_weight tilt^2`` (at ``b``) subject to ``p = a`` at sample ``h1`` and ``p = b`` at
+    ``h1 + h2``: an equality-constrained least squares whose KKT solution is linear in the
+    axis state ``z = (p - a, v, tilt, b - a)``, so every gain, every planned position and the
+    deadbeat stop after ``b`` are linear maps computed once. The altitude reaches ``a``'s in
+    one sample (``p3' = u1``); the yaw is driven to 0. :meth:`plan` takes the first
+    ``(h1, h2)`` (shortest ``h1``, then ``h2``) whose rates are within the bound, whose speed
+    at ``b`` is at most ``max_speed``, and whose samples, the stop included, lie in
+    ``keep_in`` (the operating region ``D``, when given): so the leader can always stop
+    inside ``D``. Only the leg to ``a`` is flown; the next choice plans again. Units: m, s,
+    rad; arrays carry a leading batch axis ``E``.
     """
 
-    STOP_SAMPLES = 3  # the deadbeat stop after arrival
+    STOP_SAMPLES = 3  # the deadbeat stop after b
 
     def __init__(self, gravity: float, dt: float, input_bound: np.ndarray, max_speed: float,
                  horizon: int = 4, speed_weight: float = 1.0, tilt_weight: float = 10.0):
         axis = _tilt_chain(gravity, dt)
         A, b = axis.Ad, axis.Bd[:, 0]
         W = np.diag([0.0, speed_weight, tilt_weight])
-        c = np.array([1.0, 0.0, 0.0])
+        e1 = np.array([1.0, 0.0, 0.0])
         self.stop_gain = deadbeat_gain(A, b[:, None])[0]  # on (p - p_stop, v, tilt)
-        # Per h, everything is linear in the initial per-axis state s0: the rates of the
-        # plan and of the stop after it, the positions at their samples, the arrival speed.
-        self.rate_maps: list[np.ndarray] = []  # (h + 3, 3)
-        self.position_maps: list[np.ndarray] = []  # (h + 3, 3), relative to the target
-        self.speed_maps: list[np.ndarray] = []  # (3,)
-        for h in range(1, horizon + 1):
-            F = np.column_stack([np.linalg.matrix_power(A, h - 1 - j) @ b for j in range(h)])
-            Ah = np.linalg.matrix_power(A, h)
-            kkt = np.zeros((h + 1, h + 1))
-            kkt[:h, :h] = np.eye(h) + F.T @ W @ F
-            kkt[:h, h] = kkt[h, :h] = F.T @ c
-            rhs = np.vstack([-(F.T @ W @ Ah), -(c @ Ah)[None]])
-            gain = np.linalg.solve(kkt, rhs)[:h]  # plan rates = gain @ s0
-            S, rates, positions = np.eye(3), [], []
-            for j in range(h + self.STOP_SAMPLES):
-                r = gain[j] if j < h else -self.stop_gain @ S
-                S = A @ S + np.outer(b, r)
-                rates.append(r)
-                positions.append(S[0].copy())
-                if j == h - 1:
-                    self.speed_maps.append(S[1].copy())
-            self.rate_maps.append(np.array(rates))
-            self.position_maps.append(np.array(positions))
+        power = [np.linalg.matrix_power(A, j) for j in range(2 * horizon + 1)]
+        # legs[(h1, h2)] = (rate map (h + 3, 4), position map (h + 3, 4) relative to a,
+        # speed map at b (4,)), all acting on z; rows 0..h1-1 of the rates are flown.
+        self.legs: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        for h1 in range(1, horizon + 1):
+            for h2 in range(1, horizon + 1):
+                h = h1 + h2
+                F = np.column_stack([power[h - 1 - i] @ b for i in range(h)])
+                Fa = np.column_stack([power[h1 - 1 - i] @ b if i < h1 else np.zeros(3)
+                                      for i in range(h)])
+                C = np.vstack([e1 @ Fa, e1 @ F])
+                kkt = np.zeros((h + 2, h + 2))
+                kkt[:h, :h] = np.eye(h) + F.T @ W @ F
+                kkt[:h, h:], kkt[h:, :h] = C.T, C
+                rhs = np.zeros((h + 2, 4))  # columns: the components of z
+                rhs[:h, :3] = -(F.T @ W @ power[h])
+                rhs[h, :3] = -(e1 @ power[h1])
+                rhs[h + 1, :3] = -(e1 @ power[h])
+                rhs[h + 1, 3] = 1.0
+                gain = np.linalg.solve(kkt, rhs)[:h]  # rates = gain @ z
+                S = np.hstack([np.eye(3), np.zeros((3, 1))])  # state rel. to a, from z
+                to_b = np.outer(e1, [0.0, 0.0, 0.0, 1.0])
+                rates, positions, speed = [], [], None
+                for j in range(h + self.STOP_SAMPLES):
+                    r = gain[j] if j < h else -self.stop_gain @ (S - to_b)
+                    S = A @ S + np.outer(b, r)
+                    rates.append(r)
+                    positions.append(S[0].copy())
+                    if j == h - 1:
+                        speed = S[1].copy()
+                self.legs[(h1, h2)] = (np.array(rates), np.array(positions), speed)
         self.dt = dt
         self.horizon, self.max_speed = horizon, float(max_speed)
         self.input_bound = np.asarray(input_bound, float)
         self._rate_bound = self.input_bound[[2, 1], None]  # pitch (axis 1), roll (axis 2)
 
     @staticmethod
-    def _axes(x0: np.ndarray, point: np.ndarray) -> np.ndarray:
-        """Per-axis states ``(E, 2, 3)``: ``(p - point, v, tilt)`` with ``v' = g tilt``."""
+    def _axes(x0: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Per-axis ``z = (p - a, v, tilt, b - a)``, ``(E, 2, 4)``, with ``v' = g tilt``."""
         tilt = np.stack([x0[:, 6], -x0[:, 5]], axis=1)
-        return np.stack([x0[:, 0:2] - point[:, :2], x0[:, 3:5], tilt], axis=2)
+        return np.stack([x0[:, 0:2] - a[:, :2], x0[:, 3:5], tilt, b[:, :2] - a[:, :2]], axis=2)
 
     def _inputs(self, x0: np.ndarray, rates: np.ndarray, z: np.ndarray) -> np.ndarray:
         """Input sequences ``(E, len, 4)`` from per-axis rates ``(E, 2, len)``."""
@@ -293,20 +305,24 @@ class Interceptor:
 
     def stop(self, x0: np.ndarray) -> np.ndarray:
         """The first input ``(E, 4)`` of a deadbeat stop at the current position."""
-        s = self._axes(x0, x0[:, :3])
+        tilt = np.stack([x0[:, 6], -x0[:, 5]], axis=1)
+        s = np.stack([np.zeros((x0.shape[0], 2)), x0[:, 3:5], tilt], axis=2)
         rates = -np.einsum("k,eak->ea", self.stop_gain, s)[:, :, None]
         return np.clip(self._inputs(x0, rates, x0[:, 2])[:, 0], -self.input_bound,
                        self.input_bound)
 
-    def plan(self, x0: np.ndarray, targets: np.ndarray,
+    def plan(self, x0: np.ndarray, first: np.ndarray, then: np.ndarray,
              keep_in: tuple[np.ndarray, np.ndarray] | None = None
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Plans from leader states ``x0`` ``(E, 8)`` to ``targets`` ``(horizon, E, 3)``
-        (row ``h-1``: where to be ``h`` samples on, e.g. a predicted estimate).
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Plans from leader states ``x0`` ``(E, 8)`` through ``first`` ``(horizon, E, 3)``
+        (row ``h-1``: where ``a`` is ``h`` samples on, e.g. a predicted estimate) heading for
+        ``then`` ``(2 horizon, E, 3)`` (where ``b`` is).
 
-        Returns inputs ``(E, horizon, 4)``, the arrival sample ``h`` ``(E,)`` and whether a
-        plan met every limit ``(E,)``. Where none does, the inputs are one sample of a
-        deadbeat stop (``h = 1``), to be re-planned at the next sample.
+        Returns the whole certificate's inputs ``(E, 2 horizon + 3, 4)`` (the leg to ``a``,
+        the leg to ``b``, the stop; only the first ``h1`` are meant to be flown), ``h1`` and
+        ``h2`` ``(E,)`` and whether a plan met every limit ``(E,)``. Where none does, the
+        inputs are one sample of a deadbeat stop (``h1 = 1``, ``h2 = 0``), to be planned
+        again at the next sample.
         """
         E, H = x0.shape[0], self.horizon
         lo = hi = None
@@ -314,22 +330,28 @@ class Interceptor:
             inside = ((x0[:, :3] >= keep_in[0]) & (x0[:, :3] <= keep_in[1])).all(axis=1)
             lo = np.where(inside[:, None], keep_in[0], -np.inf)
             hi = np.where(inside[:, None], keep_in[1], np.inf)
-        inputs = np.zeros((E, H, 4))
+        inputs = np.zeros((E, 2 * H + self.STOP_SAMPLES, 4))
         inputs[:, 0] = self.stop(x0)
-        length = np.ones(E, dtype=np.int64)
+        first_leg, second_leg = np.ones(E, dtype=np.int64), np.zeros(E, dtype=np.int64)
         found = np.zeros(E, bool)
-        for h in range(H, 0, -1):  # the shortest feasible h is written last
-            point = targets[h - 1]
-            s0 = self._axes(x0, point)
-            rates = np.einsum("jk,eak->eaj", self.rate_maps[h - 1], s0)  # (E, 2, h + 3)
+        for (h1, h2), (rate_map, position_map, speed_map) in self.legs.items():
+            todo = np.flatnonzero(~found)
+            if not len(todo):
+                break
+            a, b = first[h1 - 1, todo], then[h1 + h2 - 1, todo]
+            z = self._axes(x0[todo], a, b)
+            rates = np.einsum("jk,eak->eaj", rate_map, z)  # (e, 2, h + 3)
             ok = (np.abs(rates) <= self._rate_bound).all(axis=(1, 2))
-            v = np.einsum("k,eak->ea", self.speed_maps[h - 1], s0)
+            v = np.einsum("k,eak->ea", speed_map, z)
             ok &= np.hypot(v[:, 0], v[:, 1]) <= self.max_speed
             if lo is not None:
-                p = np.einsum("jk,eak->eaj", self.position_maps[h - 1], s0) \
-                    + point[:, :2, None]
-                ok &= ((p >= lo[:, :2, None]) & (p <= hi[:, :2, None])).all(axis=(1, 2))
-                ok &= (point[:, 2] >= lo[:, 2]) & (point[:, 2] <= hi[:, 2])
-            inputs[ok, :h] = self._inputs(x0, rates[:, :, :h], point[:, 2])[ok]
-            length[ok], found = h, found | ok
-        return inputs, length, found
+                p = np.einsum("jk,eak->eaj", position_map, z) + a[:, :2, None]
+                l, u = lo[todo], hi[todo]
+                ok &= ((p >= l[:, :2, None]) & (p <= u[:, :2, None])).all(axis=(1, 2))
+                ok &= (a[:, 2] >= l[:, 2]) & (a[:, 2] <= u[:, 2])
+            done = todo[ok]
+            n = h1 + h2 + self.STOP_SAMPLES
+            inputs[done, :n] = self._inputs(x0[done], rates[ok], a[ok, 2])
+            inputs[done, h1, 0] = (b[ok, 2] - a[ok, 2]) / self.dt  # altitude of b
+            first_leg[done], second_leg[done], found[done] = h1, h2, True
+        return inputs, first_leg, second_leg, found

@@ -30,8 +30,8 @@ _R0 = _RECHARGE + 1
 class EarliestDeadlineFirst(Policy):
     """Fly to the station when the recharge is due, else to the follower whose service
     deadline ``n_i`` is nearest (skipping followers in their ``m_i`` lockout or in the
-    feedback region), by the ``target`` action's fly-through loop; a plan in progress is
-    always finished.
+    feedback region), by the ``target`` action's fly-through loop, heading for the next
+    most urgent follower (or the station, when the recharge falls due right after).
 
     Args:
         recharge_period: the ``c`` of ``phi_p`` (samples).
@@ -50,8 +50,9 @@ class EarliestDeadlineFirst(Policy):
         return max(1, int(np.ceil(distance / self.hop)))
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        if obs[PLAN] > 0:  # mid-plan: keep the target
-            return np.array(int(np.argmax(obs[PLAN + 1:PLAN + 1 + N_TARGETS])))
+        if obs[PLAN] > 0:  # mid-flight: the action is ignored; repeat the target
+            a = int(np.argmax(obs[PLAN + 1:PLAN + 1 + N_TARGETS]))
+            return np.array([a, a])
         f = obs[_F0:_RECHARGE].reshape(MAX_FOLLOWERS, FOLLOWER_FEATURES)
         r = obs[_R0:_R0 + MAX_REGIONS * REGION_FEATURES].reshape(MAX_REGIONS, REGION_FEATURES)
         # station actions follow the stations' region slots (both sorted by name)
@@ -62,22 +63,26 @@ class EarliestDeadlineFirst(Policy):
             present, locked, released = f[i, 0] > 0, f[i, 5] > 0, f[i, 6] > 0
             if present and not locked and not released:
                 urgency[i] = 1.0 - f[i, 4]  # slack as a fraction of n_i
+        order = [int(i) for i in np.argsort(urgency, kind="stable") if np.isfinite(urgency[i])]
         nearest_station = (MAX_FOLLOWERS + int(np.argmin(np.linalg.norm(stations, axis=1)))
                            if len(stations) else MAX_FOLLOWERS + MAX_STATIONS - 1)
-        if np.isinf(urgency).all():
-            return np.array(nearest_station)
-        i = int(np.argmin(urgency))
+        if not order:
+            return np.array([nearest_station, nearest_station])
+        i = order[0]
+        after = order[1] if len(order) > 1 else i
         if len(stations):  # after servicing i, can a station still be reached in time?
             to_i = f[i, 1:3] * LENGTH_SCALE
-            then = np.linalg.norm(stations - to_i, axis=1).min()
-            if since + self._travel(np.linalg.norm(to_i)) + self._travel(then) \
-                    > self.recharge_period:
-                return np.array(nearest_station)
-        return np.array(i)
+            then = np.linalg.norm(stations - to_i, axis=1)
+            trip = since + self._travel(np.linalg.norm(to_i)) + self._travel(then.min())
+            if trip > self.recharge_period:
+                return np.array([nearest_station, i])
+            if trip == self.recharge_period:  # recharge right after i
+                after = MAX_FOLLOWERS + int(np.argmin(then))
+        return np.array([i, after])
 
 
 class RandomTargets(Policy):
-    """A uniformly random target (follower slot or station) every sample."""
+    """A uniformly random target pair (follower slots or stations) every sample."""
 
     action_type = "target"
 
@@ -85,4 +90,4 @@ class RandomTargets(Policy):
         self.rng = np.random.default_rng(seed)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        return np.array(int(self.rng.integers(MAX_FOLLOWERS + MAX_STATIONS)))
+        return self.rng.integers(N_TARGETS, size=2)

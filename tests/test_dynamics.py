@@ -176,28 +176,53 @@ def _fly(s, x0, inputs):
     return np.array(out)
 
 
+def _still(point, n):
+    return np.tile(np.array(point, float), (n, 1, 1))
+
+
 def test_interceptor_is_at_the_target_at_the_arrival_sample():
     s = paper_scenario(1)
     pilot = _interceptor(s)
+    H = pilot.horizon
     x0 = np.array(s.leader_start, float)
-    for target in ([-20.0, -20.0, 2.0], [-3.0, -28.0, 2.0], [25.0, 0.0, 2.5]):
-        targets = np.tile(np.array(target), (pilot.horizon, 1, 1))
-        inputs, length, ok = pilot.plan(x0[None], targets)
+    for a, b in (([-20.0, -20.0, 2.0], [20.0, 30.0, 2.0]), ([-3.0, -28.0, 2.0], [25, 0, 2.5]),
+                 ([25.0, 0.0, 2.5], [18.0, -17.0, 2.0])):
+        inputs, h1, h2, ok = pilot.plan(x0[None], _still(a, H), _still(b, 2 * H))
         assert ok[0]
-        states = _fly(s, x0, inputs[0, :length[0]])
-        np.testing.assert_allclose(states[-1, :3], target, atol=1e-9)
-        assert np.hypot(*states[-1, 3:5]) <= s.max_speed + 1e-9
-    near = np.tile(x0[:3] + [3.0, 0.0, 0.0], (pilot.horizon, 1, 1))
-    assert pilot.plan(x0[None], near)[1][0] == 1  # the shortest feasible plan
-    far = np.tile(np.array([25.0, 0.0, 2.5]), (pilot.horizon, 1, 1))
-    assert pilot.plan(x0[None], far)[1][0] > 1  # 40 m: not in one sample at 50 m/s
+        states = _fly(s, x0, inputs[0, :h1[0] + h2[0]])
+        np.testing.assert_allclose(states[h1[0] - 1, :3], a, atol=1e-9)
+        np.testing.assert_allclose(states[-1, :3], b, atol=1e-9)
+    near = x0[:3] + [3.0, 0.0, 0.0]
+    assert pilot.plan(x0[None], _still(near, H), _still(near + [10, 0, 0], 2 * H))[1][0] == 1
+    far = [25.0, 0.0, 2.5]  # 40 m: not in one sample
+    assert pilot.plan(x0[None], _still(far, H), _still([0, 0, 2], 2 * H))[1][0] > 1
 
 
-def test_interceptor_plans_keep_every_sample_in_D_and_can_stop():
-    """Random moving states in D and targets in D: a feasible plan, then the deadbeat stop,
-    keeps every sample in D with rates in bound (checked on the real model)."""
+def test_interceptor_heads_for_the_next_target():
+    """Through the same point, the velocity on arrival leans towards ``b``: east of ``a``
+    it passes faster eastwards than with ``b`` west of it, likewise north and south."""
     s = paper_scenario(1)
     pilot = _interceptor(s)
+    H = pilot.horizon
+    x0 = np.array(s.leader_start, float)
+    a = np.array([-5.0, -10.0, 2.0])
+
+    def velocity(b):
+        inputs, h1, _, ok = pilot.plan(x0[None], _still(a, H), _still(b, 2 * H))
+        assert ok[0]
+        return _fly(s, x0, inputs[0, :h1[0]])[-1, 3:5]
+
+    assert velocity([20.0, -10.0, 2.0])[0] > velocity([-25.0, -10.0, 2.0])[0] + 10.0
+    assert velocity([-5.0, 15.0, 2.0])[1] > velocity([-5.0, -28.0, 2.0])[1] + 10.0
+
+
+def test_interceptor_certificates_keep_D_and_end_at_rest():
+    """Random moving states and target pairs in D: every feasible certificate (through a,
+    through b, the stop), flown on the real model, is exact at a and b, within the rate
+    bound and the speed limit at b, inside D at every sample, and at rest at the end."""
+    s = paper_scenario(1)
+    pilot = _interceptor(s)
+    H = pilot.horizon
     D = s.regions["D"]
     lo, hi = np.array(D.lo), np.array(D.hi)
     rng = np.random.default_rng(3)
@@ -206,28 +231,19 @@ def test_interceptor_plans_keep_every_sample_in_D_and_can_stop():
     x0[:, :3] = rng.uniform(lo + [0, 0, 1], hi - [0, 0, 10], (E, 3))
     x0[:, 3:5] = rng.uniform(-30, 30, (E, 2))
     x0[:, 5:7] = rng.uniform(-1, 1, (E, 2))
-    targets = np.tile(rng.uniform(lo + [0, 0, 1], [hi[0], hi[1], 3.0], (E, 3)),
-                      (pilot.horizon, 1, 1))
-    inputs, length, ok = pilot.plan(x0, targets, (lo, hi))
+    a = np.tile(rng.uniform(lo + [0, 0, 1], [hi[0], hi[1], 3.0], (E, 3)), (H, 1, 1))
+    b = np.tile(rng.uniform(lo + [0, 0, 1], [hi[0], hi[1], 3.0], (E, 3)), (2 * H, 1, 1))
+    inputs, h1, h2, ok = pilot.plan(x0, a, b, (lo, hi))
     assert 0.2 < ok.mean() < 1.0  # both cases occur
-    checked = 0
     for e in np.flatnonzero(ok)[:60]:
-        plan = inputs[e, :length[e]]
-        assert np.all(np.abs(plan) <= np.array(s.input_bound) + 1e-9)
-        states = _fly(s, x0[e], plan)
-        np.testing.assert_allclose(states[-1, :3], targets[length[e] - 1, e], atol=1e-8)
-        stop = []  # the Autopilot's deadbeat back to the arrival point
-        x, point = states[-1], states[-1, None, :3].copy()
-        autopilot = Autopilot(s.gravity, s.Ts, np.array(s.input_bound), s.max_speed)
-        for _ in range(3):
-            x = _fly(s, x, autopilot.goto_inputs(x[None], point))[-1]
-            stop.append(x)
-        for x in np.concatenate([states, stop]):
-            assert np.all(x[:3] >= lo - 1e-9) and np.all(x[:3] <= hi + 1e-9)
-        assert np.linalg.norm(stop[-1][3:5]) < 1e-6  # at rest
-        checked += 1
-    assert checked == 60
-    # where no plan is feasible the first input is a stop, within bound
-    bad = np.flatnonzero(~ok)
-    assert np.all(length[bad] == 1)
+        n = h1[e] + h2[e] + pilot.STOP_SAMPLES
+        assert np.all(np.abs(inputs[e, :n]) <= np.array(s.input_bound) + 1e-9)
+        states = _fly(s, x0[e], inputs[e, :n])
+        np.testing.assert_allclose(states[h1[e] - 1, :3], a[0, e], atol=1e-8)
+        np.testing.assert_allclose(states[h1[e] + h2[e] - 1, :3], b[0, e], atol=1e-8)
+        assert np.hypot(*states[h1[e] + h2[e] - 1, 3:5]) <= s.max_speed + 1e-9
+        assert np.all(states[:, :3] >= lo - 1e-9) and np.all(states[:, :3] <= hi + 1e-9)
+        np.testing.assert_allclose(states[-1, 3:7], 0.0, atol=1e-8)  # at rest, level
+    bad = np.flatnonzero(~ok)  # no plan: one sample of a stop, within bound
+    assert np.all(h1[bad] == 1) and np.all(h2[bad] == 0)
     assert np.all(np.abs(inputs[bad, 0]) <= np.array(s.input_bound))

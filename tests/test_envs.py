@@ -81,7 +81,7 @@ def test_vector_env_matches_single_envs():
     rng = np.random.default_rng(0)
     done = np.zeros(n, dtype=bool)
     for _ in range(steps):
-        actions = rng.integers(0, 12, size=n)
+        actions = rng.integers(0, 12, size=(n, 2))
         obs, rew, term, trunc, _ = vec.step(actions)
         for i, env in enumerate(singles):
             if done[i]:  # the vector env autoresets on this step; mirror it
@@ -103,7 +103,7 @@ def test_parallel_env_same_seed_same_trajectory_500_steps():
         for _ in range(500):
             if not env.agents:
                 obs, _ = env.reset()
-            actions = env.follower_law_actions() | {"leader": int(rng.integers(12))}
+            actions = env.follower_law_actions() | {"leader": rng.integers(12, size=2)}
             obs, rewards, *_ = env.step(actions)
             out += [env.state(), np.array(list(rewards.values()))] + list(obs.values())
         return np.concatenate([np.ravel(a) for a in out])
@@ -126,7 +126,7 @@ def test_reward_terms_sum_to_reward_and_info_contract():
     env = gym.make("IntermittentMAS-v0", action_type="target", reward_weights=weights)
     env.reset(seed=0)
     for j in range(60):
-        _, reward, term, trunc, info = env.step(j % 9)
+        _, reward, term, trunc, info = env.step([j % 9, (j + 1) % 12])
         assert reward == pytest.approx(sum(info["reward_terms"].values()))
         assert set(info["reward_terms"]) == {"spec", "overdue", "lockout", "service", "effort",
                                              "consensus"}
@@ -157,8 +157,9 @@ def test_success_terminates_when_every_follower_is_in_the_feedback_region():
 
 
 def test_target_plan_flies_through_the_estimate_and_services_it():
-    """Holding a follower target: the observation counts the plan down with its one-hot
-    target, and at the arrival sample the leader is over the estimate and services it."""
+    """Choosing follower 0 (then follower 1): the observation counts the plan down with its
+    one-hot target, and at the arrival sample the leader is over the estimate and services
+    it; actions during the flight are ignored."""
     from intermittent_env.envs.observations import N_TARGETS, PLAN, PLAN_SCALE
 
     env = gym.make("IntermittentMAS-v0", action_type="target", disturbance="zero")
@@ -166,7 +167,7 @@ def test_target_plan_flies_through_the_estimate_and_services_it():
     assert obs[PLAN] == 0 and not obs[PLAN + 1:PLAN + 1 + N_TARGETS].any()
     mission = env.unwrapped.mission
     for t in range(1, 5):
-        obs, _, _, _, info = env.step(0)
+        obs, _, _, _, info = env.step([0, 1] if t == 1 else [2, 6])  # the later ones: ignored
         left = round(float(obs[PLAN]) * PLAN_SCALE)
         if left:
             assert obs[PLAN + 1] == 1 and obs[PLAN + 1:PLAN + 1 + N_TARGETS].sum() == 1
@@ -205,7 +206,7 @@ def test_random_env_keeps_spaces_fixed_across_follower_counts():
 def test_render_rgb_array():
     env = gym.make("IntermittentMAS-Scenario2-v0", action_type="target", render_mode="rgb_array")
     env.reset(seed=0)
-    for a in (0, 1, 6):
+    for a in ([0, 1], [1, 6], [6, 0]):
         env.step(a)
     frame = env.render()
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
@@ -217,7 +218,7 @@ def test_render_rgb_array():
     # "human" on a headless machine (the Agg backend) draws off-screen instead of failing
     human = gym.make("IntermittentMAS-v0", action_type="target", render_mode="human")
     human.reset(seed=0)
-    human.step(0)
+    human.step([0, 1])
     human.close()
 
 
@@ -231,9 +232,11 @@ def test_bad_input_gives_clear_errors():
     tenv = gym.make("IntermittentMAS-v0", action_type="target")
     tenv.reset(seed=0)
     with pytest.raises(ValueError, match="outside"):
-        tenv.step(12)
-    with pytest.raises(ValueError, match="integer"):
-        tenv.step(1.5)
+        tenv.step([12, 0])
+    with pytest.raises(ValueError, match="integers"):
+        tenv.step([1.5, 0])
+    with pytest.raises(ValueError, match="integers"):
+        tenv.step(3)
     with pytest.raises(ValueError, match="action_type"):
         gym.make("IntermittentMAS-v0", action_type="teleport")
     with pytest.raises(ValueError, match="disturbance"):

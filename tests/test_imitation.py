@@ -4,6 +4,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3 import PPO
 
+from intermittent_env.envs.observations import PLAN
 from policies import EarliestDeadlineFirst
 from training.cli import main
 from training.imitation import Demonstrations, behaviour_cloning, load_demonstrations
@@ -16,8 +17,9 @@ def _demos(policy, seeds, steps=60):
         obs, _ = env.reset(seed=seed)
         for _ in range(steps):
             action, _ = policy.predict(obs)
-            obs_all.append(obs)
-            act_all.append(int(action))
+            if obs[PLAN] == 0:  # a decision (mid-flight actions are ignored by the env)
+                obs_all.append(obs)
+                act_all.append(action)
             obs, _, term, trunc, _ = env.step(action)
             if term or trunc:
                 break
@@ -25,17 +27,18 @@ def _demos(policy, seeds, steps=60):
 
 
 def test_cloned_policy_matches_its_demonstrator_on_held_out_states():
-    """Threshold: at least 80% of held-out decisions of the earliest-deadline-first leader
-    (a deterministic function of the observation) are reproduced after cloning."""
+    """Threshold: at least 80% of held-out decisions (both targets of the pair) of the
+    earliest-deadline-first leader (a deterministic function of the observation) are
+    reproduced after cloning."""
     teacher = EarliestDeadlineFirst()
-    train, held_out = _demos(teacher, range(20)), _demos(teacher, range(100, 103))
+    train, held_out = _demos(teacher, range(60)), _demos(teacher, range(100, 105))
     env = gym.make("IntermittentMAS-v0", action_type="target")
     model = PPO("MlpPolicy", env, seed=0, policy_kwargs={"net_arch": [128, 128]})
-    before = np.mean(model.predict(held_out.observations, deterministic=True)[0]
-                     == held_out.actions)
+    before = np.mean((model.predict(held_out.observations, deterministic=True)[0]
+                      == held_out.actions).all(axis=1))
     losses = behaviour_cloning(model, train, epochs=100)
-    after = np.mean(model.predict(held_out.observations, deterministic=True)[0]
-                    == held_out.actions)
+    after = np.mean((model.predict(held_out.observations, deterministic=True)[0]
+                     == held_out.actions).all(axis=1))
     assert losses[-1] < losses[0]
     assert after >= 0.8, (before, after)
     assert after > before
@@ -48,6 +51,6 @@ def test_imitate_records_the_expert_and_writes_a_model(tmp_path):
                  "--out", str(out)]) == 0
     demos = load_demonstrations(out / "demos")
     assert len(demos) == 4 and demos.observations.shape == (4, 107)
-    assert set(demos.actions.tolist()) <= set(range(12))
+    assert demos.actions.shape == (4, 2) and set(demos.actions.ravel()) <= set(range(12))
     for name in ("model_bc.zip", "model.zip", "config.yaml"):
         assert (out / name).exists()

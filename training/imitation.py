@@ -8,7 +8,7 @@ is the negative log-likelihood of the expert's action under the policy's distrib
 Expert labels in each action type: ``input``, the expert's inputs normalised to the bounds;
 ``velocity``, the set-point (over ``max_speed``) for which the env's velocity loop applies
 exactly the expert's input (``Autopilot.velocity_reference``, the loop inverted);
-``target``, the slot of the follower (or station) the expert's plan reaches next.
+``target``, the next two followers (or stations) the expert's plan reaches.
 Demonstrations are written one episode per file, atomically, so an interrupted recording
 resumes where it stopped; episodes are recorded in parallel processes.
 """
@@ -63,18 +63,23 @@ def _label(expert, action_type: str, u: np.ndarray) -> np.ndarray:
     if action_type == "velocity":  # the set-point for which the env's loop applies u
         v = ex.autopilot.velocity_reference(ex.x0[None], u[None])[0] / s.max_speed
         return np.clip(v, -1, 1).astype(np.float32)
-    if action_type == "target":
+    if action_type == "target":  # the next two distinct points the expert's plan reaches
+        visits: list[int] = []
         if plan is not None:
             xhat = ex.xhat.copy()
             for state in plan.states[ex.plan_step:]:
                 xhat = ex._predict(xhat)  # noqa: SLF001 - the expert's own observer copy
                 d = np.linalg.norm(state[:3] - xhat, axis=1)
-                if (d <= s.eta).any():
-                    return np.array(int(np.argmin(d)))
-                for k, name in enumerate(sorted(s.stations)[:MAX_STATIONS]):
-                    if s.regions[name].contains(state[:3]):
-                        return np.array(MAX_FOLLOWERS + k)
-        return np.array(MAX_FOLLOWERS + MAX_STATIONS - 1)  # no plan: an empty slot, stay
+                hit = int(np.argmin(d)) if (d <= s.eta).any() else next(
+                    (MAX_FOLLOWERS + k for k, name in enumerate(sorted(s.stations)[:MAX_STATIONS])
+                     if s.regions[name].contains(state[:3])), None)
+                if hit is not None and (not visits or visits[-1] != hit):
+                    visits.append(hit)
+                if len(visits) == 2:
+                    break
+        empty = MAX_FOLLOWERS + MAX_STATIONS - 1  # no plan: an empty slot, stay
+        visits += [visits[-1] if visits else empty] * (2 - len(visits))
+        return np.array(visits)
     raise ValueError(f"unknown action type {action_type!r}")
 
 

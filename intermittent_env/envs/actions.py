@@ -7,21 +7,23 @@ input       ``Box(-1, 1, (4,))``        the quadrotor inputs (vertical velocity,
                                         and yaw rates), scaled to ``scenario.input_bound``
 velocity    ``Box(-1, 1, (3,))``        velocity set-point, scaled to ``max_speed`` (m/s),
                                         tracked by the deadbeat inner loop
-target      ``Discrete(12)``            fly through follower ``i``'s estimate at
-                                        ``service_altitude`` (``0..5``) or charging station
-                                        ``s``'s centre (``6..11``, by name); a slot with no
-                                        follower or station targets the leader's position
+target      ``MultiDiscrete([12, 12])``  ``(a, b)``: fly through target ``a`` heading for
+                                        target ``b``; a target is follower ``i``'s estimate
+                                        at ``service_altitude`` (``0..5``) or charging
+                                        station ``s``'s centre (``6..11``, by name); a slot
+                                        with no follower or station is the leader's position
 ==========  ==========================  ===================================================
 
 The ``target`` inner loop (:class:`~intermittent_env.dynamics.Interceptor`) plans, when a
-target is chosen, the shortest flight (1 to 4 samples) that is *at* the target at a sample
-(a follower's estimate as the leader's observers predict it for that sample), with the
-rates within bound, at most ``max_speed`` on arrival and every sample inside the region
-``D`` (when the scenario has one), a deadbeat stop after arrival included; when no flight
-meets these, the leader brakes for one sample and chooses again. A choice commits the
-leader until the arrival: the actions taken during the flight are ignored (an option in the
-sense of temporally extended actions; random exploration then strings visits together).
-The samples left to arrival and the plan's target are part of the leader's observation.
+choice is made, the flight through ``a`` and on to ``b`` (each 1 to 4 samples, shortest
+first) that is *at* ``a``, then ``b``, at samples (a follower's estimate as the leader's
+observers predict it for that sample), with the rates within bound, at most ``max_speed``
+at ``b`` and every sample inside the region ``D`` (when the scenario has one), a deadbeat
+stop after ``b`` included. Only the leg to ``a`` is flown: the choice commits the leader
+until it arrives at ``a`` (actions taken during the flight are ignored: a temporally
+extended action), and ``b`` only shapes how it passes ``a``. When no flight meets the
+limits, the leader brakes for one sample and chooses again. The samples left to arrival
+and the target ``a`` are part of the leader's observation.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from gymnasium import spaces
 from ..dynamics import Autopilot, Interceptor
 from ..scenarios import MAX_FOLLOWERS, Scenario
 from ..simulation import Simulation
+from .observations import N_TARGETS
 
 __all__ = ["ActionType", "ACTION_TYPES", "MAX_STATIONS", "LeaderActions"]
 
@@ -64,12 +67,12 @@ class LeaderActions:
         elif action_type == "velocity":
             self.space = spaces.Box(-1.0, 1.0, (3,), np.float32)
         else:
-            self.space = spaces.Discrete(MAX_FOLLOWERS + MAX_STATIONS)
+            self.space = spaces.MultiDiscrete([N_TARGETS, N_TARGETS])
 
     def reset(self, n_envs: int) -> None:
         """Forget the target plans (at an episode's start)."""
         H = self.interceptor.horizon
-        self._plan = np.zeros((n_envs, H, 4))
+        self._plan = np.zeros((n_envs, 2 * H + Interceptor.STOP_SAMPLES, 4))
         self._step = np.zeros(n_envs, dtype=np.int64)
         self._length = np.zeros(n_envs, dtype=np.int64)
         self._choice = np.full(n_envs, -1, dtype=np.int64)
@@ -79,7 +82,7 @@ class LeaderActions:
         return self._length - self._step
 
     def plan_target(self) -> np.ndarray:
-        """The target action the current plan flies to, ``(E,)`` (-1: none)."""
+        """The target ``a`` the current plan flies to, ``(E,)`` (-1: none)."""
         return self._choice
 
     def validate(self, action: np.ndarray) -> np.ndarray:
@@ -88,14 +91,14 @@ class LeaderActions:
             a = np.asarray(action)
             whole = np.issubdtype(a.dtype, np.integer) or (
                 np.issubdtype(a.dtype, np.floating) and bool(np.isfinite(a).all())
-                and a.size == 1 and float(a.flat[0]).is_integer())
-            if a.size != 1 or not whole:
-                raise ValueError(f"a target action is one integer in [0, {self.space.n}), "
+                and bool(np.all(np.mod(a, 1) == 0)))
+            if a.shape != (2,) or not whole:
+                raise ValueError(f"a target action is two integers (a, b) in [0, {N_TARGETS}), "
                                  f"got {action!r}")
-            value = int(a.flat[0])
-            if not 0 <= value < self.space.n:
-                raise ValueError(f"target action {value} is outside [0, {self.space.n})")
-            return np.array(value)
+            value = a.astype(np.int64)
+            if not np.all((value >= 0) & (value < N_TARGETS)):
+                raise ValueError(f"target action {value.tolist()} is outside [0, {N_TARGETS})")
+            return value
         a = np.asarray(action, dtype=float)
         if a.shape != self.space.shape:
             raise ValueError(f"leader action must have shape {self.space.shape}, got {a.shape}")
@@ -110,16 +113,18 @@ class LeaderActions:
         if self.action_type == "velocity":
             v = actions.reshape(sim.n_envs, 3) * self.scenario.max_speed
             return self.autopilot.velocity_inputs(sim.x0, v)
-        return self._target_inputs(sim, np.asarray(actions, dtype=np.int64).reshape(sim.n_envs))
+        return self._target_inputs(sim, np.asarray(actions, dtype=np.int64).reshape(sim.n_envs, 2))
 
     def _target_inputs(self, sim: Simulation, choice: np.ndarray) -> np.ndarray:
         if self._choice.shape[0] != sim.n_envs:
             self.reset(sim.n_envs)
         new = self._step >= self._length  # a plan in flight runs to its arrival
         if new.any():
-            targets = self.target_points(sim, choice, self.interceptor.horizon)
-            plan, length, feasible = self.interceptor.plan(sim.x0, targets, self.keep_in)
-            self._plan[new], self._choice[new], self._step[new] = plan[new], choice[new], 0
+            H = self.interceptor.horizon
+            first = self.target_points(sim, choice[:, 0], H)
+            then = self.target_points(sim, choice[:, 1], 2 * H)
+            plan, length, _, _ = self.interceptor.plan(sim.x0, first, then, self.keep_in)
+            self._plan[new], self._choice[new], self._step[new] = plan[new], choice[new, 0], 0
             self._length[new] = length[new]  # an infeasible plan is 1 sample of a stop
         u = self._plan[np.arange(sim.n_envs), self._step]
         self._step += 1

@@ -36,9 +36,9 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
     the paper's model) is ``Box(-1, 1, (4,))``, the quadrotor's vertical velocity and roll,
     pitch, yaw rates scaled to ``input_bound`` (100); ``"velocity"`` is ``Box(-1, 1, (3,))``,
     a velocity set-point scaled to ``max_speed`` (50 m/s); ``"target"`` is
-    ``Discrete(12)``: fly through follower ``i``'s estimate (0-5) or station ``s`` (6-11)
-    on the shortest feasible 1-4 sample plan, committed until arrival (actions during the
-    flight are ignored).
+    ``MultiDiscrete([12, 12])``: ``(a, b)``, fly through target ``a`` heading for target
+    ``b``, a target being follower ``i``'s estimate (0-5) or station ``s`` (6-11); the
+    leader is committed until it reaches ``a`` (actions during the flight are ignored).
 
     ## Observation Space
 

@@ -33,7 +33,7 @@ class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
 
     | agent | space |
     |-------|-------|
-    | leader | by ``action_type``: ``"input"`` ``Box(-1, 1, (4,))`` (default, the paper's model), ``"velocity"`` ``Box(-1, 1, (3,))``, ``"target"`` ``Discrete(12)`` |
+    | leader | by ``action_type``: ``"input"`` ``Box(-1, 1, (4,))`` (default, the paper's model), ``"velocity"`` ``Box(-1, 1, (3,))``, ``"target"`` ``MultiDiscrete([12, 12])`` |
     | follower_i | ``Box(-1, 1, (3,))``: its input ``u_i`` scaled to ``follower_input_bound`` (m/s) |
 
     ## Observation Spaces
