@@ -263,3 +263,45 @@ def test_package_exports():
     assert intermittent_env.parallel_env is parallel_env
     assert {"IntermittentMAS-v0", "IntermittentMAS-Scenario2-v0",
             "IntermittentMAS-Random-v0"} <= set(gym.registry)
+
+
+def test_target_actions_can_meet_every_guarantee_on_paper_1():
+    """A depth-first search over target pairs finds a schedule with no violation at all
+    (no late service, no lockout break, no violated spec window) that reaches consensus:
+    the target abstraction does not rule out the expert's guarantees. (A greedy single-target
+    fly-through could not: every schedule broke a deadline by sample 7.)"""
+    import copy
+
+    from intermittent_env.envs.mission import Mission
+    from intermittent_env.scenarios import get_scenario
+
+    s = get_scenario("paper-1")
+    root = Mission(s, 1, "target")
+    root.reset([1000])
+    targets = list(range(len(s.followers))) + [6 + k for k in range(len(s.stations))]
+
+    def fly(mission, pair):  # one choice, to its arrival: (clean, consensus)
+        while True:
+            result = mission.step(np.array([pair]))
+            if result.cost[0] > 0:
+                return False, False
+            if result.success[0] or mission.actions.samples_to_arrival()[0] == 0:
+                return True, bool(result.success[0])
+
+    def search(mission, last, budget=[400]):  # noqa: B006 - a shared node budget
+        budget[0] -= 1
+        for a in (t for t in targets if t != last):
+            for b in (t for t in targets if t != a):
+                child = copy.deepcopy(mission, {id(s): s, id(s.regions): s.regions})
+                clean, done = fly(child, (a, b))
+                if done:
+                    return [(a, b)]
+                if clean and budget[0] > 0:
+                    rest = search(child, a)
+                    if rest:
+                        return [(a, b)] + rest
+        return None
+
+    schedule = search(root, None)
+    assert schedule is not None
+    assert len(schedule) >= 10  # every follower serviced several times, stations visited

@@ -226,7 +226,7 @@ def imitate(scenario: str, action_type: str, episodes: int, seed: int, out: Path
         demos = dagger(model, lambda: MILPPolicy(scenario, MILPConfig(replan_every_step=True)),
                        {"scenario": scenario}, demos, dagger_rounds,
                        list(range(seed + episodes, seed + episodes + dagger_episodes)),
-                       action_type, max_steps=max_steps)
+                       action_type, epochs=epochs, max_steps=max_steps)
         model.save(out / "model_dagger.zip")
     if finetune_timesteps:
         model.learn(total_timesteps=finetune_timesteps)
