@@ -11,13 +11,66 @@ tell a leader that never recharges again from one that recharges late once).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from ..mtl import Always, And, Box, Eventually, Formula, Not, necessary_length, robustness
+from ..mtl import (
+    Always,
+    And,
+    Box,
+    Const,
+    Eventually,
+    Formula,
+    Not,
+    Or,
+    necessary_length,
+    robustness,
+)
+from ..mtl.predicates import atom_margin, is_atom
 
 __all__ = ["invariants", "SpecWindows"]
+
+Signal = Callable[[dict], np.ndarray]
+
+
+def _window_signal(phi: Formula, regions: Mapping[str, Box]) -> Signal:
+    """A closure giving ``phi``'s robustness at every sample of a window trace, ``(n,)``.
+
+    Exact wherever the window covers what a sample needs (sample 0 of a window of
+    ``necessary_length + 1`` samples, the only value used); nested windows past the end are
+    filled with the empty min/max. Until falls back to the library (sample 0 only)."""
+    if is_atom(phi):
+        return lambda trace: atom_margin(phi, trace, regions)
+    if isinstance(phi, Const):
+        value = np.inf if phi.value else -np.inf
+        return lambda trace: np.full(len(trace["y0"]), value)
+    if isinstance(phi, Not):
+        inner = _window_signal(phi.child, regions)
+        return lambda trace: -inner(trace)
+    if isinstance(phi, (And, Or)):
+        parts = [_window_signal(a, regions) for a in phi.args]
+        reduce = np.minimum if isinstance(phi, And) else np.maximum
+        return lambda trace: reduce.reduce([p(trace) for p in parts])
+    if isinstance(phi, (Always, Eventually)) and np.isfinite(phi.hi):
+        inner = _window_signal(phi.child, regions)
+        lo, hi = phi.lo, int(phi.hi)
+        pick, empty = (np.min, np.inf) if isinstance(phi, Always) else (np.max, -np.inf)
+
+        def windowed(trace: dict) -> np.ndarray:
+            c = inner(trace)
+            n = len(c)
+            return np.array([pick(c[t + lo:t + hi + 1]) if t + lo < n else empty
+                             for t in range(n)])
+
+        return windowed
+
+    def fallback(trace: dict) -> np.ndarray:
+        out = np.full(len(trace["y0"]), np.nan)
+        out[0] = robustness(phi, trace, 0, "strong", regions)
+        return out
+
+    return fallback
 
 
 def invariants(phi: Formula) -> tuple[list[tuple[Formula, int]], list[Formula]]:
@@ -45,6 +98,7 @@ class SpecWindows:
     def __init__(self, phi: Formula, regions: Mapping[str, Box], n_envs: int):
         self.bodies, self.rest = invariants(phi)
         self.regions = dict(regions)
+        self._signals = [_window_signal(body, self.regions) for body, _ in self.bodies]
         self.span = max((length for _, length in self.bodies), default=0) + 1
         self.n_envs = n_envs
         self.reset()
@@ -61,8 +115,8 @@ class SpecWindows:
             history.append(np.array(y0[e], float))
             del history[:-self.span]
             trace = np.array(history)
-            for body, length in self.bodies:
+            for signal, (_, length) in zip(self._signals, self.bodies, strict=True):
                 if len(trace) > length:
                     window = {"y0": trace[len(trace) - length - 1:]}
-                    violated[e] += robustness(body, window, 0, "strong", self.regions) < 0
+                    violated[e] += signal(window)[0] < 0
         return violated

@@ -1,7 +1,8 @@
 # PPO hyperparameters, rl-baselines3-zoo style: one entry per env id. Keys other than the
 # listed training keys are passed to the SB3 algorithm. `env_kwargs` go to gym.make.
 # A study (DESIGN 3.8) found PPO learns the task with `target` actions and not with raw
-# inputs or velocity set-points.
+# inputs or velocity set-points. With the IntermittentMAS-v0 entry, 250k steps reach
+# consensus in every evaluation episode from about 110k steps (README, "A real run").
 IntermittentMAS-v0:
   policy: MlpPolicy
   n_envs: 2
