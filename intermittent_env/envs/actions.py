@@ -7,11 +7,12 @@ input       ``Box(-1, 1, (4,))``        the quadrotor inputs (vertical velocity,
                                         and yaw rates), scaled to ``scenario.input_bound``
 velocity    ``Box(-1, 1, (3,))``        velocity set-point, scaled to ``max_speed`` (m/s),
                                         tracked by the deadbeat inner loop
-target      ``MultiDiscrete([12, 12])``  ``(a, b)``: fly through target ``a`` heading for
-                                        target ``b``; a target is follower ``i``'s estimate
-                                        at ``service_altitude`` (``0..5``) or charging
-                                        station ``s``'s centre (``6..11``, by name); a slot
-                                        with no follower or station is the leader's position
+target      ``MultiDiscrete``           ``(a, b)`` in ``[12, 12]``: fly through target
+                                        ``a`` heading for target ``b``; a target is
+                                        follower ``i``'s estimate at ``service_altitude``
+                                        (``0..5``) or charging station ``s``'s centre
+                                        (``6..11``, by name); a slot with no follower or
+                                        station is the leader's position
 ==========  ==========================  ===================================================
 
 The ``target`` inner loop (:class:`~intermittent_env.dynamics.Interceptor`) plans, when a
