@@ -28,6 +28,7 @@ from ..mtl import (
     robustness,
 )
 from ..mtl.predicates import atom_margin, is_atom
+from ..mtl.windows import window
 
 __all__ = ["invariants", "SpecWindows"]
 
@@ -39,7 +40,8 @@ def _window_signal(phi: Formula, regions: Mapping[str, Box]) -> Signal:
 
     Exact wherever the window covers what a sample needs (sample 0 of a window of
     ``necessary_length + 1`` samples, the only value used); nested windows past the end are
-    filled with the empty min/max. Until falls back to the library (sample 0 only)."""
+    filled with the empty min/max (the library's sliding ``window``). Until falls back to
+    the library (sample 0 only)."""
     if is_atom(phi):
         return lambda trace: atom_margin(phi, trace, regions)
     if isinstance(phi, Const):
@@ -54,16 +56,8 @@ def _window_signal(phi: Formula, regions: Mapping[str, Box]) -> Signal:
         return lambda trace: reduce.reduce([p(trace) for p in parts])
     if isinstance(phi, (Always, Eventually)) and np.isfinite(phi.hi):
         inner = _window_signal(phi.child, regions)
-        lo, hi = phi.lo, int(phi.hi)
-        pick, empty = (np.min, np.inf) if isinstance(phi, Always) else (np.max, -np.inf)
-
-        def windowed(trace: dict) -> np.ndarray:
-            c = inner(trace)
-            n = len(c)
-            return np.array([pick(c[t + lo:t + hi + 1]) if t + lo < n else empty
-                             for t in range(n)])
-
-        return windowed
+        op, empty = (np.minimum, np.inf) if isinstance(phi, Always) else (np.maximum, -np.inf)
+        return lambda trace: window(inner(trace), empty, phi.lo, phi.hi, op)
 
     def fallback(trace: dict) -> np.ndarray:
         out = np.full(len(trace["y0"]), np.nan)
