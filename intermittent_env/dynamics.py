@@ -156,6 +156,12 @@ def deadbeat_gain(Ad: np.ndarray, Bd: np.ndarray) -> np.ndarray:
     return last @ np.linalg.solve(ctrb, np.linalg.matrix_power(Ad, n))
 
 
+def _tilt_chain(gravity: float, dt: float) -> DiscreteSystem:
+    """One horizontal axis of the hover model, ``p' = v, v' = g tilt, tilt' = rate``."""
+    return LinearSystem(np.array([[0.0, 1.0, 0.0], [0.0, 0.0, gravity], [0.0, 0.0, 0.0]]),
+                        np.array([[0.0], [0.0], [1.0]]), np.eye(3)).discretize(dt)
+
+
 class Autopilot:
     """Inner loops for the quadrotor leader: velocity set-points and fly-to targets.
 
@@ -172,8 +178,7 @@ class Autopilot:
         g = gravity
         vel = LinearSystem(np.array([[0.0, g], [0.0, 0.0]]), np.array([[0.0], [1.0]]),
                            np.eye(2)).discretize(dt)
-        pos = LinearSystem(np.array([[0.0, 1.0, 0.0], [0.0, 0.0, g], [0.0, 0.0, 0.0]]),
-                           np.array([[0.0], [0.0], [1.0]]), np.eye(3)).discretize(dt)
+        pos = _tilt_chain(g, dt)
         self.velocity_gain = deadbeat_gain(vel.Ad, vel.Bd)[0]  # on (v - v_ref, tilt)
         self.position_gain = deadbeat_gain(pos.Ad, pos.Bd)[0]  # on (p - p_ref, v, tilt)
         self.dt, self.max_speed = dt, float(max_speed)
@@ -215,12 +220,6 @@ class Autopilot:
         k = self.position_gain
         rate = -(k[0] * -delta + k[1] * x0[:, 3:5] + k[2] * self._tilts(x0))
         return self._inputs(x0, rate, (target[:, 2] - x0[:, 2]) / self.dt)
-
-
-def _tilt_chain(gravity: float, dt: float) -> DiscreteSystem:
-    """One horizontal axis of the hover model, ``p' = v, v' = g tilt, tilt' = rate``."""
-    return LinearSystem(np.array([[0.0, 1.0, 0.0], [0.0, 0.0, gravity], [0.0, 0.0, 0.0]]),
-                        np.array([[0.0], [0.0], [1.0]]), np.eye(3)).discretize(dt)
 
 
 class Interceptor:
@@ -292,8 +291,8 @@ class Interceptor:
     @staticmethod
     def _axes(x0: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Per-axis ``z = (p - a, v, tilt, b - a)``, ``(E, 2, 4)``, with ``v' = g tilt``."""
-        tilt = np.stack([x0[:, 6], -x0[:, 5]], axis=1)
-        return np.stack([x0[:, 0:2] - a[:, :2], x0[:, 3:5], tilt, b[:, :2] - a[:, :2]], axis=2)
+        return np.stack([x0[:, 0:2] - a[:, :2], x0[:, 3:5], Autopilot._tilts(x0),
+                         b[:, :2] - a[:, :2]], axis=2)
 
     def _inputs(self, x0: np.ndarray, rates: np.ndarray, z: np.ndarray) -> np.ndarray:
         """Input sequences ``(E, len, 4)`` from per-axis rates ``(E, 2, len)``."""
@@ -305,8 +304,7 @@ class Interceptor:
 
     def stop(self, x0: np.ndarray) -> np.ndarray:
         """The first input ``(E, 4)`` of a deadbeat stop at the current position."""
-        tilt = np.stack([x0[:, 6], -x0[:, 5]], axis=1)
-        s = np.stack([np.zeros((x0.shape[0], 2)), x0[:, 3:5], tilt], axis=2)
+        s = np.stack([np.zeros((x0.shape[0], 2)), x0[:, 3:5], Autopilot._tilts(x0)], axis=2)
         rates = -np.einsum("k,eak->ea", self.stop_gain, s)[:, :, None]
         return np.clip(self._inputs(x0, rates, x0[:, 2])[:, 0], -self.input_bound,
                        self.input_bound)
