@@ -23,7 +23,7 @@ def _verified_expert(scenario, config=None):
     def checked(x0, past, future, now, reason="", relaxed=False):
         plan = solve(x0, past, future, now, reason, relaxed)
         if plan is not None and not relaxed:
-            broken = problem.verify(plan.positions, past, future)
+            broken = problem.verify(plan.positions, past, future, now)
             if broken:
                 expert.broken_plans.append((now, broken))
         return plan

@@ -433,9 +433,10 @@ class HorizonEncoder:
             if req.active is not None:
                 req.active.value = self.active_positions(req).astype(float)
 
-    def active_positions(self, req: Requirement) -> np.ndarray:
-        """Which of the requirement's positions ``first..N`` are in force at ``now``."""
-        absolute = self.now + np.arange(req.first, self.N + 1)
+    def active_positions(self, req: Requirement, now: int | None = None) -> np.ndarray:
+        """Which of the requirement's positions ``first..N`` are in force at ``now`` (by
+        default the sample of the last :meth:`set_values`)."""
+        absolute = (self.now if now is None else now) + np.arange(req.first, self.N + 1)
         return absolute >= req.lo
 
     def _truth(self, atom: Formula, trace: Mapping[str, np.ndarray]) -> np.ndarray:

@@ -243,4 +243,4 @@ class MILPExpert:
         if self.plan is None or self.plan_step >= len(self.plan.inputs):
             return False
         rest = self.plan.positions[self.plan_step:]
-        return not self.problem.verify(rest, past, future)
+        return not self.problem.verify(rest, past, future, self.t)

@@ -27,6 +27,8 @@ from intermittent_env.mtl import Always, And, necessary_length, satisfaction_sig
 from intermittent_env.scenarios import Scenario
 
 from .encoding import HorizonEncoder, to_nnf
+from .highs import quiet_highs
+from .search import ScheduleSearch, mission_class
 from .spec import MissionSpec, mission_spec
 
 log = logging.getLogger(__name__)
@@ -38,29 +40,43 @@ __all__ = ["MILPConfig", "SolveRecord", "Plan", "LeaderProblem"]
 class MILPConfig:
     """Settings of the MILP expert.
 
-    - ``horizon``: ``N`` in samples (the paper uses 20, which HiGHS cannot solve in real
-      time, DESIGN 3.6).
-    - ``time_limit``: seconds per re-solve (``None``: ``0.9 Ts``, so the re-solve, overheads
-      included, fits in one sample; ``0``: no limit). ``initial_time_limit``: for the first
-      solve, made before the mission starts (Algorithm 1, line 3).
+    - ``horizon``: ``N`` in samples (the paper's 20).
+    - ``planner``: ``"search"`` (default) solves specs of the mission class by the schedule
+      search (:mod:`policies.milp.search`), every plan verified against the spec and the
+      generic MILP as the fallback; ``"milp"`` always solves the generic MILP.
+    - ``search_lps``: the search's work limit per re-solve (LPs); ``initial_search_lps``:
+      for the first solve, made before the mission starts (Algorithm 1, line 3).
+    - ``real_time``: ``False`` (default) limits every solve by work only (LPs, MILP nodes),
+      so a seed gives bit-identical trajectories on any machine load. ``True`` adds the
+      wall-clock limits below (timing studies).
+    - ``time_limit``: seconds per re-solve when ``real_time`` (``None``: ``0.9 Ts``, so the
+      re-solve, overheads included, fits in one sample; ``0``: no limit);
+      ``initial_time_limit``: for the first solve. ``milp_nodes``: the generic MILP's
+      branch-and-bound node limit when not ``real_time`` (0: none).
     - ``anticipate``: spend the samples between re-solves solving, ahead of time, the problem
       expected at the plan's next service (the reset assumed to move nothing), and
-      warm-start that re-solve from it.
-    - ``portfolio``: HiGHS runs with different seeds sharing each solve's time, one per
-      core; the best incumbent is kept (``highspy`` backend).
+      warm-start that re-solve from it (generic MILP only; the search needs no head start).
+    - ``portfolio``: HiGHS runs with different seeds sharing each solve, one per core; the
+      best incumbent is kept (``highspy`` backend).
     - ``lock_window``: the largest ``m_i`` encoded; ``objective``: ``"l1"`` or ``"l2"``
-      (the paper's 2-norm; needs a mixed-integer QP solver such as Gurobi or SCIP).
+      (the paper's 2-norm; needs a mixed-integer QP solver such as Gurobi or SCIP, and the
+      generic MILP).
     """
 
-    horizon: int = 10
+    horizon: int = 20
+    planner: str = "search"
+    search_lps: int = 60
+    initial_search_lps: int = 3000
+    real_time: bool = False
     time_limit: float | None = None
     initial_time_limit: float = 60.0
+    milp_nodes: int = 5000
     backend: str = "highspy"
     objective: str = "l1"
     mip_rel_gap: float = 1e-4
     warm_start: bool = True
     replan_every_step: bool = False
-    anticipate: bool = True
+    anticipate: bool = False
     lock_window: int = 10
     polytope_sides: int = 6
     within_height: float = 0.5
@@ -71,12 +87,18 @@ class MILPConfig:
     def __post_init__(self) -> None:
         if self.horizon < 1:
             raise ValueError(f"horizon must be >= 1, got {self.horizon}")
+        if self.planner not in ("search", "milp"):
+            raise ValueError(f"planner must be 'search' or 'milp', got {self.planner!r}")
+        if self.search_lps < 1 or self.initial_search_lps < 1:
+            raise ValueError("search_lps and initial_search_lps must be >= 1")
         if self.backend not in ("highspy", "cvxpy"):
             raise ValueError(f"backend must be 'highspy' or 'cvxpy', got {self.backend!r}")
         if self.objective not in ("l1", "l2"):
             raise ValueError(f"objective must be 'l1' or 'l2', got {self.objective!r}")
         if self.time_limit is not None and self.time_limit < 0:
             raise ValueError("time_limit must be >= 0 (0: no limit)")
+        if self.milp_nodes < 0:
+            raise ValueError("milp_nodes must be >= 0 (0: no limit)")
 
 
 @dataclass(frozen=True)
@@ -96,6 +118,8 @@ class SolveRecord:
     warm_start: str  # "none" | "accepted" | "rejected"
     relaxed: bool = False
     slack: tuple[tuple[str, float], ...] = field(default=())
+    planner: str = "milp"  # "search" | "milp"
+    lps: int = 0  # LPs the schedule search solved
 
     @property
     def has_plan(self) -> bool:
@@ -111,6 +135,7 @@ class Plan:
     states: np.ndarray
     record: SolveRecord
     time: int
+    events: tuple[tuple[int, int], ...] = ()  # the search's schedule (absolute samples)
 
     @property
     def positions(self) -> np.ndarray:
@@ -134,6 +159,11 @@ class LeaderProblem:
         self._relaxed: _Built | None = None
         self.records: list[SolveRecord] = []
         self._previous: np.ndarray | None = None  # last plan's positions, for warm starts
+        self._hint: tuple[tuple[int, int], ...] = ()  # last plan's schedule, for the search
+        mission = mission_class(scenario.phi_p) if config.planner == "search" else None
+        self.search = None if mission is None else ScheduleSearch(
+            scenario, mission, self.system, self.N, self.P, config.lock_window,
+            config.polytope_sides, config.within_height)
 
     # ------------------------------------------------------------------ building
     def _reach_weights(self) -> np.ndarray:
@@ -178,11 +208,12 @@ class LeaderProblem:
     # ------------------------------------------------------------------ solving
     def reset(self) -> None:
         """Forget the previous plan (a new episode: the next solve is the initial one)."""
-        self._previous = None
+        self._previous, self._hint = None, ()
 
     def warm_start_from(self, plan: Plan) -> None:
         """Warm-start the next solve from ``plan`` (shifted to the solve's sample)."""
         self._previous, self._previous_time = plan.positions, plan.time
+        self._hint = plan.events
 
     def bounds(self, x0: np.ndarray, hard: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Box of the leader position at steps ``1..N``: the reachable set under the input
@@ -206,6 +237,10 @@ class LeaderProblem:
         positions ``-P..0`` and ``future`` every data signal at ``1..N``. ``relaxed`` solves
         the minimum-violation problem instead. ``None`` when no plan was found in time; the
         solve's :class:`SolveRecord` is appended to ``records`` either way."""
+        if self.search is not None and not relaxed:
+            plan = self._search(x0, past, future, now, reason)
+            if plan is not False:
+                return plan
         lo, hi = self.bounds(x0, hard=not relaxed)
         if relaxed:
             if self._relaxed is None:
@@ -214,9 +249,10 @@ class LeaderProblem:
         return self._solve(self._main, x0, past, future, lo, hi, now, reason)
 
     def verify(self, positions: np.ndarray, past: Mapping[str, np.ndarray],
-               future: Mapping[str, np.ndarray]) -> list[str]:
-        """The requirements a planned trajectory ``(L, 3)``, ``L <= N``, breaks, judged by the
-        MTL library's exact semantics (true 2-norm, weak view past the plan's end)."""
+               future: Mapping[str, np.ndarray], now: int) -> list[str]:
+        """The requirements a planned trajectory ``(L, 3)``, ``L <= N``, made at sample
+        ``now`` breaks, judged by the MTL library's exact semantics (true 2-norm, weak view
+        past the plan's end)."""
         L = len(positions)
         trace = {k: np.concatenate([np.asarray(past[k], float),
                                     np.asarray(future[k], float)[:L]]) for k in future}
@@ -227,10 +263,60 @@ class LeaderProblem:
             psi = req.formula.child  # type: ignore[attr-defined]
             sat = satisfaction_signal(psi, trace, "weak", regions)
             first = req.first + self.P
-            active = self._main.encoder.active_positions(req)[: len(sat) - first]
+            active = self._main.encoder.active_positions(req, now)[: len(sat) - first]
             if not np.all(sat[first:][active]):
                 broken.append(req.name)
         return broken
+
+    def _search(self, x0, past, future, now: int, reason: str) -> Plan | None | bool:
+        """The schedule search; ``False`` when the generic MILP must take over (no plan
+        within the search's budget, or a plan the exact check rejects)."""
+        t = time.perf_counter()
+        first = self._previous is None
+        cfg = self.config
+        limit = 0.0
+        if cfg.real_time:
+            limit = cfg.initial_time_limit if first else (
+                0.9 * self.scenario.Ts if cfg.time_limit is None else cfg.time_limit)
+        result = self.search.solve(  # type: ignore[union-attr]
+            x0, past, future, now, cfg.initial_search_lps if first else cfg.search_lps,
+            hint=self._hint, time_limit=limit)
+        status = "optimal" if result.proved else "feasible"
+        if result.states is not None:
+            broken = self.verify(result.states[:, :3], past, future, now)
+            if broken:
+                log.warning("sample %d: the search's plan breaks %s; solving the MILP", now,
+                            "; ".join(broken))
+                result_ok = False
+            else:
+                result_ok = True
+        else:
+            result_ok = False
+            if result.proved:
+                status = "infeasible"
+        gap = None
+        if result_ok and result.objective is not None:
+            gap = max(0.0, (result.objective - result.lower_bound)
+                      / max(abs(result.objective), 1e-9))
+        elapsed = time.perf_counter() - t
+        record = SolveRecord(step=now, reason=reason, wall_s=elapsed, solver_s=elapsed,
+                             status=status if result_ok or status == "infeasible"
+                             else "no_plan", objective=result.objective if result_ok
+                             else None, mip_gap=gap, rows=self.search.n_rows,  # type: ignore[union-attr]
+                             cols=self.search.n_cols,  # type: ignore[union-attr]
+                             binaries=0, warm_start="accepted" if self._hint else "none",
+                             planner="search", lps=result.lps)
+        self.records.append(record)
+        if status == "infeasible":
+            log.info("solve at %d (%s): the schedule search proved the spec unmeetable", now,
+                     reason)
+            return None
+        if not result_ok:
+            return False
+        plan = Plan(result.inputs, result.states, record, now, result.events)  # type: ignore[arg-type]
+        self._previous, self._previous_time = plan.positions, now
+        self._hint = plan.events
+        return plan
 
     def _solve(self, built: _Built, x0, past, future, lo, hi, now, reason) -> Plan | None:
         t = time.perf_counter()
@@ -240,6 +326,8 @@ class LeaderProblem:
         limit = 0.9 * self.scenario.Ts if limit is None else limit
         if self._previous is None and built is self._main:
             limit = self.config.initial_time_limit
+        if not self.config.real_time:
+            limit = 0.0  # work limits only (milp_nodes): reproducible on any load
         if self.config.backend == "cvxpy" or self.miqp_solver is not None:
             status, obj, gap, solver_s, warm = self._solve_cvxpy(built, limit)
             rows = cols = 0
@@ -269,7 +357,9 @@ class LeaderProblem:
             status = "optimal" if built.problem.status == "optimal" else built.problem.status
             stats = built.problem.solver_stats
             return status, built.problem.value, None, float(stats.solve_time or 0.0), "none"
-        opts = {"mip_rel_gap": self.config.mip_rel_gap}
+        opts: dict[str, float] = {"mip_rel_gap": self.config.mip_rel_gap}
+        if not self.config.real_time and self.config.milp_nodes > 0:
+            opts["mip_max_nodes"] = self.config.milp_nodes
         if limit > 0:
             opts["time_limit"] = limit
         try:
@@ -290,6 +380,8 @@ class LeaderProblem:
         h.setOptionValue("threads", 1)
         h.setOptionValue("random_seed", seed)
         h.setOptionValue("mip_heuristic_effort", self.config.heuristic_effort)
+        if not self.config.real_time and self.config.milp_nodes > 0:
+            h.setOptionValue("mip_max_nodes", self.config.milp_nodes)
 
     def _repair(self, h, built: _Built, data, idx: np.ndarray, val: np.ndarray,
                 fixable: np.ndarray, limit: float) -> np.ndarray | None:
@@ -303,12 +395,17 @@ class LeaderProblem:
         for free_from in (self.N, self.N - 2, self.N // 2):
             fix = fixable & (step_of < free_from)
             h.changeColsBounds(int(fix.sum()), idx[fix].astype(np.int32), val[fix], val[fix])
-            h.setOptionValue("time_limit", budget)
+            if self.config.real_time:
+                h.setOptionValue("time_limit", budget)
+            else:  # work, not time: reproducible
+                h.setOptionValue("mip_max_nodes", REPAIR_NODES)
             h.run()
             ok = h.getInfo().primal_solution_status == 2
             x = np.array(h.getSolution().col_value) if ok else None
             h.changeColsBounds(len(idx), idx.astype(np.int32), lower[idx], upper[idx])
             h.clearSolver()
+            if not self.config.real_time:
+                h.setOptionValue("mip_max_nodes", self.config.milp_nodes or HIGHS_MAX_INT)
             if ok:
                 return x
         return None
@@ -367,6 +464,10 @@ class LeaderProblem:
         obj = float(info.objective_function_value)
         gap = float(info.mip_gap) if math.isfinite(info.mip_gap) else None
         return status, obj, gap, h.getRunTime(), warm, rows, cols
+
+
+REPAIR_NODES = 200  # branch-and-bound nodes for completing a warm start (reproducible mode)
+HIGHS_MAX_INT = 2**31 - 1
 
 
 def _history_length(formula) -> int:
@@ -452,8 +553,7 @@ class _Built:
         for i in ints:
             integrality[i] = hp.HighsVarType.kInteger
         lp.integrality_ = integrality
-        h = hp.Highs()
-        h.setOptionValue("output_flag", False)
+        h = quiet_highs()
         h.passModel(model)
         return h
 

@@ -1,0 +1,510 @@
+"""Schedule search: MILP-sol of the mission class as a search over *when* each duty is met.
+
+For the specs that :func:`mission_spec` writes (``phi_1`` and ``phi_2`` for every follower)
+with ``phi_p`` a conjunction of
+
+- ``G in(y0, D)`` (hard boxes),
+- ``G F[0,w] (in(y0, G1) | in(y0, G2) | ...)`` (recurrences: recharge at least every
+  ``w + 1`` samples),
+- ``!F G[0,w] in(y0, E)`` (avoidances: never ``w + 1`` samples in a row inside ``E``),
+
+the only combinatorial choices are the samples at which the leader serves each follower and
+the samples at which it is in a station (DESIGN 3.9). With them fixed the problem is an LP in
+the inputs and states (the L1 objective of DESIGN 3.5). This module searches over those
+*schedules* by branch and bound:
+
+- a node is a partial schedule: the events (sample, target) decided so far, in time order;
+  its LP holds the dynamics, the hard boxes, and the events' sets (the inscribed prism of
+  "within eta" around the predicted estimate, a station box). Dropping the undecided events
+  relaxes the problem, so the LP value bounds every completion of the node;
+- deadlines (``phi_1``: the next service at most ``n_i`` samples after the last, DESIGN 3.2;
+  recurrences) and lockouts (``phi_2``: no pass within eta in the ``m_i`` samples after a
+  service) are checked combinatorially, so only schedules that meet them are generated;
+- the non-convex atoms ("farther than eta" at every sample that is not a planned service,
+  and "outside E") are checked on each complete schedule's LP solution in the true 2-norm
+  and, where a sample breaks one, the node branches over the faces that would keep it out
+  (the circumscribed prism's faces, E's faces): the same disjunction the MILP encodes, added
+  lazily (DESIGN 3.7), so the search is exact with respect to the MILP's polytopes;
+- the search starts from the previous plan's schedule shifted to the current sample (its
+  LP re-solved, completed by a depth-first dive), then runs best-first by bound. Its work is
+  limited by a number of LPs (reproducible on any load) and, optionally, by wall time.
+
+One HiGHS model is kept for the scenario: every node only changes column and row bounds, so
+the dual simplex starts from the previous node's basis.
+"""
+
+from __future__ import annotations
+
+import heapq
+import logging
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from intermittent_env.mtl import Always, And, Eventually, Formula, InRegion, Not, Or
+from intermittent_env.mtl.predicates import Box
+
+from .encoding import to_nnf
+from .geometry import circumscribed, inscribed
+from .highs import quiet_highs
+
+log = logging.getLogger(__name__)
+
+__all__ = ["Recurrence", "Avoidance", "MissionClass", "mission_class", "SearchResult",
+           "ScheduleSearch"]
+
+
+@dataclass(frozen=True)
+class Recurrence:
+    """``G F[0,window] (in(y0, r1) | in(y0, r2) | ...)``: a station at least every
+    ``window + 1`` samples."""
+
+    window: int
+    regions: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Avoidance:
+    """``!F G[0,window] in(y0, region)``: at least one sample outside ``region`` in every
+    ``window + 1``."""
+
+    window: int
+    region: str
+
+
+@dataclass(frozen=True)
+class MissionClass:
+    """``phi_p`` split into the parts the schedule search handles."""
+
+    hard: tuple[str, ...]
+    recurrences: tuple[Recurrence, ...]
+    avoidances: tuple[Avoidance, ...]
+
+
+def mission_class(phi_p: Formula, decision: str = "y0") -> MissionClass | None:
+    """``phi_p`` as hard boxes, recurrences and avoidances, or ``None`` when it has any other
+    conjunct (the generic MILP then plans alone)."""
+    hard: list[str] = []
+    recurrences: list[Recurrence] = []
+    avoidances: list[Avoidance] = []
+
+    def on_decision(a: Formula) -> bool:
+        return isinstance(a, InRegion) and a.signal == decision
+
+    for conjunct in phi_p.args if isinstance(phi_p, And) else (phi_p,):
+        c = to_nnf(conjunct)
+        if not (isinstance(c, Always) and c.lo == 0 and c.hi == math.inf):
+            return None
+        psi = c.child
+        if on_decision(psi):
+            hard.append(psi.region)  # type: ignore[attr-defined]
+            continue
+        if not (isinstance(psi, Eventually) and psi.lo == 0 and psi.hi != math.inf):
+            return None
+        body, window = psi.child, int(psi.hi)
+        if isinstance(body, Not) and on_decision(body.child):
+            avoidances.append(Avoidance(window, body.child.region))  # type: ignore[attr-defined]
+            continue
+        atoms = body.args if isinstance(body, Or) else (body,)
+        if not all(on_decision(a) for a in atoms):
+            return None
+        recurrences.append(Recurrence(window, tuple(a.region for a in atoms)))  # type: ignore[attr-defined]
+    return MissionClass(tuple(hard), tuple(recurrences), tuple(avoidances))
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    """A schedule search: the best plan found (``None`` if none), its schedule as absolute
+    ``(sample, target)`` events, the LPs solved, and whether the search space was exhausted
+    (``proved``: the plan is optimal for the search's polytopes, or no plan exists)."""
+
+    inputs: np.ndarray | None  # (N, 4)
+    states: np.ndarray | None  # (N, 8) at samples now+1..now+N
+    objective: float | None
+    events: tuple[tuple[int, int], ...]
+    lps: int
+    proved: bool
+    lower_bound: float
+
+
+@dataclass(frozen=True)
+class _Node:
+    events: tuple[tuple[int, int], ...]  # (relative sample, target), time ordered
+    lazy: tuple[tuple[int, int, int], ...]  # (kind, sample, face): 0 far (follower), 1 out
+    last: tuple[int, ...]  # per duty: the sample of the last service / station visit
+    near: tuple[int, ...]  # per follower: the sample of its last pass within eta
+
+
+class _Instance:
+    """The data of one solve, relative to the current sample (positions 1..N)."""
+
+    def __init__(self, search: ScheduleSearch, x0, past, future, now: int):
+        s = search
+        self.x0 = np.asarray(x0, float)
+        self.now = now
+        Q, P = s.Q, s.P
+        y_past = np.asarray(past["y0"], float)
+        rel = np.arange(-P, 1)
+        exists = now + rel >= 0  # padded samples before the start count as satisfied
+        self.centres = np.stack([np.asarray(future[f"yhat{i + 1}"], float)
+                                 for i in range(Q)])  # (Q, N, 3)
+        self.active = np.array([float(np.asarray(future[f"free{i + 1}"])[0]) < 0.5
+                                for i in range(Q)])
+        self.lock = np.array([min(int(round(float(np.asarray(future[f"lock{i + 1}"])[0]))),
+                                  s.lock_window) for i in range(Q)])
+        last, near = [], []
+        for i in range(Q):
+            d = np.linalg.norm(y_past - np.asarray(past[f"yhat{i + 1}"], float), axis=1)
+            hit = (d <= s.eta) & exists
+            reset = (np.asarray(past[f"reset{i + 1}"], float) > 0.5) & exists
+            serv = np.flatnonzero(hit | reset)
+            last.append(int(rel[serv[-1]]) if len(serv) else -P - 1)
+            near.append(int(rel[np.flatnonzero(hit)[-1]]) if hit.any() else -P - 1)
+        for rec in s.mission.recurrences:
+            inside = np.zeros(P + 1, bool)
+            for name in rec.regions:
+                inside |= s.regions[name].contains(y_past)
+            hits = np.flatnonzero(inside | ~exists)
+            last.append(int(rel[hits[-1]]) if len(hits) else -P - 1)
+        self.start_last = tuple(last)
+        self.start_near = tuple(near)
+        # past samples outside each avoided region (windows reaching back into the past)
+        self.past_out = [(~s.regions[a.region].contains(y_past)) | ~exists
+                         for a in s.mission.avoidances]
+
+
+class ScheduleSearch:
+    """The schedule search for one scenario's mission spec (see the module docstring).
+
+    Args:
+        scenario: the scenario (followers' ``n_i``, regions, ``eta``).
+        mission: ``phi_p`` split by :func:`mission_class`.
+        system: the leader's discrete model (``Ad``, ``Bd``, ``C``).
+        horizon: ``N``; past: ``P`` samples of history the windows reach.
+        lock_window: ``M``, the largest ``m_i`` encoded (as in :func:`mission_spec`).
+        tolerance: every atom is met this much inside (m), as in the MILP encoder.
+    """
+
+    def __init__(self, scenario, mission: MissionClass, system, horizon: int, past: int,
+                 lock_window: int, polytope_sides: int = 6, within_height: float = 0.5,
+                 margin: float = 1e-3, tolerance: float = 1e-3):
+        self.scenario, self.mission = scenario, mission
+        self.N, self.P, self.lock_window = horizon, past, lock_window
+        self.Q = scenario.n_followers
+        self.eta = float(scenario.eta)
+        self.regions: dict[str, Box] = dict(scenario.regions)
+        self.n = np.array(scenario.max_dwell, int)
+        self.tol = tolerance
+        inner = inscribed(self.eta, 3, polytope_sides, within_height, margin)
+        outer = circumscribed(self.eta, 3, polytope_sides, margin)
+        assert np.allclose(inner.H, outer.H)  # one set of face normals serves both
+        self.H, self.g_in, self.g_out = inner.H, inner.g - tolerance, outer.g + tolerance
+        self.far_radius = self.eta * (1 + margin) + tolerance  # sound in the 2-norm
+        # duties: followers 0..Q-1, then recurrences; targets: followers, then station boxes
+        self.windows = np.concatenate([self.n, [r.window + 1 for r in mission.recurrences]])
+        self.stations: list[tuple[int, Box]] = [(r, self.regions[name])
+                                                for r, rec in enumerate(mission.recurrences)
+                                                for name in rec.regions]
+        lo, hi = np.full(3, -1e4), np.full(3, 1e4)
+        for name in mission.hard:
+            box = self.regions[name]
+            lo = np.maximum(lo, np.asarray(box.lo) + tolerance)
+            hi = np.minimum(hi, np.asarray(box.hi) - tolerance)
+        self.hard_lo, self.hard_hi = lo, hi
+        self._build(system, np.asarray(scenario.input_bound, float))
+
+    # ------------------------------------------------------------------ the LP
+    def _build(self, system, bound: np.ndarray) -> None:
+        """Columns: ``u+`` and ``u-`` (``N x 4`` each, in ``[0, bound]``, cost 1), states
+        ``x_1..x_N`` (``N x 8``). Rows: the dynamics (``8 N`` equalities), then one row per
+        sample and prism face ``H_f y_k`` (free unless a node bounds it)."""
+        import highspy as hp
+
+        N, nu, nx = self.N, 4, 8
+        A, B, C = system.Ad, system.Bd, system.C
+        self.A, self.nu = A, nu
+        self.x_off = 2 * N * nu
+        ncol = self.x_off + N * nx
+        h = quiet_highs()
+        for name, value in (("presolve", "off"), ("solver", "simplex"),
+                            ("simplex_strategy", 1), ("threads", 1)):
+            h.setOptionValue(name, value)
+        inf = hp.kHighsInf
+        cost = np.concatenate([np.ones(2 * N * nu), np.zeros(N * nx)])
+        lower = np.concatenate([np.zeros(2 * N * nu), np.full(N * nx, -inf)])
+        upper = np.concatenate([np.tile(bound, 2 * N), np.full(N * nx, inf)])
+        h.addVars(ncol, lower, upper)
+        h.changeColsCost(ncol, np.arange(ncol, dtype=np.int32), cost)
+        self.pos_cols = np.array([[self.x_off + k * nx + j for j in range(3)]
+                                  for k in range(N)], dtype=np.int32)  # (N, 3)
+        starts, index, value = [], [], []
+        for k in range(N):
+            for r in range(nx):
+                starts.append(len(index))
+                index.append(self.x_off + k * nx + r)
+                value.append(1.0)
+                if k > 0:
+                    for c in range(nx):
+                        if A[r, c] != 0:
+                            index.append(self.x_off + (k - 1) * nx + c)
+                            value.append(-A[r, c])
+                for c in range(nu):
+                    if B[r, c] != 0:
+                        index += [k * nu + c, N * nu + k * nu + c]
+                        value += [-B[r, c], B[r, c]]
+        zeros = np.zeros(N * nx)
+        h.addRows(N * nx, zeros, zeros, len(index), np.array(starts, np.int32),
+                  np.array(index, np.int32), np.array(value))
+        F = len(self.H)
+        starts, index, value = [], [], []
+        for k in range(N):
+            for f in range(F):
+                starts.append(len(index))
+                for j in range(3):
+                    if self.H[f, j] != 0:
+                        index.append(int(self.pos_cols[k, j]))
+                        value.append(float(self.H[f, j]))
+        self.face_row0 = N * nx
+        n_face = N * F
+        h.addRows(n_face, np.full(n_face, -inf), np.full(n_face, inf), len(index),
+                  np.array(starts, np.int32), np.array(index, np.int32), np.array(value))
+        self.face_rows = np.arange(self.face_row0, self.face_row0 + n_face, dtype=np.int32)
+        self.dyn_rows = np.arange(nx, dtype=np.int32)
+        self.highs, self.inf = h, inf
+        self.n_rows, self.n_cols = N * nx + n_face, ncol
+        self._optimal = hp.HighsModelStatus.kOptimal
+
+    def _lp(self, inst: _Instance, node: _Node) -> tuple[float, np.ndarray] | None:
+        """Solve the node's LP: ``(objective, column values)`` or ``None`` if infeasible."""
+        N, F, inf = self.N, len(self.H), self.inf
+        col_lo = np.repeat(self.hard_lo[None], N, axis=0)
+        col_hi = np.repeat(self.hard_hi[None], N, axis=0)
+        row_lo = np.full((N, F), -inf)
+        row_hi = np.full((N, F), inf)
+        for s, target in node.events:
+            k = s - 1
+            if target < self.Q:
+                hc = self.H @ inst.centres[target, k]
+                row_hi[k] = np.minimum(row_hi[k], self.g_in + hc)
+            else:
+                box = self.stations[target - self.Q][1]
+                col_lo[k] = np.maximum(col_lo[k], np.asarray(box.lo) + self.tol)
+                col_hi[k] = np.minimum(col_hi[k], np.asarray(box.hi) - self.tol)
+        for kind, s, code in node.lazy:
+            k = s - 1
+            if kind == 0:  # far from follower code // F by face code % F
+                i, f = divmod(code, F)
+                bound = self.g_out[f] + self.H[f] @ inst.centres[i, k]
+                row_lo[k, f] = max(row_lo[k, f], bound)
+            else:  # outside avoided region code // 6 by face code % 6
+                a, face = divmod(code, 6)
+                box = self.regions[self.mission.avoidances[a].region]
+                j, upper = face % 3, face >= 3
+                if upper:
+                    col_lo[k, j] = max(col_lo[k, j], box.hi[j] + self.tol)
+                else:
+                    col_hi[k, j] = min(col_hi[k, j], box.lo[j] - self.tol)
+        if (col_lo > col_hi).any() or (row_lo > row_hi).any():
+            return None
+        h = self.highs
+        h.changeColsBounds(3 * N, self.pos_cols.ravel(), col_lo.ravel(), col_hi.ravel())
+        h.changeRowsBounds(N * F, self.face_rows, row_lo.ravel(), row_hi.ravel())
+        self.lps += 1
+        h.run()
+        if h.getModelStatus() != self._optimal:
+            return None
+        return h.getInfo().objective_function_value, np.asarray(h.getSolution().col_value)
+
+    def _set_start(self, x0: np.ndarray) -> None:
+        b = self.A @ x0
+        self.highs.changeRowsBounds(len(b), self.dyn_rows, b, b)
+
+    # ------------------------------------------------------------------ the tree
+    def _due(self, inst: _Instance, node: _Node) -> np.ndarray:
+        due = np.asarray(node.last) + self.windows
+        due[: self.Q][~inst.active] = 10**9  # released followers have no deadline
+        return due
+
+    def _children(self, inst: _Instance, node: _Node) -> list[_Node]:
+        """Branch on the duty due first (earliest deadline first): one child per sample in
+        its window (latest first) and per target that meets it (the follower, or each
+        station of a recurrence), keeping its lockout and the node's events at that sample.
+        Each duty's events are added in time order, so every schedule has one path."""
+        due = self._due(inst, node)
+        duty = int(np.argmin(due))
+        if due[duty] > self.N:
+            return []
+        if duty < self.Q:
+            targets = [duty]
+            first = node.near[duty] + inst.lock[duty] + 1
+        else:
+            targets = [self.Q + j for j, (r, _) in enumerate(self.stations)
+                       if r == duty - self.Q]
+            first = node.last[duty] + 1
+        out = []
+        for s in range(int(due[duty]), max(first, 1) - 1, -1):
+            for target in targets:
+                if not self._compatible(inst, node, s, target):
+                    continue
+                last, near = list(node.last), list(node.near)
+                last[duty] = s
+                if duty < self.Q:
+                    near[duty] = s
+                out.append(_Node(node.events + ((s, target),), node.lazy, tuple(last),
+                                 tuple(near)))
+        return out
+
+    def _compatible(self, inst: _Instance, node: _Node, s: int, target: int) -> bool:
+        """Can ``target`` be met at sample ``s`` together with the node's events there?"""
+        def point_set(t: int) -> tuple[np.ndarray, np.ndarray]:
+            if t < self.Q:
+                c = inst.centres[t, s - 1]
+                return c - self.eta, c + self.eta
+            box = self.stations[t - self.Q][1]
+            return np.asarray(box.lo), np.asarray(box.hi)
+
+        lo, hi = point_set(target)
+        for s2, other in node.events:
+            if s2 == s:
+                lo2, hi2 = point_set(other)
+                if (np.maximum(lo, lo2) > np.minimum(hi, hi2)).any():
+                    return False
+        return True
+
+    def _violation(self, inst: _Instance, node: _Node, y: np.ndarray) -> list[_Node] | None:
+        """The lazy atoms a complete schedule's plan ``y (N, 3)`` breaks: ``None`` if none,
+        else the children that keep the first broken one (one per face)."""
+        F = len(self.H)
+        visits = {(s, t) for s, t in node.events}
+        for k in range(self.N):  # far from every follower not served at this sample
+            for i in np.flatnonzero(inst.active):
+                if (k + 1, i) in visits:
+                    continue
+                if np.linalg.norm(y[k] - inst.centres[i, k]) <= self.far_radius:
+                    return [_Node(node.events, node.lazy + ((0, k + 1, i * F + f),),
+                                  node.last, node.near) for f in range(F)]
+        for a, avoid in enumerate(self.mission.avoidances):
+            box = self.regions[avoid.region]
+            inside = np.concatenate([~inst.past_out[a],
+                                     box.contains(y) | self._touching(box, y)])
+            w = avoid.window + 1
+            run = np.convolve(inside.astype(int), np.ones(w, int), mode="valid")
+            bad = np.flatnonzero(run >= w)
+            bad = bad[bad + w - 1 >= self.P + 1]  # windows reaching the future
+            bad = bad[bad - self.P + w - 1 <= self.N]
+            if len(bad):
+                first = int(bad[0]) - self.P  # relative start of the window
+                samples = range(max(first, 1), first + w)
+                return [_Node(node.events, node.lazy + ((1, s, a * 6 + face),), node.last,
+                              node.near) for s in samples for face in range(6)]
+        return None
+
+    def _touching(self, box: Box, y: np.ndarray) -> np.ndarray:
+        """Points outside ``box`` by less than the tolerance (treated as inside)."""
+        lo, hi = np.asarray(box.lo) - self.tol / 2, np.asarray(box.hi) + self.tol / 2
+        return ((y >= lo) & (y <= hi)).all(axis=1)
+
+    # ------------------------------------------------------------------ solving
+    def solve(self, x0: np.ndarray, past: Mapping[str, np.ndarray],
+              future: Mapping[str, np.ndarray], now: int, max_lps: int,
+              hint: Sequence[tuple[int, int]] = (), time_limit: float = 0.0,
+              dive_lps: int | None = None) -> SearchResult:
+        """Search for the cheapest schedule from leader state ``x0`` at sample ``now``.
+
+        Args:
+            past, future: the signals, as for :meth:`LeaderProblem.solve`.
+            max_lps: the work limit (LPs solved).
+            hint: absolute ``(sample, target)`` events of a previous plan to start from.
+            time_limit: seconds (0: none; set only for real-time studies, it makes the
+                result depend on the machine's load).
+        """
+        t0 = time.perf_counter()
+        inst = _Instance(self, x0, past, future, now)
+        self._set_start(inst.x0)
+        self.lps = 0
+        best: tuple[float, np.ndarray, _Node] | None = None
+        root = _Node((), (), inst.start_last, inst.start_near)
+        if (self._due(inst, root) < 1).any():  # a deadline already missed: nothing can meet it
+            return SearchResult(None, None, None, (), 0, True, math.inf)
+
+        def out_of_work() -> bool:
+            return self.lps >= max_lps or (
+                time_limit > 0 and time.perf_counter() - t0 > time_limit)
+
+        def dive(start: _Node, budget: int) -> tuple[float, np.ndarray, _Node] | None:
+            """Depth first from ``start``, earliest deadline first, to the first plan."""
+            stack = [start]
+            stop = self.lps + budget
+            while stack and self.lps < stop and not out_of_work():
+                node = stack.pop()
+                sol = self._lp(inst, node)
+                if sol is None or (best is not None and sol[0] >= best[0]):
+                    continue
+                kids = self._expand(inst, node, sol)
+                if kids is None:
+                    return sol[0], sol[1], node
+                stack += reversed(kids)
+            return None
+
+        # 1. the previous plan's schedule, shifted, as far as it still keeps every rule
+        start = self._replay(inst, root, hint)
+        if start is not None:
+            best = dive(start, max_lps if dive_lps is None else dive_lps) or best
+        if best is None:
+            best = dive(root, max_lps if dive_lps is None else dive_lps)
+        # 2. best-first over the whole tree, pruned by the incumbent
+        heap: list[tuple[float, int, int, _Node]] = [(0.0, 0, 0, root)]
+        tie = 1
+        exhausted = False
+        while True:
+            if not heap:
+                exhausted = True
+                break
+            if out_of_work():
+                break
+            bound, _, _, node = heapq.heappop(heap)
+            if best is not None and bound >= best[0] - 1e-7:
+                continue
+            sol = self._lp(inst, node)
+            if sol is None or (best is not None and sol[0] >= best[0] - 1e-7):
+                continue
+            kids = self._expand(inst, node, sol)
+            if kids is None:
+                best = (sol[0], sol[1], node)
+                continue
+            for kid in kids:
+                heapq.heappush(heap, (sol[0], -len(kid.events) - len(kid.lazy), tie, kid))
+                tie += 1
+        lower = min([best[0] if best else math.inf] + [b for b, *_ in heap])
+        if best is None:
+            return SearchResult(None, None, None, (), self.lps, exhausted, lower)
+        obj, x, node = best
+        N, nu = self.N, self.nu
+        u = x[: N * nu].reshape(N, nu) - x[N * nu: 2 * N * nu].reshape(N, nu)
+        states = x[self.x_off:].reshape(N, 8)
+        events = tuple((s + now, t) for s, t in node.events)
+        return SearchResult(u, states, float(obj), events, self.lps, exhausted, float(lower))
+
+    def _expand(self, inst: _Instance, node: _Node, sol) -> list[_Node] | None:
+        """The node's children, or ``None`` when its LP solution is a plan (the schedule is
+        complete and breaks no lazy atom)."""
+        if self._due(inst, node).min() > self.N:
+            y = sol[1][self.pos_cols]
+            return self._violation(inst, node, y)
+        return self._children(inst, node)
+
+    def _replay(self, inst: _Instance, root: _Node,
+                hint: Sequence[tuple[int, int]]) -> _Node | None:
+        """The deepest node on the path that ``hint`` (absolute events of a previous plan)
+        takes through the tree; ``None`` if it has no event left in the horizon."""
+        node = root
+        wanted = {(s - inst.now, t) for s, t in hint if 1 <= s - inst.now <= self.N}
+        while True:
+            nxt = [k for k in self._children(inst, node) if k.events[-1] in wanted]
+            if not nxt:
+                break
+            node = nxt[0]
+        return node if node.events else None
