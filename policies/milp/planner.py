@@ -130,10 +130,13 @@ class MILPExpert:
 
     def act(self) -> np.ndarray:
         """The leader's input ``(4,)`` for the current sample."""
-        if self._replan_reason:
+        replanned = bool(self._replan_reason)
+        if replanned:
             self._replan(self._replan_reason)
             self._replan_reason = ""
-        elif self.config.anticipate and self.plan is not None:
+        # the generic MILP spends the whole sample on a re-solve; the search leaves most of it
+        if self.config.anticipate and self.plan is not None and (
+                not replanned or self.problem.search is not None):
             self._anticipate()
         if self.plan is None or self.plan_step >= len(self.plan.inputs):
             self.fallback_steps.append(self.t)
@@ -230,11 +233,13 @@ class MILPExpert:
         self.history, self.xhat, self.m = hist, xhat, m
         past, future = self.past_data(), self.future_data(free)
         self.history, self.xhat, self.m = saved
+        known = self._anticipated
+        if known is not None and known.time == tau and known.record.status == "optimal":
+            return  # already solved to optimality for this very sample
         start = len(self.problem.records)
-        base = self._anticipated if (self._anticipated is not None
-                                     and self._anticipated.time == tau) else plan
+        base = known if (known is not None and known.time == tau) else plan
         self.problem.warm_start_from(base)  # type: ignore[arg-type]
-        ahead = self.problem.solve(state, past, future, tau, "anticipate")
+        ahead = self.problem.solve(state, past, future, tau, "anticipate", ahead=True)
         self.records.extend(self.problem.records[start:])
         if ahead is not None:
             self._anticipated = ahead

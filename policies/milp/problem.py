@@ -45,7 +45,8 @@ class MILPConfig:
       search (:mod:`policies.milp.search`), every plan verified against the spec and the
       generic MILP as the fallback; ``"milp"`` always solves the generic MILP.
     - ``search_lps``: the search's work limit per re-solve (LPs); ``initial_search_lps``:
-      for the first solve, made before the mission starts (Algorithm 1, line 3).
+      for the first solve, made before the mission starts (Algorithm 1, line 3);
+      ``anticipate_lps``: for each solve ahead of time (below).
     - ``real_time``: ``False`` (default) limits every solve by work only (LPs, MILP nodes),
       so a seed gives bit-identical trajectories on any machine load. ``True`` adds the
       wall-clock limits below (timing studies).
@@ -53,9 +54,10 @@ class MILPConfig:
       re-solve, overheads included, fits in one sample; ``0``: no limit);
       ``initial_time_limit``: for the first solve. ``milp_nodes``: the generic MILP's
       branch-and-bound node limit when not ``real_time`` (0: none).
-    - ``anticipate``: spend the samples between re-solves solving, ahead of time, the problem
-      expected at the plan's next service (the reset assumed to move nothing), and
-      warm-start that re-solve from it (generic MILP only; the search needs no head start).
+    - ``anticipate``: after each sample's re-solve (if any), spend the rest of the sample
+      solving, ahead of time, the problem expected at the plan's next service (the reset
+      assumed to move nothing), and start that re-solve from its plan. With the search, the
+      re-solve then only has to adjust a near-optimal schedule to the reset.
     - ``portfolio``: HiGHS runs with different seeds sharing each solve, one per core; the
       best incumbent is kept (``highspy`` backend).
     - ``lock_window``: the largest ``m_i`` encoded; ``objective``: ``"l1"`` or ``"l2"``
@@ -67,6 +69,7 @@ class MILPConfig:
     planner: str = "search"
     search_lps: int = 60
     initial_search_lps: int = 3000
+    anticipate_lps: int = 300
     real_time: bool = False
     time_limit: float | None = None
     initial_time_limit: float = 60.0
@@ -76,7 +79,7 @@ class MILPConfig:
     mip_rel_gap: float = 1e-4
     warm_start: bool = True
     replan_every_step: bool = False
-    anticipate: bool = False
+    anticipate: bool = True
     lock_window: int = 10
     polytope_sides: int = 6
     within_height: float = 0.5
@@ -89,8 +92,8 @@ class MILPConfig:
             raise ValueError(f"horizon must be >= 1, got {self.horizon}")
         if self.planner not in ("search", "milp"):
             raise ValueError(f"planner must be 'search' or 'milp', got {self.planner!r}")
-        if self.search_lps < 1 or self.initial_search_lps < 1:
-            raise ValueError("search_lps and initial_search_lps must be >= 1")
+        if min(self.search_lps, self.initial_search_lps, self.anticipate_lps) < 1:
+            raise ValueError("search_lps, initial_search_lps and anticipate_lps must be >= 1")
         if self.backend not in ("highspy", "cvxpy"):
             raise ValueError(f"backend must be 'highspy' or 'cvxpy', got {self.backend!r}")
         if self.objective not in ("l1", "l2"):
@@ -232,13 +235,14 @@ class LeaderProblem:
 
     def solve(self, x0: np.ndarray, past: Mapping[str, np.ndarray],
               future: Mapping[str, np.ndarray], now: int, reason: str = "",
-              relaxed: bool = False) -> Plan | None:
+              relaxed: bool = False, ahead: bool = False) -> Plan | None:
         """Plan from leader state ``x0`` at sample ``now``; ``past`` holds every signal at
         positions ``-P..0`` and ``future`` every data signal at ``1..N``. ``relaxed`` solves
-        the minimum-violation problem instead. ``None`` when no plan was found in time; the
-        solve's :class:`SolveRecord` is appended to ``records`` either way."""
+        the minimum-violation problem instead; ``ahead`` marks a solve ahead of time (its own
+        work limit). ``None`` when no plan was found; the solve's :class:`SolveRecord` is
+        appended to ``records`` either way."""
         if self.search is not None and not relaxed:
-            plan = self._search(x0, past, future, now, reason)
+            plan = self._search(x0, past, future, now, reason, ahead)
             if plan is not False:
                 return plan
         lo, hi = self.bounds(x0, hard=not relaxed)
@@ -268,7 +272,8 @@ class LeaderProblem:
                 broken.append(req.name)
         return broken
 
-    def _search(self, x0, past, future, now: int, reason: str) -> Plan | None | bool:
+    def _search(self, x0, past, future, now: int, reason: str,
+                ahead: bool) -> Plan | None | bool:
         """The schedule search; ``False`` when the generic MILP must take over (no plan
         within the search's budget, or a plan the exact check rejects)."""
         t = time.perf_counter()
@@ -278,9 +283,10 @@ class LeaderProblem:
         if cfg.real_time:
             limit = cfg.initial_time_limit if first else (
                 0.9 * self.scenario.Ts if cfg.time_limit is None else cfg.time_limit)
+        work = (cfg.initial_search_lps if first else
+                cfg.anticipate_lps if ahead else cfg.search_lps)
         result = self.search.solve(  # type: ignore[union-attr]
-            x0, past, future, now, cfg.initial_search_lps if first else cfg.search_lps,
-            hint=self._hint, time_limit=limit)
+            x0, past, future, now, work, hint=self._hint, time_limit=limit)
         status = "optimal" if result.proved else "feasible"
         if result.states is not None:
             broken = self.verify(result.states[:, :3], past, future, now)

@@ -35,7 +35,6 @@ the dual simplex starts from the previous node's basis.
 
 from __future__ import annotations
 
-import heapq
 import logging
 import math
 import time
@@ -224,7 +223,7 @@ class ScheduleSearch:
         import highspy as hp
 
         N, nu, nx = self.N, 4, 8
-        A, B, C = system.Ad, system.Bd, system.C
+        A, B = system.Ad, system.Bd
         self.A, self.nu = A, nu
         self.x_off = 2 * N * nu
         ncol = self.x_off + N * nx
@@ -410,8 +409,7 @@ class ScheduleSearch:
     # ------------------------------------------------------------------ solving
     def solve(self, x0: np.ndarray, past: Mapping[str, np.ndarray],
               future: Mapping[str, np.ndarray], now: int, max_lps: int,
-              hint: Sequence[tuple[int, int]] = (), time_limit: float = 0.0,
-              dive_lps: int | None = None) -> SearchResult:
+              hint: Sequence[tuple[int, int]] = (), time_limit: float = 0.0) -> SearchResult:
         """Search for the cheapest schedule from leader state ``x0`` at sample ``now``.
 
         Args:
@@ -434,51 +432,46 @@ class ScheduleSearch:
             return self.lps >= max_lps or (
                 time_limit > 0 and time.perf_counter() - t0 > time_limit)
 
-        def dive(start: _Node, budget: int) -> tuple[float, np.ndarray, _Node] | None:
-            """Depth first from ``start``, earliest deadline first, to the first plan."""
-            stack = [start]
-            stop = self.lps + budget
-            while stack and self.lps < stop and not out_of_work():
-                node = stack.pop()
-                sol = self._lp(inst, node)
-                if sol is None or (best is not None and sol[0] >= best[0]):
+        def explore(top: _Node, skip: _Node | None) -> bool:
+            """Depth-first branch and bound below ``top`` (its children solved together and
+            visited cheapest first), leaving out the subtree of ``skip`` (already explored).
+            ``True`` when the subtree was exhausted within the work limit."""
+            nonlocal best
+            sol = self._lp(inst, top)
+            stack = [] if sol is None else [(sol[0], top, sol)]
+            while stack:
+                if out_of_work():
+                    return False
+                value, node, sol = stack.pop()
+                if best is not None and value >= best[0] - 1e-7:
                     continue
                 kids = self._expand(inst, node, sol)
                 if kids is None:
-                    return sol[0], sol[1], node
-                stack += reversed(kids)
-            return None
+                    best = (value, sol[1], node)
+                    continue
+                solved = []
+                for kid in kids:
+                    if skip is not None and kid.events == skip.events and kid.lazy == skip.lazy:
+                        continue
+                    if out_of_work():
+                        return False
+                    ks = sol if self._keeps(inst, node, kid, sol[1]) else self._lp(inst, kid)
+                    if ks is not None and (best is None or ks[0] < best[0] - 1e-7):
+                        solved.append((ks[0], kid, ks))
+                solved.sort(key=lambda item: item[0], reverse=True)
+                stack += solved
+            return True
 
-        # 1. the previous plan's schedule, shifted, as far as it still keeps every rule
-        start = self._replay(inst, root, hint)
-        if start is not None:
-            best = dive(start, max_lps if dive_lps is None else dive_lps) or best
-        if best is None:
-            best = dive(root, max_lps if dive_lps is None else dive_lps)
-        # 2. best-first over the whole tree, pruned by the incumbent
-        heap: list[tuple[float, int, int, _Node]] = [(0.0, 0, 0, root)]
-        tie = 1
+        # the previous plan's path through the tree, explored from its deepest node up, so
+        # the decisions furthest ahead are revised first and the root's last (a proof)
+        path = self._replay(inst, root, hint)
         exhausted = False
-        while True:
-            if not heap:
-                exhausted = True
+        for depth in range(len(path) - 1, -1, -1):
+            skip = path[depth + 1] if depth + 1 < len(path) else None
+            exhausted = explore(path[depth], skip)
+            if not exhausted:
                 break
-            if out_of_work():
-                break
-            bound, _, _, node = heapq.heappop(heap)
-            if best is not None and bound >= best[0] - 1e-7:
-                continue
-            sol = self._lp(inst, node)
-            if sol is None or (best is not None and sol[0] >= best[0] - 1e-7):
-                continue
-            kids = self._expand(inst, node, sol)
-            if kids is None:
-                best = (sol[0], sol[1], node)
-                continue
-            for kid in kids:
-                heapq.heappush(heap, (sol[0], -len(kid.events) - len(kid.lazy), tie, kid))
-                tie += 1
-        lower = min([best[0] if best else math.inf] + [b for b, *_ in heap])
+        lower = best[0] if exhausted and best is not None else 0.0
         if best is None:
             return SearchResult(None, None, None, (), self.lps, exhausted, lower)
         obj, x, node = best
@@ -487,6 +480,31 @@ class ScheduleSearch:
         states = x[self.x_off:].reshape(N, 8)
         events = tuple((s + now, t) for s, t in node.events)
         return SearchResult(u, states, float(obj), events, self.lps, exhausted, float(lower))
+
+    def _keeps(self, inst: _Instance, parent: _Node, kid: _Node, x: np.ndarray) -> bool:
+        """Does the parent's LP solution ``x`` already meet what ``kid`` adds (an event or a
+        lazy face)? Then it is optimal for the child too, and no LP is needed."""
+        y = x[self.pos_cols]
+        F, tol = len(self.H), 1e-9
+        if len(kid.lazy) > len(parent.lazy):
+            kind, s, code = kid.lazy[-1]
+            if kind == 0:
+                i, f = divmod(code, F)
+                c = inst.centres[i, s - 1]
+                return bool(self.H[f] @ (y[s - 1] - c) >= self.g_out[f] - tol)
+            a, face = divmod(code, 6)
+            box = self.regions[self.mission.avoidances[a].region]
+            j = face % 3
+            if face >= 3:
+                return bool(y[s - 1, j] >= box.hi[j] + self.tol - tol)
+            return bool(y[s - 1, j] <= box.lo[j] - self.tol + tol)
+        s, target = kid.events[-1]
+        if target < self.Q:
+            c = inst.centres[target, s - 1]
+            return bool((self.H @ (y[s - 1] - c) <= self.g_in + tol).all())
+        box = self.stations[target - self.Q][1]
+        return bool(((y[s - 1] >= np.asarray(box.lo) + self.tol - tol)
+                     & (y[s - 1] <= np.asarray(box.hi) - self.tol + tol)).all())
 
     def _expand(self, inst: _Instance, node: _Node, sol) -> list[_Node] | None:
         """The node's children, or ``None`` when its LP solution is a plan (the schedule is
@@ -497,14 +515,13 @@ class ScheduleSearch:
         return self._children(inst, node)
 
     def _replay(self, inst: _Instance, root: _Node,
-                hint: Sequence[tuple[int, int]]) -> _Node | None:
-        """The deepest node on the path that ``hint`` (absolute events of a previous plan)
-        takes through the tree; ``None`` if it has no event left in the horizon."""
-        node = root
+                hint: Sequence[tuple[int, int]]) -> list[_Node]:
+        """The path from the root that ``hint`` (absolute events of a previous plan) takes
+        through the tree, as far as it still keeps every rule (at least the root)."""
+        path = [root]
         wanted = {(s - inst.now, t) for s, t in hint if 1 <= s - inst.now <= self.N}
         while True:
-            nxt = [k for k in self._children(inst, node) if k.events[-1] in wanted]
+            nxt = [k for k in self._children(inst, path[-1]) if k.events[-1] in wanted]
             if not nxt:
-                break
-            node = nxt[0]
-        return node if node.events else None
+                return path
+            path.append(nxt[0])
