@@ -20,8 +20,8 @@ def _verified_expert(scenario, config=None):
     solve = problem.solve
     expert.broken_plans = []
 
-    def checked(x0, past, future, now, reason="", relaxed=False):
-        plan = solve(x0, past, future, now, reason, relaxed)
+    def checked(x0, past, future, now, reason="", relaxed=False, ahead=False):
+        plan = solve(x0, past, future, now, reason, relaxed, ahead)
         if plan is not None and not relaxed:
             broken = problem.verify(plan.positions, past, future, now)
             if broken:
@@ -53,13 +53,24 @@ def check_episode(ep):
 
 def test_paper_1_closed_loop_meets_the_theorems():
     scenario = get_scenario("paper-1")
-    # a generous time limit: this checks the guarantees, not real time (see the benchmark)
-    expert = _verified_expert(scenario, MILPConfig(time_limit=1.0))
+    expert = _verified_expert(scenario)  # the default: N = 20, the schedule search
     ep = run_expert(scenario, seed=0, expert=expert)
     check_episode(ep)
     assert expert.broken_plans == []
     assert 25 <= ep.steps <= 60  # the paper's run reached consensus in about 35 steps
-    assert all(r.binaries > 0 and r.rows > 0 for r in ep.records)
+    assert all(r.planner == "search" and r.lps > 0 for r in ep.records)
+    assert ep.records[0].status == "optimal"  # the initial solve is proved optimal
+
+
+def test_generic_milp_closed_loop_meets_the_theorems():
+    scenario = get_scenario("paper-1")
+    # the generic MILP at N = 10 with a generous time limit: the guarantees, not real time
+    config = MILPConfig(horizon=10, planner="milp", real_time=True, time_limit=1.0)
+    expert = _verified_expert(scenario, config)
+    ep = run_expert(scenario, seed=0, expert=expert)
+    check_episode(ep)
+    assert expert.broken_plans == []
+    assert all(r.planner == "milp" and r.binaries > 0 and r.rows > 0 for r in ep.records)
 
 
 def test_evaluate_policy_drives_the_gymnasium_env():

@@ -219,6 +219,8 @@ class MILPExpert:
         for tau in range(t + 1, plan.time + steps + 1):  # type: ignore[union-attr]
             state = plan.states[tau - plan.time - 1]  # type: ignore[union-attr]
             xhat = self._predict(xhat)
+            # a follower whose estimate enters the feedback region is expected to be released
+            free = free | (np.linalg.norm(xhat - self.x_goal, axis=1) <= self.scenario.Rg)
             near = (np.linalg.norm(state[:3] - xhat, axis=1) <= self.scenario.eta) & ~free
             hist.push(state[:3], xhat, np.zeros(len(m)), free, m)
             if near.any() or tau == plan.time + steps:  # type: ignore[union-attr]

@@ -28,7 +28,7 @@ from intermittent_env.scenarios import Scenario
 
 from .encoding import HorizonEncoder, to_nnf
 from .highs import quiet_highs
-from .search import ScheduleSearch, mission_class
+from .search import ScheduleSearch, SearchRun, mission_class
 from .spec import MissionSpec, mission_spec
 
 log = logging.getLogger(__name__)
@@ -163,6 +163,7 @@ class LeaderProblem:
         self.records: list[SolveRecord] = []
         self._previous: np.ndarray | None = None  # last plan's positions, for warm starts
         self._hint: tuple[tuple[int, int], ...] = ()  # last plan's schedule, for the search
+        self._ahead: SearchRun | None = None  # the search run of the last solve ahead
         mission = mission_class(scenario.phi_p) if config.planner == "search" else None
         self.search = None if mission is None else ScheduleSearch(
             scenario, mission, self.system, self.N, self.P, config.lock_window,
@@ -211,7 +212,7 @@ class LeaderProblem:
     # ------------------------------------------------------------------ solving
     def reset(self) -> None:
         """Forget the previous plan (a new episode: the next solve is the initial one)."""
-        self._previous, self._hint = None, ()
+        self._previous, self._hint, self._ahead = None, (), None
 
     def warm_start_from(self, plan: Plan) -> None:
         """Warm-start the next solve from ``plan`` (shifted to the solve's sample)."""
@@ -285,8 +286,14 @@ class LeaderProblem:
                 0.9 * self.scenario.Ts if cfg.time_limit is None else cfg.time_limit)
         work = (cfg.initial_search_lps if first else
                 cfg.anticipate_lps if ahead else cfg.search_lps)
-        result = self.search.solve(  # type: ignore[union-attr]
-            x0, past, future, now, work, hint=self._hint, time_limit=limit)
+        run = self.search.start(x0, past, future, now, self._hint)  # type: ignore[union-attr]
+        if self._ahead is not None and self._ahead.inst.key == run.inst.key:
+            run = self._ahead  # the same problem as solved ahead of time: carry on
+        if ahead:
+            self._ahead = run
+        before = run.lps
+        run.advance(work, limit)
+        result = run.result()
         status = "optimal" if result.proved else "feasible"
         if result.states is not None:
             broken = self.verify(result.states[:, :3], past, future, now)
@@ -311,7 +318,7 @@ class LeaderProblem:
                              else None, mip_gap=gap, rows=self.search.n_rows,  # type: ignore[union-attr]
                              cols=self.search.n_cols,  # type: ignore[union-attr]
                              binaries=0, warm_start="accepted" if self._hint else "none",
-                             planner="search", lps=result.lps)
+                             planner="search", lps=result.lps - before)
         self.records.append(record)
         if status == "infeasible":
             log.info("solve at %d (%s): the schedule search proved the spec unmeetable", now,

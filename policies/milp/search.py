@@ -38,7 +38,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,7 +53,7 @@ from .highs import quiet_highs
 log = logging.getLogger(__name__)
 
 __all__ = ["Recurrence", "Avoidance", "MissionClass", "mission_class", "SearchResult",
-           "ScheduleSearch"]
+           "ScheduleSearch", "SearchRun"]
 
 
 @dataclass(frozen=True)
@@ -173,6 +173,10 @@ class _Instance:
         # past samples outside each avoided region (windows reaching back into the past)
         self.past_out = [(~s.regions[a.region].contains(y_past)) | ~exists
                          for a in s.mission.avoidances]
+        # two instances with equal keys are the same problem (a run may carry on)
+        self.key = (now, self.x0.tobytes(), self.centres.tobytes(), self.active.tobytes(),
+                    self.lock.tobytes(), self.start_last, self.start_near,
+                    tuple(p.tobytes() for p in self.past_out))
 
 
 class ScheduleSearch:
@@ -309,17 +313,14 @@ class ScheduleSearch:
         if (col_lo > col_hi).any() or (row_lo > row_hi).any():
             return None
         h = self.highs
+        b = self.A @ inst.x0  # the first sample's dynamics row: x_1 - B u_0 = A x0
+        h.changeRowsBounds(len(b), self.dyn_rows, b, b)
         h.changeColsBounds(3 * N, self.pos_cols.ravel(), col_lo.ravel(), col_hi.ravel())
         h.changeRowsBounds(N * F, self.face_rows, row_lo.ravel(), row_hi.ravel())
-        self.lps += 1
         h.run()
         if h.getModelStatus() != self._optimal:
             return None
         return h.getInfo().objective_function_value, np.asarray(h.getSolution().col_value)
-
-    def _set_start(self, x0: np.ndarray) -> None:
-        b = self.A @ x0
-        self.highs.changeRowsBounds(len(b), self.dyn_rows, b, b)
 
     # ------------------------------------------------------------------ the tree
     def _due(self, inst: _Instance, node: _Node) -> np.ndarray:
@@ -407,79 +408,66 @@ class ScheduleSearch:
         return ((y >= lo) & (y <= hi)).all(axis=1)
 
     # ------------------------------------------------------------------ solving
+    def start(self, x0: np.ndarray, past: Mapping[str, np.ndarray],
+              future: Mapping[str, np.ndarray], now: int,
+              hint: Sequence[tuple[int, int]] = ()) -> SearchRun:
+        """A search for the cheapest schedule from leader state ``x0`` at sample ``now``
+        (``past``, ``future``: the signals, as for :meth:`LeaderProblem.solve`), starting
+        from ``hint``, absolute ``(sample, target)`` events of a previous plan. Nothing is
+        solved until :meth:`SearchRun.advance`."""
+        return SearchRun(self, _Instance(self, x0, past, future, now), hint)
+
     def solve(self, x0: np.ndarray, past: Mapping[str, np.ndarray],
               future: Mapping[str, np.ndarray], now: int, max_lps: int,
               hint: Sequence[tuple[int, int]] = (), time_limit: float = 0.0) -> SearchResult:
-        """Search for the cheapest schedule from leader state ``x0`` at sample ``now``.
+        """:meth:`start` and :meth:`SearchRun.advance` by ``max_lps`` LPs (and at most
+        ``time_limit`` seconds if > 0: that makes the result depend on the machine's
+        load)."""
+        run = self.start(x0, past, future, now, hint)
+        run.advance(max_lps, time_limit)
+        return run.result()
 
-        Args:
-            past, future: the signals, as for :meth:`LeaderProblem.solve`.
-            max_lps: the work limit (LPs solved).
-            hint: absolute ``(sample, target)`` events of a previous plan to start from.
-            time_limit: seconds (0: none; set only for real-time studies, it makes the
-                result depend on the machine's load).
-        """
-        t0 = time.perf_counter()
-        inst = _Instance(self, x0, past, future, now)
-        self._set_start(inst.x0)
-        self.lps = 0
-        best: tuple[float, np.ndarray, _Node] | None = None
+    def _tree(self, run: SearchRun) -> Iterator[None]:
+        """The search itself, yielding after every LP (so a run can pause and resume).
+
+        The previous plan's path through the tree is explored from its deepest node up: a
+        depth-first branch and bound below each node of the path (children solved together
+        and visited cheapest first), leaving out the subtree explored just before, so the
+        decisions furthest ahead are revised first and the root's last (which ends in a
+        proof)."""
+        inst = run.inst
         root = _Node((), (), inst.start_last, inst.start_near)
         if (self._due(inst, root) < 1).any():  # a deadline already missed: nothing can meet it
-            return SearchResult(None, None, None, (), 0, True, math.inf)
-
-        def out_of_work() -> bool:
-            return self.lps >= max_lps or (
-                time_limit > 0 and time.perf_counter() - t0 > time_limit)
-
-        def explore(top: _Node, skip: _Node | None) -> bool:
-            """Depth-first branch and bound below ``top`` (its children solved together and
-            visited cheapest first), leaving out the subtree of ``skip`` (already explored).
-            ``True`` when the subtree was exhausted within the work limit."""
-            nonlocal best
-            sol = self._lp(inst, top)
-            stack = [] if sol is None else [(sol[0], top, sol)]
+            run.exhausted = True
+            return
+        path = self._replay(inst, root, run.hint)
+        for depth in range(len(path) - 1, -1, -1):
+            skip = path[depth + 1] if depth + 1 < len(path) else None
+            sol = self._lp(inst, path[depth])
+            yield
+            stack = [] if sol is None else [(sol[0], path[depth], sol)]
             while stack:
-                if out_of_work():
-                    return False
                 value, node, sol = stack.pop()
-                if best is not None and value >= best[0] - 1e-7:
+                if run.best is not None and value >= run.best[0] - 1e-7:
                     continue
                 kids = self._expand(inst, node, sol)
                 if kids is None:
-                    best = (value, sol[1], node)
+                    run.best = (value, sol[1], node)
                     continue
                 solved = []
                 for kid in kids:
                     if skip is not None and kid.events == skip.events and kid.lazy == skip.lazy:
                         continue
-                    if out_of_work():
-                        return False
-                    ks = sol if self._keeps(inst, node, kid, sol[1]) else self._lp(inst, kid)
-                    if ks is not None and (best is None or ks[0] < best[0] - 1e-7):
+                    if self._keeps(inst, node, kid, sol[1]):
+                        ks = sol
+                    else:
+                        ks = self._lp(inst, kid)
+                        yield
+                    if ks is not None and (run.best is None or ks[0] < run.best[0] - 1e-7):
                         solved.append((ks[0], kid, ks))
                 solved.sort(key=lambda item: item[0], reverse=True)
                 stack += solved
-            return True
-
-        # the previous plan's path through the tree, explored from its deepest node up, so
-        # the decisions furthest ahead are revised first and the root's last (a proof)
-        path = self._replay(inst, root, hint)
-        exhausted = False
-        for depth in range(len(path) - 1, -1, -1):
-            skip = path[depth + 1] if depth + 1 < len(path) else None
-            exhausted = explore(path[depth], skip)
-            if not exhausted:
-                break
-        lower = best[0] if exhausted and best is not None else 0.0
-        if best is None:
-            return SearchResult(None, None, None, (), self.lps, exhausted, lower)
-        obj, x, node = best
-        N, nu = self.N, self.nu
-        u = x[: N * nu].reshape(N, nu) - x[N * nu: 2 * N * nu].reshape(N, nu)
-        states = x[self.x_off:].reshape(N, 8)
-        events = tuple((s + now, t) for s, t in node.events)
-        return SearchResult(u, states, float(obj), events, self.lps, exhausted, float(lower))
+        run.exhausted = True
 
     def _keeps(self, inst: _Instance, parent: _Node, kid: _Node, x: np.ndarray) -> bool:
         """Does the parent's LP solution ``x`` already meet what ``kid`` adds (an event or a
@@ -525,3 +513,43 @@ class ScheduleSearch:
             if not nxt:
                 return path
             path.append(nxt[0])
+
+
+class SearchRun:
+    """A schedule search in progress (see :meth:`ScheduleSearch.start`): ``advance`` runs it
+    further, ``result`` reports the best plan so far. Runs may interleave: each LP sets all
+    of the model's data."""
+
+    def __init__(self, search: ScheduleSearch, inst: _Instance,
+                 hint: Sequence[tuple[int, int]]):
+        self.search, self.inst, self.hint = search, inst, tuple(hint)
+        self.best: tuple[float, np.ndarray, _Node] | None = None
+        self.exhausted = False
+        self.lps = 0
+        self._steps = search._tree(self)  # noqa: SLF001 - the search's own generator
+
+    def advance(self, max_lps: int, time_limit: float = 0.0) -> None:
+        """Solve up to ``max_lps`` more LPs (stopping early after ``time_limit`` s if > 0)."""
+        t0 = time.perf_counter()
+        stop = self.lps + max_lps
+        while not self.exhausted and self.lps < stop:
+            if time_limit > 0 and time.perf_counter() - t0 > time_limit:
+                break
+            if next(self._steps, StopIteration) is StopIteration:
+                self.exhausted = True
+                break
+            self.lps += 1
+
+    def result(self) -> SearchResult:
+        s, now = self.search, self.inst.now
+        if self.best is None:
+            return SearchResult(None, None, None, (), self.lps, self.exhausted, math.inf
+                                if self.exhausted else 0.0)
+        obj, x, node = self.best
+        N, nu = s.N, s.nu
+        u = x[: N * nu].reshape(N, nu) - x[N * nu: 2 * N * nu].reshape(N, nu)
+        states = x[s.x_off:].reshape(N, 8)
+        events = tuple(sorted((t + now, target) for t, target in node.events))
+        lower = obj if self.exhausted else 0.0
+        return SearchResult(u, states, float(obj), events, self.lps, self.exhausted,
+                            float(lower))
