@@ -205,6 +205,9 @@ class ScheduleSearch:
         outer = circumscribed(self.eta, 3, polytope_sides, margin)
         assert np.allclose(inner.H, outer.H)  # one set of face normals serves both
         self.H, self.g_in, self.g_out = inner.H, inner.g - tolerance, outer.g + tolerance
+        # half-extents of a box around the inscribed prism (its polygon's corner radius)
+        corner = inner.g[0] / math.cos(math.pi / polytope_sides)
+        self.visit_extent = np.array([corner, corner, inner.g[-1]])
         self.far_radius = self.eta * (1 + margin) + tolerance  # sound in the 2-norm
         # duties: followers 0..Q-1, then recurrences; targets: followers, then station boxes
         self.windows = np.concatenate([self.n, [r.window + 1 for r in mission.recurrences]])
@@ -279,6 +282,8 @@ class ScheduleSearch:
         self.highs, self.inf = h, inf
         self.n_rows, self.n_cols = N * nx + n_face, ncol
         self._optimal = hp.HighsModelStatus.kOptimal
+        self._infeasible = hp.HighsModelStatus.kInfeasible
+        self.restarts = 0  # LPs solved again from scratch after the warm start gave up
 
     def _lp(self, inst: _Instance, node: _Node) -> tuple[float, np.ndarray] | None:
         """Solve the node's LP: ``(objective, column values)`` or ``None`` if infeasible."""
@@ -318,7 +323,16 @@ class ScheduleSearch:
         h.changeColsBounds(3 * N, self.pos_cols.ravel(), col_lo.ravel(), col_hi.ravel())
         h.changeRowsBounds(N * F, self.face_rows, row_lo.ravel(), row_hi.ravel())
         h.run()
-        if h.getModelStatus() != self._optimal:
+        status = h.getModelStatus()
+        if status not in (self._optimal, self._infeasible):
+            # the warm-started simplex gave up (rare): solve this LP again from scratch
+            log.debug("LP status %s; solving again without the basis",
+                      h.modelStatusToString(status))
+            h.clearSolver()
+            h.run()
+            status = h.getModelStatus()
+            self.restarts += 1
+        if status != self._optimal:
             return None
         return h.getInfo().objective_function_value, np.asarray(h.getSolution().col_value)
 
@@ -376,31 +390,64 @@ class ScheduleSearch:
 
     def _violation(self, inst: _Instance, node: _Node, y: np.ndarray) -> list[_Node] | None:
         """The lazy atoms a complete schedule's plan ``y (N, 3)`` breaks: ``None`` if none,
-        else the children that keep the first broken one (one per face)."""
+        else the children that keep the first broken one (one per face that the node's
+        other constraints at that sample leave reachable)."""
         F = len(self.H)
-        visits = {(s, t) for s, t in node.events}
-        for k in range(self.N):  # far from every follower not served at this sample
-            for i in np.flatnonzero(inst.active):
-                if (k + 1, i) in visits:
-                    continue
-                if np.linalg.norm(y[k] - inst.centres[i, k]) <= self.far_radius:
-                    return [_Node(node.events, node.lazy + ((0, k + 1, i * F + f),),
-                                  node.last, node.near) for f in range(F)]
+        act = np.flatnonzero(inst.active)
+        if len(act):  # far from every follower not served at the sample
+            dist = np.linalg.norm(y[None] - inst.centres[act], axis=2)  # (A, N)
+            bad = dist <= self.far_radius
+            for s, t in node.events:
+                if t < self.Q and inst.active[t]:
+                    bad[np.searchsorted(act, t), s - 1] = False
+            if bad.any():
+                k = int(np.flatnonzero(bad.any(axis=0))[0])
+                i = int(act[np.flatnonzero(bad[:, k])[0]])
+                lo, hi = self._reach_box(inst, node, k)
+                c = inst.centres[i, k]
+                support = np.maximum(self.H * lo, self.H * hi).sum(axis=1)  # max H_f y
+                return [_Node(node.events, node.lazy + ((0, k + 1, i * F + f),),
+                              node.last, node.near)
+                        for f in range(F) if support[f] >= self.g_out[f] + self.H[f] @ c]
         for a, avoid in enumerate(self.mission.avoidances):
             box = self.regions[avoid.region]
             inside = np.concatenate([~inst.past_out[a],
                                      box.contains(y) | self._touching(box, y)])
             w = avoid.window + 1
             run = np.convolve(inside.astype(int), np.ones(w, int), mode="valid")
-            bad = np.flatnonzero(run >= w)
-            bad = bad[bad + w - 1 >= self.P + 1]  # windows reaching the future
-            bad = bad[bad - self.P + w - 1 <= self.N]
-            if len(bad):
-                first = int(bad[0]) - self.P  # relative start of the window
-                samples = range(max(first, 1), first + w)
-                return [_Node(node.events, node.lazy + ((1, s, a * 6 + face),), node.last,
-                              node.near) for s in samples for face in range(6)]
+            bad_w = np.flatnonzero(run >= w)
+            bad_w = bad_w[bad_w + w - 1 >= self.P + 1]  # windows reaching the future
+            bad_w = bad_w[bad_w - self.P + w - 1 <= self.N]
+            if len(bad_w):
+                first = int(bad_w[0]) - self.P  # relative start of the window
+                kids = []
+                for s in range(max(first, 1), first + w):
+                    lo, hi = self._reach_box(inst, node, s - 1)
+                    for face in range(6):
+                        j = face % 3
+                        if (hi[j] >= box.hi[j] + self.tol if face >= 3
+                                else lo[j] <= box.lo[j] - self.tol):
+                            kids.append(_Node(node.events, node.lazy + ((1, s, a * 6 + face),),
+                                              node.last, node.near))
+                return kids
         return None
+
+    def _reach_box(self, inst: _Instance, node: _Node, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """A box holding every position the node allows at sample ``k + 1`` (the hard box,
+        its stations, the bounding boxes of its services' prisms): a face outside it cannot
+        be met there."""
+        lo, hi = self.hard_lo.copy(), self.hard_hi.copy()
+        for s, t in node.events:
+            if s != k + 1:
+                continue
+            if t < self.Q:
+                c = inst.centres[t, k]
+                lo = np.maximum(lo, c - self.visit_extent)
+                hi = np.minimum(hi, c + self.visit_extent)
+            else:
+                box = self.stations[t - self.Q][1]
+                lo, hi = np.maximum(lo, box.lo), np.minimum(hi, box.hi)
+        return lo, hi
 
     def _touching(self, box: Box, y: np.ndarray) -> np.ndarray:
         """Points outside ``box`` by less than the tolerance (treated as inside)."""
