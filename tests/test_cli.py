@@ -10,7 +10,7 @@ from training.cli import main
 def test_reproduce_writes_summary_trajectory_and_figures(tmp_path):
     out = tmp_path / "rep"
     assert main(["reproduce", "--scenario", "paper-2", "--max-steps", "4",
-                 "--initial-time-limit", "5", "--out", str(out)]) == 0
+                 "--out", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text())
     for key in ("scenario", "seed", "disturbance", "consensus_reached", "steps", "max_e1",
                 "V_T", "n", "spec_satisfied_weak", "service_steps", "replan_wall_s",

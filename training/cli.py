@@ -24,7 +24,8 @@ def _reproduce(args: argparse.Namespace) -> int:
 
     from .reproduce import reproduce
 
-    config = MILPConfig(horizon=args.horizon, time_limit=args.time_limit, backend=args.backend,
+    config = MILPConfig(horizon=args.horizon, planner=args.planner, real_time=args.real_time,
+                        time_limit=args.time_limit, backend=args.backend,
                         initial_time_limit=args.initial_time_limit)
     scenarios = ["paper-1", "paper-2"] if args.all else [args.scenario]
     for name in scenarios:
@@ -33,7 +34,7 @@ def _reproduce(args: argparse.Namespace) -> int:
                          max_steps=args.max_steps)
         keys = ("scenario", "consensus_reached", "steps", "max_e1", "service_gaps_within_n",
                 "spec_satisfied_weak", "replan_wall_s", "fallback_steps")
-        print(json.dumps({k: info[k] for k in keys}))
+        print(json.dumps({k: info[k] for k in keys}, allow_nan=False))
     return 0
 
 
@@ -53,7 +54,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     env_kwargs = {"start_shift": args.start_shift, "disturbance_scale": args.disturbance_scale}
     rows = evaluate(args.policy or ["heuristic"], args.env, args.scenario, args.episodes,
-                    args.seed, Path(args.out), env_kwargs)
+                    args.seed, Path(args.out), env_kwargs, real_time=args.real_time)
     print((Path(args.out) / "results.md").read_text())
     return 0 if rows else 1
 
@@ -63,9 +64,16 @@ def _imitate(args: argparse.Namespace) -> int:
 
     summary = imitate(args.scenario, args.action_type, args.episodes, args.seed, Path(args.out),
                       args.dagger_rounds, args.dagger_episodes, args.finetune_timesteps,
-                      args.epochs, args.workers, args.max_steps)
+                      args.epochs, args.workers, args.max_steps, real_time=args.real_time)
     print(json.dumps(summary))
     return 0
+
+
+def _expert_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--real-time", action="store_true",
+                   help="limit the MILP expert's solves by wall-clock time (timing studies); "
+                        "by default they are limited by work, so a seed gives the same "
+                        "trajectory on any machine load")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -89,11 +97,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--all", action="store_true", help="both paper scenarios, in OUT/<name>")
     p.add_argument("--disturbance", default="uniform", choices=["uniform", "worst-case", "zero"])
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--horizon", type=int, default=10, help="N, samples (the paper: 20)")
+    p.add_argument("--horizon", type=int, default=20, help="N, samples (the paper's 20)")
+    _expert_options(p)
+    p.add_argument("--planner", default="search", choices=["search", "milp"],
+                   help="the schedule search (default) or the generic MILP alone")
     p.add_argument("--time-limit", type=float, default=None,
-                   help="seconds per re-solve (default: Ts, real time; 0: none)")
+                   help="with --real-time: seconds per re-solve (default 0.9 Ts; 0: none)")
     p.add_argument("--initial-time-limit", type=float, default=60.0,
-                   help="seconds for the first solve, before the mission starts")
+                   help="with --real-time: seconds for the first solve, before the mission")
     p.add_argument("--backend", default="highspy", choices=["highspy", "cvxpy"])
     p.add_argument("--max-steps", type=int, default=None,
                    help="stop after this many samples (default: the scenario's episode length)")
@@ -122,6 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1000)
     p.add_argument("--start-shift", type=float, default=0.0, help="perturbed starts (m)")
     p.add_argument("--disturbance-scale", type=float, default=1.0)
+    _expert_options(p)
     p.add_argument("--out", default="out/evaluate")
     p.set_defaults(func=_evaluate)
 
@@ -137,6 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--epochs", type=int, default=30)
     p.add_argument("--workers", type=int, default=2, help="processes recording episodes")
     p.add_argument("--max-steps", type=int, default=None, help="cap each episode (samples)")
+    _expert_options(p)
     p.add_argument("--out", default="runs/imitate")
     p.set_defaults(func=_imitate)
     return parser

@@ -78,12 +78,13 @@ class _SB3Policy:
         return self.model.predict(obs, state, episode_start, deterministic)
 
 
-def load_policy(spec: str, scenario: str):
-    """A policy from its command-line name (see the module docstring)."""
-    from policies import EarliestDeadlineFirst, MILPPolicy, RandomTargets
+def load_policy(spec: str, scenario: str, real_time: bool = False):
+    """A policy from its command-line name (see the module docstring); ``real_time`` gives
+    the MILP expert wall-clock limits instead of work limits."""
+    from policies import EarliestDeadlineFirst, MILPConfig, MILPPolicy, RandomTargets
 
     if spec == "milp":
-        return MILPPolicy(scenario)
+        return MILPPolicy(scenario, MILPConfig(real_time=real_time))
     if spec == "heuristic":
         return EarliestDeadlineFirst()
     if spec == "random":
@@ -138,12 +139,13 @@ def _aggregate(name: str, episodes: list[EpisodeMetrics]) -> dict:
 
 
 def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, seed: int,
-             out: Path, env_kwargs: dict | None = None) -> list[dict]:
-    """Every policy on seeds ``seed .. seed + episodes - 1``; writes the results to ``out``."""
+             out: Path, env_kwargs: dict | None = None, real_time: bool = False) -> list[dict]:
+    """Every policy on seeds ``seed .. seed + episodes - 1``; writes the results to ``out``
+    (``real_time``: see :func:`load_policy`)."""
     out.mkdir(parents=True, exist_ok=True)
     rows, per_episode, trails = [], {}, {}
     for spec in policies:
-        policy = load_policy(spec, scenario)
+        policy = load_policy(spec, scenario, real_time)
         kwargs = dict(env_kwargs or {}) | {"action_type": policy.action_type}
         if env_id != "IntermittentMAS-Random-v0":
             kwargs["scenario"] = scenario

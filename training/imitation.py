@@ -84,12 +84,12 @@ def _label(expert, action_type: str, u: np.ndarray) -> np.ndarray:
 
 
 def record_episode(scenario: str, seed: int, action_type: str, path: Path,
-                   max_steps: int | None = None) -> int:
+                   max_steps: int | None = None, real_time: bool = False) -> int:
     """One expert episode on ``IntermittentMAS-v0`` with ``scenario``; the expert acts on raw
     inputs, its labels are stored in ``action_type``. Returns the number of samples."""
-    from policies import MILPPolicy
+    from policies import MILPConfig, MILPPolicy
 
-    expert = MILPPolicy(scenario)
+    expert = MILPPolicy(scenario, MILPConfig(real_time=real_time))
     env = gym.make("IntermittentMAS-v0", scenario=scenario, action_type="input")
     obs, _ = env.reset(seed=seed)
     observations, labels = [], []
@@ -109,19 +109,21 @@ def record_episode(scenario: str, seed: int, action_type: str, path: Path,
 
 
 def _record_one(job: tuple) -> tuple[int, int | str]:
-    scenario, seed, action_type, path, max_steps = job
+    scenario, seed, action_type, path, max_steps, real_time = job
     try:
-        return seed, record_episode(scenario, seed, action_type, Path(path), max_steps)
+        return seed, record_episode(scenario, seed, action_type, Path(path), max_steps,
+                                    real_time)
     except Exception as err:  # recorded, not fatal to the batch
         return seed, f"error: {err!r}"
 
 
 def record_demonstrations(scenario: str, seeds: list[int], action_type: str, out: Path,
-                          workers: int = 2, max_steps: int | None = None) -> list:
+                          workers: int = 2, max_steps: int | None = None,
+                          real_time: bool = False) -> list:
     """Expert episodes, one ``episode_<seed>.npz`` each, in parallel processes; episodes
     already on disk are kept (resume)."""
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(scenario, s, action_type, str(out / f"episode_{s}.npz"), max_steps)
+    jobs = [(scenario, s, action_type, str(out / f"episode_{s}.npz"), max_steps, real_time)
             for s in seeds if not (out / f"episode_{s}.npz").exists()]
     if workers <= 1 or len(jobs) <= 1:
         results = [_record_one(j) for j in jobs]
@@ -204,7 +206,7 @@ def dagger(model, expert_factory: Callable, env_kwargs: dict, demos: Demonstrati
 def imitate(scenario: str, action_type: str, episodes: int, seed: int, out: Path,
             dagger_rounds: int = 0, dagger_episodes: int = 2, finetune_timesteps: int = 0,
             epochs: int = 30, workers: int = 2, max_steps: int | None = None,
-            policy_kwargs: dict | None = None) -> dict:
+            policy_kwargs: dict | None = None, real_time: bool = False) -> dict:
     """Record expert demonstrations, clone them into a PPO policy, optionally run DAgger and
     fine-tune with PPO; writes ``model.zip`` and ``config.yaml`` (for ``evaluate``)."""
     import yaml
@@ -214,7 +216,8 @@ def imitate(scenario: str, action_type: str, episodes: int, seed: int, out: Path
 
     out.mkdir(parents=True, exist_ok=True)
     seeds = list(range(seed, seed + episodes))
-    record_demonstrations(scenario, seeds, action_type, out / "demos", workers, max_steps)
+    record_demonstrations(scenario, seeds, action_type, out / "demos", workers, max_steps,
+                          real_time)
     demos = load_demonstrations(out / "demos")
     env_kwargs = {"scenario": scenario, "action_type": action_type}
     env = gym.make("IntermittentMAS-v0", **env_kwargs)
@@ -223,7 +226,8 @@ def imitate(scenario: str, action_type: str, episodes: int, seed: int, out: Path
     losses = behaviour_cloning(model, demos, epochs=epochs, seed=seed)
     model.save(out / "model_bc.zip")
     if dagger_rounds:
-        demos = dagger(model, lambda: MILPPolicy(scenario, MILPConfig(replan_every_step=True)),
+        demos = dagger(model, lambda: MILPPolicy(scenario, MILPConfig(replan_every_step=True,
+                                                                       real_time=real_time)),
                        {"scenario": scenario}, demos, dagger_rounds,
                        list(range(seed + episodes, seed + episodes + dagger_episodes)),
                        action_type, epochs=epochs, max_steps=max_steps)

@@ -20,13 +20,20 @@ log = logging.getLogger(__name__)
 __all__ = ["reproduce", "summary", "save_episode"]
 
 
+def _stats(values: list[float]) -> dict:
+    """Median, max and count; ``None`` (JSON ``null``) where there is no value."""
+    if not values:
+        return {"median": None, "max": None, "count": 0}
+    return {"median": float(np.median(values)), "max": float(np.max(values)),
+            "count": len(values)}
+
+
 def summary(ep: Episode, config: MILPConfig) -> dict:
     s = ep.scenario
     records = ep.records
     initial = [r for r in records if r.reason == "start"]
     replans = [r for r in records if r.reason not in ("start", "anticipate")]
-    ahead = [r.wall_s for r in records if r.reason == "anticipate"]
-    walls = np.array([r.wall_s for r in replans]) if replans else np.array([np.nan])
+    ahead = [r for r in records if r.reason == "anticipate"]
     statuses: dict[str, int] = {}
     for r in records:
         statuses[r.status] = statuses.get(r.status, 0) + 1
@@ -42,16 +49,21 @@ def summary(ep: Episode, config: MILPConfig) -> dict:
         "service_gaps_within_n": ep.service_gaps_ok(),
         "spec_satisfied_weak": ep.spec_satisfied_weak(),
         "service_steps": ep.service_steps(),
-        "replan_wall_s": {"median": float(np.nanmedian(walls)), "max": float(np.nanmax(walls)),
-                          "count": len(replans)},
+        "l1_effort": float(np.abs(ep.leader_input).sum()),
+        "replan_wall_s": _stats([r.wall_s for r in replans]),
         "initial_solve_s": float(initial[0].wall_s) if initial else None,
-        "anticipation_solves": {"count": len(ahead), "max_s": max(ahead, default=0.0)},
+        "anticipation_solves": _stats([r.wall_s for r in ahead]),
+        "search_lps": _stats([r.lps for r in records if r.planner == "search"]),
+        "milp_solves": sum(r.planner == "milp" for r in records),
         "fallback_steps": list(ep.fallback_steps),
         "kept_plan_steps": list(ep.kept_steps),
         "relaxed_steps": [r.step for r in records if r.relaxed],
         "solve_statuses": statuses,
         "horizon": config.horizon,
-        "time_limit_s": config.time_limit if config.time_limit is not None else 0.9 * s.Ts,
+        "planner": config.planner,
+        "real_time": config.real_time,
+        "time_limit_s": (None if not config.real_time else config.time_limit
+                         if config.time_limit is not None else 0.9 * s.Ts),
         "anticipate": config.anticipate,
         "portfolio": config.portfolio,
         "backend": config.backend,
@@ -69,10 +81,11 @@ def save_episode(ep: Episode, config: MILPConfig, out: Path) -> dict:
     """Write ``summary.json``, ``trajectory.npz`` and the figure panels (a)-(d)."""
     out.mkdir(parents=True, exist_ok=True)
     info = summary(ep, config)
-    _atomic_write(out / "summary.json", json.dumps(info, indent=2).encode())
+    _atomic_write(out / "summary.json", json.dumps(info, indent=2, allow_nan=False).encode())
     tmp = out / ".trajectory.npz"
     np.savez(tmp, t=ep.t, leader_pos=ep.leader_pos, follower_pos=ep.follower_pos,
-             follower_est=ep.follower_est, leader_input=ep.leader_input, serviced=ep.serviced)
+             follower_est=ep.follower_est, follower_est_pre=ep.follower_est_pre,
+             leader_input=ep.leader_input, serviced=ep.serviced)
     os.replace(tmp, out / "trajectory.npz")
     _figures(ep, out)
     return info

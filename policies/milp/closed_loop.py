@@ -31,6 +31,7 @@ class Episode:
     leader_input: np.ndarray  # (T+1, 4), the input applied from each sample (0 at the end)
     follower_pos: np.ndarray  # (T+1, Q, 3) true
     follower_est: np.ndarray  # (T+1, Q, 3) after resets
+    follower_est_pre: np.ndarray  # (T+1, Q, 3) just before each sample's resets
     serviced: np.ndarray  # (T+1, Q)
     in_feedback: np.ndarray  # (T+1, Q)
     e1: np.ndarray  # (T+1, Q) at the samples, after resets
@@ -100,6 +101,7 @@ def run_expert(scenario: Scenario, config: MILPConfig | None = None, seed: int =
     expert.reset(knowledge(events))
     rows = {k: [] for k in ("x0", "u", "x", "xhat", "serv", "fb", "e1", "e2")}
     e1_pre = [np.zeros(sim.Q)]
+    est_pre = [sim.follower_est[0].copy()]  # nothing is reset before the start
 
     def record(ev, u) -> None:
         rows["x0"].append(sim.x0[0].copy())
@@ -120,7 +122,9 @@ def run_expert(scenario: Scenario, config: MILPConfig | None = None, seed: int =
         events = sim.step(u[None])
         # ||e1|| just before this sample's resets: Theorem 1's bound grows over the interval,
         # so this is where it is tightest
-        e1_pre.append(np.linalg.norm(sim.x[0] - sim.predict_estimates(before)[0], axis=1))
+        predicted = sim.predict_estimates(before)[0]
+        e1_pre.append(np.linalg.norm(sim.x[0] - predicted, axis=1))
+        est_pre.append(predicted[:, :3].copy())
         expert.observe(knowledge(events))
         consensus = bool(events.in_feedback[0].all())
         step += 1
@@ -130,6 +134,7 @@ def run_expert(scenario: Scenario, config: MILPConfig | None = None, seed: int =
         scenario=scenario, seed=seed, disturbance=disturbance,
         t=np.arange(len(arr["x0"])) * scenario.Ts, leader_state=arr["x0"],
         leader_input=arr["u"], follower_pos=arr["x"], follower_est=arr["xhat"],
+        follower_est_pre=np.array(est_pre),
         serviced=arr["serv"].astype(bool), in_feedback=arr["fb"].astype(bool), e1=arr["e1"],
         e1_pre=np.array(e1_pre), e2=arr["e2"], records=tuple(expert.records),
         fallback_steps=tuple(expert.fallback_steps), kept_steps=tuple(expert.kept_steps),
