@@ -139,6 +139,7 @@ class Plan:
     record: SolveRecord
     time: int
     events: tuple[tuple[int, int], ...] = ()  # the search's schedule (absolute samples)
+    faces: tuple[tuple[int, int, int], ...] = ()  # and the lazy faces it keeps
 
     @property
     def positions(self) -> np.ndarray:
@@ -163,6 +164,7 @@ class LeaderProblem:
         self.records: list[SolveRecord] = []
         self._previous: np.ndarray | None = None  # last plan's positions, for warm starts
         self._hint: tuple[tuple[int, int], ...] = ()  # last plan's schedule, for the search
+        self._hint_faces: tuple[tuple[int, int, int], ...] = ()
         self._ahead: SearchRun | None = None  # the search run of the last solve ahead
         mission = mission_class(scenario.phi_p) if config.planner == "search" else None
         self.search = None if mission is None else ScheduleSearch(
@@ -212,12 +214,12 @@ class LeaderProblem:
     # ------------------------------------------------------------------ solving
     def reset(self) -> None:
         """Forget the previous plan (a new episode: the next solve is the initial one)."""
-        self._previous, self._hint, self._ahead = None, (), None
+        self._previous, self._hint, self._hint_faces, self._ahead = None, (), (), None
 
     def warm_start_from(self, plan: Plan) -> None:
         """Warm-start the next solve from ``plan`` (shifted to the solve's sample)."""
         self._previous, self._previous_time = plan.positions, plan.time
-        self._hint = plan.events
+        self._hint, self._hint_faces = plan.events, plan.faces
 
     def bounds(self, x0: np.ndarray, hard: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Box of the leader position at steps ``1..N``: the reachable set under the input
@@ -286,13 +288,16 @@ class LeaderProblem:
                 0.9 * self.scenario.Ts if cfg.time_limit is None else cfg.time_limit)
         work = (cfg.initial_search_lps if first else
                 cfg.anticipate_lps if ahead else cfg.search_lps)
-        run = self.search.start(x0, past, future, now, self._hint)  # type: ignore[union-attr]
-        if self._ahead is not None and self._ahead.inst.key == run.inst.key:
+        run = self.search.start(  # type: ignore[union-attr]
+            x0, past, future, now, self._hint, self._hint_faces)
+        if self._ahead is not None and self._ahead.inst.same_problem(run.inst):
             run = self._ahead  # the same problem as solved ahead of time: carry on
         if ahead:
             self._ahead = run
         before = run.lps
         run.advance(work, limit)
+        if run.best is None and not run.exhausted and not ahead and not cfg.real_time:
+            run.advance(SECOND_CHANCE * work)  # far cheaper than the generic MILP
         result = run.result()
         status = "optimal" if result.proved else "feasible"
         if result.states is not None:
@@ -325,10 +330,11 @@ class LeaderProblem:
                      reason)
             return None
         if not result_ok:
-            return False
-        plan = Plan(result.inputs, result.states, record, now, result.events)  # type: ignore[arg-type]
+            return None if ahead else False  # a solve ahead of time is only a head start
+        plan = Plan(result.inputs, result.states, record, now,  # type: ignore[arg-type]
+                    result.events, result.faces)
         self._previous, self._previous_time = plan.positions, now
-        self._hint = plan.events
+        self._hint, self._hint_faces = plan.events, plan.faces
         return plan
 
     def _solve(self, built: _Built, x0, past, future, lo, hi, now, reason) -> Plan | None:
@@ -479,6 +485,7 @@ class LeaderProblem:
         return status, obj, gap, h.getRunTime(), warm, rows, cols
 
 
+SECOND_CHANCE = 10  # a re-solve whose search found no plan gets this many times more LPs
 REPAIR_NODES = 200  # branch-and-bound nodes for completing a warm start (reproducible mode)
 HIGHS_MAX_INT = 2**31 - 1
 

@@ -117,13 +117,15 @@ def mission_class(phi_p: Formula, decision: str = "y0") -> MissionClass | None:
 @dataclass(frozen=True)
 class SearchResult:
     """A schedule search: the best plan found (``None`` if none), its schedule as absolute
-    ``(sample, target)`` events, the LPs solved, and whether the search space was exhausted
+    ``(sample, target)`` events and the lazy faces it keeps, the LPs solved, and whether the
+    search space was exhausted
     (``proved``: the plan is optimal for the search's polytopes, or no plan exists)."""
 
     inputs: np.ndarray | None  # (N, 4)
     states: np.ndarray | None  # (N, 8) at samples now+1..now+N
     objective: float | None
     events: tuple[tuple[int, int], ...]
+    faces: tuple[tuple[int, int, int], ...]  # (kind, absolute sample, code) lazily added
     lps: int
     proved: bool
     lower_bound: float
@@ -174,9 +176,14 @@ class _Instance:
         self.past_out = [(~s.regions[a.region].contains(y_past)) | ~exists
                          for a in s.mission.avoidances]
         # two instances with equal keys are the same problem (a run may carry on)
-        self.key = (now, self.x0.tobytes(), self.centres.tobytes(), self.active.tobytes(),
-                    self.lock.tobytes(), self.start_last, self.start_near,
-                    tuple(p.tobytes() for p in self.past_out))
+        self.key = (now, self.active.tobytes(), self.lock.tobytes(), self.start_last,
+                    self.start_near, tuple(p.tobytes() for p in self.past_out))
+
+    def same_problem(self, other: _Instance, atol: float = 1e-7) -> bool:
+        """The same problem up to rounding (a plan followed exactly reaches its planned state
+        up to ~1e-12): a run started for ``other`` may carry on for this one."""
+        return (self.key == other.key and np.allclose(self.x0, other.x0, rtol=0, atol=atol)
+                and np.allclose(self.centres, other.centres, rtol=0, atol=atol))
 
 
 class ScheduleSearch:
@@ -388,10 +395,11 @@ class ScheduleSearch:
                     return False
         return True
 
-    def _violation(self, inst: _Instance, node: _Node, y: np.ndarray) -> list[_Node] | None:
-        """The lazy atoms a complete schedule's plan ``y (N, 3)`` breaks: ``None`` if none,
-        else the children that keep the first broken one (one per face that the node's
-        other constraints at that sample leave reachable)."""
+    def _far_kids(self, inst: _Instance, node: _Node, y: np.ndarray) -> list[_Node] | None:
+        """``None`` if a complete schedule's plan ``y (N, 3)`` keeps "farther than eta" from
+        every follower at every sample that does not serve it (true 2-norm); else the
+        children that keep the first broken one, one per face of the circumscribed prism
+        that the node's other constraints at that sample leave reachable."""
         F = len(self.H)
         act = np.flatnonzero(inst.active)
         if len(act):  # far from every follower not served at the sample
@@ -409,6 +417,15 @@ class ScheduleSearch:
                 return [_Node(node.events, node.lazy + ((0, k + 1, i * F + f),),
                               node.last, node.near)
                         for f in range(F) if support[f] >= self.g_out[f] + self.H[f] @ c]
+        return None
+
+    def _avoid_kids(self, inst: _Instance, node: _Node, y: np.ndarray,
+                    until: int) -> list[_Node] | None:
+        """``None`` if the plan ``y (N, 3)`` leaves every avoided region in every window that
+        ends by sample ``until``; else the children that keep the first broken window, one
+        per sample of it and face of the region that the node leaves reachable. Every
+        completion must keep the windows whatever its schedule, so partial schedules branch
+        too, on the windows their events already shape (those up to their last event)."""
         for a, avoid in enumerate(self.mission.avoidances):
             box = self.regions[avoid.region]
             inside = np.concatenate([~inst.past_out[a],
@@ -417,7 +434,7 @@ class ScheduleSearch:
             run = np.convolve(inside.astype(int), np.ones(w, int), mode="valid")
             bad_w = np.flatnonzero(run >= w)
             bad_w = bad_w[bad_w + w - 1 >= self.P + 1]  # windows reaching the future
-            bad_w = bad_w[bad_w - self.P + w - 1 <= self.N]
+            bad_w = bad_w[bad_w - self.P + w - 1 <= until]
             if len(bad_w):
                 first = int(bad_w[0]) - self.P  # relative start of the window
                 kids = []
@@ -457,12 +474,14 @@ class ScheduleSearch:
     # ------------------------------------------------------------------ solving
     def start(self, x0: np.ndarray, past: Mapping[str, np.ndarray],
               future: Mapping[str, np.ndarray], now: int,
-              hint: Sequence[tuple[int, int]] = ()) -> SearchRun:
+              hint: Sequence[tuple[int, int]] = (),
+              hint_lazy: Sequence[tuple[int, int, int]] = ()) -> SearchRun:
         """A search for the cheapest schedule from leader state ``x0`` at sample ``now``
         (``past``, ``future``: the signals, as for :meth:`LeaderProblem.solve`), starting
-        from ``hint``, absolute ``(sample, target)`` events of a previous plan. Nothing is
-        solved until :meth:`SearchRun.advance`."""
-        return SearchRun(self, _Instance(self, x0, past, future, now), hint)
+        from a previous plan's ``hint`` (absolute ``(sample, target)`` events) and
+        ``hint_lazy`` (its faces, :attr:`SearchResult.faces`). Nothing is solved until
+        :meth:`SearchRun.advance`."""
+        return SearchRun(self, _Instance(self, x0, past, future, now), hint, hint_lazy)
 
     def solve(self, x0: np.ndarray, past: Mapping[str, np.ndarray],
               future: Mapping[str, np.ndarray], now: int, max_lps: int,
@@ -470,7 +489,7 @@ class ScheduleSearch:
         """:meth:`start` and :meth:`SearchRun.advance` by ``max_lps`` LPs (and at most
         ``time_limit`` seconds if > 0: that makes the result depend on the machine's
         load)."""
-        run = self.start(x0, past, future, now, hint)
+        run = self.start(x0, past, future, now, hint, ())
         run.advance(max_lps, time_limit)
         return run.result()
 
@@ -478,28 +497,46 @@ class ScheduleSearch:
         """The search itself, yielding after every LP (so a run can pause and resume).
 
         The previous plan's path through the tree is explored from its deepest node up: a
-        depth-first branch and bound below each node of the path (children solved together
-        and visited cheapest first), leaving out the subtree explored just before, so the
-        decisions furthest ahead are revised first and the root's last (which ends in a
-        proof)."""
+        depth-first branch and bound below each node of the path, leaving out the subtree
+        explored just before, so the decisions furthest ahead are revised first and the
+        root's last (which ends in a proof). A node's schedule children are solved together
+        and visited cheapest first; its lazy children (faces keeping a far or outside atom)
+        are visited one at a time, the previous plan's faces first, then the faces the LP
+        point is closest to, each solved when visited."""
         inst = run.inst
         root = _Node((), (), inst.start_last, inst.start_near)
         if (self._due(inst, root) < 1).any():  # a deadline already missed: nothing can meet it
             run.exhausted = True
             return
         path = self._replay(inst, root, run.hint)
+        hinted = {(kind, t - inst.now, code) for kind, t, code in run.hint_lazy}
+
+        def beats(value: float) -> bool:
+            return run.best is None or value < run.best[0] - 1e-7
+
         for depth in range(len(path) - 1, -1, -1):
             skip = path[depth + 1] if depth + 1 < len(path) else None
-            sol = self._lp(inst, path[depth])
-            yield
-            stack = [] if sol is None else [(sol[0], path[depth], sol)]
+            # stack items: (bound, node, LP solution or None when not solved yet)
+            stack: list[tuple[float, _Node, tuple | None]] = [(0.0, path[depth], None)]
             while stack:
                 value, node, sol = stack.pop()
-                if run.best is not None and value >= run.best[0] - 1e-7:
+                if not beats(value):
                     continue
+                if sol is None:
+                    sol = self._lp(inst, node)
+                    yield
+                    if sol is None or not beats(sol[0]):
+                        continue
+                    value = sol[0]
                 kids = self._expand(inst, node, sol)
                 if kids is None:
                     run.best = (value, sol[1], node)
+                    continue
+                if kids and len(kids[0].lazy) > len(node.lazy):  # lazy faces: one at a time
+                    y = sol[1][self.pos_cols]
+                    kids.sort(key=lambda k: (k.lazy[-1] not in hinted, self._shortfall(
+                        inst, k.lazy[-1], y)), reverse=True)
+                    stack += [(value, kid, None) for kid in kids]
                     continue
                 solved = []
                 for kid in kids:
@@ -510,11 +547,25 @@ class ScheduleSearch:
                     else:
                         ks = self._lp(inst, kid)
                         yield
-                    if ks is not None and (run.best is None or ks[0] < run.best[0] - 1e-7):
+                    if ks is not None and beats(ks[0]):
                         solved.append((ks[0], kid, ks))
                 solved.sort(key=lambda item: item[0], reverse=True)
                 stack += solved
         run.exhausted = True
+
+    def _shortfall(self, inst: _Instance, face: tuple[int, int, int], y: np.ndarray) -> float:
+        """How far the plan ``y`` is from meeting a lazy face (m, 0 when met)."""
+        kind, s, code = face
+        F = len(self.H)
+        if kind == 0:
+            i, f = divmod(code, F)
+            return max(0.0, self.g_out[f] - self.H[f] @ (y[s - 1] - inst.centres[i, s - 1]))
+        a, k = divmod(code, 6)
+        box = self.regions[self.mission.avoidances[a].region]
+        j = k % 3
+        if k >= 3:
+            return max(0.0, box.hi[j] + self.tol - y[s - 1, j])
+        return max(0.0, y[s - 1, j] - box.lo[j] + self.tol)
 
     def _keeps(self, inst: _Instance, parent: _Node, kid: _Node, x: np.ndarray) -> bool:
         """Does the parent's LP solution ``x`` already meet what ``kid`` adds (an event or a
@@ -544,9 +595,14 @@ class ScheduleSearch:
     def _expand(self, inst: _Instance, node: _Node, sol) -> list[_Node] | None:
         """The node's children, or ``None`` when its LP solution is a plan (the schedule is
         complete and breaks no lazy atom)."""
-        if self._due(inst, node).min() > self.N:
-            y = sol[1][self.pos_cols]
-            return self._violation(inst, node, y)
+        y = sol[1][self.pos_cols]
+        complete = self._due(inst, node).min() > self.N
+        shaped = self.N if complete else max((t for t, _ in node.events), default=0)
+        kids = self._avoid_kids(inst, node, y, shaped)
+        if kids is not None:
+            return kids
+        if complete:
+            return self._far_kids(inst, node, y)
         return self._children(inst, node)
 
     def _replay(self, inst: _Instance, root: _Node,
@@ -568,8 +624,9 @@ class SearchRun:
     of the model's data."""
 
     def __init__(self, search: ScheduleSearch, inst: _Instance,
-                 hint: Sequence[tuple[int, int]]):
+                 hint: Sequence[tuple[int, int]], hint_lazy: Sequence[tuple[int, int, int]]):
         self.search, self.inst, self.hint = search, inst, tuple(hint)
+        self.hint_lazy = tuple(hint_lazy)
         self.best: tuple[float, np.ndarray, _Node] | None = None
         self.exhausted = False
         self.lps = 0
@@ -590,13 +647,14 @@ class SearchRun:
     def result(self) -> SearchResult:
         s, now = self.search, self.inst.now
         if self.best is None:
-            return SearchResult(None, None, None, (), self.lps, self.exhausted, math.inf
+            return SearchResult(None, None, None, (), (), self.lps, self.exhausted, math.inf
                                 if self.exhausted else 0.0)
         obj, x, node = self.best
         N, nu = s.N, s.nu
         u = x[: N * nu].reshape(N, nu) - x[N * nu: 2 * N * nu].reshape(N, nu)
         states = x[s.x_off:].reshape(N, 8)
         events = tuple(sorted((t + now, target) for t, target in node.events))
+        faces = tuple((kind, t + now, code) for kind, t, code in node.lazy)
         lower = obj if self.exhausted else 0.0
-        return SearchResult(u, states, float(obj), events, self.lps, self.exhausted,
+        return SearchResult(u, states, float(obj), events, faces, self.lps, self.exhausted,
                             float(lower))
