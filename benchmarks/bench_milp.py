@@ -1,23 +1,33 @@
-"""MILP expert: real-time re-solves vs a naive rebuild-every-step formulation, and plan cost
-against the optimum, all in one run.
+"""The MILP expert at the paper's horizon: re-solve time and plan quality, all in one run.
 
-    python benchmarks/bench_milp.py [--scenario paper-1] [--horizon 10] [--optimum 4]
+    python benchmarks/bench_milp.py                      # paper-1 and paper-2, seeds 0-4
+    python benchmarks/bench_milp.py --reference milp     # optimum by the generic MILP (slow)
+    python benchmarks/bench_milp.py --baselines          # also today's generic MILP expert
 
-1. Algorithm 1 in closed loop with the real-time settings (one cvxpy problem with
-   Parameters, a time limit of Ts per re-solve, warm starts): replan wall time.
-2. The same re-solves by a naive formulation that rebuilds the cvxpy problem at every step
-   (new ``LeaderProblem``, cold start, same time limit): wall time, build included.
-3. The same re-solves solved to optimality (no time limit): the real-time plan's cost
-   against the optimum.
+1. The expert (default settings: N = 20, the schedule search, work limits) in closed loop on
+   each scenario and seed: wall time of every re-solve (Algorithm 1's solve at a service),
+   of the solves ahead of time, and of all solving in each sample; the initial solve.
+2. Every re-solve's problem solved again to proven optimality: by the schedule search with
+   no work limit (``--reference search``, the default), by the generic MILP with no limit
+   (``--reference milp``; tens of seconds a solve at N = 20), or both. The plan's cost
+   against that optimum.
+3. ``--baselines``: the generic MILP expert (``planner="milp"``) at N = 10 and N = 20 in real
+   time (0.9 Ts a re-solve, its settings before the schedule search): steps to consensus,
+   L1 effort and re-solve wall time, on the same seeds.
 
-Solve times depend on the machine's load, so the plan costs vary between runs.
+Plan costs in the default (work-limited) mode are the same on every run; wall times depend
+on the machine and its load: run this alone. Writes ``--out``/bench_milp.{md,json}.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import time
+from collections import defaultdict
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -27,96 +37,138 @@ from policies.milp.closed_loop import run_expert
 from policies.milp.problem import LeaderProblem
 
 
-def recording_expert(scenario, config):
+def recording_expert(scenario, config: MILPConfig) -> MILPExpert:
+    """An expert that keeps every re-solve's problem (not the solves ahead of time)."""
     expert = MILPExpert(scenario, config)
     solve = expert.problem.solve
-    expert.snapshots = []
+    expert.snapshots = []  # type: ignore[attr-defined]
 
-    def record(x0, past, future, now, reason="", relaxed=False):
-        plan = solve(x0, past, future, now, reason, relaxed)
-        if not relaxed and reason != "anticipate":  # the re-solves Algorithm 1 calls for
-            expert.snapshots.append(dict(x0=x0.copy(), past=past, future=future, now=now,
-                                         record=expert.problem.records[-1]))
+    def record(x0, past, future, now, reason="", relaxed=False, ahead=False):
+        plan = solve(x0, past, future, now, reason, relaxed, ahead)
+        if not relaxed and not ahead and now > 0:
+            expert.snapshots.append(dict(  # type: ignore[attr-defined]
+                x0=x0.copy(), past=past, future=future, now=now,
+                record=expert.problem.records[-1]))
         return plan
 
-    expert.problem.solve = record
+    expert.problem.solve = record  # type: ignore[method-assign]
     return expert
+
+
+def episode_row(ep, label: str) -> dict:
+    records = ep.records
+    resolves = [r.wall_s for r in records if r.reason not in ("start", "anticipate")]
+    return {"expert": label, "scenario": ep.scenario.name, "seed": ep.seed,
+            "consensus": ep.consensus, "steps": ep.steps,
+            "l1_effort": float(np.abs(ep.leader_input).sum()),
+            "initial_s": records[0].wall_s if records else None,
+            "resolve_s": resolves, "sample_compute_max_s": max(ep.act_wall_s[1:], default=0.0),
+            "fallback_steps": len(ep.fallback_steps),
+            "milp_solves": sum(r.planner == "milp" for r in records[1:])}
+
+
+def optimum_by_search(problem: LeaderProblem, shot: dict) -> float | None:
+    result = problem.search.solve(shot["x0"], shot["past"], shot["future"], shot["now"],
+                                  max_lps=10**7)
+    assert result.proved
+    return result.objective
+
+
+def optimum_by_milp(problem: LeaderProblem, shot: dict) -> float | None:
+    problem.reset()
+    plan = problem.solve(shot["x0"], shot["past"], shot["future"], shot["now"], "optimum")
+    record = problem.records[-1]
+    if plan is None or record.status != "optimal":
+        return None
+    return record.objective
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default="paper-1")
-    ap.add_argument("--horizon", type=int, default=10)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--optimum", type=int, default=0,
-                    help="re-solves solved to optimality (0: every one)")
-    ap.add_argument("--naive", type=int, default=3, help="re-solves by the naive rebuild")
-    ap.add_argument("--optimum-time-limit", type=float, default=600.0)
-    ap.add_argument("--every-step", action="store_true", help="re-solve at every sample")
-    ap.add_argument("--time-limit", type=float, default=None, help="s per re-solve")
+    ap.add_argument("--scenarios", nargs="+", default=["paper-1", "paper-2"])
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
+    ap.add_argument("--reference", choices=["search", "milp", "both"], default="search")
+    ap.add_argument("--baselines", action="store_true",
+                    help="also the generic MILP expert at N = 10 and 20 in real time")
+    ap.add_argument("--out", default="out/bench_milp")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
-    scenario = get_scenario(args.scenario)
-    config = MILPConfig(horizon=args.horizon, replan_every_step=args.every_step,
-                        time_limit=args.time_limit)
-    limit = config.time_limit if config.time_limit is not None else 0.9 * scenario.Ts
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    config = MILPConfig()
+    rows, ratios = [], defaultdict(list)
+    for name in args.scenarios:
+        scenario = get_scenario(name)
+        exact_search = LeaderProblem(scenario, config)
+        exact_milp = LeaderProblem(scenario, replace(
+            config, planner="milp", milp_nodes=0, warm_start=False, portfolio=1))
+        for seed in args.seeds:
+            expert = recording_expert(scenario, config)
+            ep = run_expert(scenario, seed=seed, expert=expert)
+            row = episode_row(ep, "search (new)")
+            rows.append(row)
+            for shot in expert.snapshots:  # type: ignore[attr-defined]
+                got = shot["record"].objective
+                for ref in ("search", "milp"):
+                    if args.reference not in (ref, "both"):
+                        continue
+                    t = time.perf_counter()
+                    best = (optimum_by_search(exact_search, shot) if ref == "search"
+                            else optimum_by_milp(exact_milp, shot))
+                    took = time.perf_counter() - t
+                    if best is None or got is None:
+                        print(f"  {name} seed {seed} step {shot['now']}: no {ref} optimum")
+                        continue
+                    ratio = got / best if best > 1e-9 else 1.0
+                    ratios[ref].append(ratio)
+                    print(f"  {name} seed {seed} step {shot['now']:3d}: plan {got:8.2f}  "
+                          f"{ref} optimum {best:8.2f} ({took:5.1f} s)  ratio {ratio:.3f}",
+                          flush=True)
+            r = np.array(row["resolve_s"])
+            print(f"{name} seed {seed}: consensus {row['consensus']} in {row['steps']} steps, "
+                  f"L1 {row['l1_effort']:.1f}, initial {row['initial_s']:.2f} s, re-solve "
+                  f"median {np.median(r):.3f} s max {r.max():.3f} s, all solving in a "
+                  f"sample max {row['sample_compute_max_s']:.3f} s", flush=True)
+        if args.baselines:
+            for horizon in (10, 20):
+                base = MILPConfig(horizon=horizon, planner="milp", real_time=True,
+                                  anticipate=True)
+                for seed in args.seeds:
+                    ep = run_expert(scenario, base, seed=seed)
+                    rows.append(episode_row(ep, f"generic MILP N={horizon} (before)"))
+                    r = np.array(rows[-1]["resolve_s"])
+                    print(f"{name} seed {seed} generic MILP N = {horizon}: consensus "
+                          f"{ep.consensus} in {ep.steps} steps, L1 {rows[-1]['l1_effort']:.1f},"
+                          f" re-solve median {np.median(r):.3f} s", flush=True)
+    report = summarise(rows, ratios)
+    print(report)
+    (out / "bench_milp.md").write_text(report)
+    (out / "bench_milp.json").write_text(json.dumps(
+        {"rows": rows, "ratios": {k: list(v) for k, v in ratios.items()}}, indent=1))
 
-    expert = recording_expert(scenario, config)
-    ep = run_expert(scenario, config, seed=args.seed, expert=expert)
-    shots = [s for s in expert.snapshots if s["now"] > 0]
-    walls = np.array([s["record"].wall_s for s in shots])
-    first = expert.snapshots[0]["record"]
-    print(f"{args.scenario}, N = {args.horizon}, time limit {limit} s per re-solve, "
-          f"re-solve {'every step' if args.every_step else 'at services'}, 2 cores")
-    print(f"closed loop: consensus {ep.consensus} after {ep.steps} steps, "
-          f"{len(shots)} re-solves, fallback steps {list(ep.fallback_steps)}")
-    print(f"initial solve (before the mission, Algorithm 1 line 3): {first.wall_s:.2f} s, "
-          f"{first.status}")
-    print(f"real-time re-solve wall:  median {np.median(walls):.3f} s, max {walls.max():.3f} s")
-    ahead = [r.wall_s for r in ep.records if r.reason == "anticipate"]
-    if ahead:
-        print(f"solves ahead of time (samples between re-solves): {len(ahead)}, "
-              f"max {max(ahead):.3f} s; at most one solve runs in any sample")
 
-    picks = np.linspace(0, len(shots) - 1, min(args.naive, len(shots))).round().astype(int)
-    naive = []
-    for i in picks:
-        s = shots[i]
-        t = time.perf_counter()
-        fresh = LeaderProblem(scenario, MILPConfig(horizon=args.horizon, warm_start=False,
-                                                   initial_time_limit=limit))
-        fresh.solve(s["x0"], s["past"], s["future"], s["now"], "naive")
-        naive.append(time.perf_counter() - t)
-    naive = np.array(naive)
-    print(f"naive rebuild-every-step: median {np.median(naive):.3f} s, max {naive.max():.3f} s "
-          f"({len(naive)} re-solves); real-time/naive median ratio "
-          f"{np.median(walls) / np.median(naive):.2f}")
-
-    count = len(shots) if args.optimum <= 0 else min(args.optimum, len(shots))
-    picks = np.linspace(0, len(shots) - 1, count).round().astype(int)
-    ratios = []
-    print("plan cost against the optimum (the same problem instances, no time limit):")
-    exact = LeaderProblem(scenario, MILPConfig(horizon=args.horizon, warm_start=False,
-                                               time_limit=0, anticipate=False,
-                                               initial_time_limit=args.optimum_time_limit))
-    for i in picks:
-        s = shots[i]
-        exact.reset()
-        t = time.perf_counter()
-        plan = exact.solve(s["x0"], s["past"], s["future"], s["now"], "optimum")
-        rec = exact.records[-1]
-        got = s["record"].objective
-        if plan is None or got is None:
-            print(f"  step {s['now']:3d}: no comparison ({rec.status})")
-            continue
-        ratio = got / rec.objective if rec.objective > 1e-9 else 1.0
-        ratios.append(ratio)
-        print(f"  step {s['now']:3d}: real-time {got:8.2f}  optimum {rec.objective:8.2f} "
-              f"({rec.status}, {time.perf_counter() - t:.1f} s)  ratio {ratio:.3f}")
-    if ratios:
-        within = np.mean(np.array(ratios) <= 1.25)
-        print(f"cost ratio: median {np.median(ratios):.3f}, max {max(ratios):.3f}, "
-              f"{within:.0%} of re-solves within 25% of the optimum")
+def summarise(rows: list[dict], ratios: dict[str, list[float]]) -> str:
+    lines = ["| expert | scenario | episodes | consensus | steps | L1 effort | initial s | "
+             "re-solve median s | re-solve max s | max solving in a sample s | MILP solves |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
+    for row in rows:
+        groups[(row["expert"], row["scenario"])].append(row)
+    for (label, name), group in groups.items():
+        walls = np.concatenate([g["resolve_s"] for g in group])
+        lines.append(
+            f"| {label} | {name} | {len(group)} | {sum(g['consensus'] for g in group)} | "
+            f"{np.mean([g['steps'] for g in group]):.1f} | "
+            f"{np.mean([g['l1_effort'] for g in group]):.1f} | "
+            f"{max(g['initial_s'] for g in group):.2f} | {np.median(walls):.3f} | "
+            f"{walls.max():.3f} | {max(g['sample_compute_max_s'] for g in group):.3f} | "
+            f"{sum(g['milp_solves'] for g in group)} |")
+    for ref, values in ratios.items():
+        v = np.array(values)
+        lines.append(f"\nPlan cost / {ref} optimum over {len(v)} re-solves: median "
+                     f"{np.median(v):.3f}, max {v.max():.3f}, {np.mean(v <= 1.05):.0%} within "
+                     f"1.05x, {np.mean(v <= 1.25):.0%} within 1.25x.")
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

@@ -41,6 +41,7 @@ class Episode:
     fallback_steps: tuple[int, ...]
     kept_steps: tuple[int, ...]  # re-solves that found nothing in time; the old plan held
     consensus: bool
+    act_wall_s: tuple[float, ...] = ()  # wall time of all solving at each sample (s)
 
     @property
     def steps(self) -> int:
@@ -138,4 +139,4 @@ def run_expert(scenario: Scenario, config: MILPConfig | None = None, seed: int =
         serviced=arr["serv"].astype(bool), in_feedback=arr["fb"].astype(bool), e1=arr["e1"],
         e1_pre=np.array(e1_pre), e2=arr["e2"], records=tuple(expert.records),
         fallback_steps=tuple(expert.fallback_steps), kept_steps=tuple(expert.kept_steps),
-        consensus=consensus)
+        consensus=consensus, act_wall_s=tuple(expert.act_wall_s))

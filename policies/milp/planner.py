@@ -12,6 +12,7 @@ recorded in ``fallback_steps``.
 from __future__ import annotations
 
 import logging
+import time
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -88,6 +89,7 @@ class MILPExpert:
         self.t = 0
         self.problem.reset()
         self.records, self.fallback_steps = [], []
+        self.act_wall_s: list[float] = []
         self.kept_steps: list[int] = []
         self.relaxed_steps: list[int] = []
         self.plan: Plan | None = None
@@ -130,6 +132,12 @@ class MILPExpert:
 
     def act(self) -> np.ndarray:
         """The leader's input ``(4,)`` for the current sample."""
+        t = time.perf_counter()
+        u = self._act()
+        self.act_wall_s.append(time.perf_counter() - t)  # all solving in this sample
+        return u
+
+    def _act(self) -> np.ndarray:
         replanned = bool(self._replan_reason)
         if replanned:
             self._replan(self._replan_reason)
