@@ -108,6 +108,21 @@ def test_paper_scenarios_reach_consensus(scenario, seed, disturbance):
     assert expert.broken_plans == []
 
 
+@pytest.mark.slow
+def test_region_e_binds_when_it_reaches_the_floor():
+    """Scenario 2 with E down to D's floor: the leader serves followers inside E and leaves it
+    within 2 samples each time, at a cost in effort (the paper's observation)."""
+    s = get_scenario("paper-2-e-floor")
+    expert = _verified_expert(s)
+    ep = run_expert(s, seed=0, expert=expert)
+    check_episode(ep)  # includes: never 3 consecutive samples in E
+    assert expert.broken_plans == []
+    assert s.regions["E"].contains(ep.leader_pos).sum() >= 5  # E is entered, and left
+    plain = run_expert(get_scenario("paper-2"), seed=0)
+    assert not get_scenario("paper-2").regions["E"].contains(plain.leader_pos).any()
+    assert np.abs(ep.leader_input).sum() > 1.5 * np.abs(plain.leader_input).sum()
+
+
 def test_policy_follows_the_scenario_of_a_random_env():
     policy = MILPPolicy("paper-1", MILPConfig(initial_time_limit=5.0))
     env = gym.make("IntermittentMAS-Random-v0", max_episode_steps=3)

@@ -19,7 +19,8 @@ __all__ = [
 
 def get_scenario(spec: Scenario | str | os.PathLike | dict) -> Scenario:
     """A scenario from a :class:`Scenario`, a preset name (``paper-1``, ``paper-2``,
-    ``paper-1-full``, ``paper-2-full``), a ``.yaml``/``.json`` path, or a dict."""
+    ``paper-1-full``, ``paper-2-full``, ``paper-2-e-floor``), a ``.yaml``/``.json`` path, or
+    a dict."""
     if isinstance(spec, Scenario):
         return spec
     if isinstance(spec, dict):

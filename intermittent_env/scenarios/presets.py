@@ -42,20 +42,35 @@ def paper_box(name: str, extents: Extents = "half") -> Box:
     return Box.from_center(center, half)
 
 
-def paper_scenario(number: int, extents: Extents = "half") -> Scenario:
+def paper_scenario(number: int, extents: Extents = "half", e_to_floor: bool = False) -> Scenario:
     """Scenario 1 (``phi_p^1``: recharge every 6 samples, stay in D) or 2 (also never more
-    than 2 samples in E), with R = Rg = 5, V_T = 1, eta = 4, Ts = 0.5, N = 20."""
+    than 2 samples in E), with R = Rg = 5, V_T = 1, eta = 4, Ts = 0.5, N = 20.
+
+    ``e_to_floor`` (scenario 2 only) extends E down to D's floor (z from 1 m instead of 2 m).
+    In the paper's boxes (either reading) the leader can serve the followers *below* E, at the
+    top of the service prism (z just under 2 m), so ``!F G[0,2] in(y0, E)`` hardly binds and
+    scenario 2 costs about what scenario 1 does. With E reaching the floor, every service of
+    a follower under E is a sample in E, and the leader must leave E after each: the extra
+    control effort the paper reports for scenario 2 (see the README's expert section).
+    """
     if number not in (1, 2):
         raise ValueError(f"the paper has scenarios 1 and 2, got {number!r}")
+    if e_to_floor and number != 2:
+        raise ValueError("e_to_floor applies to scenario 2 (the one with region E)")
     names = ("D", "G1", "G2") + (("E",) if number == 2 else ())
-    suffix = "" if extents == "half" else "-full"
+    suffix = ("" if extents == "half" else "-full") + ("-e-floor" if e_to_floor else "")
+    regions = {n: paper_box(n, extents) for n in names}
+    if e_to_floor:
+        e, d = regions["E"], regions["D"]
+        regions["E"] = Box((e.lo[0], e.lo[1], d.lo[2]), e.hi)
     return Scenario(
         name=f"paper-{number}{suffix}",
         followers=PAPER_FOLLOWERS,
         leader_start=(-5.0, -30.0, 5.0),
-        regions={n: paper_box(n, extents) for n in names},
+        regions=regions,
         spec=PHI_P1 if number == 1 else PHI_P2,
-        description=f"Scenario {number} of the paper, box sizes read as {extents} extents",
+        description=f"Scenario {number} of the paper, box sizes read as {extents} extents"
+                    + (", E extended down to D's floor" if e_to_floor else ""),
     )
 
 
@@ -64,4 +79,5 @@ PRESETS = {
     "paper-2": lambda: paper_scenario(2),
     "paper-1-full": lambda: paper_scenario(1, "full"),
     "paper-2-full": lambda: paper_scenario(2, "full"),
+    "paper-2-e-floor": lambda: paper_scenario(2, e_to_floor=True),
 }

@@ -1,0 +1,85 @@
+"""The schedule search against the generic MILP it replaces, on the same problems."""
+
+import numpy as np
+import pytest
+
+from intermittent_env.mtl import parse
+from intermittent_env.scenarios import get_scenario
+from intermittent_env.simulation import Simulation
+from policies.milp import MILPConfig, MILPExpert
+from policies.milp.planner import LeaderKnowledge
+from policies.milp.problem import LeaderProblem
+from policies.milp.search import Avoidance, Recurrence, mission_class
+
+
+def test_mission_class_splits_phi_p():
+    m1 = mission_class(get_scenario("paper-1").phi_p)
+    assert m1.hard == ("D",) and m1.avoidances == ()
+    assert m1.recurrences == (Recurrence(6, ("G1", "G2")),)
+    assert mission_class(get_scenario("paper-2").phi_p).avoidances == (Avoidance(2, "E"),)
+    for outside in ("G y0[2] >= 1", "F in(y0, G1)", "G (in(y0, D) | in(y0, G1))",
+                    "G F[1,6] in(y0, G1)"):
+        assert mission_class(parse(outside)) is None, outside
+
+
+def _problems(name, horizon, steps):
+    """The expert's problem after ``steps`` closed-loop samples: its data and both planners."""
+    scenario = get_scenario(name)
+    expert = MILPExpert(scenario, MILPConfig(horizon=horizon, initial_search_lps=10**6,
+                                             search_lps=10**6))
+    sim = Simulation(scenario)
+    ev = sim.reset([0])
+
+    def knowledge(ev):
+        return LeaderKnowledge(sim.x0[0].copy(), sim.follower_est[0].copy(),
+                               ev.serviced[0].copy(), ev.in_feedback[0].copy())
+
+    expert.reset(knowledge(ev))
+    for _ in range(steps):
+        ev = sim.step(expert.act()[None])
+        expert.observe(knowledge(ev))
+    past = expert.past_data()
+    future = expert.future_data(np.array(expert.history.free[-1], bool))
+    milp = LeaderProblem(scenario, MILPConfig(horizon=horizon, planner="milp", milp_nodes=0,
+                                              warm_start=False, portfolio=1))
+    return expert, milp, (expert.x0, past, future, expert.t)
+
+
+@pytest.mark.parametrize("name,steps", [("paper-1", 0), ("paper-1", 5), ("paper-2", 3),
+                                        ("paper-2-e-floor", 0), ("paper-2-e-floor", 7)])
+def test_search_optimum_matches_the_generic_milp(name, steps):
+    expert, milp, (x0, past, future, now) = _problems(name, horizon=8, steps=steps)
+    found = expert.problem.search.solve(x0, past, future, now, max_lps=10**6)
+    assert found.proved and found.objective is not None
+    assert expert.problem.verify(found.states[:, :3], past, future, now) == []
+    plan = milp.solve(x0, past, future, now, "reference")
+    assert plan is not None and milp.records[-1].status == "optimal"
+    # same polytopes for services and stations; the search checks "farther than eta" in the
+    # true 2-norm, the MILP outside a circumscribed prism, so the search may only be cheaper
+    assert found.objective <= milp.records[-1].objective * (1 + 1e-4) + 1e-6
+    assert found.objective >= milp.records[-1].objective * (1 - 1e-2)
+
+
+def test_far_atoms_branch_on_the_prism_faces():
+    expert, _, (x0, past, future, now) = _problems("paper-1", horizon=8, steps=0)
+    search = expert.problem.search
+    run = search.start(x0, past, future, now)
+    run.advance(10**6)
+    best_value, x, node = run.best
+    y = x[search.pos_cols].copy()
+    served = {(s, t) for s, t in node.events}
+    k = next(k for k in range(search.N) if (k + 1, 0) not in served)
+    y[k] = run.inst.centres[0, k]  # put the plan on follower 1's estimate, unserved
+    kids = search._far_kids(run.inst, node, y)
+    assert kids, "a pass within eta at an unserved sample must branch"
+    assert all(kid.lazy[-1][:2] == (0, k + 1) for kid in kids)
+    assert search._far_kids(run.inst, node, x[search.pos_cols]) is None  # the plan is clean
+
+
+def test_work_limited_search_is_deterministic():
+    expert, _, (x0, past, future, now) = _problems("paper-2", horizon=20, steps=0)
+    search = expert.problem.search
+    a = search.solve(x0, past, future, now, max_lps=150)
+    b = search.solve(x0, past, future, now, max_lps=150)
+    assert a.lps == b.lps == 150 and a.events == b.events
+    assert np.array_equal(a.inputs, b.inputs)
