@@ -1,5 +1,8 @@
 """MILP-sol (Section IV): the leader's receding-horizon problem, built once per scenario.
 
+Specs of the mission class are solved by the schedule search (:mod:`.search`, DESIGN 3.9),
+every plan verified exactly; the generic MILP below is its fallback and reference.
+
 Variables: inputs ``u = u+ - u-`` (``|u| <= bound``), states ``x^{1..N}`` of the ZOH quadrotor
 model, and the encoder's literals and binaries. Objective: the L1 norm of the inputs (HiGHS
 has no mixed-integer QP, DESIGN 3.5). Every re-solve only sets Parameters (DPP).
@@ -119,6 +122,8 @@ class SolveRecord:
     cols: int
     binaries: int
     warm_start: str  # "none" | "accepted" | "rejected"
+    # status: "optimal" | "feasible" (work or time limit) | "infeasible" | "no_plan" (the
+    # search found none within its budget) | a HiGHS status
     relaxed: bool = False
     slack: tuple[tuple[str, float], ...] = field(default=())
     planner: str = "milp"  # "search" | "milp"

@@ -13,24 +13,28 @@ the samples at which it is in a station (DESIGN 3.9). With them fixed the proble
 the inputs and states (the L1 objective of DESIGN 3.5). This module searches over those
 *schedules* by branch and bound:
 
-- a node is a partial schedule: the events (sample, target) decided so far, in time order;
-  its LP holds the dynamics, the hard boxes, and the events' sets (the inscribed prism of
+- a node is a partial schedule: the events (sample, target) decided so far. It branches on
+  the duty due first (earliest deadline first), one child per sample of its window; its LP
+  holds the dynamics, the hard boxes, and the events' sets (the inscribed prism of
   "within eta" around the predicted estimate, a station box). Dropping the undecided events
   relaxes the problem, so the LP value bounds every completion of the node;
 - deadlines (``phi_1``: the next service at most ``n_i`` samples after the last, DESIGN 3.2;
   recurrences) and lockouts (``phi_2``: no pass within eta in the ``m_i`` samples after a
   service) are checked combinatorially, so only schedules that meet them are generated;
 - the non-convex atoms ("farther than eta" at every sample that is not a planned service,
-  and "outside E") are checked on each complete schedule's LP solution in the true 2-norm
-  and, where a sample breaks one, the node branches over the faces that would keep it out
-  (the circumscribed prism's faces, E's faces): the same disjunction the MILP encodes, added
-  lazily (DESIGN 3.7), so the search is exact with respect to the MILP's polytopes;
-- the search starts from the previous plan's schedule shifted to the current sample (its
-  LP re-solved, completed by a depth-first dive), then runs best-first by bound. Its work is
-  limited by a number of LPs (reproducible on any load) and, optionally, by wall time.
+  and "outside E") are checked on the LP solution (far: of a complete schedule, in the true
+  2-norm; outside E: also of a partial one, up to its last event) and, where a sample breaks
+  one, the node branches over the faces that would keep it out (the circumscribed prism's
+  faces, E's faces): the same disjunction the MILP encodes, added lazily (DESIGN 3.7);
+- the search starts from the previous plan's path through the tree and explores it from
+  its deepest node up (the decisions furthest ahead are revised first, the root's subtree
+  last, which ends in a proof), depth first, children cheapest first. It runs as a
+  generator paused after every LP, so a search can resume later (the expert carries a solve
+  ahead of time across idle samples). Its work is limited by a number of LPs (reproducible
+  on any load) and, optionally, by wall time.
 
 One HiGHS model is kept for the scenario: every node only changes column and row bounds, so
-the dual simplex starts from the previous node's basis.
+the dual simplex starts from the previous node's basis (about 1 ms an LP here).
 """
 
 from __future__ import annotations
