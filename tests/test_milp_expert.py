@@ -20,8 +20,8 @@ def _verified_expert(scenario, config=None):
     solve = problem.solve
     expert.broken_plans = []
 
-    def checked(x0, past, future, now, reason="", relaxed=False, ahead=False):
-        plan = solve(x0, past, future, now, reason, relaxed, ahead)
+    def checked(x0, past, future, now, reason="", relaxed=False, ahead=False, planner=None):
+        plan = solve(x0, past, future, now, reason, relaxed, ahead, planner)
         if plan is not None and not relaxed:
             broken = problem.verify(plan.positions, past, future, now)
             if broken:

@@ -200,16 +200,23 @@ class MILPExpert:
         elif self.plan is not None:
             problem.warm_start_from(self.plan)
         self._anticipated = None
-        plan = problem.solve(self.x0, past, future, self.t, reason)
+        searched = problem.search is not None
+        plan = problem.solve(self.x0, past, future, self.t, reason,
+                             planner="search" if searched else None)
         if plan is None and self._remainder_valid(past, future):
-            self.kept_steps.append(self.t)  # no new plan in time; the old one still holds
+            self.kept_steps.append(self.t)  # no new plan; the old one still holds
         elif plan is None:
-            plan = problem.solve(self.x0, past, future, self.t, reason + " (relaxed)",
-                                 relaxed=True)
-            if plan is not None:
-                self.relaxed_steps.append(self.t)
-                log.warning("sample %d: the spec could not be met; slack needed by %s", self.t,
-                            "; ".join(f"{n} ({v:.3g})" for n, v in plan.record.slack))
+            if searched and problem.records[-1].status != "infeasible":
+                plan = problem.solve(self.x0, past, future, self.t,
+                                     reason + " (generic MILP)", planner="milp")
+            if plan is None:
+                plan = problem.solve(self.x0, past, future, self.t, reason + " (relaxed)",
+                                     relaxed=True)
+                if plan is not None:
+                    self.relaxed_steps.append(self.t)
+                    log.warning("sample %d: the spec could not be met; slack needed by %s",
+                                self.t, "; ".join(f"{n} ({v:.3g})"
+                                                  for n, v in plan.record.slack))
         self.records.extend(problem.records[start:])
         if plan is not None:
             self.plan, self.plan_step = plan, 0

@@ -243,16 +243,19 @@ class LeaderProblem:
 
     def solve(self, x0: np.ndarray, past: Mapping[str, np.ndarray],
               future: Mapping[str, np.ndarray], now: int, reason: str = "",
-              relaxed: bool = False, ahead: bool = False) -> Plan | None:
+              relaxed: bool = False, ahead: bool = False,
+              planner: str | None = None) -> Plan | None:
         """Plan from leader state ``x0`` at sample ``now``; ``past`` holds every signal at
         positions ``-P..0`` and ``future`` every data signal at ``1..N``. ``relaxed`` solves
         the minimum-violation problem instead; ``ahead`` marks a solve ahead of time (its own
-        work limit). ``None`` when no plan was found; the solve's :class:`SolveRecord` is
-        appended to ``records`` either way."""
-        if self.search is not None and not relaxed:
+        work limit). ``planner``: ``"search"`` or ``"milp"`` alone; by default the search
+        where the spec allows it, the generic MILP if the search has no plan. ``None`` when
+        no plan was found; the solve's :class:`SolveRecord` is appended to ``records``
+        either way."""
+        if self.search is not None and not relaxed and planner != "milp":
             plan = self._search(x0, past, future, now, reason, ahead)
-            if plan is not False:
-                return plan
+            if plan is not False or planner == "search":
+                return plan or None
         lo, hi = self.bounds(x0, hard=not relaxed)
         if relaxed:
             if self._relaxed is None:

@@ -39,6 +39,7 @@ the dual simplex starts from the previous node's basis (about 1 ms an LP here).
 
 from __future__ import annotations
 
+import heapq
 import logging
 import math
 import time
@@ -55,6 +56,8 @@ from .geometry import circumscribed, inscribed
 from .highs import quiet_highs
 
 log = logging.getLogger(__name__)
+
+DIVE_LPS = 400  # LPs a dive for a first plan may take before best first takes over
 
 __all__ = ["Recurrence", "Avoidance", "MissionClass", "mission_class", "SearchResult",
            "ScheduleSearch", "SearchRun"]
@@ -520,6 +523,9 @@ class ScheduleSearch:
 
         for depth in range(len(path) - 1, -1, -1):
             skip = path[depth + 1] if depth + 1 < len(path) else None
+            if depth == 0:
+                yield from self._best_first(run, root, skip)
+                break
             # stack items: (bound, node, LP solution or None when not solved yet)
             stack: list[tuple[float, _Node, tuple | None]] = [(0.0, path[depth], None)]
             while stack:
@@ -556,6 +562,61 @@ class ScheduleSearch:
                 solved.sort(key=lambda item: item[0], reverse=True)
                 stack += solved
         run.exhausted = True
+
+    def _best_first(self, run: SearchRun, root: _Node, skip: _Node | None) -> Iterator[None]:
+        """The whole tree (but ``skip``'s subtree, explored before) best first by bound, each
+        node solved when it is taken, children pushed with their parent's value: the fewest
+        LPs for a proof. Without an incumbent, a dive (children solved together, cheapest
+        first, to the first plan) gives one first."""
+        inst = run.inst
+
+        def beats(value: float) -> bool:
+            return run.best is None or value < run.best[0] - 1e-7
+
+        if run.best is None:  # dive
+            stack: list[tuple[float, _Node, tuple | None]] = [(0.0, root, None)]
+            while stack and run.best is None and run.lps < DIVE_LPS:
+                value, node, sol = stack.pop()
+                if sol is None:
+                    sol = self._lp(inst, node)
+                    yield
+                    if sol is None:
+                        continue
+                kids = self._expand(inst, node, sol)
+                if kids is None:
+                    run.best = (sol[0], sol[1], node)
+                    break
+                solved = []
+                for kid in kids:
+                    ks = sol if self._keeps(inst, node, kid, sol[1]) else self._lp(inst, kid)
+                    if ks is not sol:
+                        yield
+                    if ks is not None:
+                        solved.append((ks[0], kid, ks))
+                solved.sort(key=lambda item: item[0], reverse=True)
+                stack += solved
+        heap: list[tuple[float, int, int, _Node, tuple | None]] = [(0.0, 0, 0, root, None)]
+        tie = 1
+        while heap:
+            value, _, _, node, sol = heapq.heappop(heap)
+            if not beats(value):
+                continue
+            if sol is None:
+                sol = self._lp(inst, node)
+                yield
+                if sol is None or not beats(sol[0]):
+                    continue
+            kids = self._expand(inst, node, sol)
+            if kids is None:
+                run.best = (sol[0], sol[1], node)
+                continue
+            for kid in kids:
+                if skip is not None and kid.events == skip.events and kid.lazy == skip.lazy:
+                    continue
+                ks = sol if self._keeps(inst, node, kid, sol[1]) else None
+                depth = len(kid.events) + len(kid.lazy)
+                heapq.heappush(heap, (sol[0], -depth, tie, kid, ks))
+                tie += 1
 
     def _shortfall(self, inst: _Instance, face: tuple[int, int, int], y: np.ndarray) -> float:
         """How far the plan ``y`` is from meeting a lazy face (m, 0 when met)."""
