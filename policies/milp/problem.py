@@ -49,7 +49,9 @@ class MILPConfig:
       generic MILP as the fallback; ``"milp"`` always solves the generic MILP.
     - ``search_lps``: the search's work limit per re-solve (LPs); ``initial_search_lps``:
       for the first solve, made before the mission starts (Algorithm 1, line 3);
-      ``anticipate_lps``: for each solve ahead of time (below).
+      ``anticipate_lps``: for each solve ahead of time (below); ``surprise_lps``: for a
+      re-solve whose duties differ from those the solve ahead expected (a follower released
+      or served off plan), which cannot start from a plan made for them.
     - ``real_time``: ``False`` (default) limits every solve by work only (LPs, MILP nodes),
       so a seed gives bit-identical trajectories on any machine load. ``True`` adds the
       wall-clock limits below (timing studies).
@@ -73,6 +75,7 @@ class MILPConfig:
     search_lps: int = 60
     initial_search_lps: int = 3000
     anticipate_lps: int = 300
+    surprise_lps: int = 300
     real_time: bool = False
     time_limit: float | None = None
     initial_time_limit: float = 60.0
@@ -95,8 +98,10 @@ class MILPConfig:
             raise ValueError(f"horizon must be >= 1, got {self.horizon}")
         if self.planner not in ("search", "milp"):
             raise ValueError(f"planner must be 'search' or 'milp', got {self.planner!r}")
-        if min(self.search_lps, self.initial_search_lps, self.anticipate_lps) < 1:
-            raise ValueError("search_lps, initial_search_lps and anticipate_lps must be >= 1")
+        if min(self.search_lps, self.initial_search_lps, self.anticipate_lps,
+               self.surprise_lps) < 1:
+            raise ValueError("search_lps, initial_search_lps, anticipate_lps and surprise_lps "
+                             "must be >= 1")
         if self.backend not in ("highspy", "cvxpy"):
             raise ValueError(f"backend must be 'highspy' or 'cvxpy', got {self.backend!r}")
         if self.objective not in ("l1", "l2"):
@@ -294,10 +299,13 @@ class LeaderProblem:
         if cfg.real_time:
             limit = cfg.initial_time_limit if first else (
                 0.9 * self.scenario.Ts if cfg.time_limit is None else cfg.time_limit)
-        work = (cfg.initial_search_lps if first else
-                cfg.anticipate_lps if ahead else cfg.search_lps)
         run = self.search.start(  # type: ignore[union-attr]
             x0, past, future, now, self._hint, self._hint_faces)
+        # a re-solve whose duties are those the solve ahead expected needs only to adjust its
+        # plan; one they surprise (an unplanned service, a release) gets a larger budget
+        expected = self._ahead is not None and self._ahead.inst.key == run.inst.key
+        work = (cfg.initial_search_lps if first else cfg.anticipate_lps if ahead
+                else cfg.search_lps if expected else cfg.surprise_lps)
         if self._ahead is not None and self._ahead.inst.same_problem(run.inst):
             run = self._ahead  # the same problem as solved ahead of time: carry on
         if ahead:

@@ -183,8 +183,11 @@ class _Instance:
         self.past_out = [(~s.regions[a.region].contains(y_past)) | ~exists
                          for a in s.mission.avoidances]
         # two instances with equal keys are the same problem (a run may carry on)
-        self.key = (now, self.active.tobytes(), self.lock.tobytes(), self.start_last,
-                    self.start_near, tuple(p.tobytes() for p in self.past_out))
+        # released followers' history does not matter (they have no deadline, no lockout)
+        act = np.concatenate([self.active, np.ones(len(last) - Q, bool)])
+        self.key = (now, self.active.tobytes(), (self.lock * self.active).tobytes(),
+                    tuple(np.where(act, last, 0)), tuple(np.where(self.active, near, 0)),
+                    tuple(p.tobytes() for p in self.past_out))
 
     def same_problem(self, other: _Instance, atol: float = 1e-7) -> bool:
         """The same problem up to rounding (a plan followed exactly reaches its planned state
@@ -526,6 +529,8 @@ class ScheduleSearch:
             if depth == 0:
                 yield from self._best_first(run, root, skip)
                 break
+            if depth == len(path) - 2 and run.best is not None:
+                yield from self._polish(run, root)  # the first plan: move each event by one
             # stack items: (bound, node, LP solution or None when not solved yet)
             stack: list[tuple[float, _Node, tuple | None]] = [(0.0, path[depth], None)]
             while stack:
@@ -562,6 +567,36 @@ class ScheduleSearch:
                 solved.sort(key=lambda item: item[0], reverse=True)
                 stack += solved
         run.exhausted = True
+
+    def _polish(self, run: SearchRun, root: _Node) -> Iterator[None]:
+        """Local search on the incumbent: move one event a sample earlier or later (its
+        faces kept), first improvement, until no move improves. It revises the decisions the
+        depth-first search reaches last (the nearest ones) at one LP a move."""
+        inst = run.inst
+        improved = True
+        while improved and run.best is not None:
+            improved = False
+            value, _, best = run.best
+            events = sorted(best.events)
+            for k, (s, target) in enumerate(events):
+                for step in (1, -1):
+                    if not 1 <= s + step <= self.N:
+                        continue
+                    moved = events[:k] + [(s + step, target)] + events[k + 1:]
+                    node = self._replay(inst, root, [(t + inst.now, g) for t, g in moved])[-1]
+                    if len(node.events) != len(moved) or self._due(inst, node).min() <= self.N:
+                        continue  # not a valid complete schedule
+                    node = _Node(node.events, best.lazy, node.last, node.near)
+                    sol = self._lp(inst, node)
+                    yield
+                    if sol is None or sol[0] >= value - 1e-7:
+                        continue
+                    if self._expand(inst, node, sol) is None:
+                        run.best = (sol[0], sol[1], node)
+                        improved = True
+                        break
+                if improved:
+                    break
 
     def _best_first(self, run: SearchRun, root: _Node, skip: _Node | None) -> Iterator[None]:
         """The whole tree (but ``skip``'s subtree, explored before) best first by bound, each
