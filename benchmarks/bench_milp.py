@@ -43,14 +43,14 @@ def recording_expert(scenario, config: MILPConfig) -> MILPExpert:
     solve = expert.problem.solve
     expert.snapshots = []  # type: ignore[attr-defined]
 
-    def record(x0, past, future, now, reason="", relaxed=False, ahead=False, planner=None):
-        plan = solve(x0, past, future, now, reason, relaxed, ahead, planner)
-        if relaxed or ahead or now == 0:
+    def record(x0, past, future, now, reason="", **options):
+        plan = solve(x0, past, future, now, reason, **options)
+        if options.get("relaxed") or options.get("ahead") or now == 0:
             return plan
         shot = dict(x0=x0.copy(), past=past, future=future, now=now,
                     record=expert.problem.records[-1])
         shots = expert.snapshots  # type: ignore[attr-defined]
-        if planner == "milp" and shots and shots[-1]["now"] == now:
+        if options.get("planner") == "milp" and shots and shots[-1]["now"] == now:
             shots[-1] = shot  # the generic MILP took over this re-solve
         else:
             shots.append(shot)

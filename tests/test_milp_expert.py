@@ -20,9 +20,9 @@ def _verified_expert(scenario, config=None):
     solve = problem.solve
     expert.broken_plans = []
 
-    def checked(x0, past, future, now, reason="", relaxed=False, ahead=False, planner=None):
-        plan = solve(x0, past, future, now, reason, relaxed, ahead, planner)
-        if plan is not None and not relaxed:
+    def checked(x0, past, future, now, reason="", **options):
+        plan = solve(x0, past, future, now, reason, **options)
+        if plan is not None and not options.get("relaxed"):
             broken = problem.verify(plan.positions, past, future, now)
             if broken:
                 expert.broken_plans.append((now, broken))

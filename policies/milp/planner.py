@@ -139,13 +139,16 @@ class MILPExpert:
 
     def _act(self) -> np.ndarray:
         replanned = bool(self._replan_reason)
+        start = len(self.records)
         if replanned:
             self._replan(self._replan_reason)
             self._replan_reason = ""
-        # the generic MILP spends the whole sample on a re-solve; the search leaves most of it
+        # the generic MILP spends the whole sample on a re-solve; the search leaves the rest
+        # of the sample's work (sample_lps) to the solve ahead of time
+        left = self.config.sample_lps - sum(r.lps for r in self.records[start:])
         if self.config.anticipate and self.plan is not None and (
-                not replanned or self.problem.search is not None):
-            self._anticipate()
+                not replanned or (self.problem.search is not None and left > 0)):
+            self._anticipate(left)
         if self.plan is None or self.plan_step >= len(self.plan.inputs):
             self.fallback_steps.append(self.t)
             return self.autopilot.goto_inputs(self.x0[None], self.x0[None, :3])[0]
@@ -221,9 +224,10 @@ class MILPExpert:
         if plan is not None:
             self.plan, self.plan_step = plan, 0
 
-    def _anticipate(self) -> None:
-        """Solve now the problem expected at the plan's next service (this sample's compute
-        budget would otherwise go unused), so that re-solve starts from a better plan."""
+    def _anticipate(self, work: int) -> None:
+        """Solve now, with ``work`` LPs (search only), the problem expected at the plan's next
+        service (this sample's compute budget would otherwise go unused), so that re-solve
+        starts from a better plan."""
         plan, t = self.plan, self.t
         steps = len(plan.inputs)  # type: ignore[union-attr]
         xhat, hist = self.xhat.copy(), _History(self.history.length)
@@ -256,7 +260,8 @@ class MILPExpert:
         start = len(self.problem.records)
         base = known if (known is not None and known.time == tau) else plan
         self.problem.warm_start_from(base)  # type: ignore[arg-type]
-        ahead = self.problem.solve(state, past, future, tau, "anticipate", ahead=True)
+        ahead = self.problem.solve(state, past, future, tau, "anticipate", ahead=True,
+                                   work=work)
         self.records.extend(self.problem.records[start:])
         if ahead is not None:
             self._anticipated = ahead

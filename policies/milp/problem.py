@@ -49,7 +49,8 @@ class MILPConfig:
       generic MILP as the fallback; ``"milp"`` always solves the generic MILP.
     - ``search_lps``: the search's work limit per re-solve (LPs); ``initial_search_lps``:
       for the first solve, made before the mission starts (Algorithm 1, line 3);
-      ``anticipate_lps``: for each solve ahead of time (below); ``surprise_lps``: for a
+      ``sample_lps``: all solving in one sample (the re-solve, if any, then the solve ahead
+      of time below gets the rest); ``surprise_lps``: for a
       re-solve whose duties differ from those the solve ahead expected (a follower released
       or served off plan), which cannot start from a plan made for them.
     - ``real_time``: ``False`` (default) limits every solve by work only (LPs, MILP nodes),
@@ -74,7 +75,7 @@ class MILPConfig:
     planner: str = "search"
     search_lps: int = 60
     initial_search_lps: int = 3000
-    anticipate_lps: int = 300
+    sample_lps: int = 360
     surprise_lps: int = 300
     real_time: bool = False
     time_limit: float | None = None
@@ -98,10 +99,10 @@ class MILPConfig:
             raise ValueError(f"horizon must be >= 1, got {self.horizon}")
         if self.planner not in ("search", "milp"):
             raise ValueError(f"planner must be 'search' or 'milp', got {self.planner!r}")
-        if min(self.search_lps, self.initial_search_lps, self.anticipate_lps,
-               self.surprise_lps) < 1:
-            raise ValueError("search_lps, initial_search_lps, anticipate_lps and surprise_lps "
-                             "must be >= 1")
+        if min(self.search_lps, self.initial_search_lps, self.surprise_lps) < 1:
+            raise ValueError("search_lps, initial_search_lps and surprise_lps must be >= 1")
+        if self.sample_lps < max(self.search_lps, self.surprise_lps):
+            raise ValueError("sample_lps must cover a re-solve (>= search_lps, surprise_lps)")
         if self.backend not in ("highspy", "cvxpy"):
             raise ValueError(f"backend must be 'highspy' or 'cvxpy', got {self.backend!r}")
         if self.objective not in ("l1", "l2"):
@@ -249,16 +250,16 @@ class LeaderProblem:
     def solve(self, x0: np.ndarray, past: Mapping[str, np.ndarray],
               future: Mapping[str, np.ndarray], now: int, reason: str = "",
               relaxed: bool = False, ahead: bool = False,
-              planner: str | None = None) -> Plan | None:
+              planner: str | None = None, work: int | None = None) -> Plan | None:
         """Plan from leader state ``x0`` at sample ``now``; ``past`` holds every signal at
         positions ``-P..0`` and ``future`` every data signal at ``1..N``. ``relaxed`` solves
-        the minimum-violation problem instead; ``ahead`` marks a solve ahead of time (its own
-        work limit). ``planner``: ``"search"`` or ``"milp"`` alone; by default the search
-        where the spec allows it, the generic MILP if the search has no plan. ``None`` when
-        no plan was found; the solve's :class:`SolveRecord` is appended to ``records``
-        either way."""
+        the minimum-violation problem instead; ``ahead`` marks a solve ahead of time;
+        ``work`` overrides the search's LP budget. ``planner``: ``"search"`` or ``"milp"``
+        alone; by default the search where the spec allows it, the generic MILP if the search
+        has no plan. ``None`` when no plan was found; the solve's :class:`SolveRecord` is
+        appended to ``records`` either way."""
         if self.search is not None and not relaxed and planner != "milp":
-            plan = self._search(x0, past, future, now, reason, ahead)
+            plan = self._search(x0, past, future, now, reason, ahead, work)
             if plan is not False or planner == "search":
                 return plan or None
         lo, hi = self.bounds(x0, hard=not relaxed)
@@ -288,8 +289,8 @@ class LeaderProblem:
                 broken.append(req.name)
         return broken
 
-    def _search(self, x0, past, future, now: int, reason: str,
-                ahead: bool) -> Plan | None | bool:
+    def _search(self, x0, past, future, now: int, reason: str, ahead: bool,
+                work: int | None) -> Plan | None | bool:
         """The schedule search; ``False`` when the generic MILP must take over (no plan
         within the search's budget, or a plan the exact check rejects)."""
         t = time.perf_counter()
@@ -304,8 +305,9 @@ class LeaderProblem:
         # a re-solve whose duties are those the solve ahead expected needs only to adjust its
         # plan; one they surprise (an unplanned service, a release) gets a larger budget
         expected = self._ahead is not None and self._ahead.inst.key == run.inst.key
-        work = (cfg.initial_search_lps if first else cfg.anticipate_lps if ahead
-                else cfg.search_lps if expected else cfg.surprise_lps)
+        if work is None:
+            work = (cfg.initial_search_lps if first else cfg.sample_lps if ahead
+                    else cfg.search_lps if expected else cfg.surprise_lps)
         if self._ahead is not None and self._ahead.inst.same_problem(run.inst):
             run = self._ahead  # the same problem as solved ahead of time: carry on
         if ahead:

@@ -524,13 +524,15 @@ class ScheduleSearch:
         def beats(value: float) -> bool:
             return run.best is None or value < run.best[0] - 1e-7
 
+        polished = None
         for depth in range(len(path) - 1, -1, -1):
             skip = path[depth + 1] if depth + 1 < len(path) else None
             if depth == 0:
                 yield from self._best_first(run, root, skip)
                 break
-            if depth == len(path) - 2 and run.best is not None:
-                yield from self._polish(run, root)  # the first plan: move each event by one
+            if run.best is not None and run.best is not polished:
+                yield from self._polish(run, root)  # a new plan: try one change at a time
+                polished = run.best
             # stack items: (bound, node, LP solution or None when not solved yet)
             stack: list[tuple[float, _Node, tuple | None]] = [(0.0, path[depth], None)]
             while stack:
@@ -568,34 +570,42 @@ class ScheduleSearch:
                 stack += solved
         run.exhausted = True
 
+    def _moves(self, events: list[tuple[int, int]]) -> Iterator[list[tuple[int, int]]]:
+        """Schedules one change away: an event dropped, moved by a sample, or a station
+        visit sent to another station of its recurrence."""
+        for k, (s, target) in enumerate(events):
+            rest = events[:k] + events[k + 1:]
+            yield rest
+            for t in (s + 1, s - 1):
+                if 1 <= t <= self.N:
+                    yield rest + [(t, target)]
+            if target >= self.Q:
+                duty = self.stations[target - self.Q][0]
+                for j, (r, _) in enumerate(self.stations):
+                    if r == duty and self.Q + j != target:
+                        yield rest + [(s, self.Q + j)]
+
     def _polish(self, run: SearchRun, root: _Node) -> Iterator[None]:
-        """Local search on the incumbent: move one event a sample earlier or later (its
-        faces kept), first improvement, until no move improves. It revises the decisions the
-        depth-first search reaches last (the nearest ones) at one LP a move."""
+        """Local search on the incumbent over :meth:`_moves` (faces kept), first
+        improvement, until no move improves. It revises the decisions the depth-first
+        search reaches last (the nearest ones) at one LP a move."""
         inst = run.inst
         improved = True
         while improved and run.best is not None:
             improved = False
             value, _, best = run.best
-            events = sorted(best.events)
-            for k, (s, target) in enumerate(events):
-                for step in (1, -1):
-                    if not 1 <= s + step <= self.N:
-                        continue
-                    moved = events[:k] + [(s + step, target)] + events[k + 1:]
-                    node = self._replay(inst, root, [(t + inst.now, g) for t, g in moved])[-1]
-                    if len(node.events) != len(moved) or self._due(inst, node).min() <= self.N:
-                        continue  # not a valid complete schedule
-                    node = _Node(node.events, best.lazy, node.last, node.near)
-                    sol = self._lp(inst, node)
-                    yield
-                    if sol is None or sol[0] >= value - 1e-7:
-                        continue
-                    if self._expand(inst, node, sol) is None:
-                        run.best = (sol[0], sol[1], node)
-                        improved = True
-                        break
-                if improved:
+            for moved in self._moves(sorted(best.events)):
+                node = self._replay(inst, root, [(t + inst.now, g) for t, g in moved])[-1]
+                if len(node.events) != len(moved) or self._due(inst, node).min() <= self.N:
+                    continue  # not a valid complete schedule
+                node = _Node(node.events, best.lazy, node.last, node.near)
+                sol = self._lp(inst, node)
+                yield
+                if sol is None or sol[0] >= value - 1e-7:
+                    continue
+                if self._expand(inst, node, sol) is None:
+                    run.best = (sol[0], sol[1], node)
+                    improved = True
                     break
 
     def _best_first(self, run: SearchRun, root: _Node, skip: _Node | None) -> Iterator[None]:
