@@ -101,8 +101,8 @@ class MILPConfig:
             raise ValueError(f"planner must be 'search' or 'milp', got {self.planner!r}")
         if min(self.search_lps, self.initial_search_lps, self.surprise_lps) < 1:
             raise ValueError("search_lps, initial_search_lps and surprise_lps must be >= 1")
-        if self.sample_lps < max(self.search_lps, self.surprise_lps):
-            raise ValueError("sample_lps must cover a re-solve (>= search_lps, surprise_lps)")
+        if self.sample_lps < 0:
+            raise ValueError("sample_lps must be >= 0")
         if self.backend not in ("highspy", "cvxpy"):
             raise ValueError(f"backend must be 'highspy' or 'cvxpy', got {self.backend!r}")
         if self.objective not in ("l1", "l2"):
