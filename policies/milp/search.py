@@ -125,8 +125,8 @@ def mission_class(phi_p: Formula, decision: str = "y0") -> MissionClass | None:
 class SearchResult:
     """A schedule search: the best plan found (``None`` if none), its schedule as absolute
     ``(sample, target)`` events and the lazy faces it keeps, the LPs solved, and whether the
-    search space was exhausted
-    (``proved``: the plan is optimal for the search's polytopes, or no plan exists)."""
+    search space was exhausted (``proved``: the plan is optimal for the search's polytopes,
+    or no plan exists)."""
 
     inputs: np.ndarray | None  # (N, 4)
     states: np.ndarray | None  # (N, 8) at samples now+1..now+N
@@ -182,8 +182,8 @@ class _Instance:
         # past samples outside each avoided region (windows reaching back into the past)
         self.past_out = [(~s.regions[a.region].contains(y_past)) | ~exists
                          for a in s.mission.avoidances]
-        # two instances with equal keys are the same problem (a run may carry on)
-        # released followers' history does not matter (they have no deadline, no lockout)
+        # the combinatorial data: equal keys give the same deadlines, lockouts and windows
+        # (released followers' history does not matter: they have no deadline, no lockout)
         act = np.concatenate([self.active, np.ones(len(last) - Q, bool)])
         self.key = (now, self.active.tobytes(), (self.lock * self.active).tobytes(),
                     tuple(np.where(act, last, 0)), tuple(np.where(self.active, near, 0)),
