@@ -84,8 +84,8 @@ def test_evaluate_policy_drives_the_gymnasium_env():
 
 def test_infeasible_full_extent_reading_is_reported_not_fatal(caplog):
     scenario = get_scenario("paper-1-full")
-    ep = run_expert(scenario, MILPConfig(initial_time_limit=5.0, time_limit=2.0), seed=0,
-                    max_steps=3)
+    ep = run_expert(scenario, MILPConfig(real_time=True, initial_time_limit=5.0,
+                                         time_limit=2.0), seed=0, max_steps=3)
     relaxed = [r for r in ep.records if r.relaxed]
     assert relaxed, "the literal box sizes should make the spec unmeetable"
     names = [n for r in relaxed for n, _ in r.slack]
@@ -121,6 +121,20 @@ def test_region_e_binds_when_it_reaches_the_floor():
     plain = run_expert(get_scenario("paper-2"), seed=0)
     assert not get_scenario("paper-2").regions["E"].contains(plain.leader_pos).any()
     assert np.abs(ep.leader_input).sum() > 1.5 * np.abs(plain.leader_input).sum()
+
+
+def test_unmeetable_deadlines_relax_by_the_fewest_samples(caplog):
+    """A random scenario with six followers whose deadlines cannot all be met: the search
+    proves it, and the relaxed search extends every deadline by the fewest samples."""
+    from intermittent_env.scenarios import random_scenario
+
+    ep = run_expert(random_scenario(0), seed=0, max_steps=4)
+    start = [r for r in ep.records if r.step == 0 and r.reason.startswith("start")]
+    assert start[0].status == "infeasible" and start[0].planner == "search"
+    assert start[1].relaxed and start[1].planner == "search"
+    assert start[1].slack[0][0].startswith("deadlines of phi_1") and start[1].slack[0][1] >= 1
+    assert "spec could not be met" in caplog.text
+    assert ep.steps == 4 and ep.fallback_steps == ()
 
 
 def test_policy_follows_the_scenario_of_a_random_env():

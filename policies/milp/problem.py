@@ -52,14 +52,16 @@ class MILPConfig:
       ``sample_lps``: all solving in one sample (the re-solve, if any, then the solve ahead
       of time below gets the rest); ``surprise_lps``: for a
       re-solve whose duties differ from those the solve ahead expected (a follower released
-      or served off plan), which cannot start from a plan made for them.
+      or served off plan), or whose solve ahead had fewer than ``mature_lps`` LPs (services
+      in consecutive samples) and did not finish.
     - ``real_time``: ``False`` (default) limits every solve by work only (LPs, MILP nodes),
       so a seed gives bit-identical trajectories on any machine load. ``True`` adds the
       wall-clock limits below (timing studies).
     - ``time_limit``: seconds per re-solve when ``real_time`` (``None``: ``0.9 Ts``, so the
       re-solve, overheads included, fits in one sample; ``0``: no limit);
       ``initial_time_limit``: for the first solve. ``milp_nodes``: the generic MILP's
-      branch-and-bound node limit when not ``real_time`` (0: none).
+      branch-and-bound node limit when not ``real_time`` (0: none); ``relaxed_nodes``: the
+      relaxed (minimum-violation) problem's, a fallback that must not stall the episode.
     - ``anticipate``: after each sample's re-solve (if any), spend the rest of the sample
       solving, ahead of time, the problem expected at the plan's next service (the reset
       assumed to move nothing), and start that re-solve from its plan. With the search, the
@@ -77,10 +79,12 @@ class MILPConfig:
     initial_search_lps: int = 3000
     sample_lps: int = 360
     surprise_lps: int = 300
+    mature_lps: int = 600
     real_time: bool = False
     time_limit: float | None = None
     initial_time_limit: float = 60.0
     milp_nodes: int = 5000
+    relaxed_nodes: int = 100
     backend: str = "highspy"
     objective: str = "l1"
     mip_rel_gap: float = 1e-4
@@ -109,8 +113,8 @@ class MILPConfig:
             raise ValueError(f"objective must be 'l1' or 'l2', got {self.objective!r}")
         if self.time_limit is not None and self.time_limit < 0:
             raise ValueError("time_limit must be >= 0 (0: no limit)")
-        if self.milp_nodes < 0:
-            raise ValueError("milp_nodes must be >= 0 (0: no limit)")
+        if self.milp_nodes < 0 or self.relaxed_nodes < 0:
+            raise ValueError("milp_nodes and relaxed_nodes must be >= 0 (0: no limit)")
 
 
 @dataclass(frozen=True)
@@ -258,10 +262,15 @@ class LeaderProblem:
         alone; by default the search where the spec allows it, the generic MILP if the search
         has no plan. ``None`` when no plan was found; the solve's :class:`SolveRecord` is
         appended to ``records`` either way."""
-        if self.search is not None and not relaxed and planner != "milp":
-            plan = self._search(x0, past, future, now, reason, ahead, work)
-            if plan is not False or planner == "search":
-                return plan or None
+        if self.search is not None and planner != "milp":
+            if relaxed:
+                plan = self._relaxed_search(x0, past, future, now, reason)
+                if plan is not None:
+                    return plan
+            else:
+                plan = self._search(x0, past, future, now, reason, ahead, work)
+                if plan is not False or planner == "search":
+                    return plan or None
         lo, hi = self.bounds(x0, hard=not relaxed)
         if relaxed:
             if self._relaxed is None:
@@ -289,6 +298,33 @@ class LeaderProblem:
                 broken.append(req.name)
         return broken
 
+    def _relaxed_search(self, x0, past, future, now: int, reason: str) -> Plan | None:
+        """The minimum-violation fallback of the search: every deadline (``phi_1``, the
+        recurrences) extended by the fewest samples in 1, 2, 3, 5, 8, ... for which a
+        schedule exists; lockouts, hard boxes and avoidances still hold."""
+        t = time.perf_counter()
+        search, cfg = self.search, self.config
+        lps = 0
+        for slack in RELAX_SLACKS:
+            run = search.start(x0, past, future, now, slack=slack)  # type: ignore[union-attr]
+            run.advance(cfg.surprise_lps)
+            lps += run.lps
+            result = run.result()
+            if result.states is not None:
+                break
+        else:
+            return None
+        record = SolveRecord(
+            step=now, reason=reason, wall_s=time.perf_counter() - t,
+            solver_s=time.perf_counter() - t, status="feasible", objective=result.objective,
+            mip_gap=None, rows=search.n_rows, cols=search.n_cols,  # type: ignore[union-attr]
+            binaries=0, warm_start="none", relaxed=True,
+            slack=((f"deadlines of phi_1 and recurrences of phi_p, extended by {slack} "
+                    "samples", float(slack)),), planner="search", lps=lps)
+        self.records.append(record)
+        self._hint, self._hint_faces = (), ()
+        return Plan(result.inputs, result.states, record, now)  # type: ignore[arg-type]
+
     def _search(self, x0, past, future, now: int, reason: str, ahead: bool,
                 work: int | None) -> Plan | None | bool:
         """The schedule search; ``False`` when the generic MILP must take over (no plan
@@ -302,9 +338,11 @@ class LeaderProblem:
                 0.9 * self.scenario.Ts if cfg.time_limit is None else cfg.time_limit)
         run = self.search.start(  # type: ignore[union-attr]
             x0, past, future, now, self._hint, self._hint_faces)
-        # a re-solve whose duties are those the solve ahead expected needs only to adjust its
-        # plan; one they surprise (an unplanned service, a release) gets a larger budget
-        expected = self._ahead is not None and self._ahead.inst.key == run.inst.key
+        # a re-solve whose duties are those a mature solve ahead expected needs only to adjust
+        # its plan; one they surprise (an unplanned service, a release), or that had little
+        # time ahead (services in consecutive samples), gets a larger budget
+        expected = (self._ahead is not None and self._ahead.inst.key == run.inst.key
+                    and (self._ahead.exhausted or self._ahead.lps >= cfg.mature_lps))
         if work is None:
             work = (cfg.initial_search_lps if first else cfg.sample_lps if ahead
                     else cfg.search_lps if expected else cfg.surprise_lps)
@@ -365,6 +403,8 @@ class LeaderProblem:
             limit = self.config.initial_time_limit
         if not self.config.real_time:
             limit = 0.0  # work limits only (milp_nodes): reproducible on any load
+        self._nodes = (self.config.relaxed_nodes if built.encoder.relaxed
+                       else self.config.milp_nodes)
         if self.config.backend == "cvxpy" or self.miqp_solver is not None:
             status, obj, gap, solver_s, warm = self._solve_cvxpy(built, limit)
             rows = cols = 0
@@ -395,8 +435,8 @@ class LeaderProblem:
             stats = built.problem.solver_stats
             return status, built.problem.value, None, float(stats.solve_time or 0.0), "none"
         opts: dict[str, float] = {"mip_rel_gap": self.config.mip_rel_gap}
-        if not self.config.real_time and self.config.milp_nodes > 0:
-            opts["mip_max_nodes"] = self.config.milp_nodes
+        if not self.config.real_time and self._nodes > 0:
+            opts["mip_max_nodes"] = self._nodes
         if limit > 0:
             opts["time_limit"] = limit
         try:
@@ -417,8 +457,8 @@ class LeaderProblem:
         h.setOptionValue("threads", 1)
         h.setOptionValue("random_seed", seed)
         h.setOptionValue("mip_heuristic_effort", self.config.heuristic_effort)
-        if not self.config.real_time and self.config.milp_nodes > 0:
-            h.setOptionValue("mip_max_nodes", self.config.milp_nodes)
+        if not self.config.real_time and self._nodes > 0:
+            h.setOptionValue("mip_max_nodes", self._nodes)
 
     def _repair(self, h, built: _Built, data, idx: np.ndarray, val: np.ndarray,
                 fixable: np.ndarray, limit: float) -> np.ndarray | None:
@@ -442,7 +482,7 @@ class LeaderProblem:
             h.changeColsBounds(len(idx), idx.astype(np.int32), lower[idx], upper[idx])
             h.clearSolver()
             if not self.config.real_time:
-                h.setOptionValue("mip_max_nodes", self.config.milp_nodes or HIGHS_MAX_INT)
+                h.setOptionValue("mip_max_nodes", self._nodes or HIGHS_MAX_INT)
             if ok:
                 return x
         return None
@@ -503,6 +543,7 @@ class LeaderProblem:
         return status, obj, gap, h.getRunTime(), warm, rows, cols
 
 
+RELAX_SLACKS = (1, 2, 3, 5, 8, 13, 21)  # samples added to every deadline, in turn
 SECOND_CHANCE = 10  # a re-solve whose search found no plan gets this many times more LPs
 REPAIR_NODES = 200  # branch-and-bound nodes for completing a warm start (reproducible mode)
 HIGHS_MAX_INT = 2**31 - 1

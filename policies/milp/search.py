@@ -149,10 +149,10 @@ class _Node:
 class _Instance:
     """The data of one solve, relative to the current sample (positions 1..N)."""
 
-    def __init__(self, search: ScheduleSearch, x0, past, future, now: int):
+    def __init__(self, search: ScheduleSearch, x0, past, future, now: int, slack: int = 0):
         s = search
         self.x0 = np.asarray(x0, float)
-        self.now = now
+        self.now, self.slack = now, slack
         Q, P = s.Q, s.P
         y_past = np.asarray(past["y0"], float)
         rel = np.arange(-P, 1)
@@ -185,7 +185,7 @@ class _Instance:
         # the combinatorial data: equal keys give the same deadlines, lockouts and windows
         # (released followers' history does not matter: they have no deadline, no lockout)
         act = np.concatenate([self.active, np.ones(len(last) - Q, bool)])
-        self.key = (now, self.active.tobytes(), (self.lock * self.active).tobytes(),
+        self.key = (now, slack, self.active.tobytes(), (self.lock * self.active).tobytes(),
                     tuple(np.where(act, last, 0)), tuple(np.where(self.active, near, 0)),
                     tuple(p.tobytes() for p in self.past_out))
 
@@ -355,7 +355,7 @@ class ScheduleSearch:
 
     # ------------------------------------------------------------------ the tree
     def _due(self, inst: _Instance, node: _Node) -> np.ndarray:
-        due = np.asarray(node.last) + self.windows
+        due = np.asarray(node.last) + self.windows + inst.slack
         due[: self.Q][~inst.active] = 10**9  # released followers have no deadline
         return due
 
@@ -485,13 +485,14 @@ class ScheduleSearch:
     def start(self, x0: np.ndarray, past: Mapping[str, np.ndarray],
               future: Mapping[str, np.ndarray], now: int,
               hint: Sequence[tuple[int, int]] = (),
-              hint_lazy: Sequence[tuple[int, int, int]] = ()) -> SearchRun:
+              hint_lazy: Sequence[tuple[int, int, int]] = (), slack: int = 0) -> SearchRun:
         """A search for the cheapest schedule from leader state ``x0`` at sample ``now``
         (``past``, ``future``: the signals, as for :meth:`LeaderProblem.solve`), starting
         from a previous plan's ``hint`` (absolute ``(sample, target)`` events) and
-        ``hint_lazy`` (its faces, :attr:`SearchResult.faces`). Nothing is solved until
-        :meth:`SearchRun.advance`."""
-        return SearchRun(self, _Instance(self, x0, past, future, now), hint, hint_lazy)
+        ``hint_lazy`` (its faces, :attr:`SearchResult.faces`). ``slack`` extends every
+        deadline by that many samples (the relaxed problem, when the spec cannot be met).
+        Nothing is solved until :meth:`SearchRun.advance`."""
+        return SearchRun(self, _Instance(self, x0, past, future, now, slack), hint, hint_lazy)
 
     def solve(self, x0: np.ndarray, past: Mapping[str, np.ndarray],
               future: Mapping[str, np.ndarray], now: int, max_lps: int,
