@@ -100,30 +100,47 @@ class Simulation:
         self._law_T = closed_loop_propagator(A, B, self.k, self.x_goal, s.Ts)
         self._law_h = closed_loop_propagator(A, B, self.k, self.x_goal, h)
         self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n_envs)]
+        start = np.array([f.position for f in s.followers])
+        self._initial_min_dwell = np.array(
+            [min_dwell_samples(float(d), s.V_T, float(k), s.Ts)
+             for d, k in zip(_norm(self.x_goal - start), self.k, strict=True)], dtype=np.int64)
 
     # ------------------------------------------------------------------ state
-    def reset(self, seeds: Sequence[int | None] | None = None) -> SampleEvents:
-        """Start every environment from the scenario's initial state; ``seeds[e]`` seeds the
-        disturbance of environment ``e`` (``None`` keeps its generator running)."""
+    def reset(self, seeds: Sequence[int | None] | None = None,
+              envs: Sequence[int] | np.ndarray | None = None) -> SampleEvents:
+        """Start environments from the scenario's initial state: all of them, or only those
+        listed in ``envs`` (the others keep their state, as a vector env's autoreset needs).
+        ``seeds[k]`` seeds the disturbance of the ``k``-th environment reset (``None`` keeps
+        its generator running)."""
         E, Q, s = self.n_envs, self.Q, self.scenario
+        idx = np.arange(E) if envs is None else np.asarray(envs, dtype=np.int64).reshape(-1)
         if seeds is not None:
-            if len(seeds) != E:
-                raise ValueError(f"need {E} seeds, got {len(seeds)}")
-            self._rngs = [self._rngs[e] if seeds[e] is None else np.random.default_rng(seeds[e])
-                          for e in range(E)]
-        self.t = np.zeros(E, dtype=np.int64)
-        self.x0 = np.tile(np.array(s.leader_start), (E, 1))
-        self.x = np.tile(np.array([f.position for f in s.followers]), (E, 1, 1))
-        self.xhat = self.x.copy()  # Assumption 1
-        self.last_service = np.zeros((E, Q), dtype=np.int64)  # t_0 = 0
-        goal_dist = _norm(self.x_goal - self.x)
-        self.m = np.vectorize(lambda d, k: min_dwell_samples(d, s.V_T, k, s.Ts))(
-            goal_dist, np.broadcast_to(self.k, (E, Q))).astype(np.int64)
+            if len(seeds) != len(idx):
+                raise ValueError(f"need {len(idx)} seeds, got {len(seeds)}")
+            for e, seed in zip(idx.tolist(), seeds, strict=True):
+                if seed is not None:
+                    self._rngs[e] = np.random.default_rng(seed)
+        if envs is None or not hasattr(self, "t"):
+            self.t = np.zeros(E, dtype=np.int64)
+            self.x0 = np.zeros((E, 8))
+            self.x = np.zeros((E, Q, 3))
+            self.xhat = np.zeros((E, Q, 3))
+            self.last_service = np.zeros((E, Q), dtype=np.int64)
+            self.m = np.zeros((E, Q), dtype=np.int64)
+            self.lockout_until = np.zeros((E, Q), dtype=np.int64)
+            self.service_count = np.zeros((E, Q), dtype=np.int64)
+        self.t[idx] = 0
+        self.x0[idx] = np.array(s.leader_start)
+        start = np.array([f.position for f in s.followers])
+        self.x[idx] = start
+        self.xhat[idx] = start  # Assumption 1
+        self.last_service[idx] = 0  # t_0 = 0
+        self.m[idx] = self._initial_min_dwell
         # Theorem 2 constrains t_{s+1} - t_s for s >= 1 only: no lockout after t_0 = 0.
-        self.lockout_until = np.zeros((E, Q), dtype=np.int64)
-        self.service_count = np.zeros((E, Q), dtype=np.int64)
-        self._memo: dict[str, np.ndarray] = {}
-        return self._sample_events()
+        self.lockout_until[idx] = 0
+        self.service_count[idx] = 0
+        self._memo = {}
+        return self._sample_events(None if envs is None else idx)
 
     def set_state(self, env: int, x0: np.ndarray, x: np.ndarray, xhat: np.ndarray) -> None:
         """Overwrite one environment's states (leader ``(8,)``, followers ``(Q, 3)``)."""
@@ -275,26 +292,33 @@ class Simulation:
         return -(self.dbar[:, None] * direction) @ P.T
 
     # ------------------------------------------------------------------ servicing
-    def _sample_events(self) -> SampleEvents:
+    def _sample_events(self, envs: np.ndarray | None = None) -> SampleEvents:
+        """Servicing and dwell bookkeeping at the current sample, for every environment or
+        only ``envs`` (a partial reset); the events have one row per environment handled."""
         s = self.scenario
-        y0 = self.leader_pos[:, None, :]
-        near = _norm(y0 - self.xhat) <= s.eta
-        reach = _norm(y0 - self.x) <= s.R
-        region = self.in_feedback
+        idx = slice(None) if envs is None else envs
+        rows = np.arange(self.n_envs)[idx]
+        x, xhat = self.x[idx], self.xhat[idx]
+        y0 = self.x0[idx, None, :3]
+        near = _norm(y0 - xhat) <= s.eta
+        reach = _norm(y0 - x) <= s.R
+        region = _norm(x - self.x_goal) <= s.Rg
         serviced = near & reach
-        t = self.t[:, None]
-        lockout = serviced & ~region & (t <= self.lockout_until)
+        t = self.t[idx, None]
+        lockout = serviced & ~region & (t <= self.lockout_until[idx])
         reset = serviced | region
-        self.xhat = np.where(reset[..., None], self.x, self.xhat)
-        self._memo = {"in_feedback": region}
-        self.last_service = np.where(reset, t, self.last_service)
-        self.service_count += serviced
+        self.xhat[idx] = np.where(reset[..., None], x, xhat)
+        self._memo = {"in_feedback": region} if envs is None else {}
+        last = np.where(reset, t, self.last_service[idx])
+        self.last_service[idx] = last
+        self.service_count[idx] += serviced
         if serviced.any():
-            e2 = self.e2
-            for e, i in zip(*np.nonzero(serviced), strict=True):
-                self.m[e, i] = min_dwell_samples(float(e2[e, i]), s.V_T, float(self.k[i]), s.Ts)
+            e2 = _norm(self.x_goal - self.xhat[rows])
+            for r, i in zip(*np.nonzero(serviced), strict=True):
+                e = rows[r]
+                self.m[e, i] = min_dwell_samples(float(e2[r, i]), s.V_T, float(self.k[i]), s.Ts)
                 self.lockout_until[e, i] = self.t[e] + self.m[e, i]
-        gap = t - self.last_service
+        gap = t - last
         overdue = (gap > self.n_max) & ~region
         return SampleEvents(
             serviced=serviced, missed=near & ~reach, in_feedback=region,

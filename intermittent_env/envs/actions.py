@@ -62,6 +62,7 @@ class LeaderActions:
         self.keep_in = None if D is None else (np.array(D.lo), np.array(D.hi))
         # station s is the s-th station by name, as in the observation's region slots
         self.stations = np.array([scenario.regions[s].center for s in sorted(scenario.stations)])
+        self._choice = np.empty(0, dtype=np.int64)
         self.reset(1)
         if action_type == "input":
             self.space: spaces.Space = spaces.Box(-1.0, 1.0, (4,), np.float32)
@@ -70,8 +71,13 @@ class LeaderActions:
         else:
             self.space = spaces.MultiDiscrete([N_TARGETS, N_TARGETS])
 
-    def reset(self, n_envs: int) -> None:
-        """Forget the target plans (at an episode's start)."""
+    def reset(self, n_envs: int, envs: np.ndarray | None = None) -> None:
+        """Forget the target plans (at an episode's start): of all ``n_envs`` envs, or only
+        of ``envs`` (a partial reset of a batch of ``n_envs``)."""
+        if envs is not None and self._choice.shape[0] == n_envs:
+            self._step[envs] = self._length[envs] = 0
+            self._choice[envs] = -1
+            return
         H = self.interceptor.horizon
         self._plan = np.zeros((n_envs, 2 * H + Interceptor.STOP_SAMPLES, 4))
         self._step = np.zeros(n_envs, dtype=np.int64)
@@ -88,23 +94,36 @@ class LeaderActions:
 
     def validate(self, action: np.ndarray) -> np.ndarray:
         """One environment's action, checked: shape, finiteness, range (clear errors)."""
+        return self.validate_batch(np.asarray(action)[None], 1, single=True)[0]
+
+    def validate_batch(self, actions: np.ndarray, n_envs: int,
+                       single: bool = False) -> np.ndarray:
+        """A batch of ``n_envs`` actions, checked as :meth:`validate` checks one (target
+        actions as ``int64``, the others as ``float64`` clipped to ``[-1, 1]``)."""
+        shape = (2,) if self.action_type == "target" else self.space.shape
+        a = np.asarray(actions)
+        what = "" if single else f" (a batch of {n_envs})"
         if self.action_type == "target":
-            a = np.asarray(action)
             whole = np.issubdtype(a.dtype, np.integer) or (
                 np.issubdtype(a.dtype, np.floating) and bool(np.isfinite(a).all())
                 and bool(np.all(np.mod(a, 1) == 0)))
-            if a.shape != (2,) or not whole:
-                raise ValueError(f"a target action is two integers (a, b) in [0, {N_TARGETS}), "
-                                 f"got {action!r}")
+            if a.shape != (n_envs, *shape) or not whole:
+                got = actions[0] if single else actions
+                raise ValueError(f"a target action is two integers (a, b) in [0, {N_TARGETS})"
+                                 f"{what}, got {got!r}")
             value = a.astype(np.int64)
             if not np.all((value >= 0) & (value < N_TARGETS)):
-                raise ValueError(f"target action {value.tolist()} is outside [0, {N_TARGETS})")
+                bad = value[0] if single else value
+                raise ValueError(f"target action {bad.tolist()} is outside [0, {N_TARGETS})")
             return value
-        a = np.asarray(action, dtype=float)
-        if a.shape != self.space.shape:
-            raise ValueError(f"leader action must have shape {self.space.shape}, got {a.shape}")
+        a = np.asarray(a, dtype=float)
+        if a.shape != (n_envs, *shape):
+            got = a.shape[1:] if single else a.shape
+            want = shape if single else (n_envs, *shape)
+            raise ValueError(f"leader action must have shape {want}, got {got}")
         if not np.all(np.isfinite(a)):
-            raise ValueError(f"leader action must be finite, got {a.tolist()}")
+            bad = a[0] if single else a
+            raise ValueError(f"leader action must be finite, got {bad.tolist()}")
         return np.minimum(np.maximum(a, -1.0), 1.0)
 
     def inputs(self, sim: Simulation, actions: np.ndarray) -> np.ndarray:

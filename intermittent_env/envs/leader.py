@@ -6,9 +6,10 @@ from typing import Any
 
 import gymnasium as gym
 
-from ..scenarios import Scenario, get_scenario, perturb, random_scenario
+from ..scenarios import Scenario
 from ..simulation import Disturbance
 from .actions import ActionType, LeaderActions
+from .episodes import EpisodeSource
 from .mission import Mission
 from .observations import leader_observation_space
 from .rendering import RenderMixin
@@ -75,7 +76,11 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
     ## Episode End
 
     - Termination (success): every follower is in the feedback region (Algorithm 1 stops).
-    - Truncation: the registered ``max_episode_steps`` (200 samples, 100 s).
+    - Truncation: after the scenario's ``episode_steps`` samples (200, 100 s, for the
+      presets and random scenarios); the ids are also registered with
+      ``max_episode_steps=200`` (Gymnasium's ``TimeLimit``).
+
+    Stepping after the episode ended raises ``RuntimeError``: call ``reset()``.
 
     ## Info
 
@@ -109,11 +114,9 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
-        if start_shift < 0 or disturbance_scale <= 0:
-            raise ValueError("need start_shift >= 0 and disturbance_scale > 0")
-        self.random_scenarios = scenario == "random"
-        self.base_scenario = random_scenario(0) if self.random_scenarios else get_scenario(
-            scenario)
+        self.episodes = EpisodeSource.of(scenario, start_shift, disturbance_scale)
+        self.random_scenarios = self.episodes.random
+        self.base_scenario = self.episodes.base
         self.action_type, self.disturbance = action_type, disturbance
         self.reward_weights = reward_weights
         self.start_shift, self.disturbance_scale = float(start_shift), float(disturbance_scale)
@@ -121,6 +124,7 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
         self.action_space = LeaderActions(self.base_scenario, action_type).space
         self.observation_space = leader_observation_space()
         self.mission = self._mission(self.base_scenario)
+        self._ended = True
 
     def _mission(self, scenario: Scenario) -> Mission:
         return Mission(scenario, 1, self.action_type, self.disturbance, self.reward_weights)
@@ -129,20 +133,13 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
     def scenario(self) -> Scenario:
         return self.mission.scenario
 
-    def _episode_scenario(self) -> Scenario:
-        scenario = (random_scenario(self.np_random) if self.random_scenarios
-                    else self.base_scenario)
-        if self.start_shift > 0 or self.disturbance_scale != 1.0:
-            scenario = perturb(scenario, self.np_random, self.start_shift,
-                               self.disturbance_scale)
-        return scenario
-
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        scenario = self._episode_scenario()
+        scenario, sim_seed = self.episodes.draw(self.np_random)
         if scenario is not self.mission.scenario:
             self.mission = self._mission(scenario)
-        self.mission.reset([int(self.np_random.integers(2**63))])
+        self.mission.reset([sim_seed])
+        self._ended = False
         if self._renderer is not None:
             self._renderer.clear()
         self._record()
@@ -151,10 +148,16 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
     def step(self, action):
         if not hasattr(self.mission, "last_events"):
             raise RuntimeError("call reset() before step()")
+        if self._ended:
+            raise RuntimeError("the episode has ended (terminated or truncated): call reset() "
+                               "before stepping again")
         a = self.mission.actions.validate(action)
         result = self.mission.step(a[None])
+        terminated = bool(result.success[0])
+        truncated = bool(self.mission.sim.t[0] >= self.scenario.episode_steps)
+        self._ended = terminated or truncated
         self._record()
         if self.render_mode == "human":
             self.render()
         return (self.mission.leader_observation()[0], float(result.leader_reward[0]),
-                bool(result.success[0]), False, self.mission.info(0))
+                terminated, truncated, self.mission.info(0))

@@ -7,7 +7,7 @@ same trajectories, rewards and infos for the same seed and actions.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -32,6 +32,13 @@ class StepResult:
     events: SampleEvents
 
 
+def _replace_rows(old: np.ndarray, rows: np.ndarray, new: np.ndarray) -> np.ndarray:
+    """A copy of ``old`` with ``rows`` replaced by ``new``."""
+    out = old.copy()
+    out[rows] = new
+    return out
+
+
 class Mission:
     """A batch of ``n_envs`` missions of one scenario."""
 
@@ -54,37 +61,63 @@ class Mission:
     def n_envs(self) -> int:
         return self.sim.n_envs
 
-    def reset(self, seeds: list[int | None] | None = None) -> SampleEvents:
-        events = self.sim.reset(seeds)
-        self.actions.reset(self.n_envs)
-        for m in self.monitors:
-            m.reset()
-        self.windows.reset()
-        self.since_recharge = np.zeros(self.n_envs, dtype=np.int64)
-        self._spec_penalty = np.zeros(self.n_envs)
-        self._observe_spec()
-        self.last_events = events
-        self.last_terms = {k: np.zeros(self.n_envs) for k in TERMS}
-        self.last_cost = np.zeros(self.n_envs)
-        self.last_input = np.zeros((self.n_envs, 4))
+    def reset(self, seeds: list[int | None] | None = None,
+              envs: np.ndarray | None = None) -> SampleEvents:
+        """Start every env, or only ``envs`` (the others keep their state and their last
+        events, rewards and infos, as a vector env's autoreset needs); ``seeds`` as
+        :meth:`Simulation.reset`. Returns the events of the envs started."""
+        E = self.n_envs
+        if envs is None or not hasattr(self, "last_events"):
+            envs = None
+            self.since_recharge = np.zeros(E, dtype=np.int64)
+            self._spec_penalty = np.zeros(E)
+            self.last_terms = {k: np.zeros(E) for k in TERMS}
+            self.last_cost = np.zeros(E)
+            self.last_input = np.zeros((E, 4))
+        else:
+            envs = np.asarray(envs, dtype=np.int64).reshape(-1)
+        idx = slice(None) if envs is None else envs
+        events = self.sim.reset(seeds, envs)
+        self.actions.reset(E, envs)
+        for e in range(E) if envs is None else envs.tolist():
+            self.monitors[e].reset()
+        self.windows.reset(envs)
+        self.since_recharge[idx] = 0
+        self._spec_penalty[idx] = 0.0
+        self._observe_spec(envs)
+        for v in self.last_terms.values():
+            v[idx] = 0.0
+        self.last_cost[idx] = 0.0
+        self.last_input[idx] = 0.0
+        if envs is None:
+            self.last_events = events
+        else:
+            self.last_events = SampleEvents(**{
+                f.name: _replace_rows(getattr(self.last_events, f.name), envs,
+                                      getattr(events, f.name))
+                for f in fields(SampleEvents)})
         return events
 
-    def _observe_spec(self) -> tuple[np.ndarray, np.ndarray]:
-        """Feed the new sample to the monitors. Returns the invariant windows of ``phi_p``
-        closing violated now and, only if ``phi_p`` has conjuncts that are not bounded
-        invariants, the change of ``min(rho_weak, 0)`` (else zeros), both ``(E,)``."""
-        y0 = self.sim.leader_pos
-        violations = self.windows.update(y0)
-        change = np.zeros(self.n_envs)
-        for e, m in enumerate(self.monitors):
-            m.update({"y0": y0[e]})
+    def _observe_spec(self, envs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Feed the new sample to the monitors (of every env, or of ``envs``). Returns the
+        invariant windows of ``phi_p`` closing violated now and, only if ``phi_p`` has
+        conjuncts that are not bounded invariants, the change of ``min(rho_weak, 0)`` (else
+        zeros), one per env fed."""
+        idx = slice(None) if envs is None else envs
+        rows = range(self.n_envs) if envs is None else envs.tolist()
+        y0 = self.sim.leader_pos[idx]
+        violations = self.windows.update(y0, envs)
+        change = np.zeros(len(y0))
+        for r, e in enumerate(rows):
+            m = self.monitors[e]
+            m.update({"y0": y0[r]})
             if self.windows.rest:
                 penalty = min(m.weak_robustness, 0.0)
-                change[e] = penalty - self._spec_penalty[e]
+                change[r] = penalty - self._spec_penalty[e]
                 self._spec_penalty[e] = penalty
         p = y0[:, None, :]
         charged = ((p >= self._station_lo) & (p <= self._station_hi)).all(axis=2).any(axis=1)
-        self.since_recharge = np.where(charged, 0, self.since_recharge + 1)
+        self.since_recharge[idx] = np.where(charged, 0, self.since_recharge[idx] + 1)
         return violations, change
 
     def step(self, leader_actions: np.ndarray, follower_u: np.ndarray | None = None) -> StepResult:
@@ -121,29 +154,49 @@ class Mission:
     def follower_observations(self) -> np.ndarray:
         return follower_observations(self.sim)
 
-    def info(self, e: int) -> dict:
-        """The info dict of environment ``e`` after the last reset or step."""
-        sim, ev, m = self.sim, self.last_events, self.monitors[e]
+    def infos(self) -> dict:
+        """Every env's info after the last reset or step, as arrays with a leading env axis
+        (per-follower entries ``(E, Q)``; ``reward_terms`` a dict of ``(E,)`` arrays)."""
+        sim, ev = self.sim, self.last_events
+        weak = np.array([m.weak for m in self.monitors])
+        strong = np.array([m.strong for m in self.monitors])
+        rho = np.array([m.weak_robustness for m in self.monitors], dtype=float)
         return {
-            "t": int(sim.t[e]),
-            "services": ev.serviced[e].copy(),
-            "missed_services": ev.missed[e].copy(),
-            "service_count": sim.service_count[e].copy(),
-            "in_feedback": ev.in_feedback[e].copy(),
-            "e1": sim.e1[e],
-            "e2": sim.e2[e],
-            "dwell_slack": sim.dwell_slack[e],
-            "lockout_left": sim.lockout_left[e],
-            "min_dwell": sim.m[e].copy(),
-            "overdue": ev.overdue[e].copy(),
-            "newly_overdue": ev.newly_overdue[e].copy(),
-            "leader_input": self.last_input[e].copy(),
-            "lockout_violations": ev.lockout_violation[e].copy(),
-            "spec_weak": m.weak,
-            "spec_strong": m.strong,
-            "spec_robustness": m.weak_robustness,
-            "since_recharge": int(self.since_recharge[e]),
-            "reward_terms": {k: float(v[e]) for k, v in self.last_terms.items()},
-            "cost": float(self.last_cost[e]),
-            "is_success": bool(ev.in_feedback[e].all()),
+            "t": sim.t.copy(),
+            "services": ev.serviced.copy(),
+            "missed_services": ev.missed.copy(),
+            "service_count": sim.service_count.copy(),
+            "in_feedback": ev.in_feedback.copy(),
+            "e1": sim.e1.copy(),
+            "e2": sim.e2.copy(),
+            "dwell_slack": sim.dwell_slack,
+            "lockout_left": sim.lockout_left,
+            "min_dwell": sim.m.copy(),
+            "overdue": ev.overdue.copy(),
+            "newly_overdue": ev.newly_overdue.copy(),
+            "leader_input": self.last_input.copy(),
+            "lockout_violations": ev.lockout_violation.copy(),
+            "spec_weak": weak,
+            "spec_strong": strong,
+            "spec_robustness": rho,
+            "since_recharge": self.since_recharge.copy(),
+            "reward_terms": {k: v.copy() for k, v in self.last_terms.items()},
+            "cost": self.last_cost.copy(),
+            "is_success": ev.in_feedback.all(axis=1),
         }
+
+    def info(self, e: int) -> dict:
+        """The info dict of environment ``e`` after the last reset or step (entries of
+        :meth:`infos`: scalars as Python numbers, per-follower arrays ``(Q,)``)."""
+        return _row(self.infos(), e)
+
+
+def _row(infos: dict, e: int) -> dict:
+    """Environment ``e``'s entries of batched infos."""
+    out = {}
+    for key, value in infos.items():
+        if isinstance(value, dict):
+            out[key] = _row(value, e)
+        else:
+            out[key] = value[e].item() if value.ndim == 1 else value[e].copy()
+    return out

@@ -1,0 +1,54 @@
+"""Which scenario each episode runs: a fixed one, a perturbed copy, or a random one.
+
+One definition for the single env and the vector env, so that an env seeded alike draws
+the same scenario and the same simulation seed in both.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..scenarios import Scenario, get_scenario, perturb, random_scenario
+
+__all__ = ["EpisodeSource"]
+
+
+@dataclass(frozen=True)
+class EpisodeSource:
+    """The scenario of every episode.
+
+    Attributes:
+        base: the scenario (for ``random``, the one drawn with seed 0, used for spaces).
+        random: a new :func:`random_scenario` at each reset.
+        start_shift: starts shifted by up to this many metres at each reset (``perturb``).
+        disturbance_scale: every ``dbar_i`` scaled by this at each reset.
+    """
+
+    base: Scenario
+    random: bool = False
+    start_shift: float = 0.0
+    disturbance_scale: float = 1.0
+
+    @classmethod
+    def of(cls, scenario: Scenario | str, start_shift: float = 0.0,
+           disturbance_scale: float = 1.0) -> EpisodeSource:
+        """From an env's arguments: a preset name, a file, a ``Scenario`` or ``"random"``."""
+        if start_shift < 0 or disturbance_scale <= 0:
+            raise ValueError("need start_shift >= 0 and disturbance_scale > 0")
+        random = isinstance(scenario, str) and scenario == "random"
+        base = random_scenario(0) if random else get_scenario(scenario)
+        return cls(base, random, float(start_shift), float(disturbance_scale))
+
+    @property
+    def varies(self) -> bool:
+        """Whether episodes may run different scenarios."""
+        return self.random or self.start_shift > 0 or self.disturbance_scale != 1.0
+
+    def draw(self, rng: np.random.Generator) -> tuple[Scenario, int]:
+        """The next episode's scenario and simulation seed, drawn from ``rng``."""
+        scenario = random_scenario(rng) if self.random else self.base
+        if self.start_shift > 0 or self.disturbance_scale != 1.0:
+            scenario = perturb(scenario, rng, self.start_shift, self.disturbance_scale)
+        return scenario, int(rng.integers(2**63))
