@@ -5,7 +5,13 @@ Importing the package registers the Gymnasium ids ``IntermittentMAS-v0`` (paper 
 the PettingZoo parallel env.
 """
 
-from .envs import IntermittentMASEnv, IntermittentMASParallelEnv, RewardWeights, parallel_env
+from .envs import (
+    IntermittentMASEnv,
+    IntermittentMASParallelEnv,
+    IntermittentMASVectorEnv,
+    RewardWeights,
+    parallel_env,
+)
 from .registration import ENV_IDS, register_envs
 from .scenarios import Scenario, get_scenario, paper_scenario, random_scenario
 from .simulation import Simulation
@@ -14,6 +20,7 @@ register_envs()
 
 __version__ = "0.1.0"
 __all__ = [
-    "ENV_IDS", "IntermittentMASEnv", "IntermittentMASParallelEnv", "RewardWeights", "Scenario",
+    "ENV_IDS", "IntermittentMASEnv", "IntermittentMASParallelEnv", "IntermittentMASVectorEnv",
+    "RewardWeights", "Scenario",
     "Simulation", "get_scenario", "paper_scenario", "parallel_env", "random_scenario",
 ]

@@ -1,4 +1,5 @@
-"""Every Gymnasium id, registered in one place, with its time limit."""
+"""Every Gymnasium id, registered in one place, with its time limit and its native vector
+env (``gym.make_vec(id, num_envs, vectorization_mode="vector_entry_point")``)."""
 
 from __future__ import annotations
 
@@ -16,4 +17,5 @@ def register_envs() -> None:
     for env_id, kwargs in ENV_IDS.items():
         if env_id not in registry:
             register(id=env_id, entry_point="intermittent_env.envs.leader:IntermittentMASEnv",
+                     vector_entry_point="intermittent_env.envs.vector:IntermittentMASVectorEnv",
                      max_episode_steps=MAX_EPISODE_STEPS, kwargs=kwargs)

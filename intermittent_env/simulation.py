@@ -40,6 +40,13 @@ Disturbance = Literal["uniform", "worst-case", "zero"]
 DISTURBANCES: tuple[str, ...] = ("uniform", "worst-case", "zero")
 
 
+def _apply(M: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``M x`` for every vector along the last axis of ``x``. Written as an einsum (not
+    ``x @ M.T``, which BLAS may sum in an order that depends on the batch size), so that
+    an env gives bit-identical states alone or in a batch of any size."""
+    return np.einsum("ij,...j->...i", M, x)
+
+
 def _norm(v: np.ndarray) -> np.ndarray:
     """Euclidean norm over the last axis."""
     return np.sqrt(np.einsum("...i,...i->...", v, v))
@@ -222,7 +229,7 @@ class Simulation:
         leader_u = np.minimum(np.maximum(np.asarray(leader_u, float).reshape(E, 4), -bound),
                               bound)
         ld = self.leader_discrete
-        self.x0 = self.x0 @ ld.Ad.T + leader_u @ ld.Bd.T
+        self.x0 = _apply(ld.Ad, self.x0) + _apply(ld.Bd, leader_u)
         if follower_u is None:
             self._step_law()
         else:
@@ -243,7 +250,7 @@ class Simulation:
             for _ in range(self.scenario.substeps):
                 d = self._worst_case(w[..., m:2 * m] - w[..., :m])
                 w = np.einsum("qab,eqb->eqa", self._law_h, w)
-                w[..., :m] += d @ self._gamma_h.T
+                w[..., :m] += _apply(self._gamma_h, d)
         else:
             w = np.einsum("qab,eqb->eqa", self._law_T, w)
             if self.disturbance == "uniform":
@@ -253,16 +260,16 @@ class Simulation:
     def _step_held(self, u: np.ndarray) -> None:
         """Followers holding inputs ``u`` over the sample (ZOH), integrated exactly."""
         fd = self.follower_discrete
-        Bu = u @ self.follower_model.B.T
-        xhat_next = self.xhat @ fd.Ad.T + u @ fd.Bd.T
+        Bu = _apply(self.follower_model.B, u)
+        xhat_next = _apply(fd.Ad, self.xhat) + _apply(fd.Bd, u)
         if self.disturbance == "worst-case":
             xhat = self.xhat.copy()
             for _ in range(self.scenario.substeps):
                 d = self._worst_case(xhat - self.x)
-                self.x = self.x @ self._phi_h.T + (Bu + d) @ self._gamma_h.T
-                xhat = xhat @ self._phi_h.T + Bu @ self._gamma_h.T
+                self.x = _apply(self._phi_h, self.x) + _apply(self._gamma_h, Bu + d)
+                xhat = _apply(self._phi_h, xhat) + _apply(self._gamma_h, Bu)
         else:
-            x = self.x @ self._phi_T.T + Bu @ self._gamma_T.T
+            x = _apply(self._phi_T, self.x) + _apply(self._gamma_T, Bu)
             if self.disturbance == "uniform":
                 x += np.einsum("esqi,sji->eqj", self._uniform(), self._G)
             self.x = x
@@ -278,18 +285,18 @@ class Simulation:
             w[e] = rng.standard_normal((S, Q, kd))
             r[e] = rng.random((S, Q, 1))
         w *= self.dbar[:, None] * r ** (1.0 / kd) / np.linalg.norm(w, axis=-1, keepdims=True)
-        return w @ self.disturbance_basis.T
+        return _apply(self.disturbance_basis, w)
 
     def _worst_case(self, e1: np.ndarray) -> np.ndarray:
         """``d = -dbar e1 / ||e1||`` in the disturbance subspace (so ``e1' = A e1 - d`` grows
         fastest); along the first basis direction while ``e1 = 0``."""
         P = self.disturbance_basis
-        proj = e1 @ P  # (E, Q, kd)
+        proj = _apply(P.T, e1)  # (E, Q, kd)
         norm = np.linalg.norm(proj, axis=-1, keepdims=True)
         first = np.zeros_like(proj)
         first[..., 0] = 1.0
         direction = np.where(norm > 1e-12, proj / np.maximum(norm, 1e-300), first)
-        return -(self.dbar[:, None] * direction) @ P.T
+        return -_apply(P, self.dbar[:, None] * direction)
 
     # ------------------------------------------------------------------ servicing
     def _sample_events(self, envs: np.ndarray | None = None) -> SampleEvents:

@@ -5,8 +5,10 @@ from .leader import IntermittentMASEnv
 from .mission import Mission, StepResult
 from .parallel import IntermittentMASParallelEnv, parallel_env
 from .rewards import RewardWeights
+from .vector import IntermittentMASVectorEnv
 
 __all__ = [
-    "ACTION_TYPES", "IntermittentMASEnv", "IntermittentMASParallelEnv", "LeaderActions",
+    "ACTION_TYPES", "IntermittentMASEnv", "IntermittentMASParallelEnv", "IntermittentMASVectorEnv",
+    "LeaderActions",
     "Mission", "RewardWeights", "StepResult", "parallel_env",
 ]

@@ -1,0 +1,329 @@
+"""Gymnasium vector env over the batch-first engine: many missions, one numpy call a step."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from ..scenarios import MAX_FOLLOWERS, Scenario
+from ..simulation import Disturbance
+from .actions import ActionType, LeaderActions
+from .episodes import EpisodeSource
+from .mission import Mission
+from .observations import leader_observation_space
+from .rendering import Renderer
+from .rewards import RewardWeights
+
+__all__ = ["IntermittentMASVectorEnv"]
+
+_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP,
+          **{m.value: m for m in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)}}
+
+
+class IntermittentMASVectorEnv(VectorEnv):
+    """
+    ## Description
+
+    ``num_envs`` copies of :class:`~intermittent_env.envs.leader.IntermittentMASEnv` (the
+    leader's view, followers on the paper's law (6)) stepped together: one
+    :class:`~intermittent_env.envs.mission.Mission` holds the whole batch when every env
+    runs the same scenario, so a step is a few numpy calls whatever ``num_envs``. With
+    ``scenario="random"``, ``start_shift`` > 0 or ``disturbance_scale`` != 1 every env
+    draws its own scenario at each of its resets (1-6 followers, own regions, ``n_i``,
+    ``m_i``, ``dbar_i`` and spec) and runs in its own mission of one (correct, not batched:
+    about as fast as ``num_envs`` single envs).
+
+    Env ``i`` seeded with ``seed + i`` gives exactly the trajectory, rewards, terminations,
+    truncations and infos of a single env ``gym.make(id)`` seeded with ``seed + i`` and
+    reset as Gymnasium's ``SyncVectorEnv`` resets it.
+
+    ## Action Space
+
+    ``single_action_space`` is the single env's (``action_type``: ``"input"``
+    ``Box(-1, 1, (4,))``, ``"velocity"`` ``Box(-1, 1, (3,))``, ``"target"``
+    ``MultiDiscrete([12, 12])``); ``action_space`` batches it, ``(num_envs, ...)``.
+
+    ## Observation Space
+
+    ``single_observation_space`` is the single env's ``Box(-1000, 1000, (107,), float32)``
+    (padded to 6 followers and 6 regions); ``observation_space`` is ``(num_envs, 107)``.
+
+    ## Rewards
+
+    As the single env (named terms, weighted by ``reward_weights``), ``(num_envs,)``.
+
+    ## Episode End
+
+    Per env. Termination (success): every follower is in the feedback region. Truncation:
+    after the env's scenario's ``episode_steps`` samples, or ``max_episode_steps`` if that
+    is smaller (``gym.make_vec`` passes the registered 200, as ``gym.make``'s TimeLimit).
+
+    ## Autoreset
+
+    ``autoreset_mode="next_step"`` (default, Gymnasium's): the step after an env ended
+    resets it (reward 0, not terminated, not truncated, its reset info) and ignores its
+    action. ``"same_step"``: an env that ends is reset in the same step; its last
+    observation and info are in ``infos["final_obs"]`` and ``infos["final_info"]``.
+    ``metadata["autoreset_mode"]`` tells which.
+
+    ## Info
+
+    The single env's info keys, each an array with a leading env axis and a ``_key`` mask
+    (every env reports every key at every step); per-follower entries are ``(num_envs,
+    Q)``, padded to ``(num_envs, 6)`` when scenarios vary (``follower_mask`` tells which
+    slots hold a follower).
+
+    ## Arguments
+
+    ``gym.make_vec("IntermittentMAS-v0", num_envs=N, vectorization_mode="vector_entry_point",
+    **kwargs)`` or ``IntermittentMASVectorEnv(num_envs, scenario="paper-1",
+    action_type="input", disturbance="uniform", reward_weights=None, start_shift=0.0,
+    disturbance_scale=1.0, max_episode_steps=None, autoreset_mode="next_step",
+    render_mode=None)``; ``render_mode="rgb_array"`` draws env 0.
+
+    ## Version History
+
+    - v0: initial release.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4,
+                "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        scenario: Scenario | str = "paper-1",
+        action_type: ActionType = "input",
+        disturbance: Disturbance = "uniform",
+        reward_weights: RewardWeights | Mapping[str, float] | None = None,
+        start_shift: float = 0.0,
+        disturbance_scale: float = 1.0,
+        max_episode_steps: int | None = None,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        render_mode: str | None = None,
+    ):
+        if not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
+        mode = _MODES.get(getattr(autoreset_mode, "value", autoreset_mode))
+        if mode is None:
+            raise ValueError(f"autoreset_mode must be 'next_step' or 'same_step', "
+                             f"got {autoreset_mode!r}")
+        if max_episode_steps is not None and max_episode_steps < 1:
+            raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps!r}")
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
+        self.autoreset_mode = mode
+        self.num_envs = num_envs
+        self.episodes = EpisodeSource.of(scenario, start_shift, disturbance_scale)
+        self.action_type, self.disturbance = action_type, disturbance
+        self.reward_weights = RewardWeights.coerce(reward_weights)
+        self.max_episode_steps = max_episode_steps
+        self.render_mode = render_mode
+        self.single_action_space = LeaderActions(self.episodes.base, action_type).space
+        self.single_observation_space = leader_observation_space()
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        # one mission for the whole batch, or (scenarios vary) one mission per env
+        self.batched = not self.episodes.varies
+        self.width = self.episodes.base.n_followers if self.batched else MAX_FOLLOWERS
+        if self.batched:
+            self._missions = [self._mission(self.episodes.base, num_envs)]
+        else:
+            self._missions = [self._mission(self.episodes.base, 1) for _ in range(num_envs)]
+        self._rngs = [seeding.np_random()[0] for _ in range(num_envs)]
+        self._ended = np.zeros(num_envs, dtype=bool)
+        self._started = False
+        self._renderer: Renderer | None = None
+
+    def _mission(self, scenario: Scenario, n_envs: int) -> Mission:
+        return Mission(scenario, n_envs, self.action_type, self.disturbance, self.reward_weights)
+
+    # ------------------------------------------------------------------ helpers
+    def _where(self, e: int) -> tuple[Mission, int]:
+        """Env ``e``'s mission and its row there."""
+        return (self._missions[0], e) if self.batched else (self._missions[e], 0)
+
+    def scenario(self, e: int = 0) -> Scenario:
+        """The scenario env ``e`` runs in its current episode."""
+        return self._where(e)[0].scenario
+
+    def _episode_limit(self) -> np.ndarray:
+        if self.batched:
+            limit = np.full(self.num_envs, self.episodes.base.episode_steps)
+        else:
+            limit = np.array([m.scenario.episode_steps for m in self._missions])
+        if self.max_episode_steps is not None:
+            limit = np.minimum(limit, self.max_episode_steps)
+        return limit
+
+    def _start(self, envs: np.ndarray) -> None:
+        """Reset ``envs`` (each draws its scenario and its simulation seed)."""
+        draws = [self.episodes.draw(self._rngs[e]) for e in envs.tolist()]
+        if self.batched:
+            self._missions[0].reset([seed for _, seed in draws], envs)
+        else:
+            for e, (scenario, seed) in zip(envs.tolist(), draws, strict=True):
+                if scenario is not self._missions[e].scenario:
+                    self._missions[e] = self._mission(scenario, 1)
+                self._missions[e].reset([seed])
+        self._ended[envs] = False
+        if self._renderer is not None and 0 in envs:
+            self._renderer.clear()
+
+    def _observations(self) -> np.ndarray:
+        if self.batched:
+            return self._missions[0].leader_observation()
+        return np.concatenate([m.leader_observation() for m in self._missions])
+
+    def _infos(self) -> dict[str, Any]:
+        """Every env's info in Gymnasium's vector layout (``_key`` masks)."""
+        return _with_masks(self._plain_infos(), self.num_envs)
+
+    def _plain_infos(self) -> dict[str, Any]:
+        if self.batched:
+            infos = self._missions[0].infos()
+        else:
+            infos = _stack([_pad(m.infos(), m.sim.Q, self.width) for m in self._missions])
+        present = np.zeros((self.num_envs, self.width), dtype=bool)
+        if self.batched:
+            present[:] = True
+        else:
+            for e, m in enumerate(self._missions):
+                present[e, :m.sim.Q] = True
+        infos["follower_mask"] = present
+        return infos
+
+    # ------------------------------------------------------------------ API
+    def reset(self, *, seed: int | Sequence[int | None] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every env; ``seed`` an int (env ``i`` gets ``seed + i``) or one per env."""
+        if seed is not None:
+            seeds = ([seed + i for i in range(self.num_envs)] if isinstance(seed, int)
+                     else list(seed))
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"need {self.num_envs} seeds, got {len(seeds)}")
+            self._rngs = [self._rngs[e] if s is None else seeding.np_random(s)[0]
+                          for e, s in enumerate(seeds)]
+        self._start(np.arange(self.num_envs))
+        self._started = True
+        self._record()
+        return self._observations(), self._infos()
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                 np.ndarray, dict[str, Any]]:
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        n = self.num_envs
+        restart = np.flatnonzero(self._ended) if self.autoreset_mode is AutoresetMode.NEXT_STEP \
+            else np.empty(0, dtype=np.int64)
+        a = self._missions[0].actions.validate_batch(actions, n)
+        reward = np.zeros(n)
+        success = np.zeros(n, dtype=bool)
+        if self.batched:
+            # ending envs are stepped with the rest (one call) and then restarted
+            result = self._missions[0].step(a)
+            reward[:], success[:] = result.leader_reward, result.success
+        else:
+            skip = set(restart.tolist())
+            for e, m in enumerate(self._missions):
+                if e not in skip:
+                    result = m.step(a[e:e + 1])
+                    reward[e], success[e] = result.leader_reward[0], result.success[0]
+        t = np.concatenate([m.sim.t for m in self._missions])
+        terminated = success
+        truncated = t >= self._episode_limit()
+        extra: dict[str, Any] = {}
+        if self.autoreset_mode is AutoresetMode.SAME_STEP:
+            restart = np.flatnonzero(terminated | truncated)
+            if len(restart):
+                final = {"final_obs": _object_rows(self._observations(), restart, n),
+                         "final_info": self._plain_infos()}
+                extra = _with_masks(final, n, restart)
+        else:
+            reward[restart] = 0.0
+            terminated[restart] = truncated[restart] = False
+        if len(restart):
+            self._start(restart)
+        self._ended = terminated | truncated
+        self._record()
+        infos = self._infos()
+        infos.update(extra)
+        return self._observations(), reward, terminated, truncated, infos
+
+    def render(self) -> np.ndarray | None:
+        """A top view of env 0 (``render_mode="rgb_array"``)."""
+        if self.render_mode is None:
+            import gymnasium as gym
+
+            gym.logger.warn("render() called without a render_mode; pass render_mode=")
+            return None
+        if self._renderer is None:
+            self._record()
+        mission, row = self._where(0)
+        return self._renderer.draw(mission, row)  # type: ignore[union-attr]
+
+    def _record(self) -> None:
+        if self.render_mode is not None and self._started:
+            if self._renderer is None:
+                self._renderer = Renderer(self.render_mode)
+            mission, row = self._where(0)
+            self._renderer.record(mission, row)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+# ---------------------------------------------------------------------- infos
+def _pad(infos: dict, q: int, width: int) -> dict:
+    """Per-follower entries ``(E, q, ...)`` padded with zeros to ``(E, width, ...)``."""
+    out = {}
+    for key, value in infos.items():
+        if key in _PER_FOLLOWER and value.shape[1] != width:
+            padded = np.zeros((value.shape[0], width) + value.shape[2:], dtype=value.dtype)
+            padded[:, :q] = value
+            out[key] = padded
+        else:
+            out[key] = value
+    return out
+
+
+_PER_FOLLOWER = ("services", "missed_services", "service_count", "in_feedback", "e1", "e2",
+                 "dwell_slack", "lockout_left", "min_dwell", "overdue", "newly_overdue",
+                 "lockout_violations")
+
+
+def _stack(parts: list[dict]) -> dict:
+    """Concatenate batched infos along the env axis."""
+    return {key: _stack([p[key] for p in parts]) if isinstance(value, dict)
+            else np.concatenate([p[key] for p in parts]) for key, value in parts[0].items()}
+
+
+def _with_masks(infos: dict, n: int, rows: np.ndarray | None = None) -> dict:
+    """Gymnasium's vector info layout: every key with a ``_key`` mask (all envs, or
+    ``rows``), nested dicts likewise."""
+    mask = np.ones(n, dtype=bool)
+    if rows is not None:
+        mask = np.zeros(n, dtype=bool)
+        mask[rows] = True
+    out: dict[str, Any] = {}
+    for key, value in infos.items():
+        out[key] = _with_masks(value, n, rows) if isinstance(value, dict) else value
+        out[f"_{key}"] = mask.copy()
+    return out
+
+
+def _object_rows(values: Any, rows: np.ndarray, n: int) -> np.ndarray:
+    """An object array of ``n`` with ``values[r]`` at every ``r`` of ``rows``, else None."""
+    out = np.full(n, None, dtype=object)
+    for r in rows.tolist():
+        out[r] = values[r]
+    return out
+
