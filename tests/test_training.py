@@ -3,6 +3,7 @@
 import json
 
 import gymnasium as gym
+import pytest
 from stable_baselines3 import PPO
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
@@ -48,3 +49,53 @@ def test_subprocess_workers_find_the_env_ids(tmp_path):
     result = train(config, 128, seed=1, out=tmp_path / "sub", vec="subproc",
                    progress_bar=False)
     assert result["timesteps"] == 128
+
+
+def test_native_vec_env_matches_dummy_vec_env_over_autoresets():
+    """The SB3 adapter gives what DummyVecEnv over single envs gives: observations, rewards,
+    dones, terminal observations and TimeLimit flags (same seeds, same actions)."""
+    import numpy as np
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from training.native_vec import make_native_vec
+
+    kwargs = {"action_type": "target", "max_episode_steps": 30}
+    native = make_native_vec("IntermittentMAS-v0", 3, seed=4, env_kwargs=kwargs)
+    dummy = make_vec_env(lambda: gym.make("IntermittentMAS-v0", **kwargs), n_envs=3, seed=4)
+    np.testing.assert_array_equal(native.reset(), dummy.reset())
+    rng = np.random.default_rng(0)
+    dones = 0
+    for _ in range(100):
+        actions = rng.integers(0, 12, (3, 2))
+        o1, r1, d1, i1 = native.step(actions)
+        o2, r2, d2, i2 = dummy.step(actions)
+        np.testing.assert_array_equal(o1, o2)
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(d1, d2)
+        for a, b in zip(i1, i2, strict=True):
+            assert a["is_success"] == b["is_success"] and a["cost"] == b["cost"]
+            assert a["TimeLimit.truncated"] == b["TimeLimit.truncated"]
+            assert ("terminal_observation" in a) == ("terminal_observation" in b)
+            if "terminal_observation" in a:
+                np.testing.assert_array_equal(a["terminal_observation"],
+                                              b["terminal_observation"])
+                assert a["episode"]["l"] == b["episode"]["l"] == 30
+                assert a["episode"]["r"] == pytest.approx(b["episode"]["r"], abs=1e-4)
+        dones += int(d1.sum())
+    assert dones == 9  # every env ended 3 times (30-sample episodes)
+    assert native.get_attr("render_mode") == [None] * 3
+    assert [s.name for s in native.get_attr("scenario")] == ["paper-1"] * 3
+    assert [s.name for s in native.env_method("scenario")] == ["paper-1"] * 3
+    assert native.env_is_wrapped(Monitor) == [False] * 3
+
+
+def test_train_through_the_native_vec_env_with_vecnormalize(tmp_path):
+    config = TrainConfig(
+        algo="ppo", env_id="IntermittentMAS-v0", n_envs=4,
+        normalize={"norm_obs": True, "norm_reward": False},
+        env_kwargs={"action_type": "target"}, eval_freq=10_000, eval_episodes=1,
+        checkpoint_freq=10_000, hyperparams={"n_steps": 64, "batch_size": 128, "n_epochs": 2})
+    result = train(config, 512, seed=0, out=tmp_path / "native", progress_bar=False)
+    assert result["timesteps"] == 512 and result["episodes"] == 1
+    assert "vec: native" in (tmp_path / "native" / "config.yaml").read_text()
+    assert (tmp_path / "native" / "vecnormalize.pkl").exists()

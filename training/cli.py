@@ -109,7 +109,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="runs/ppo")
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
-    p.add_argument("--vec", default="subproc", choices=["subproc", "dummy"])
+    p.add_argument("--vec", default=None, choices=["native", "subproc", "dummy"],
+                   help="native: one batched vector env in this process (default for ppo); "
+                        "subproc: one process per env (default otherwise); dummy: single "
+                        "envs in this process")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
 

@@ -26,7 +26,7 @@ import intermittent_env  # noqa: F401  (registers the ids)
 
 log = logging.getLogger(__name__)
 
-__all__ = ["TrainConfig", "load_config", "train", "ALGOS"]
+__all__ = ["TrainConfig", "load_config", "train", "default_vec", "ALGOS", "VEC_KINDS"]
 
 ALGOS = ("ppo", "sac", "td3")
 _TRAINING_KEYS = {"policy", "n_envs", "normalize", "env_kwargs", "eval_freq", "eval_episodes",
@@ -89,10 +89,24 @@ def _algo_class(name: str):
     return {"ppo": PPO, "sac": SAC, "td3": TD3}[name]
 
 
+VEC_KINDS = ("native", "subproc", "dummy")
+
+
+def default_vec(algo: str) -> str:
+    """The native vector env for PPO (on-policy, many envs), subprocesses otherwise."""
+    return "native" if algo == "ppo" else "subproc"
+
+
 def _make_vec(config: TrainConfig, n_envs: int, seed: int, vec: str):
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
+    if vec not in VEC_KINDS:
+        raise ValueError(f"vec must be one of {VEC_KINDS}, got {vec!r}")
+    if vec == "native":
+        from .native_vec import make_native_vec
+
+        return make_native_vec(config.env_id, n_envs, seed, config.env_kwargs)
     cls = SubprocVecEnv if vec == "subproc" and n_envs > 1 else DummyVecEnv
     # "module:id" so that worker processes (forkserver) import the package and its ids
     env_id = config.env_id if ":" in config.env_id else f"intermittent_env:{config.env_id}"
@@ -118,16 +132,20 @@ def _atomic_json(path: Path, data: dict) -> None:
 
 
 def train(config: TrainConfig, timesteps: int, seed: int, out: str | os.PathLike,
-          resume: bool = False, vec: str = "subproc", progress_bar: bool = True) -> dict:
-    """Train (or resume) a run; returns the final evaluation."""
+          resume: bool = False, vec: str | None = None, progress_bar: bool = True) -> dict:
+    """Train (or resume) a run; returns the final evaluation. ``vec``: ``"native"`` (one
+    batched vector env in this process), ``"subproc"`` (one process per env) or
+    ``"dummy"`` (single envs in this process); ``None``: :func:`default_vec`."""
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.vec_env import VecNormalize
 
     out = Path(out)
     (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    vec = default_vec(config.algo) if vec is None else vec
     (out / "config.yaml").write_text(yaml.safe_dump(
-        config.to_dict() | {"timesteps": timesteps, "seed": seed}, sort_keys=False))
+        config.to_dict() | {"timesteps": timesteps, "seed": seed, "vec": vec},
+        sort_keys=False))
     env = _make_vec(config, config.n_envs, seed, vec)
     eval_env = _make_vec(config, 1, seed + 10_000, "dummy")
     checkpoint = _latest_checkpoint(out / "checkpoints") if resume else None
