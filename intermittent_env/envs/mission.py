@@ -11,7 +11,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ..mtl import Monitor
+from ..mtl.batch_monitor import BatchMonitor
 from ..scenarios import Scenario
 from ..simulation import Disturbance, SampleEvents, Simulation
 from .actions import ActionType, LeaderActions
@@ -51,7 +51,7 @@ class Mission:
         self.observe_leader = LeaderObserver(scenario)
         self.weights = RewardWeights.coerce(reward_weights)
         regions = dict(scenario.regions)
-        self.monitors = [Monitor(scenario.phi_p, regions) for _ in range(n_envs)]
+        self.monitor = BatchMonitor(scenario.phi_p, regions, n_envs)
         self.windows = SpecWindows(scenario.phi_p, regions, n_envs)
         boxes = [scenario.regions[s] for s in scenario.stations]
         self._station_lo = np.array([b.lo for b in boxes]).reshape(-1, 3)
@@ -79,8 +79,7 @@ class Mission:
         idx = slice(None) if envs is None else envs
         events = self.sim.reset(seeds, envs)
         self.actions.reset(E, envs)
-        for e in range(E) if envs is None else envs.tolist():
-            self.monitors[e].reset()
+        self.monitor.reset(envs)
         self.windows.reset(envs)
         self.since_recharge[idx] = 0
         self._spec_penalty[idx] = 0.0
@@ -104,17 +103,14 @@ class Mission:
         conjuncts that are not bounded invariants, the change of ``min(rho_weak, 0)`` (else
         zeros), one per env fed."""
         idx = slice(None) if envs is None else envs
-        rows = range(self.n_envs) if envs is None else envs.tolist()
         y0 = self.sim.leader_pos[idx]
         violations = self.windows.update(y0, envs)
+        self.monitor.update({"y0": y0}, envs)
         change = np.zeros(len(y0))
-        for r, e in enumerate(rows):
-            m = self.monitors[e]
-            m.update({"y0": y0[r]})
-            if self.windows.rest:
-                penalty = min(m.weak_robustness, 0.0)
-                change[r] = penalty - self._spec_penalty[e]
-                self._spec_penalty[e] = penalty
+        if self.windows.rest:
+            penalty = np.minimum(self.monitor.weak_robustness[idx], 0.0)
+            change = penalty - self._spec_penalty[idx]
+            self._spec_penalty[idx] = penalty
         p = y0[:, None, :]
         charged = ((p >= self._station_lo) & (p <= self._station_hi)).all(axis=2).any(axis=1)
         self.since_recharge[idx] = np.where(charged, 0, self.since_recharge[idx] + 1)
@@ -158,9 +154,7 @@ class Mission:
         """Every env's info after the last reset or step, as arrays with a leading env axis
         (per-follower entries ``(E, Q)``; ``reward_terms`` a dict of ``(E,)`` arrays)."""
         sim, ev = self.sim, self.last_events
-        weak = np.array([m.weak for m in self.monitors])
-        strong = np.array([m.strong for m in self.monitors])
-        rho = np.array([m.weak_robustness for m in self.monitors], dtype=float)
+        m = self.monitor
         return {
             "t": sim.t.copy(),
             "services": ev.serviced.copy(),
@@ -176,9 +170,9 @@ class Mission:
             "newly_overdue": ev.newly_overdue.copy(),
             "leader_input": self.last_input.copy(),
             "lockout_violations": ev.lockout_violation.copy(),
-            "spec_weak": weak,
-            "spec_strong": strong,
-            "spec_robustness": rho,
+            "spec_weak": m.weak.copy(),
+            "spec_strong": m.strong.copy(),
+            "spec_robustness": m.weak_robustness.copy(),
             "since_recharge": self.since_recharge.copy(),
             "reward_terms": {k: v.copy() for k, v in self.last_terms.items()},
             "cost": self.last_cost.copy(),

@@ -1,0 +1,189 @@
+"""Online monitors of one formula for a batch of traces, stepped together.
+
+``BatchMonitor(phi, regions, n)`` holds the state of ``n`` :class:`~.monitor.Monitor` s as
+arrays and gives exactly their verdicts and robustness (tested against them). Residuals are
+interned as integer ids; at each sample the envs are grouped by (residual, atom truth
+values) for the Boolean residual and by skeleton for the quantitative one, each distinct
+transition is computed once (and cached, as the single monitor does) and the slot programs
+run on the whole group in numpy. Cost per sample: a few numpy calls per *distinct* state,
+not per trace (min, max and negation are exact, so numpy and Python give the same values).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+
+import numpy as np
+
+from .monitor import Monitor, _number_slots
+from .predicates import Box, atom_margin
+from .progression import Rho, step, tail_value
+from .syntax import FALSE, TRUE, Formula, Value
+
+__all__ = ["BatchMonitor"]
+
+BatchProgram = Callable[[np.ndarray, np.ndarray], np.ndarray]  # (slots, margins) -> (k,)
+
+
+def _compile_batch(expr: Rho) -> BatchProgram:
+    """``(slots (k, S), margins (k, A)) -> (k,)`` computing a symbolic robustness."""
+    if not isinstance(expr, tuple):
+        value = float(expr)
+        return lambda slots, margins: np.full(len(margins), value)
+    kind, arg = expr
+    if kind == "slot":
+        return lambda slots, margins: slots[:, arg]
+    if kind == "atom":
+        return lambda slots, margins: margins[:, arg]
+    if kind == "neg":
+        inner = _compile_batch(arg)
+        return lambda slots, margins: -inner(slots, margins)
+    op = np.minimum if kind == "min" else np.maximum
+    slot_ids = [a[1] for a in arg if isinstance(a, tuple) and a[0] == "slot"]
+    atom_ids = [a[1] for a in arg if isinstance(a, tuple) and a[0] == "atom"]
+    others = [_compile_batch(a) for a in arg
+              if not (isinstance(a, tuple) and a[0] in ("slot", "atom"))]
+
+    def program(slots: np.ndarray, margins: np.ndarray) -> np.ndarray:
+        parts = [f(slots, margins) for f in others]
+        if slot_ids:
+            parts.append(op.reduce(slots[:, slot_ids], axis=1))
+        if atom_ids:
+            parts.append(op.reduce(margins[:, atom_ids], axis=1))
+        return parts[0] if len(parts) == 1 else op.reduce(parts)
+
+    return program
+
+
+class BatchMonitor:
+    """``n`` online monitors of ``phi`` (at t = 0), one per trace, as arrays ``(n,)``:
+    :attr:`strong`, :attr:`weak`, :attr:`strong_robustness`, :attr:`weak_robustness`."""
+
+    def __init__(self, phi: Formula, regions: Mapping[str, Box] | None, n: int):
+        self._one = Monitor(phi, regions)  # atoms, box table, the single monitor's rules
+        self.phi, self.regions, self.n = phi, regions, n
+        self._ids: dict[Formula, int] = {}
+        self._formulas: list[Formula] = []
+        self._boolean: dict[tuple[int, tuple[bool, ...]], tuple[int, bool, bool]] = {}
+        self._quantitative: dict[int, tuple[int, list[BatchProgram], BatchProgram,
+                                            BatchProgram]] = {}
+        self._root = self._intern(phi)
+        start = (tail_value(phi, "strong") > 0, tail_value(phi, "weak") > 0,
+                 float(tail_value(phi, "strong", boolean=False)),
+                 float(tail_value(phi, "weak", boolean=False)))
+        self._start = start
+        self.t = np.zeros(n, dtype=np.int64)
+        self._residual = np.full(n, self._root, dtype=np.int64)
+        self._skeleton = np.full(n, self._root, dtype=np.int64)
+        self._slots = np.zeros((n, 0))
+        self.strong = np.full(n, start[0])
+        self.weak = np.full(n, start[1])
+        self.strong_robustness = np.full(n, start[2])
+        self.weak_robustness = np.full(n, start[3])
+
+    def _intern(self, phi: Formula) -> int:
+        i = self._ids.get(phi)
+        if i is None:
+            i = self._ids[phi] = len(self._formulas)
+            self._formulas.append(phi)
+        return i
+
+    def reset(self, envs: np.ndarray | None = None) -> None:
+        """Forget every sample of every trace, or of ``envs`` only."""
+        idx = slice(None) if envs is None else envs
+        self.t[idx] = 0
+        self._residual[idx] = self._skeleton[idx] = self._root
+        self.strong[idx], self.weak[idx] = self._start[0], self._start[1]
+        self.strong_robustness[idx], self.weak_robustness[idx] = self._start[2:]
+
+    def margins(self, sample: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Every atom's robustness for a batch of samples (signal -> ``(k, ...)``),
+        ``(k, n_atoms)``."""
+        arrays = {}
+        for name, value in sample.items():
+            arr = np.asarray(value, dtype=float)
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"sample values of {name!r} must be finite")
+            arrays[name] = arr
+        one = self._one
+        k = len(next(iter(arrays.values())))
+        if not one._atoms:
+            return np.zeros((k, 0))
+        if one._boxes is not None and set(arrays) == {one._boxes[0]}:
+            p = arrays[one._boxes[0]][:, None, :]
+            return np.minimum(p - one._boxes[1], one._boxes[2] - p).min(axis=2)
+        return np.stack([atom_margin(a, arrays, self.regions) for a in one._atoms], axis=1)
+
+    def update(self, sample: Mapping[str, np.ndarray], envs: np.ndarray | None = None) -> None:
+        """Consume one sample of every trace (signal -> ``(n, ...)``), or of ``envs`` only
+        (signal -> ``(len(envs), ...)``)."""
+        rows = np.arange(self.n) if envs is None else np.asarray(envs, dtype=np.int64)
+        values = self.margins(sample)
+        truth = np.where(self._one._strict, values > 0, values >= 0)
+        self._step_boolean(rows, truth)
+        self._step_quantitative(rows, values)
+        self.t[rows] += 1
+
+    def _step_boolean(self, rows: np.ndarray, truth: np.ndarray) -> None:
+        keys = np.column_stack([self._residual[rows], truth.astype(np.int64)])
+        unique, inverse = np.unique(keys, axis=0, return_inverse=True)
+        nxt = np.empty(len(unique), dtype=np.int64)
+        strong = np.empty(len(unique), dtype=bool)
+        weak = np.empty(len(unique), dtype=bool)
+        index = self._one._index
+        for u, key in enumerate(unique.tolist()):
+            state, bits = key[0], tuple(bool(b) for b in key[1:])
+            hit = self._boolean.get((state, bits))
+            if hit is None:
+                residual = step(self._formulas[state],
+                                lambda a, bits=bits: TRUE if bits[index[a]] else FALSE)
+                hit = (self._intern(residual), tail_value(residual, "strong") > 0,
+                       tail_value(residual, "weak") > 0)
+                self._cache(self._boolean, (state, bits), hit)
+            nxt[u], strong[u], weak[u] = hit
+        inverse = inverse.reshape(-1)
+        self._residual[rows] = nxt[inverse]
+        self.strong[rows], self.weak[rows] = strong[inverse], weak[inverse]
+
+    def _transition(self, skeleton: int):
+        hit = self._quantitative.get(skeleton)
+        if hit is None:
+            index = self._one._index
+            symbolic = step(self._formulas[skeleton],
+                            lambda a: Value(("atom", index[a])))  # type: ignore[arg-type]
+            exprs: dict[Rho, int] = {}
+            nxt = _number_slots(symbolic, exprs)
+            programs = [_compile_batch(e) for e in sorted(exprs, key=exprs.__getitem__)]
+            hit = (self._intern(nxt), programs,
+                   _compile_batch(tail_value(nxt, "strong", boolean=False)),
+                   _compile_batch(tail_value(nxt, "weak", boolean=False)))
+            self._cache(self._quantitative, skeleton, hit)
+        return hit
+
+    def _step_quantitative(self, rows: np.ndarray, margins: np.ndarray) -> None:
+        skeletons = self._skeleton[rows]
+        groups = [(s, np.flatnonzero(skeletons == s)) for s in np.unique(skeletons).tolist()]
+        hits = [self._transition(s) for s, _ in groups]
+        width = max([len(h[1]) for h in hits] + [self._slots.shape[1]])
+        if width > self._slots.shape[1]:
+            grown = np.zeros((self.n, width))
+            grown[:, :self._slots.shape[1]] = self._slots
+            self._slots = grown
+        new = np.zeros((len(rows), width))
+        old = self._slots[rows]
+        for (_, members), (nxt, programs, strong, weak) in zip(groups, hits, strict=True):
+            slots, m = old[members], margins[members]
+            out = new[members]
+            for j, program in enumerate(programs):
+                out[:, j] = program(slots, m)
+            new[members] = out
+            r = rows[members]
+            self._skeleton[r] = nxt
+            self.strong_robustness[r] = strong(out, m)
+            self.weak_robustness[r] = weak(out, m)
+        self._slots[rows] = new
+
+    def _cache(self, table: dict, key, value) -> None:
+        if len(table) >= Monitor.max_cached_transitions:
+            table.clear()
+        table[key] = value

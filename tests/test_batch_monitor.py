@@ -1,0 +1,62 @@
+"""The batched online monitor gives exactly the single monitors' verdicts and robustness."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from intermittent_env.mtl import Monitor
+from intermittent_env.mtl.batch_monitor import BatchMonitor
+from intermittent_env.scenarios import get_scenario, random_scenario
+
+from .mtl_random import REGIONS, random_formula, random_trace
+
+
+def _assert_same(batch, monitors):
+    assert batch.strong.tolist() == [m.strong for m in monitors]
+    assert batch.weak.tolist() == [m.weak for m in monitors]
+    assert batch.strong_robustness.tolist() == [m.strong_robustness for m in monitors]
+    assert batch.weak_robustness.tolist() == [m.weak_robustness for m in monitors]
+
+
+@settings(max_examples=120, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 14))
+def test_batch_monitor_equals_single_monitors(seed, length):
+    """Five traces of a random formula, fed together, some skipped at some samples and
+    some restarted: every verdict and robustness equals a single monitor's, exactly."""
+    rng = np.random.default_rng(seed)
+    phi = random_formula(rng)
+    n = 5
+    traces = [random_trace(rng, length) for _ in range(n)]
+    batch = BatchMonitor(phi, REGIONS, n)
+    monitors = [Monitor(phi, REGIONS) for _ in range(n)]
+    _assert_same(batch, monitors)
+    pos = [0] * n
+    for _ in range(length):
+        envs = np.flatnonzero(rng.random(n) < 0.8)
+        if rng.random() < 0.15:
+            restart = np.array([int(rng.integers(n))])
+            batch.reset(restart)
+            monitors[restart[0]].reset()
+        sample = {k: np.stack([traces[e][k][pos[e] % length] for e in envs])
+                  for k in traces[0]} if len(envs) else None
+        if sample is not None:
+            batch.update(sample, envs)
+            for e in envs.tolist():
+                monitors[e].update({k: v[pos[e] % length] for k, v in traces[e].items()})
+                pos[e] += 1
+        _assert_same(batch, monitors)
+
+
+def test_batch_monitor_on_the_mission_specs():
+    rng = np.random.default_rng(0)
+    for scenario in [get_scenario("paper-1"), get_scenario("paper-2"), random_scenario(3)]:
+        regions = dict(scenario.regions)
+        batch = BatchMonitor(scenario.phi_p, regions, 64)
+        monitors = [Monitor(scenario.phi_p, regions) for _ in range(64)]
+        y = np.cumsum(rng.normal(0, 5, (100, 64, 3)), axis=0) * [1, 1, 0.2] + [0, 0, 6]
+        for sample in y:
+            batch.update({"y0": sample})
+            for m, p in zip(monitors, sample, strict=True):
+                m.update({"y0": p})
+            _assert_same(batch, monitors)
+        assert not batch.weak.all() and np.isfinite(batch.weak_robustness).any()
