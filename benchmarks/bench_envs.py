@@ -1,10 +1,13 @@
-"""Environment throughput: our Gymnasium and PettingZoo envs vs MPE2's simple_spread_v3
-(parallel, N = 3, continuous actions), in the same run.
+"""Environment throughput against MPE2's simple_spread_v4 (parallel, N = 3, continuous
+actions), measured in the same run.
 
-    python benchmarks/bench_envs.py [--steps 5000]
+    python benchmarks/bench_envs.py [--steps 5000] [--num-envs 1024] [--vec-steps 200]
 
-Random actions, drawn before the timed loop for every env alike (so the figure is the
-env's, not the action spaces' sampling); resets are counted inside the timed loop.
+Single envs: random actions, drawn before the timed loop for every env alike (the figure is
+the env's, not the action space's sampling); resets are counted inside the timed loop.
+Native vector env (``gym.make_vec(..., vectorization_mode="vector_entry_point")``):
+env-steps per second (``num_envs`` x steps / wall time), autoresets included. Rounds are
+interleaved so that load changes hit every case alike; the best round is kept.
 """
 
 from __future__ import annotations
@@ -15,8 +18,10 @@ import time
 import gymnasium as gym
 import numpy as np
 
-import intermittent_env
+import intermittent_env  # noqa: F401  (registers the ids)
 from intermittent_env import parallel_env
+
+PEER = "mpe2 simple_spread_v4 (parallel, 3 agents)"
 
 
 def gym_steps_per_second(env_id: str, steps: int, action_type: str) -> float:
@@ -48,17 +53,33 @@ def parallel_steps_per_second(make, steps: int) -> float:
     return steps / (time.perf_counter() - t)
 
 
+def vector_env_steps_per_second(env_id: str, num_envs: int, steps: int,
+                                action_type: str) -> float:
+    env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
+                       action_type=action_type)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(min(steps, 50))]
+    t = time.perf_counter()
+    for k in range(steps):
+        env.step(actions[k % len(actions)])
+    return num_envs * steps / (time.perf_counter() - t)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=5000)
+    ap.add_argument("--steps", type=int, default=5000, help="steps of each single env")
+    ap.add_argument("--num-envs", type=int, default=1024, help="envs of the vector env")
+    ap.add_argument("--vec-steps", type=int, default=200,
+                    help="vector steps (paper scenarios; random scenarios run a tenth)")
     ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds; best is kept")
     args = ap.parse_args()
-    from mpe2 import simple_spread_v3
+    from mpe2 import simple_spread_v4
 
-    n = args.steps
+    n, E, V = args.steps, args.num_envs, args.vec_steps
     cases = {
-        "mpe2 simple_spread_v3 (parallel, 3 agents)": lambda: parallel_steps_per_second(
-            lambda: simple_spread_v3.parallel_env(N=3, continuous_actions=True), n),
+        PEER: lambda: parallel_steps_per_second(
+            lambda: simple_spread_v4.parallel_env(N=3, continuous_actions=True), n),
         "IntermittentMAS-v0 (gymnasium, input)": lambda: gym_steps_per_second(
             "IntermittentMAS-v0", n, "input"),
         "IntermittentMAS-v0 (gymnasium, target)": lambda: gym_steps_per_second(
@@ -67,16 +88,24 @@ def main() -> None:
             "IntermittentMAS-Scenario2-v0", n, "input"),
         "intermittent parallel_env (4 agents, input)": lambda: parallel_steps_per_second(
             lambda: parallel_env(), n),
+        f"native vector, {E} envs, paper-1, input": lambda: vector_env_steps_per_second(
+            "IntermittentMAS-v0", E, V, "input"),
+        f"native vector, {E} envs, paper-1, target": lambda: vector_env_steps_per_second(
+            "IntermittentMAS-v0", E, V, "target"),
+        f"native vector, {E} envs, random, input": lambda: vector_env_steps_per_second(
+            "IntermittentMAS-Random-v0", E, max(1, V // 10), "input"),
+        f"native vector, {E} envs, random, target": lambda: vector_env_steps_per_second(
+            "IntermittentMAS-Random-v0", E, max(1, V // 10), "target"),
     }
     best = dict.fromkeys(cases, 0.0)
     for _ in range(args.repeats):  # interleaved, so load changes hit every case alike
         for name, run in cases.items():
             best[name] = max(best[name], run())
-    peer = best["mpe2 simple_spread_v3 (parallel, 3 agents)"]
-    print(f"steps per second, best of {args.repeats} interleaved rounds of {n} random steps")
+    peer = best[PEER]
+    print(f"(env-)steps per second, best of {args.repeats} interleaved rounds; single envs: "
+          f"{n} random steps, vector env: {E} envs x {V} steps ({max(1, V // 10)} random)")
     for name, sps in best.items():
-        print(f"{name:<50} {sps:>9.0f}  {sps / peer:>5.2f}x simple_spread")
-    _ = intermittent_env
+        print(f"{name:<50} {sps:>10.0f}  {sps / peer:>7.2f}x simple_spread")
 
 
 if __name__ == "__main__":

@@ -17,11 +17,21 @@ def test_invariants_split_the_paper_specs():
     assert len(bodies) == 1 and [str(r) for r in rest] == [str(parse("F in(y0, G1)"))]
 
 
-@pytest.mark.parametrize("scenario", ["paper-1", "paper-2"])
-def test_windows_count_every_violated_window_of_the_offline_signal(scenario):
+NESTED = ("G F[0,4] G[1,2] (in(y0, G1) | in(y0, E)) & G (in(y0, D) | F[1,3] in(y0, E))"
+          " & !F (G[0,2] in(y0, E) & F[1,2] !in(y0, D))")
+
+
+@pytest.mark.parametrize("scenario,spec", [("paper-1", None), ("paper-2", None),
+                                           ("paper-2", NESTED)])
+def test_windows_count_every_violated_window_of_the_offline_signal(scenario, spec):
     """Over a random walk, the windows reported violated at sample t are exactly the bodies
-    whose offline (strong) robustness at t - L is negative; none is missed or repeated."""
+    whose offline (strong) robustness at t - L is negative; none is missed or repeated
+    (also for nested windows)."""
     s = get_scenario(scenario)
+    if spec is not None:
+        from dataclasses import replace
+
+        s = replace(s, spec=spec)
     regions = dict(s.regions)
     rng = np.random.default_rng(1)
     T = 120

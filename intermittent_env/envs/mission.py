@@ -104,8 +104,9 @@ class Mission:
         zeros), one per env fed."""
         idx = slice(None) if envs is None else envs
         y0 = self.sim.leader_pos[idx]
-        violations = self.windows.update(y0, envs)
-        self.monitor.update({"y0": y0}, envs)
+        margins = self.monitor.atoms({"y0": y0})  # every atom once: monitor and windows
+        violations = self.windows.update(y0, envs, margins)
+        self.monitor.update(None, envs, margins)
         change = np.zeros(len(y0))
         if self.windows.rest:
             penalty = np.minimum(self.monitor.weak_robustness[idx], 0.0)
@@ -153,36 +154,43 @@ class Mission:
     def infos(self) -> dict:
         """Every env's info after the last reset or step, as arrays with a leading env axis
         (per-follower entries ``(E, Q)``; ``reward_terms`` a dict of ``(E,)`` arrays)."""
-        sim, ev = self.sim, self.last_events
-        m = self.monitor
-        return {
-            "t": sim.t.copy(),
-            "services": ev.serviced.copy(),
-            "missed_services": ev.missed.copy(),
-            "service_count": sim.service_count.copy(),
-            "in_feedback": ev.in_feedback.copy(),
-            "e1": sim.e1.copy(),
-            "e2": sim.e2.copy(),
-            "dwell_slack": sim.dwell_slack,
-            "lockout_left": sim.lockout_left,
-            "min_dwell": sim.m.copy(),
-            "overdue": ev.overdue.copy(),
-            "newly_overdue": ev.newly_overdue.copy(),
-            "leader_input": self.last_input.copy(),
-            "lockout_violations": ev.lockout_violation.copy(),
-            "spec_weak": m.weak.copy(),
-            "spec_strong": m.strong.copy(),
-            "spec_robustness": m.weak_robustness.copy(),
-            "since_recharge": self.since_recharge.copy(),
-            "reward_terms": {k: v.copy() for k, v in self.last_terms.items()},
-            "cost": self.last_cost.copy(),
-            "is_success": ev.in_feedback.all(axis=1),
-        }
+        return _copy(self._info_views())
 
     def info(self, e: int) -> dict:
         """The info dict of environment ``e`` after the last reset or step (entries of
         :meth:`infos`: scalars as Python numbers, per-follower arrays ``(Q,)``)."""
-        return _row(self.infos(), e)
+        return _row(self._info_views(), e)
+
+    def _info_views(self) -> dict:
+        """The entries of :meth:`infos`, some of them views of the live state."""
+        sim, ev, m = self.sim, self.last_events, self.monitor
+        return {
+            "t": sim.t,
+            "services": ev.serviced,
+            "missed_services": ev.missed,
+            "service_count": sim.service_count,
+            "in_feedback": ev.in_feedback,
+            "e1": sim.e1,
+            "e2": sim.e2,
+            "dwell_slack": sim.dwell_slack,
+            "lockout_left": sim.lockout_left,
+            "min_dwell": sim.m,
+            "overdue": ev.overdue,
+            "newly_overdue": ev.newly_overdue,
+            "leader_input": self.last_input,
+            "lockout_violations": ev.lockout_violation,
+            "spec_weak": m.weak,
+            "spec_strong": m.strong,
+            "spec_robustness": m.weak_robustness,
+            "since_recharge": self.since_recharge,
+            "reward_terms": self.last_terms,
+            "cost": self.last_cost,
+            "is_success": ev.in_feedback.all(axis=1),
+        }
+
+
+def _copy(infos: dict) -> dict:
+    return {k: _copy(v) if isinstance(v, dict) else v.copy() for k, v in infos.items()}
 
 
 def _row(infos: dict, e: int) -> dict:

@@ -27,55 +27,63 @@ from ..mtl import (
     necessary_length,
     robustness,
 )
-from ..mtl.predicates import atom_margin, is_atom
+from ..mtl.batch_monitor import AtomTable
+from ..mtl.predicates import is_atom
 
 __all__ = ["invariants", "SpecWindows"]
 
-Signal = Callable[[np.ndarray], np.ndarray]
+Signal = Callable[[np.ndarray, np.ndarray, int], np.ndarray]
 
 
-def _batch_window(values: np.ndarray, tail: float, lo: int, hi: float,
-                  op: np.ufunc) -> np.ndarray:
-    """:func:`~intermittent_env.mtl.windows.window` over the last axis of ``(k, n)``."""
-    n = values.shape[1]
+def _batch_window(inner: Callable[[int], np.ndarray], n: int, need: int, tail: float,
+                  lo: int, hi: float, op: np.ufunc) -> np.ndarray:
+    """:func:`~intermittent_env.mtl.windows.window` over the last axis, at the first
+    ``need`` of ``n`` samples: ``out[:, j] = op(values[:, j + lo : j + hi + 1])``, ``tail``
+    past sample ``n``; ``inner(m)`` gives the first ``m`` samples of ``values``."""
     a, b = min(lo, n), int(min(hi, n))
-    ext = np.concatenate([values, np.full((values.shape[0], b + 1), tail)], axis=1)
-    view = np.lib.stride_tricks.sliding_window_view(ext[:, a:], b - a + 1, axis=1)
-    return op.reduce(view, axis=2)[:, :n]
+    m = min(n, need + b)
+    values = inner(m)
+    ext = np.concatenate([values, np.full((values.shape[0], need + b - m + 1), tail)], axis=1)
+    if need == 1:
+        return op.reduce(ext[:, a:b + 1], axis=1)[:, None]
+    return np.stack([op.reduce(ext[:, j + a:j + b + 1], axis=1) for j in range(need)], axis=1)
 
 
-def _window_signal(phi: Formula, regions: Mapping[str, Box]) -> Signal:
-    """A closure giving ``phi``'s robustness at every sample of a batch of window traces of
-    the leader position, ``(k, n, 3) -> (k, n)``.
+def _window_signal(phi: Formula, regions: Mapping[str, Box],
+                   index: Mapping[Formula, int]) -> Signal:
+    """A closure giving ``phi``'s robustness at the first ``need`` samples of a batch of
+    windows, ``(margins (k, n, n_atoms), positions (k, n, 3), need) -> (k, need)``:
+    ``margins`` hold every atom's robustness (in ``index``'s order) at every sample,
+    ``positions`` the leader's.
 
     Exact wherever the window covers what a sample needs (sample 0 of a window of
     ``necessary_length + 1`` samples, the only value used); nested windows past the end are
     filled with the empty min/max (as the library's sliding ``window``). Until falls back to
-    the library (sample 0 only, one window at a time)."""
+    the library on the positions (sample 0 only, one window at a time)."""
     if is_atom(phi):
-        def atom(traces: np.ndarray) -> np.ndarray:
-            k, n = traces.shape[:2]
-            return atom_margin(phi, {"y0": traces.reshape(k * n, -1)}, regions).reshape(k, n)
-
-        return atom
+        column = index[phi]
+        return lambda margins, positions, need: margins[:, :need, column]
     if isinstance(phi, Const):
         value = np.inf if phi.value else -np.inf
-        return lambda traces: np.full(traces.shape[:2], value)
+        return lambda margins, positions, need: np.full((len(margins), need), value)
     if isinstance(phi, Not):
-        inner = _window_signal(phi.child, regions)
-        return lambda traces: -inner(traces)
+        inner = _window_signal(phi.child, regions, index)
+        return lambda margins, positions, need: -inner(margins, positions, need)
     if isinstance(phi, (And, Or)):
-        parts = [_window_signal(a, regions) for a in phi.args]
+        parts = [_window_signal(a, regions, index) for a in phi.args]
         reduce = np.minimum if isinstance(phi, And) else np.maximum
-        return lambda traces: reduce.reduce([p(traces) for p in parts])
+        return lambda margins, positions, need: reduce.reduce(
+            [p(margins, positions, need) for p in parts])
     if isinstance(phi, (Always, Eventually)) and np.isfinite(phi.hi):
-        inner = _window_signal(phi.child, regions)
+        inner = _window_signal(phi.child, regions, index)
         op, empty = (np.minimum, np.inf) if isinstance(phi, Always) else (np.maximum, -np.inf)
-        return lambda traces: _batch_window(inner(traces), empty, phi.lo, phi.hi, op)
+        return lambda margins, positions, need: _batch_window(
+            lambda m: inner(margins, positions, m), margins.shape[1], need, empty, phi.lo,
+            phi.hi, op)
 
-    def fallback(traces: np.ndarray) -> np.ndarray:
-        out = np.full(traces.shape[:2], np.nan)
-        for r, trace in enumerate(traces):
+    def fallback(margins: np.ndarray, positions: np.ndarray, need: int) -> np.ndarray:
+        out = np.full((len(margins), need), np.nan)
+        for r, trace in enumerate(positions):
             out[r, 0] = robustness(phi, {"y0": trace}, 0, "strong", regions)
         return out
 
@@ -104,37 +112,48 @@ def invariants(phi: Formula) -> tuple[list[tuple[Formula, int]], list[Formula]]:
 class SpecWindows:
     """Which invariants of ``phi`` the window closing at each sample violates, per env.
 
-    The last ``span`` leader positions of every env are kept in one array ``(E, span, 3)``
-    and every body is evaluated for all envs whose window closes, in one batched call."""
+    The last ``span`` samples of every env (each atom's robustness, and the leader
+    position) are kept in arrays ``(E, span, ...)``, so every body is evaluated for all envs
+    whose window closes in one batched call, and every atom once per sample."""
 
     def __init__(self, phi: Formula, regions: Mapping[str, Box], n_envs: int):
         self.bodies, self.rest = invariants(phi)
         self.regions = dict(regions)
-        self._signals = [_window_signal(body, self.regions) for body, _ in self.bodies]
+        self.atoms = AtomTable(phi, self.regions)
+        self._signals = [_window_signal(body, self.regions, self.atoms.index)
+                         for body, _ in self.bodies]
         self.span = max((length for _, length in self.bodies), default=0) + 1
         self.n_envs = n_envs
-        self._history = np.zeros((n_envs, self.span, 3))
+        self._margins = np.zeros((n_envs, self.span, len(self.atoms.atoms)))
+        self._positions = np.zeros((n_envs, self.span, 3))
         self._count = np.zeros(n_envs, dtype=np.int64)
 
     def reset(self, envs: np.ndarray | None = None) -> None:
         """Forget the samples of every env, or of ``envs`` only."""
         self._count[slice(None) if envs is None else envs] = 0
 
-    def update(self, y0: np.ndarray, envs: np.ndarray | None = None) -> np.ndarray:
-        """Feed the leader positions ``(E, 3)`` (or ``(len(envs), 3)`` for ``envs`` only);
-        returns the number of invariants violated by a window that closes at this sample,
-        one per env fed."""
+    def update(self, y0: np.ndarray, envs: np.ndarray | None = None,
+               margins: np.ndarray | None = None) -> np.ndarray:
+        """Feed the leader positions ``(E, 3)`` (or ``(len(envs), 3)`` for ``envs`` only)
+        and, if known, the atoms' margins there (:attr:`atoms`); returns the number of
+        invariants violated by a window that closes at this sample, one per env fed."""
         idx = slice(None) if envs is None else envs
-        history = self._history[idx]
-        history[:, :-1] = history[:, 1:]
-        history[:, -1] = y0
-        self._history[idx] = history
+        if margins is None:
+            margins = self.atoms({"y0": y0})
+        histories = []
+        for history, new in ((self._margins, margins), (self._positions, y0)):
+            h = history[idx]
+            h[:, :-1] = h[:, 1:]
+            h[:, -1] = new
+            history[idx] = h
+            histories.append(h)
         count = self._count[idx] + 1
         self._count[idx] = count
         violated = np.zeros(len(count))
         for signal, (_, length) in zip(self._signals, self.bodies, strict=True):
             rows = np.flatnonzero(count > length)
             if len(rows):
-                traces = history[rows, self.span - length - 1:]
-                violated[rows] += signal(traces)[:, 0] < 0
+                first = self.span - length - 1
+                value = signal(histories[0][rows, first:], histories[1][rows, first:], 1)
+                violated[rows] += value[:, 0] < 0
         return violated

@@ -15,12 +15,12 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from .monitor import Monitor, _number_slots
+from .monitor import Monitor, _compile, _number_slots
 from .predicates import Box, atom_margin
 from .progression import Rho, step, tail_value
 from .syntax import FALSE, TRUE, Formula, Value
 
-__all__ = ["BatchMonitor"]
+__all__ = ["AtomTable", "BatchMonitor"]
 
 BatchProgram = Callable[[np.ndarray, np.ndarray], np.ndarray]  # (slots, margins) -> (k,)
 
@@ -55,18 +55,44 @@ def _compile_batch(expr: Rho) -> BatchProgram:
     return program
 
 
+class AtomTable:
+    """The atoms of a formula (in :class:`~.monitor.Monitor`'s order) and their robustness
+    for a batch of samples, in one numpy call when every atom is ``in(signal, box)``."""
+
+    def __init__(self, phi: Formula, regions: Mapping[str, Box] | None):
+        one = Monitor(phi, regions)
+        self.atoms, self.index, self.strict = one._atoms, one._index, one._strict
+        self._boxes, self.regions = one._boxes, regions
+
+    def __call__(self, sample: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Signal -> ``(k, ...)`` values; returns ``(k, n_atoms)``."""
+        arrays = {}
+        for name, value in sample.items():
+            arr = np.asarray(value, dtype=float)
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"sample values of {name!r} must be finite")
+            arrays[name] = arr
+        k = len(next(iter(arrays.values())))
+        if not self.atoms:
+            return np.zeros((k, 0))
+        if self._boxes is not None and set(arrays) == {self._boxes[0]}:
+            p = arrays[self._boxes[0]][:, None, :]
+            return np.minimum(p - self._boxes[1], self._boxes[2] - p).min(axis=2)
+        return np.stack([atom_margin(a, arrays, self.regions) for a in self.atoms], axis=1)
+
+
 class BatchMonitor:
     """``n`` online monitors of ``phi`` (at t = 0), one per trace, as arrays ``(n,)``:
     :attr:`strong`, :attr:`weak`, :attr:`strong_robustness`, :attr:`weak_robustness`."""
 
     def __init__(self, phi: Formula, regions: Mapping[str, Box] | None, n: int):
-        self._one = Monitor(phi, regions)  # atoms, box table, the single monitor's rules
+        self.atoms = AtomTable(phi, regions)
         self.phi, self.regions, self.n = phi, regions, n
         self._ids: dict[Formula, int] = {}
         self._formulas: list[Formula] = []
         self._boolean: dict[tuple[int, tuple[bool, ...]], tuple[int, bool, bool]] = {}
-        self._quantitative: dict[int, tuple[int, list[BatchProgram], BatchProgram,
-                                            BatchProgram]] = {}
+        # skeleton -> (next skeleton, batched programs, the single monitor's programs)
+        self._quantitative: dict[int, tuple[int, tuple, tuple]] = {}
         self._root = self._intern(phi)
         start = (tail_value(phi, "strong") > 0, tail_value(phi, "weak") > 0,
                  float(tail_value(phi, "strong", boolean=False)),
@@ -97,42 +123,40 @@ class BatchMonitor:
         self.strong_robustness[idx], self.weak_robustness[idx] = self._start[2:]
 
     def margins(self, sample: Mapping[str, np.ndarray]) -> np.ndarray:
-        """Every atom's robustness for a batch of samples (signal -> ``(k, ...)``),
-        ``(k, n_atoms)``."""
-        arrays = {}
-        for name, value in sample.items():
-            arr = np.asarray(value, dtype=float)
-            if not np.all(np.isfinite(arr)):
-                raise ValueError(f"sample values of {name!r} must be finite")
-            arrays[name] = arr
-        one = self._one
-        k = len(next(iter(arrays.values())))
-        if not one._atoms:
-            return np.zeros((k, 0))
-        if one._boxes is not None and set(arrays) == {one._boxes[0]}:
-            p = arrays[one._boxes[0]][:, None, :]
-            return np.minimum(p - one._boxes[1], one._boxes[2] - p).min(axis=2)
-        return np.stack([atom_margin(a, arrays, self.regions) for a in one._atoms], axis=1)
+        """Every atom's robustness for a batch of samples, ``(k, n_atoms)``."""
+        return self.atoms(sample)
 
-    def update(self, sample: Mapping[str, np.ndarray], envs: np.ndarray | None = None) -> None:
+    def update(self, sample: Mapping[str, np.ndarray] | None, envs: np.ndarray | None = None,
+               margins: np.ndarray | None = None) -> None:
         """Consume one sample of every trace (signal -> ``(n, ...)``), or of ``envs`` only
-        (signal -> ``(len(envs), ...)``)."""
+        (signal -> ``(len(envs), ...)``); ``margins`` (of :attr:`atoms`) if already known."""
         rows = np.arange(self.n) if envs is None else np.asarray(envs, dtype=np.int64)
-        values = self.margins(sample)
-        truth = np.where(self._one._strict, values > 0, values >= 0)
+        values = self.atoms(sample) if margins is None else margins
+        truth = np.where(self.atoms.strict, values > 0, values >= 0)
         self._step_boolean(rows, truth)
         self._step_quantitative(rows, values)
         self.t[rows] += 1
 
     def _step_boolean(self, rows: np.ndarray, truth: np.ndarray) -> None:
-        keys = np.column_stack([self._residual[rows], truth.astype(np.int64)])
-        unique, inverse = np.unique(keys, axis=0, return_inverse=True)
-        nxt = np.empty(len(unique), dtype=np.int64)
-        strong = np.empty(len(unique), dtype=bool)
-        weak = np.empty(len(unique), dtype=bool)
-        index = self._one._index
-        for u, key in enumerate(unique.tolist()):
-            state, bits = key[0], tuple(bool(b) for b in key[1:])
+        n_atoms = truth.shape[1]
+        if n_atoms <= 30:  # one integer key per trace: residual id and the truth bits
+            keys = (self._residual[rows] << n_atoms) | (
+                truth.astype(np.int64) @ (1 << np.arange(n_atoms, dtype=np.int64)))
+            if len(keys) == 1:
+                unique, inverse = keys, np.zeros(1, dtype=np.int64)
+            else:
+                unique, inverse = np.unique(keys, return_inverse=True)
+            pairs = [(k >> n_atoms, tuple(bool(k >> b & 1) for b in range(n_atoms)))
+                     for k in unique.tolist()]
+        else:
+            table = np.column_stack([self._residual[rows], truth.astype(np.int64)])
+            unique, inverse = np.unique(table, axis=0, return_inverse=True)
+            pairs = [(k[0], tuple(bool(b) for b in k[1:])) for k in unique.tolist()]
+        nxt = np.empty(len(pairs), dtype=np.int64)
+        strong = np.empty(len(pairs), dtype=bool)
+        weak = np.empty(len(pairs), dtype=bool)
+        index = self.atoms.index
+        for u, (state, bits) in enumerate(pairs):
             hit = self._boolean.get((state, bits))
             if hit is None:
                 residual = step(self._formulas[state],
@@ -148,37 +172,52 @@ class BatchMonitor:
     def _transition(self, skeleton: int):
         hit = self._quantitative.get(skeleton)
         if hit is None:
-            index = self._one._index
+            index = self.atoms.index
             symbolic = step(self._formulas[skeleton],
                             lambda a: Value(("atom", index[a])))  # type: ignore[arg-type]
             exprs: dict[Rho, int] = {}
             nxt = _number_slots(symbolic, exprs)
-            programs = [_compile_batch(e) for e in sorted(exprs, key=exprs.__getitem__)]
-            hit = (self._intern(nxt), programs,
-                   _compile_batch(tail_value(nxt, "strong", boolean=False)),
-                   _compile_batch(tail_value(nxt, "weak", boolean=False)))
+            order = sorted(exprs, key=exprs.__getitem__)
+            tails = (tail_value(nxt, "strong", boolean=False),
+                     tail_value(nxt, "weak", boolean=False))
+            hit = (self._intern(nxt),
+                   ([_compile_batch(e) for e in order], *map(_compile_batch, tails)),
+                   ([_compile(e) for e in order], *map(_compile, tails)))
             self._cache(self._quantitative, skeleton, hit)
         return hit
 
     def _step_quantitative(self, rows: np.ndarray, margins: np.ndarray) -> None:
         skeletons = self._skeleton[rows]
-        groups = [(s, np.flatnonzero(skeletons == s)) for s in np.unique(skeletons).tolist()]
+        if len(rows) == 1:
+            groups = [(int(skeletons[0]), np.zeros(1, dtype=np.int64))]
+        else:
+            groups = [(s, np.flatnonzero(skeletons == s))
+                      for s in np.unique(skeletons).tolist()]
         hits = [self._transition(s) for s, _ in groups]
-        width = max([len(h[1]) for h in hits] + [self._slots.shape[1]])
+        width = max([len(h[1][0]) for h in hits] + [self._slots.shape[1]])
         if width > self._slots.shape[1]:
             grown = np.zeros((self.n, width))
             grown[:, :self._slots.shape[1]] = self._slots
             self._slots = grown
         new = np.zeros((len(rows), width))
         old = self._slots[rows]
-        for (_, members), (nxt, programs, strong, weak) in zip(groups, hits, strict=True):
+        for (_, members), (nxt, batch, scalar) in zip(groups, hits, strict=True):
+            r = rows[members]
+            self._skeleton[r] = nxt
+            if len(members) == 1:  # one trace: the single monitor's Python programs
+                slots, m = old[members[0]].tolist(), margins[members[0]].tolist()
+                programs, strong, weak = scalar
+                out = [program(slots, m) for program in programs]
+                new[members[0], :len(out)] = out
+                self.strong_robustness[r] = strong(out, m)
+                self.weak_robustness[r] = weak(out, m)
+                continue
+            programs, strong, weak = batch
             slots, m = old[members], margins[members]
             out = new[members]
             for j, program in enumerate(programs):
                 out[:, j] = program(slots, m)
             new[members] = out
-            r = rows[members]
-            self._skeleton[r] = nxt
             self.strong_robustness[r] = strong(out, m)
             self.weak_robustness[r] = weak(out, m)
         self._slots[rows] = new
