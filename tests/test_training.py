@@ -90,12 +90,17 @@ def test_native_vec_env_matches_dummy_vec_env_over_autoresets():
 
 
 def test_train_through_the_native_vec_env_with_vecnormalize(tmp_path):
+    import numpy as np
+
     config = TrainConfig(
         algo="ppo", env_id="IntermittentMAS-v0", n_envs=4,
         normalize={"norm_obs": True, "norm_reward": False},
-        env_kwargs={"action_type": "target"}, eval_freq=10_000, eval_episodes=1,
-        checkpoint_freq=10_000, hyperparams={"n_steps": 64, "batch_size": 128, "n_epochs": 2})
+        env_kwargs={"action_type": "target"}, eval_freq=256, eval_episodes=1,
+        checkpoint_freq=256, hyperparams={"n_steps": 64, "batch_size": 128, "n_epochs": 2})
     result = train(config, 512, seed=0, out=tmp_path / "native", progress_bar=False)
     assert result["timesteps"] == 512 and result["episodes"] == 1
+    evaluations = np.load(tmp_path / "native" / "eval" / "evaluations.npz")
+    assert evaluations["timesteps"].tolist() == [256, 512]  # the EvalCallback ran twice
+    assert evaluations["ep_lengths"].tolist() == [[200], [200]]
     assert "vec: native" in (tmp_path / "native" / "config.yaml").read_text()
     assert (tmp_path / "native" / "vecnormalize.pkl").exists()

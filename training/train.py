@@ -147,7 +147,8 @@ def train(config: TrainConfig, timesteps: int, seed: int, out: str | os.PathLike
         config.to_dict() | {"timesteps": timesteps, "seed": seed, "vec": vec},
         sort_keys=False))
     env = _make_vec(config, config.n_envs, seed, vec)
-    eval_env = _make_vec(config, 1, seed + 10_000, "dummy")
+    # the same wrapper chain as the training env (VecNormalize syncs through it)
+    eval_env = _make_vec(config, 1, seed + 10_000, "native" if vec == "native" else "dummy")
     checkpoint = _latest_checkpoint(out / "checkpoints") if resume else None
     if config.normalize:
         if checkpoint is not None and checkpoint[1] is not None:
