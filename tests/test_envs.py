@@ -305,3 +305,67 @@ def test_target_actions_can_meet_every_guarantee_on_paper_1():
     schedule = search(root, None)
     assert schedule is not None
     assert len(schedule) >= 10  # every follower serviced several times, stations visited
+
+
+def test_human_render_returns_none_and_says_why_nothing_is_shown(caplog):
+    env = gym.make("IntermittentMAS-v0", render_mode="human")
+    env.reset(seed=0)
+    with caplog.at_level("WARNING"):
+        assert env.step(env.action_space.sample())[0].shape == (107,)
+        assert env.render() is None
+    assert "needs a display" in caplog.text  # the test machine is headless (Agg)
+    env.close()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        gym_check_env(gym.make("IntermittentMAS-v0", render_mode="human").unwrapped)
+    assert [str(w.message) for w in caught] == []
+
+
+def test_pettingzoo_aec_api_of_the_parallel_env():
+    from pettingzoo.test import api_test
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    api_test(parallel_to_aec(parallel_env(action_type="target")), num_cycles=300)
+    penv = parallel_env()
+    penv.reset(seed=0)
+    for _ in range(200):
+        *_, terms, truncs, _ = penv.step(penv.follower_law_actions()
+                                         | {"leader": np.zeros(4, np.float32)})
+        assert all(type(v) is bool for v in [*terms.values(), *truncs.values()])
+    assert not penv.agents and all(truncs.values())
+
+
+def test_stepping_after_the_end_raises_and_long_episodes_stay_finite():
+    from dataclasses import replace
+
+    from intermittent_env import IntermittentMASEnv, IntermittentMASVectorEnv
+    from intermittent_env.scenarios import get_scenario
+
+    env = IntermittentMASEnv(action_type="target", scenario=replace(
+        get_scenario("paper-1"), episode_steps=3))
+    env.reset(seed=0)
+    for _ in range(3):
+        *_, trunc, _ = env.step([0, 1])
+    assert trunc
+    with pytest.raises(RuntimeError, match="ended"):
+        env.step([0, 1])
+    env.reset()
+    env.step([0, 1])  # a reset starts a new episode
+    # a very long episode: lost followers drift as e^t; the episode ends while finite
+    long = replace(get_scenario("paper-1"), episode_steps=5000)
+    env = IntermittentMASEnv(scenario=long)
+    env.reset(seed=0)
+    for steps in range(1, 5001):
+        obs, reward, term, trunc, info = env.step(np.zeros(4, np.float32))
+        values = [obs, reward, info["e1"], info["e2"], info["spec_robustness"]]
+        assert all(np.isfinite(np.asarray(v, float)).all() for v in values), steps
+        if term or trunc:
+            break
+    assert trunc and 200 < steps < 5000 and info["e1"].max() > 1e50  # ended by the bound
+    vec = IntermittentMASVectorEnv(2, scenario=long)
+    vec.reset(seed=0)
+    for _ in range(steps):
+        obs, reward, term, trunc, info = vec.step(np.zeros((2, 4), np.float32))
+        assert np.isfinite(obs).all() and np.isfinite(reward).all()
+        assert np.isfinite(info["e1"]).all()
+    assert trunc[0]

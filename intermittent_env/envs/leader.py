@@ -78,7 +78,8 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
     - Termination (success): every follower is in the feedback region (Algorithm 1 stops).
     - Truncation: after the scenario's ``episode_steps`` samples (200, 100 s, for the
       presets and random scenarios); the ids are also registered with
-      ``max_episode_steps=200`` (Gymnasium's ``TimeLimit``).
+      ``max_episode_steps=200`` (Gymnasium's ``TimeLimit``). Also when a state leaves
+      ``1e100`` m (a lost follower drifts as ``e^t``; this keeps every value finite).
 
     Stepping after the episode ended raises ``RuntimeError``: call ``reset()``.
 
@@ -154,7 +155,7 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
         a = self.mission.actions.validate(action)
         result = self.mission.step(a[None])
         terminated = bool(result.success[0])
-        truncated = bool(self.mission.sim.t[0] >= self.scenario.episode_steps)
+        truncated = bool(self.mission.truncated()[0])
         self._ended = terminated or truncated
         self._record()
         if self.render_mode == "human":

@@ -19,7 +19,12 @@ from .observations import LeaderObserver, follower_observations
 from .rewards import TERMS, RewardWeights
 from .spec_windows import SpecWindows
 
-__all__ = ["Mission", "StepResult"]
+__all__ = ["Mission", "StepResult", "DIVERGENCE_BOUND"]
+
+# A lost follower drifts without bound (A = I: ||e1|| grows as e^t); an episode ends
+# (truncation) once any state leaves this bound (m), long before a float overflows (the
+# squared norms stay below 1e308), so every observation, reward and info stays finite.
+DIVERGENCE_BOUND = 1e100
 
 
 @dataclass(frozen=True)
@@ -142,6 +147,18 @@ class Mission:
         return StepResult(
             leader_reward=sum(terms.values()), follower_rewards=e2_before - sim.e2,
             terms=terms, cost=cost, success=success, events=events)
+
+    def diverged(self) -> np.ndarray:
+        """Envs whose states left :data:`DIVERGENCE_BOUND`, ``(E,)``."""
+        sim = self.sim
+        return ((np.abs(sim.x) > DIVERGENCE_BOUND).any(axis=(1, 2))
+                | (np.abs(sim.xhat) > DIVERGENCE_BOUND).any(axis=(1, 2))
+                | (np.abs(sim.x0) > DIVERGENCE_BOUND).any(axis=1))
+
+    def truncated(self) -> np.ndarray:
+        """Envs at the end of their episode without success: the scenario's
+        ``episode_steps`` reached, or diverged, ``(E,)``."""
+        return (self.sim.t >= self.scenario.episode_steps) | self.diverged()
 
     # ------------------------------------------------------------------ views
     def leader_observation(self) -> np.ndarray:

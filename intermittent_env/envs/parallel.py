@@ -54,7 +54,8 @@ class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
     ## Episode End
 
     - Termination (success): every follower is in the feedback region.
-    - Truncation: after ``scenario.episode_steps`` samples (200).
+    - Truncation: after ``scenario.episode_steps`` samples (200), or when a state leaves
+      ``1e100`` m (every value stays finite).
 
     ## Arguments
 
@@ -133,7 +134,7 @@ class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
         result = self.mission.step(leader[None], u)
         self._record()
         done = bool(result.success[0])
-        truncated = not done and self.mission.sim.t[0] >= self.scenario.episode_steps
+        truncated = not done and bool(self.mission.truncated()[0])  # Python bools (AEC API)
         rewards = dict(zip(self.possible_agents, [float(result.leader_reward[0])]
                            + result.follower_rewards[0].tolist(), strict=True))
         observations, infos = self._observations(), self._infos()

@@ -1,12 +1,17 @@
 """Top view of a mission with matplotlib (the paper's Fig. 2(b)), headless-safe.
 
-``rgb_array`` draws on an off-screen Agg canvas; ``human`` opens a pyplot window when a
-display backend is available and otherwise draws off-screen too.
+``rgb_array`` draws on an off-screen Agg canvas and returns the frame; ``human`` opens a
+pyplot window when a display backend is available (otherwise it logs why nothing is shown)
+and ``render()`` returns ``None``, as Gymnasium asks.
 """
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
+
+log = logging.getLogger(__name__)
 
 __all__ = ["Renderer", "RenderMixin", "draw_top_view"]
 
@@ -87,6 +92,11 @@ class Renderer:
                 from matplotlib.backends.backend_agg import FigureCanvasAgg
                 from matplotlib.figure import Figure
 
+                if self.mode == "human":
+                    log.warning("render_mode='human' needs a display, but matplotlib's "
+                                "backend is %r: nothing is shown (use render_mode="
+                                "'rgb_array' for frames)", matplotlib.get_backend())
+
                 self.fig = Figure(figsize=(6, 6), dpi=80)
                 FigureCanvasAgg(self.fig)
         self.fig.clear()
@@ -133,7 +143,8 @@ class RenderMixin:
             return None
         if self._renderer is None:
             self._record()
-        return self._renderer.draw(self.mission, 0)  # type: ignore[union-attr,attr-defined]
+        frame = self._renderer.draw(self.mission, 0)  # type: ignore[union-attr,attr-defined]
+        return None if self.render_mode == "human" else frame
 
     def close(self) -> None:
         if self._renderer is not None:

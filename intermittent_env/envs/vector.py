@@ -61,7 +61,8 @@ class IntermittentMASVectorEnv(VectorEnv):
 
     Per env. Termination (success): every follower is in the feedback region. Truncation:
     after the env's scenario's ``episode_steps`` samples, or ``max_episode_steps`` if that
-    is smaller (``gym.make_vec`` passes the registered 200, as ``gym.make``'s TimeLimit).
+    is smaller (``gym.make_vec`` passes the registered 200, as ``gym.make``'s TimeLimit),
+    or when a state leaves ``1e100`` m (as the single env).
 
     ## Autoreset
 
@@ -153,15 +154,6 @@ class IntermittentMASVectorEnv(VectorEnv):
         """The scenario env ``e`` runs in its current episode."""
         return self._where(e)[0].scenario
 
-    def _episode_limit(self) -> np.ndarray:
-        if self.batched:
-            limit = np.full(self.num_envs, self.episodes.base.episode_steps)
-        else:
-            limit = np.array([m.scenario.episode_steps for m in self._missions])
-        if self.max_episode_steps is not None:
-            limit = np.minimum(limit, self.max_episode_steps)
-        return limit
-
     def _start(self, envs: np.ndarray) -> None:
         """Reset ``envs`` (each draws its scenario and its simulation seed)."""
         draws = [self.episodes.draw(self._rngs[e]) for e in envs.tolist()]
@@ -237,7 +229,9 @@ class IntermittentMASVectorEnv(VectorEnv):
                     reward[e], success[e] = result.leader_reward[0], result.success[0]
         t = np.concatenate([m.sim.t for m in self._missions])
         terminated = success
-        truncated = t >= self._episode_limit()
+        truncated = np.concatenate([m.truncated() for m in self._missions])
+        if self.max_episode_steps is not None:
+            truncated |= t >= self.max_episode_steps
         extra: dict[str, Any] = {}
         if self.autoreset_mode is AutoresetMode.SAME_STEP:
             restart = np.flatnonzero(terminated | truncated)
