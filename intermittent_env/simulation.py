@@ -281,9 +281,9 @@ class Simulation:
         kd = self.disturbance_basis.shape[1]
         w = np.empty((self.n_envs, S, Q, kd))
         r = np.empty((self.n_envs, S, Q, 1))
-        for e, rng in enumerate(self._rngs):
-            w[e] = rng.standard_normal((S, Q, kd))
-            r[e] = rng.random((S, Q, 1))
+        for e, rng in enumerate(self._rngs):  # drawn in place: the same stream, no copies
+            rng.standard_normal(out=w[e])
+            rng.random(out=r[e])
         w *= self.dbar[:, None] * r ** (1.0 / kd) / np.linalg.norm(w, axis=-1, keepdims=True)
         return _apply(self.disturbance_basis, w)
 

@@ -150,10 +150,10 @@ class Mission:
 
     def diverged(self) -> np.ndarray:
         """Envs whose states left :data:`DIVERGENCE_BOUND`, ``(E,)``."""
-        sim = self.sim
-        return ((np.abs(sim.x) > DIVERGENCE_BOUND).any(axis=(1, 2))
-                | (np.abs(sim.xhat) > DIVERGENCE_BOUND).any(axis=(1, 2))
-                | (np.abs(sim.x0) > DIVERGENCE_BOUND).any(axis=1))
+        # the true state drifts (e1), the estimates follow the stabilising law (e2 bounds
+        # them); the leader's bounded inputs cannot take it that far
+        bound = DIVERGENCE_BOUND
+        return ((self.sim.e1 > bound) | (self.sim.e2 > bound)).any(axis=1)
 
     def truncated(self) -> np.ndarray:
         """Envs at the end of their episode without success: the scenario's
