@@ -40,6 +40,13 @@ Disturbance = Literal["uniform", "worst-case", "zero"]
 DISTURBANCES: tuple[str, ...] = ("uniform", "worst-case", "zero")
 
 
+def _apply(M: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``M x`` for every vector along the last axis of ``x``. Written as an einsum (not
+    ``x @ M.T``, which BLAS may sum in an order that depends on the batch size), so that
+    an env gives bit-identical states alone or in a batch of any size."""
+    return np.einsum("ij,...j->...i", M, x)
+
+
 def _norm(v: np.ndarray) -> np.ndarray:
     """Euclidean norm over the last axis."""
     return np.sqrt(np.einsum("...i,...i->...", v, v))
@@ -100,30 +107,47 @@ class Simulation:
         self._law_T = closed_loop_propagator(A, B, self.k, self.x_goal, s.Ts)
         self._law_h = closed_loop_propagator(A, B, self.k, self.x_goal, h)
         self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n_envs)]
+        start = np.array([f.position for f in s.followers])
+        self._initial_min_dwell = np.array(
+            [min_dwell_samples(float(d), s.V_T, float(k), s.Ts)
+             for d, k in zip(_norm(self.x_goal - start), self.k, strict=True)], dtype=np.int64)
 
     # ------------------------------------------------------------------ state
-    def reset(self, seeds: Sequence[int | None] | None = None) -> SampleEvents:
-        """Start every environment from the scenario's initial state; ``seeds[e]`` seeds the
-        disturbance of environment ``e`` (``None`` keeps its generator running)."""
+    def reset(self, seeds: Sequence[int | None] | None = None,
+              envs: Sequence[int] | np.ndarray | None = None) -> SampleEvents:
+        """Start environments from the scenario's initial state: all of them, or only those
+        listed in ``envs`` (the others keep their state, as a vector env's autoreset needs).
+        ``seeds[k]`` seeds the disturbance of the ``k``-th environment reset (``None`` keeps
+        its generator running)."""
         E, Q, s = self.n_envs, self.Q, self.scenario
+        idx = np.arange(E) if envs is None else np.asarray(envs, dtype=np.int64).reshape(-1)
         if seeds is not None:
-            if len(seeds) != E:
-                raise ValueError(f"need {E} seeds, got {len(seeds)}")
-            self._rngs = [self._rngs[e] if seeds[e] is None else np.random.default_rng(seeds[e])
-                          for e in range(E)]
-        self.t = np.zeros(E, dtype=np.int64)
-        self.x0 = np.tile(np.array(s.leader_start), (E, 1))
-        self.x = np.tile(np.array([f.position for f in s.followers]), (E, 1, 1))
-        self.xhat = self.x.copy()  # Assumption 1
-        self.last_service = np.zeros((E, Q), dtype=np.int64)  # t_0 = 0
-        goal_dist = _norm(self.x_goal - self.x)
-        self.m = np.vectorize(lambda d, k: min_dwell_samples(d, s.V_T, k, s.Ts))(
-            goal_dist, np.broadcast_to(self.k, (E, Q))).astype(np.int64)
+            if len(seeds) != len(idx):
+                raise ValueError(f"need {len(idx)} seeds, got {len(seeds)}")
+            for e, seed in zip(idx.tolist(), seeds, strict=True):
+                if seed is not None:
+                    self._rngs[e] = np.random.default_rng(seed)
+        if envs is None or not hasattr(self, "t"):
+            self.t = np.zeros(E, dtype=np.int64)
+            self.x0 = np.zeros((E, 8))
+            self.x = np.zeros((E, Q, 3))
+            self.xhat = np.zeros((E, Q, 3))
+            self.last_service = np.zeros((E, Q), dtype=np.int64)
+            self.m = np.zeros((E, Q), dtype=np.int64)
+            self.lockout_until = np.zeros((E, Q), dtype=np.int64)
+            self.service_count = np.zeros((E, Q), dtype=np.int64)
+        self.t[idx] = 0
+        self.x0[idx] = np.array(s.leader_start)
+        start = np.array([f.position for f in s.followers])
+        self.x[idx] = start
+        self.xhat[idx] = start  # Assumption 1
+        self.last_service[idx] = 0  # t_0 = 0
+        self.m[idx] = self._initial_min_dwell
         # Theorem 2 constrains t_{s+1} - t_s for s >= 1 only: no lockout after t_0 = 0.
-        self.lockout_until = np.zeros((E, Q), dtype=np.int64)
-        self.service_count = np.zeros((E, Q), dtype=np.int64)
-        self._memo: dict[str, np.ndarray] = {}
-        return self._sample_events()
+        self.lockout_until[idx] = 0
+        self.service_count[idx] = 0
+        self._memo = {}
+        return self._sample_events(None if envs is None else idx)
 
     def set_state(self, env: int, x0: np.ndarray, x: np.ndarray, xhat: np.ndarray) -> None:
         """Overwrite one environment's states (leader ``(8,)``, followers ``(Q, 3)``)."""
@@ -205,7 +229,7 @@ class Simulation:
         leader_u = np.minimum(np.maximum(np.asarray(leader_u, float).reshape(E, 4), -bound),
                               bound)
         ld = self.leader_discrete
-        self.x0 = self.x0 @ ld.Ad.T + leader_u @ ld.Bd.T
+        self.x0 = _apply(ld.Ad, self.x0) + _apply(ld.Bd, leader_u)
         if follower_u is None:
             self._step_law()
         else:
@@ -226,7 +250,7 @@ class Simulation:
             for _ in range(self.scenario.substeps):
                 d = self._worst_case(w[..., m:2 * m] - w[..., :m])
                 w = np.einsum("qab,eqb->eqa", self._law_h, w)
-                w[..., :m] += d @ self._gamma_h.T
+                w[..., :m] += _apply(self._gamma_h, d)
         else:
             w = np.einsum("qab,eqb->eqa", self._law_T, w)
             if self.disturbance == "uniform":
@@ -236,16 +260,16 @@ class Simulation:
     def _step_held(self, u: np.ndarray) -> None:
         """Followers holding inputs ``u`` over the sample (ZOH), integrated exactly."""
         fd = self.follower_discrete
-        Bu = u @ self.follower_model.B.T
-        xhat_next = self.xhat @ fd.Ad.T + u @ fd.Bd.T
+        Bu = _apply(self.follower_model.B, u)
+        xhat_next = _apply(fd.Ad, self.xhat) + _apply(fd.Bd, u)
         if self.disturbance == "worst-case":
             xhat = self.xhat.copy()
             for _ in range(self.scenario.substeps):
                 d = self._worst_case(xhat - self.x)
-                self.x = self.x @ self._phi_h.T + (Bu + d) @ self._gamma_h.T
-                xhat = xhat @ self._phi_h.T + Bu @ self._gamma_h.T
+                self.x = _apply(self._phi_h, self.x) + _apply(self._gamma_h, Bu + d)
+                xhat = _apply(self._phi_h, xhat) + _apply(self._gamma_h, Bu)
         else:
-            x = self.x @ self._phi_T.T + Bu @ self._gamma_T.T
+            x = _apply(self._phi_T, self.x) + _apply(self._gamma_T, Bu)
             if self.disturbance == "uniform":
                 x += np.einsum("esqi,sji->eqj", self._uniform(), self._G)
             self.x = x
@@ -257,44 +281,51 @@ class Simulation:
         kd = self.disturbance_basis.shape[1]
         w = np.empty((self.n_envs, S, Q, kd))
         r = np.empty((self.n_envs, S, Q, 1))
-        for e, rng in enumerate(self._rngs):
-            w[e] = rng.standard_normal((S, Q, kd))
-            r[e] = rng.random((S, Q, 1))
+        for e, rng in enumerate(self._rngs):  # drawn in place: the same stream, no copies
+            rng.standard_normal(out=w[e])
+            rng.random(out=r[e])
         w *= self.dbar[:, None] * r ** (1.0 / kd) / np.linalg.norm(w, axis=-1, keepdims=True)
-        return w @ self.disturbance_basis.T
+        return _apply(self.disturbance_basis, w)
 
     def _worst_case(self, e1: np.ndarray) -> np.ndarray:
         """``d = -dbar e1 / ||e1||`` in the disturbance subspace (so ``e1' = A e1 - d`` grows
         fastest); along the first basis direction while ``e1 = 0``."""
         P = self.disturbance_basis
-        proj = e1 @ P  # (E, Q, kd)
+        proj = _apply(P.T, e1)  # (E, Q, kd)
         norm = np.linalg.norm(proj, axis=-1, keepdims=True)
         first = np.zeros_like(proj)
         first[..., 0] = 1.0
         direction = np.where(norm > 1e-12, proj / np.maximum(norm, 1e-300), first)
-        return -(self.dbar[:, None] * direction) @ P.T
+        return -_apply(P, self.dbar[:, None] * direction)
 
     # ------------------------------------------------------------------ servicing
-    def _sample_events(self) -> SampleEvents:
+    def _sample_events(self, envs: np.ndarray | None = None) -> SampleEvents:
+        """Servicing and dwell bookkeeping at the current sample, for every environment or
+        only ``envs`` (a partial reset); the events have one row per environment handled."""
         s = self.scenario
-        y0 = self.leader_pos[:, None, :]
-        near = _norm(y0 - self.xhat) <= s.eta
-        reach = _norm(y0 - self.x) <= s.R
-        region = self.in_feedback
+        idx = slice(None) if envs is None else envs
+        rows = np.arange(self.n_envs)[idx]
+        x, xhat = self.x[idx], self.xhat[idx]
+        y0 = self.x0[idx, None, :3]
+        near = _norm(y0 - xhat) <= s.eta
+        reach = _norm(y0 - x) <= s.R
+        region = _norm(x - self.x_goal) <= s.Rg
         serviced = near & reach
-        t = self.t[:, None]
-        lockout = serviced & ~region & (t <= self.lockout_until)
+        t = self.t[idx, None]
+        lockout = serviced & ~region & (t <= self.lockout_until[idx])
         reset = serviced | region
-        self.xhat = np.where(reset[..., None], self.x, self.xhat)
-        self._memo = {"in_feedback": region}
-        self.last_service = np.where(reset, t, self.last_service)
-        self.service_count += serviced
+        self.xhat[idx] = np.where(reset[..., None], x, xhat)
+        self._memo = {"in_feedback": region} if envs is None else {}
+        last = np.where(reset, t, self.last_service[idx])
+        self.last_service[idx] = last
+        self.service_count[idx] += serviced
         if serviced.any():
-            e2 = self.e2
-            for e, i in zip(*np.nonzero(serviced), strict=True):
-                self.m[e, i] = min_dwell_samples(float(e2[e, i]), s.V_T, float(self.k[i]), s.Ts)
+            e2 = _norm(self.x_goal - self.xhat[rows])
+            for r, i in zip(*np.nonzero(serviced), strict=True):
+                e = rows[r]
+                self.m[e, i] = min_dwell_samples(float(e2[r, i]), s.V_T, float(self.k[i]), s.Ts)
                 self.lockout_until[e, i] = self.t[e] + self.m[e, i]
-        gap = t - self.last_service
+        gap = t - last
         overdue = (gap > self.n_max) & ~region
         return SampleEvents(
             serviced=serviced, missed=near & ~reach, in_feedback=region,

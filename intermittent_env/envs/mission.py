@@ -7,11 +7,11 @@ same trajectories, rewards and infos for the same seed and actions.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ..mtl import Monitor
+from ..mtl.batch_monitor import BatchMonitor
 from ..scenarios import Scenario
 from ..simulation import Disturbance, SampleEvents, Simulation
 from .actions import ActionType, LeaderActions
@@ -19,7 +19,12 @@ from .observations import LeaderObserver, follower_observations
 from .rewards import TERMS, RewardWeights
 from .spec_windows import SpecWindows
 
-__all__ = ["Mission", "StepResult"]
+__all__ = ["Mission", "StepResult", "DIVERGENCE_BOUND"]
+
+# A lost follower drifts without bound (A = I: ||e1|| grows as e^t); an episode ends
+# (truncation) once any state leaves this bound (m), long before a float overflows (the
+# squared norms stay below 1e308), so every observation, reward and info stays finite.
+DIVERGENCE_BOUND = 1e100
 
 
 @dataclass(frozen=True)
@@ -30,6 +35,13 @@ class StepResult:
     cost: np.ndarray  # (E,)
     success: np.ndarray  # (E,) every follower in the feedback region
     events: SampleEvents
+
+
+def _replace_rows(old: np.ndarray, rows: np.ndarray, new: np.ndarray) -> np.ndarray:
+    """A copy of ``old`` with ``rows`` replaced by ``new``."""
+    out = old.copy()
+    out[rows] = new
+    return out
 
 
 class Mission:
@@ -44,7 +56,7 @@ class Mission:
         self.observe_leader = LeaderObserver(scenario)
         self.weights = RewardWeights.coerce(reward_weights)
         regions = dict(scenario.regions)
-        self.monitors = [Monitor(scenario.phi_p, regions) for _ in range(n_envs)]
+        self.monitor = BatchMonitor(scenario.phi_p, regions, n_envs)
         self.windows = SpecWindows(scenario.phi_p, regions, n_envs)
         boxes = [scenario.regions[s] for s in scenario.stations]
         self._station_lo = np.array([b.lo for b in boxes]).reshape(-1, 3)
@@ -54,37 +66,60 @@ class Mission:
     def n_envs(self) -> int:
         return self.sim.n_envs
 
-    def reset(self, seeds: list[int | None] | None = None) -> SampleEvents:
-        events = self.sim.reset(seeds)
-        self.actions.reset(self.n_envs)
-        for m in self.monitors:
-            m.reset()
-        self.windows.reset()
-        self.since_recharge = np.zeros(self.n_envs, dtype=np.int64)
-        self._spec_penalty = np.zeros(self.n_envs)
-        self._observe_spec()
-        self.last_events = events
-        self.last_terms = {k: np.zeros(self.n_envs) for k in TERMS}
-        self.last_cost = np.zeros(self.n_envs)
-        self.last_input = np.zeros((self.n_envs, 4))
+    def reset(self, seeds: list[int | None] | None = None,
+              envs: np.ndarray | None = None) -> SampleEvents:
+        """Start every env, or only ``envs`` (the others keep their state and their last
+        events, rewards and infos, as a vector env's autoreset needs); ``seeds`` as
+        :meth:`Simulation.reset`. Returns the events of the envs started."""
+        E = self.n_envs
+        if envs is None or not hasattr(self, "last_events"):
+            envs = None
+            self.since_recharge = np.zeros(E, dtype=np.int64)
+            self._spec_penalty = np.zeros(E)
+            self.last_terms = {k: np.zeros(E) for k in TERMS}
+            self.last_cost = np.zeros(E)
+            self.last_input = np.zeros((E, 4))
+        else:
+            envs = np.asarray(envs, dtype=np.int64).reshape(-1)
+        idx = slice(None) if envs is None else envs
+        events = self.sim.reset(seeds, envs)
+        self.actions.reset(E, envs)
+        self.monitor.reset(envs)
+        self.windows.reset(envs)
+        self.since_recharge[idx] = 0
+        self._spec_penalty[idx] = 0.0
+        self._observe_spec(envs)
+        for v in self.last_terms.values():
+            v[idx] = 0.0
+        self.last_cost[idx] = 0.0
+        self.last_input[idx] = 0.0
+        if envs is None:
+            self.last_events = events
+        else:
+            self.last_events = SampleEvents(**{
+                f.name: _replace_rows(getattr(self.last_events, f.name), envs,
+                                      getattr(events, f.name))
+                for f in fields(SampleEvents)})
         return events
 
-    def _observe_spec(self) -> tuple[np.ndarray, np.ndarray]:
-        """Feed the new sample to the monitors. Returns the invariant windows of ``phi_p``
-        closing violated now and, only if ``phi_p`` has conjuncts that are not bounded
-        invariants, the change of ``min(rho_weak, 0)`` (else zeros), both ``(E,)``."""
-        y0 = self.sim.leader_pos
-        violations = self.windows.update(y0)
-        change = np.zeros(self.n_envs)
-        for e, m in enumerate(self.monitors):
-            m.update({"y0": y0[e]})
-            if self.windows.rest:
-                penalty = min(m.weak_robustness, 0.0)
-                change[e] = penalty - self._spec_penalty[e]
-                self._spec_penalty[e] = penalty
+    def _observe_spec(self, envs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Feed the new sample to the monitors (of every env, or of ``envs``). Returns the
+        invariant windows of ``phi_p`` closing violated now and, only if ``phi_p`` has
+        conjuncts that are not bounded invariants, the change of ``min(rho_weak, 0)`` (else
+        zeros), one per env fed."""
+        idx = slice(None) if envs is None else envs
+        y0 = self.sim.leader_pos[idx]
+        margins = self.monitor.atoms({"y0": y0})  # every atom once: monitor and windows
+        violations = self.windows.update(y0, envs, margins)
+        self.monitor.update(None, envs, margins)
+        change = np.zeros(len(y0))
+        if self.windows.rest:
+            penalty = np.minimum(self.monitor.weak_robustness[idx], 0.0)
+            change = penalty - self._spec_penalty[idx]
+            self._spec_penalty[idx] = penalty
         p = y0[:, None, :]
         charged = ((p >= self._station_lo) & (p <= self._station_hi)).all(axis=2).any(axis=1)
-        self.since_recharge = np.where(charged, 0, self.since_recharge + 1)
+        self.since_recharge[idx] = np.where(charged, 0, self.since_recharge[idx] + 1)
         return violations, change
 
     def step(self, leader_actions: np.ndarray, follower_u: np.ndarray | None = None) -> StepResult:
@@ -113,6 +148,18 @@ class Mission:
             leader_reward=sum(terms.values()), follower_rewards=e2_before - sim.e2,
             terms=terms, cost=cost, success=success, events=events)
 
+    def diverged(self) -> np.ndarray:
+        """Envs whose states left :data:`DIVERGENCE_BOUND`, ``(E,)``."""
+        # the true state drifts (e1), the estimates follow the stabilising law (e2 bounds
+        # them); the leader's bounded inputs cannot take it that far
+        bound = DIVERGENCE_BOUND
+        return ((self.sim.e1 > bound) | (self.sim.e2 > bound)).any(axis=1)
+
+    def truncated(self) -> np.ndarray:
+        """Envs at the end of their episode without success: the scenario's
+        ``episode_steps`` reached, or diverged, ``(E,)``."""
+        return (self.sim.t >= self.scenario.episode_steps) | self.diverged()
+
     # ------------------------------------------------------------------ views
     def leader_observation(self) -> np.ndarray:
         return self.observe_leader(self.sim, self.since_recharge,
@@ -121,29 +168,54 @@ class Mission:
     def follower_observations(self) -> np.ndarray:
         return follower_observations(self.sim)
 
+    def infos(self) -> dict:
+        """Every env's info after the last reset or step, as arrays with a leading env axis
+        (per-follower entries ``(E, Q)``; ``reward_terms`` a dict of ``(E,)`` arrays)."""
+        return _copy(self._info_views())
+
     def info(self, e: int) -> dict:
-        """The info dict of environment ``e`` after the last reset or step."""
-        sim, ev, m = self.sim, self.last_events, self.monitors[e]
+        """The info dict of environment ``e`` after the last reset or step (entries of
+        :meth:`infos`: scalars as Python numbers, per-follower arrays ``(Q,)``)."""
+        return _row(self._info_views(), e)
+
+    def _info_views(self) -> dict:
+        """The entries of :meth:`infos`, some of them views of the live state."""
+        sim, ev, m = self.sim, self.last_events, self.monitor
         return {
-            "t": int(sim.t[e]),
-            "services": ev.serviced[e].copy(),
-            "missed_services": ev.missed[e].copy(),
-            "service_count": sim.service_count[e].copy(),
-            "in_feedback": ev.in_feedback[e].copy(),
-            "e1": sim.e1[e],
-            "e2": sim.e2[e],
-            "dwell_slack": sim.dwell_slack[e],
-            "lockout_left": sim.lockout_left[e],
-            "min_dwell": sim.m[e].copy(),
-            "overdue": ev.overdue[e].copy(),
-            "newly_overdue": ev.newly_overdue[e].copy(),
-            "leader_input": self.last_input[e].copy(),
-            "lockout_violations": ev.lockout_violation[e].copy(),
+            "t": sim.t,
+            "services": ev.serviced,
+            "missed_services": ev.missed,
+            "service_count": sim.service_count,
+            "in_feedback": ev.in_feedback,
+            "e1": sim.e1,
+            "e2": sim.e2,
+            "dwell_slack": sim.dwell_slack,
+            "lockout_left": sim.lockout_left,
+            "min_dwell": sim.m,
+            "overdue": ev.overdue,
+            "newly_overdue": ev.newly_overdue,
+            "leader_input": self.last_input,
+            "lockout_violations": ev.lockout_violation,
             "spec_weak": m.weak,
             "spec_strong": m.strong,
             "spec_robustness": m.weak_robustness,
-            "since_recharge": int(self.since_recharge[e]),
-            "reward_terms": {k: float(v[e]) for k, v in self.last_terms.items()},
-            "cost": float(self.last_cost[e]),
-            "is_success": bool(ev.in_feedback[e].all()),
+            "since_recharge": self.since_recharge,
+            "reward_terms": self.last_terms,
+            "cost": self.last_cost,
+            "is_success": ev.in_feedback.all(axis=1),
         }
+
+
+def _copy(infos: dict) -> dict:
+    return {k: _copy(v) if isinstance(v, dict) else v.copy() for k, v in infos.items()}
+
+
+def _row(infos: dict, e: int) -> dict:
+    """Environment ``e``'s entries of batched infos."""
+    out = {}
+    for key, value in infos.items():
+        if isinstance(value, dict):
+            out[key] = _row(value, e)
+        else:
+            out[key] = value[e].item() if value.ndim == 1 else value[e].copy()
+    return out
