@@ -75,11 +75,11 @@ class MILPConfig:
 
     horizon: int = 20
     planner: str = "search"
-    search_lps: int = 60
+    search_lps: int = 40
     initial_search_lps: int = 3000
-    sample_lps: int = 360
-    surprise_lps: int = 300
-    mature_lps: int = 600
+    sample_lps: int = 300
+    surprise_lps: int = 120
+    mature_lps: int = 300
     real_time: bool = False
     time_limit: float | None = None
     initial_time_limit: float = 60.0
