@@ -301,6 +301,7 @@ class ScheduleSearch:
         self._optimal = hp.HighsModelStatus.kOptimal
         self._infeasible = hp.HighsModelStatus.kInfeasible
         self.restarts = 0  # LPs solved again from scratch after the warm start gave up
+        self.failures = 0  # LPs that failed even then (their nodes dropped unsolved)
 
     def _lp(self, inst: _Instance, node: _Node) -> tuple[float, np.ndarray] | None:
         """Solve the node's LP: ``(objective, column values)`` or ``None`` if infeasible."""
@@ -342,13 +343,20 @@ class ScheduleSearch:
         h.run()
         status = h.getModelStatus()
         if status not in (self._optimal, self._infeasible):
-            # the warm-started simplex gave up (rare): solve this LP again from scratch
-            log.debug("LP status %s; solving again without the basis",
+            # the dual simplex gave up (rare; seen on infeasible nodes, where it can stall on
+            # the free state columns): solve this LP again from scratch by the primal simplex
+            log.debug("LP status %s; solving again by the primal simplex",
                       h.modelStatusToString(status))
             h.clearSolver()
+            h.setOptionValue("simplex_strategy", 4)
             h.run()
+            h.setOptionValue("simplex_strategy", 1)
             status = h.getModelStatus()
             self.restarts += 1
+            if status not in (self._optimal, self._infeasible):
+                self.failures += 1  # the node is dropped unsolved: no proof from this run
+                log.warning("LP status %s after a restart; the node is dropped",
+                            h.modelStatusToString(status))
         if status != self._optimal:
             return None
         return h.getInfo().objective_function_value, np.asarray(h.getSolution().col_value)
@@ -740,6 +748,7 @@ class SearchRun:
         self.hint_lazy = tuple(hint_lazy)
         self.best: tuple[float, np.ndarray, _Node] | None = None
         self.exhausted = False
+        self.failures = 0  # LPs of this run that failed (then nothing is proved)
         self.lps = 0
         self._steps = search._tree(self)  # noqa: SLF001 - the search's own generator
 
@@ -750,22 +759,25 @@ class SearchRun:
         while not self.exhausted and self.lps < stop:
             if time_limit > 0 and time.perf_counter() - t0 > time_limit:
                 break
+            before = self.search.failures
             if next(self._steps, StopIteration) is StopIteration:
                 self.exhausted = True
                 break
             self.lps += 1
+            self.failures += self.search.failures - before
 
     def result(self) -> SearchResult:
         s, now = self.search, self.inst.now
+        proved = self.exhausted and not self.failures
         if self.best is None:
-            return SearchResult(None, None, None, (), (), self.lps, self.exhausted, math.inf
-                                if self.exhausted else 0.0)
+            return SearchResult(None, None, None, (), (), self.lps, proved,
+                                math.inf if proved else 0.0)
         obj, x, node = self.best
         N, nu = s.N, s.nu
         u = x[: N * nu].reshape(N, nu) - x[N * nu: 2 * N * nu].reshape(N, nu)
         states = x[s.x_off:].reshape(N, 8)
         events = tuple(sorted((t + now, target) for t, target in node.events))
         faces = tuple((kind, t + now, code) for kind, t, code in node.lazy)
-        lower = obj if self.exhausted else 0.0
-        return SearchResult(u, states, float(obj), events, faces, self.lps, self.exhausted,
+        lower = obj if proved else 0.0
+        return SearchResult(u, states, float(obj), events, faces, self.lps, proved,
                             float(lower))
