@@ -517,67 +517,69 @@ class ScheduleSearch:
 
         The previous plan's path through the tree is explored from its deepest node up: a
         depth-first branch and bound below each node of the path, leaving out the subtree
-        explored just before, so the decisions furthest ahead are revised first and the
-        root's last (which ends in a proof). A node's schedule children are solved together
-        and visited cheapest first; its lazy children (faces keeping a far or outside atom)
-        are visited one at a time, the previous plan's faces first, then the faces the LP
-        point is closest to, each solved when visited."""
+        explored just before, so the decisions furthest ahead are revised first; every new
+        plan is polished; the root's subtree comes last, best first (which ends in a
+        proof)."""
         inst = run.inst
         root = _Node((), (), inst.start_last, inst.start_near)
         if (self._due(inst, root) < 1).any():  # a deadline already missed: nothing can meet it
             run.exhausted = True
             return
         path = self._replay(inst, root, run.hint)
-        hinted = {(kind, t - inst.now, code) for kind, t, code in run.hint_lazy}
-
-        def beats(value: float) -> bool:
-            return run.best is None or value < run.best[0] - 1e-7
-
         polished = None
-        for depth in range(len(path) - 1, -1, -1):
-            skip = path[depth + 1] if depth + 1 < len(path) else None
-            if depth == 0:
-                yield from self._best_first(run, root, skip)
-                break
+        for depth in range(len(path) - 1, 0, -1):
             if run.best is not None and run.best is not polished:
                 yield from self._polish(run, root)  # a new plan: try one change at a time
                 polished = run.best
-            # stack items: (bound, node, LP solution or None when not solved yet)
-            stack: list[tuple[float, _Node, tuple | None]] = [(0.0, path[depth], None)]
-            while stack:
-                value, node, sol = stack.pop()
-                if not beats(value):
-                    continue
-                if sol is None:
-                    sol = self._lp(inst, node)
-                    yield
-                    if sol is None or not beats(sol[0]):
-                        continue
-                    value = sol[0]
-                kids = self._expand(inst, node, sol)
-                if kids is None:
-                    run.best = (value, sol[1], node)
-                    continue
-                if kids and len(kids[0].lazy) > len(node.lazy):  # lazy faces: one at a time
-                    y = sol[1][self.pos_cols]
-                    kids.sort(key=lambda k: (k.lazy[-1] not in hinted, self._shortfall(
-                        inst, k.lazy[-1], y)), reverse=True)
-                    stack += [(value, kid, None) for kid in kids]
-                    continue
-                solved = []
-                for kid in kids:
-                    if skip is not None and kid.events == skip.events and kid.lazy == skip.lazy:
-                        continue
-                    if self._keeps(inst, node, kid, sol[1]):
-                        ks = sol
-                    else:
-                        ks = self._lp(inst, kid)
-                        yield
-                    if ks is not None and beats(ks[0]):
-                        solved.append((ks[0], kid, ks))
-                solved.sort(key=lambda item: item[0], reverse=True)
-                stack += solved
+            skip = path[depth + 1] if depth + 1 < len(path) else None
+            yield from self._depth_first(run, path[depth], skip)
+        yield from self._best_first(run, root, path[1] if len(path) > 1 else None)
         run.exhausted = True
+
+    def _depth_first(self, run: SearchRun, top: _Node, skip: _Node | None,
+                     first_plan: bool = False) -> Iterator[None]:
+        """Depth-first branch and bound below ``top``, leaving out ``skip``'s subtree; with
+        ``first_plan``, only until a plan is found. A node's schedule children are solved
+        together and visited cheapest first; its lazy children (faces keeping a far or
+        outside atom) are visited one at a time, the previous plan's faces first, then the
+        faces the LP point is closest to, each solved when visited."""
+        inst = run.inst
+        hinted = {(kind, t - inst.now, code) for kind, t, code in run.hint_lazy}
+        # stack items: (bound, node, LP solution or None when not solved yet)
+        stack: list[tuple[float, _Node, tuple | None]] = [(0.0, top, None)]
+        while stack and not (first_plan and run.best is not None):
+            value, node, sol = stack.pop()
+            if not run.beats(value):
+                continue
+            if sol is None:
+                sol = self._lp(inst, node)
+                yield
+                if sol is None or not run.beats(sol[0]):
+                    continue
+                value = sol[0]
+            kids = self._expand(inst, node, sol)
+            if kids is None:
+                run.best = (value, sol[1], node)
+                continue
+            if kids and len(kids[0].lazy) > len(node.lazy):  # lazy faces: one at a time
+                y = sol[1][self.pos_cols]
+                kids.sort(key=lambda k: (k.lazy[-1] not in hinted, self._shortfall(
+                    inst, k.lazy[-1], y)), reverse=True)
+                stack += [(value, kid, None) for kid in kids]
+                continue
+            solved = []
+            for kid in kids:
+                if skip is not None and kid.events == skip.events and kid.lazy == skip.lazy:
+                    continue
+                if self._keeps(inst, node, kid, sol[1]):
+                    ks = sol
+                else:
+                    ks = self._lp(inst, kid)
+                    yield
+                if ks is not None and run.beats(ks[0]):
+                    solved.append((ks[0], kid, ks))
+            solved.sort(key=lambda item: item[0], reverse=True)
+            stack += solved
 
     def _moves(self, events: list[tuple[int, int]]) -> Iterator[list[tuple[int, int]]]:
         """Schedules one change away: an event dropped, moved by a sample, or a station
@@ -623,42 +625,20 @@ class ScheduleSearch:
         LPs for a proof. Without an incumbent, a dive (children solved together, cheapest
         first, to the first plan) gives one first."""
         inst = run.inst
-
-        def beats(value: float) -> bool:
-            return run.best is None or value < run.best[0] - 1e-7
-
-        if run.best is None:  # dive
-            stack: list[tuple[float, _Node, tuple | None]] = [(0.0, root, None)]
-            while stack and run.best is None and run.lps < DIVE_LPS:
-                value, node, sol = stack.pop()
-                if sol is None:
-                    sol = self._lp(inst, node)
-                    yield
-                    if sol is None:
-                        continue
-                kids = self._expand(inst, node, sol)
-                if kids is None:
-                    run.best = (sol[0], sol[1], node)
-                    break
-                solved = []
-                for kid in kids:
-                    ks = sol if self._keeps(inst, node, kid, sol[1]) else self._lp(inst, kid)
-                    if ks is not sol:
-                        yield
-                    if ks is not None:
-                        solved.append((ks[0], kid, ks))
-                solved.sort(key=lambda item: item[0], reverse=True)
-                stack += solved
+        if run.best is None:  # a dive, for an incumbent
+            dive = self._depth_first(run, root, skip, first_plan=True)
+            for _ in zip(range(DIVE_LPS), dive, strict=False):
+                yield
         heap: list[tuple[float, int, int, _Node, tuple | None]] = [(0.0, 0, 0, root, None)]
         tie = 1
         while heap:
             value, _, _, node, sol = heapq.heappop(heap)
-            if not beats(value):
+            if not run.beats(value):
                 continue
             if sol is None:
                 sol = self._lp(inst, node)
                 yield
-                if sol is None or not beats(sol[0]):
+                if sol is None or not run.beats(sol[0]):
                     continue
             kids = self._expand(inst, node, sol)
             if kids is None:
@@ -751,6 +731,10 @@ class SearchRun:
         self.failures = 0  # LPs of this run that failed (then nothing is proved)
         self.lps = 0
         self._steps = search._tree(self)  # noqa: SLF001 - the search's own generator
+
+    def beats(self, value: float) -> bool:
+        """Could a node of LP value ``value`` lead to a better plan than the best so far?"""
+        return self.best is None or value < self.best[0] - 1e-7
 
     def advance(self, max_lps: int, time_limit: float = 0.0) -> None:
         """Solve up to ``max_lps`` more LPs (stopping early after ``time_limit`` s if > 0)."""
