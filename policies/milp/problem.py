@@ -355,28 +355,21 @@ class LeaderProblem:
         if run.best is None and not run.exhausted and not ahead and not cfg.real_time:
             run.advance(SECOND_CHANCE * work)  # far cheaper than the generic MILP
         result = run.result()
-        status = "optimal" if result.proved else "feasible"
-        if result.states is not None:
-            broken = self.verify(result.states[:, :3], past, future, now)
-            if broken:
-                log.warning("sample %d: the search's plan breaks %s; solving the MILP", now,
-                            "; ".join(broken))
-                result_ok = False
-            else:
-                result_ok = True
-        else:
-            result_ok = False
-            if result.proved:
-                status = "infeasible"
-        gap = None
-        if result_ok and result.objective is not None:
-            gap = max(0.0, (result.objective - result.lower_bound)
-                      / max(abs(result.objective), 1e-9))
+        broken = [] if result.states is None else self.verify(result.states[:, :3], past,
+                                                              future, now)
+        if broken:
+            log.warning("sample %d: the search's plan breaks %s; solving the MILP", now,
+                        "; ".join(broken))
+        ok = result.states is not None and not broken
+        status = ("optimal" if ok and result.proved else "feasible" if ok
+                  else "infeasible" if result.proved and result.states is None else "no_plan")
+        gap = None  # the search has a lower bound only when it proved its plan optimal
+        if ok and result.proved:
+            gap = 0.0
         elapsed = time.perf_counter() - t
         record = SolveRecord(step=now, reason=reason, wall_s=elapsed, solver_s=elapsed,
-                             status=status if result_ok or status == "infeasible"
-                             else "no_plan", objective=result.objective if result_ok
-                             else None, mip_gap=gap, rows=self.search.n_rows,  # type: ignore[union-attr]
+                             status=status, objective=result.objective if ok else None,
+                             mip_gap=gap, rows=self.search.n_rows,  # type: ignore[union-attr]
                              cols=self.search.n_cols,  # type: ignore[union-attr]
                              binaries=0, warm_start="accepted" if self._hint else "none",
                              planner="search", lps=result.lps - before)
@@ -385,7 +378,7 @@ class LeaderProblem:
             log.info("solve at %d (%s): the schedule search proved the spec unmeetable", now,
                      reason)
             return None
-        if not result_ok:
+        if not ok:
             return None if ahead else False  # a solve ahead of time is only a head start
         plan = Plan(result.inputs, result.states, record, now,  # type: ignore[arg-type]
                     result.events, result.faces)
