@@ -43,7 +43,7 @@ import heapq
 import logging
 import math
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Generator, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -536,6 +536,17 @@ class ScheduleSearch:
         yield from self._best_first(run, root, path[1] if len(path) > 1 else None)
         run.exhausted = True
 
+    def _taken(self, run: SearchRun, node: _Node,
+               sol: tuple | None) -> Generator[None, None, tuple | None]:
+        """A node taken from a search's frontier: its LP solution (solved now if it was
+        deferred, yielding after the LP), or ``None`` when it cannot beat the best plan."""
+        if sol is None:
+            sol = self._lp(run.inst, node)
+            yield
+            if sol is None or not run.beats(sol[0]):
+                return None
+        return sol
+
     def _depth_first(self, run: SearchRun, top: _Node, skip: _Node | None,
                      first_plan: bool = False) -> Iterator[None]:
         """Depth-first branch and bound below ``top``, leaving out ``skip``'s subtree; with
@@ -551,12 +562,10 @@ class ScheduleSearch:
             value, node, sol = stack.pop()
             if not run.beats(value):
                 continue
+            sol = yield from self._taken(run, node, sol)
             if sol is None:
-                sol = self._lp(inst, node)
-                yield
-                if sol is None or not run.beats(sol[0]):
-                    continue
-                value = sol[0]
+                continue
+            value = sol[0]
             kids = self._expand(inst, node, sol)
             if kids is None:
                 run.best = (value, sol[1], node)
@@ -635,11 +644,9 @@ class ScheduleSearch:
             value, _, _, node, sol = heapq.heappop(heap)
             if not run.beats(value):
                 continue
+            sol = yield from self._taken(run, node, sol)
             if sol is None:
-                sol = self._lp(inst, node)
-                yield
-                if sol is None or not run.beats(sol[0]):
-                    continue
+                continue
             kids = self._expand(inst, node, sol)
             if kids is None:
                 run.best = (sol[0], sol[1], node)
