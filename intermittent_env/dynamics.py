@@ -115,13 +115,14 @@ def follower_law(
 ) -> np.ndarray:
     """Follower control law (6): ``u = -B^+ A xhat + k B^+ (x_g - xhat)``.
 
-    ``xhat`` has shape ``(..., Q, m)``, ``k`` shape ``(Q,)``; returns ``(..., Q, n_u)``.
+    ``xhat`` has shape ``(..., Q, m)``, ``k`` shape ``(Q,)`` or ``(..., Q)``; returns
+    ``(..., Q, n_u)``.
     ``B_pinv`` may pass a precomputed pseudo-inverse of ``B``.
     """
     if B_pinv is None:
         B_pinv = np.linalg.pinv(B)
     e2 = x_goal - xhat
-    return -xhat @ (B_pinv @ A).T + (k[:, None] * e2) @ B_pinv.T
+    return -xhat @ (B_pinv @ A).T + (np.asarray(k)[..., None] * e2) @ B_pinv.T
 
 
 def closed_loop_propagator(A: np.ndarray, B: np.ndarray, k: np.ndarray, x_goal: np.ndarray,

@@ -24,20 +24,33 @@ Per sample ``j -> j + 1`` (Section II):
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 
+from .disturbance import DisturbanceStream
 from .dwell import min_dwell_samples
-from .dynamics import LinearSystem, closed_loop_propagator, follower_law, quadrotor_hover, zoh
+from .dynamics import LinearSystem, follower_law, quadrotor_hover, zoh
 from .scenarios import Scenario
 
-__all__ = ["Simulation", "SampleEvents", "DISTURBANCES"]
+__all__ = ["Simulation", "SampleEvents", "DISTURBANCES", "PER_ENV_FIELDS", "shared_fields"]
 
 Disturbance = Literal["uniform", "worst-case", "zero"]
 DISTURBANCES: tuple[str, ...] = ("uniform", "worst-case", "zero")
+
+# What the envs of one batch may hold each their own; every other scenario field is shared.
+PER_ENV_FIELDS = ("name", "followers", "leader_start", "regions", "spec", "stations",
+                  "description")
+
+
+def shared_fields(scenario: Scenario) -> tuple:
+    """The values of the scenario fields a batch shares (all but :data:`PER_ENV_FIELDS`)."""
+    return tuple(getattr(scenario, f.name) for f in dataclasses.fields(scenario)
+                 if f.name not in PER_ENV_FIELDS)
 
 
 def _apply(M: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -65,68 +78,124 @@ class SampleEvents:
 
 
 class Simulation:
-    """Batch of ``n_envs`` copies of one scenario.
+    """Batch of ``n_envs`` missions.
+
+    Every env runs ``scenario`` until :meth:`reset` gives it another: the envs of a batch
+    may differ in everything a scenario holds per mission (:data:`PER_ENV_FIELDS`: the
+    followers, the leader's start, the regions and the spec), the rest is shared. Envs with
+    fewer followers than the batch's ``width`` slots leave the last slots empty
+    (:attr:`active`): an empty slot sits at the goal, is never serviced, never overdue and
+    has no disturbance.
 
     Args:
-        scenario: the mission.
+        scenario: the mission of every env until it is reset with another.
         n_envs: batch size ``E``.
         disturbance: ``"uniform"`` (uniform in the ball of radius ``dbar_i`` in the span of
             ``B``, the default), ``"worst-case"`` (full magnitude ``dbar_i``, aligned so that
             ``||e1||`` grows fastest) or ``"zero"``.
+        width: follower slots ``W`` (default: the scenario's followers).
     """
 
-    def __init__(self, scenario: Scenario, n_envs: int = 1, disturbance: Disturbance = "uniform"):
+    def __init__(self, scenario: Scenario, n_envs: int = 1, disturbance: Disturbance = "uniform",
+                 width: int | None = None):
         if disturbance not in DISTURBANCES:
             raise ValueError(f"disturbance must be one of {DISTURBANCES}, got {disturbance!r}")
         if not isinstance(n_envs, int) or n_envs < 1:
             raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
         self.scenario, self.n_envs, self.disturbance = scenario, n_envs, disturbance
         s = scenario
-        self.Q = s.n_followers
+        self.Q = s.n_followers if width is None else int(width)
+        if s.n_followers > self.Q:
+            raise ValueError(f"width {self.Q} is less than the {s.n_followers} followers")
         self.leader_model: LinearSystem = quadrotor_hover(s.gravity)
         self.leader_discrete = self.leader_model.discretize(s.Ts)
         A, B = np.array(s.follower_A), np.array(s.follower_B)
         self.follower_model = LinearSystem(A, B, np.eye(3))
         self.follower_discrete = self.follower_model.discretize(s.Ts)
         self._B_pinv = np.linalg.pinv(B)
-        h = s.Ts / s.substeps
-        self._phi_h, self._gamma_h = zoh(A, np.eye(3), h)  # x(t+h) = Phi x + Gamma (B u + d)
+        self._P = B @ self._B_pinv  # projector on the actuated coordinates
+        self._h = s.Ts / s.substeps
+        self._phi_h, self._gamma_h = zoh(A, np.eye(3), self._h)  # x(t+h) = Phi x + Gamma (B u + d)
         # over a whole sample: x+ = Phi_T x + Gamma_T B u + sum_s G_s d_s (exact, linear)
         self._phi_T, self._gamma_T = zoh(A, np.eye(3), s.Ts)
-        self._G = np.stack([np.linalg.matrix_power(self._phi_h, s.substeps - 1 - k)
-                            @ self._gamma_h for k in range(s.substeps)])
+        G = np.stack([np.linalg.matrix_power(self._phi_h, s.substeps - 1 - k) @ self._gamma_h
+                      for k in range(s.substeps)])
         # disturbance subspace: the span of B (the paper's d_i = [d1, d2, 0])
         U, sv, _ = np.linalg.svd(B)
         self.disturbance_basis = U[:, sv > 1e-12 * sv.max()]  # (m, kd), orthonormal
-        self.k = np.array([f.k for f in s.followers])
-        self.dbar = np.array([f.dbar for f in s.followers])
-        self.n_max = np.array(s.max_dwell)
+        kd = self.disturbance_basis.shape[1]
+        # d_s = dbar_i P u_s with u_s in the unit kd-ball: sum_s G_s d_s = dbar_i [u] H
+        self._H = (G @ self.disturbance_basis).transpose(0, 2, 1).reshape(s.substeps * kd, -1)
+        self._stream = DisturbanceStream(n_envs, (self.Q, s.substeps), kd)
         self.x_goal = np.array(s.x_goal)
         self.input_bound = np.array(s.input_bound)
-        # law (6) in continuous time: w = [x, xhat, 1] evolves by e^{M_i t}, per follower
-        self._law_T = closed_loop_propagator(A, B, self.k, self.x_goal, s.Ts)
-        self._law_h = closed_loop_propagator(A, B, self.k, self.x_goal, h)
-        self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n_envs)]
-        start = np.array([f.position for f in s.followers])
-        self._initial_min_dwell = np.array(
-            [min_dwell_samples(float(d), s.V_T, float(k), s.Ts)
-             for d, k in zip(_norm(self.x_goal - start), self.k, strict=True)], dtype=np.int64)
+        self._shared = shared_fields(s)
+        E, W = n_envs, self.Q
+        self.scenarios: list[Scenario] = [s] * E
+        self.n_followers = np.zeros(E, dtype=np.int64)
+        self.active = np.zeros((E, W), dtype=bool)
+        self.k = np.zeros((E, W))
+        self.dbar = np.zeros((E, W))
+        self.n_max = np.ones((E, W), dtype=np.int64)
+        self._gain_T = np.zeros((E, W))  # 1 - e^{-k Ts}: law (6)'s pull on e2 over a sample
+        self._gain_h = np.zeros((E, W))
+        self._start = np.zeros((E, W, 3))
+        self._leader_start = np.zeros((E, 8))
+        self._initial_min_dwell = np.zeros((E, W), dtype=np.int64)
+        self._configure(np.arange(E), self.scenarios)
+
+    def _configure(self, rows: np.ndarray, scenarios: Sequence[Scenario]) -> None:
+        """Give env ``rows[j]`` the mission ``scenarios[j]`` (its parameters; not its state)."""
+        groups: dict[int, tuple[Scenario, list[int]]] = {}
+        for r, scenario in zip(rows.tolist(), scenarios, strict=True):
+            groups.setdefault(id(scenario), (scenario, []))[1].append(r)
+            self.scenarios[r] = scenario
+        W, Ts = self.Q, self.scenario.Ts
+        for scenario, members in groups.values():
+            if shared_fields(scenario) != self._shared:
+                raise ValueError(f"scenario {scenario.name!r} differs from {self.scenario.name!r} "
+                                 f"in a field a batch shares (all but {PER_ENV_FIELDS})")
+            q = scenario.n_followers
+            if q > W:
+                raise ValueError(f"scenario {scenario.name!r} has {q} followers, the batch "
+                                 f"{W} slots")
+            k = [f.k for f in scenario.followers]
+            start = np.tile(self.x_goal, (W, 1))
+            start[:q] = [f.position for f in scenario.followers]
+            e2 = _norm(self.x_goal - start[:q])
+            r = np.array(members)
+            self.n_followers[r] = q
+            self.active[r] = np.arange(W) < q
+            self.k[r] = k + [0.0] * (W - q)
+            self.dbar[r] = [f.dbar for f in scenario.followers] + [0.0] * (W - q)
+            self.n_max[r] = list(scenario.max_dwell) + [1] * (W - q)
+            self._gain_T[r] = [-math.expm1(-ki * Ts) for ki in k] + [0.0] * (W - q)
+            self._gain_h[r] = [-math.expm1(-ki * self._h) for ki in k] + [0.0] * (W - q)
+            self._start[r] = start
+            self._leader_start[r] = scenario.leader_start
+            self._initial_min_dwell[r] = [
+                min_dwell_samples(float(d), scenario.V_T, ki, Ts)
+                for d, ki in zip(e2, k, strict=True)] + [0] * (W - q)
+            self._stream.seed(members, [None] * len(members), [q] * len(members))
 
     # ------------------------------------------------------------------ state
     def reset(self, seeds: Sequence[int | None] | None = None,
-              envs: Sequence[int] | np.ndarray | None = None) -> SampleEvents:
-        """Start environments from the scenario's initial state: all of them, or only those
+              envs: Sequence[int] | np.ndarray | None = None,
+              scenarios: Sequence[Scenario] | None = None) -> SampleEvents:
+        """Start environments from their scenario's initial state: all of them, or only those
         listed in ``envs`` (the others keep their state, as a vector env's autoreset needs).
         ``seeds[k]`` seeds the disturbance of the ``k``-th environment reset (``None`` keeps
-        its generator running)."""
-        E, Q, s = self.n_envs, self.Q, self.scenario
+        its generator running); ``scenarios[k]``, if given, is its new mission."""
+        E, Q = self.n_envs, self.Q
         idx = np.arange(E) if envs is None else np.asarray(envs, dtype=np.int64).reshape(-1)
+        if scenarios is not None:
+            if len(scenarios) != len(idx):
+                raise ValueError(f"need {len(idx)} scenarios, got {len(scenarios)}")
+            self._configure(idx, scenarios)
         if seeds is not None:
             if len(seeds) != len(idx):
                 raise ValueError(f"need {len(idx)} seeds, got {len(seeds)}")
-            for e, seed in zip(idx.tolist(), seeds, strict=True):
-                if seed is not None:
-                    self._rngs[e] = np.random.default_rng(seed)
+            self._stream.seed(idx.tolist(), seeds)
         if envs is None or not hasattr(self, "t"):
             self.t = np.zeros(E, dtype=np.int64)
             self.x0 = np.zeros((E, 8))
@@ -137,12 +206,11 @@ class Simulation:
             self.lockout_until = np.zeros((E, Q), dtype=np.int64)
             self.service_count = np.zeros((E, Q), dtype=np.int64)
         self.t[idx] = 0
-        self.x0[idx] = np.array(s.leader_start)
-        start = np.array([f.position for f in s.followers])
-        self.x[idx] = start
-        self.xhat[idx] = start  # Assumption 1
+        self.x0[idx] = self._leader_start[idx]
+        self.x[idx] = self._start[idx]
+        self.xhat[idx] = self._start[idx]  # Assumption 1
         self.last_service[idx] = 0  # t_0 = 0
-        self.m[idx] = self._initial_min_dwell
+        self.m[idx] = self._initial_min_dwell[idx]
         # Theorem 2 constrains t_{s+1} - t_s for s >= 1 only: no lockout after t_0 = 0.
         self.lockout_until[idx] = 0
         self.service_count[idx] = 0
@@ -196,7 +264,7 @@ class Simulation:
     @property
     def dwell_slack(self) -> np.ndarray:
         """Samples left before follower ``i`` is overdue (``n_i - gap``), ``(E, Q)``."""
-        return self.n_max - (self.t[:, None] - self.last_service)
+        return np.where(self.active, self.n_max - (self.t[:, None] - self.last_service), 0)
 
     @property
     def lockout_left(self) -> np.ndarray:
@@ -206,9 +274,13 @@ class Simulation:
     def predict_estimates(self, xhat: np.ndarray) -> np.ndarray:
         """Estimates one sample on from ``xhat`` ``(E, Q, m)`` under law (6), before any reset
         (what the leader's copy of the observers predicts, Assumption 2)."""
-        m = xhat.shape[-1]
-        w = np.concatenate([xhat, np.ones(xhat.shape[:-1] + (1,))], axis=-1)
-        return np.einsum("qab,eqb->eqa", self._law_T[:, m:2 * m, m:], w)
+        return self._pull(xhat, self._gain_T)
+
+    def _pull(self, xhat: np.ndarray, gain: np.ndarray) -> np.ndarray:
+        """Law (6) on the estimate, exactly: ``xhat' = P k (x_g - xhat)`` (``P = B B^+``, and
+        ``B B^+ A = A``, checked by the scenario), so ``xhat(t) = xhat + (1 - e^{-k t})
+        P (x_g - xhat)`` with ``gain = 1 - e^{-k t}``, per env and follower."""
+        return xhat + gain[..., None] * _apply(self._P, self.x_goal - xhat)
 
     def follower_law_inputs(self) -> np.ndarray:
         """The paper's law (6) for every follower, from its estimate, ``(E, Q, n_u)``."""
@@ -243,19 +315,20 @@ class Simulation:
 
     def _step_law(self) -> None:
         """Followers on law (6) in continuous time, integrated exactly (disturbance held on
-        each sub-step)."""
-        m = self.x.shape[-1]
-        w = np.concatenate([self.x, self.xhat, np.ones(self.x.shape[:-1] + (1,))], axis=-1)
+        each sub-step): the estimate by :meth:`_pull`; the error ``e1 = xhat - x`` obeys
+        ``e1' = A e1 - d`` whatever the input (eq. 8), so ``x = xhat - e^{A t} e1``."""
         if self.disturbance == "worst-case":
             for _ in range(self.scenario.substeps):
-                d = self._worst_case(w[..., m:2 * m] - w[..., :m])
-                w = np.einsum("qab,eqb->eqa", self._law_h, w)
-                w[..., :m] += _apply(self._gamma_h, d)
+                e1 = self.xhat - self.x
+                d = self._worst_case(e1)
+                self.xhat = self._pull(self.xhat, self._gain_h)
+                self.x = self.xhat - _apply(self._phi_h, e1) + _apply(self._gamma_h, d)
         else:
-            w = np.einsum("qab,eqb->eqa", self._law_T, w)
+            e1 = self.xhat - self.x
+            self.xhat = self._pull(self.xhat, self._gain_T)
+            self.x = self.xhat - _apply(self._phi_T, e1)
             if self.disturbance == "uniform":
-                w[..., :m] += np.einsum("esqi,sji->eqj", self._uniform(), self._G)
-        self.x, self.xhat = w[..., :m], w[..., m:2 * m]
+                self.x += self._uniform_sum()
 
     def _step_held(self, u: np.ndarray) -> None:
         """Followers holding inputs ``u`` over the sample (ZOH), integrated exactly."""
@@ -271,21 +344,17 @@ class Simulation:
         else:
             x = _apply(self._phi_T, self.x) + _apply(self._gamma_T, Bu)
             if self.disturbance == "uniform":
-                x += np.einsum("esqi,sji->eqj", self._uniform(), self._G)
+                x += self._uniform_sum()
             self.x = x
         self.xhat = xhat_next
 
-    def _uniform(self) -> np.ndarray:
-        """Uniform in the ball of radius dbar_i of the disturbance subspace, ``(E, S, Q, m)``."""
-        S, Q = self.scenario.substeps, self.Q
-        kd = self.disturbance_basis.shape[1]
-        w = np.empty((self.n_envs, S, Q, kd))
-        r = np.empty((self.n_envs, S, Q, 1))
-        for e, rng in enumerate(self._rngs):  # drawn in place: the same stream, no copies
-            rng.standard_normal(out=w[e])
-            rng.random(out=r[e])
-        w *= self.dbar[:, None] * r ** (1.0 / kd) / np.linalg.norm(w, axis=-1, keepdims=True)
-        return _apply(self.disturbance_basis, w)
+    def _uniform_sum(self) -> np.ndarray:
+        """``sum_s G_s d_s`` over the sample's sub-steps, ``(E, Q, m)``: each ``d_s``
+        uniform in the ball of radius ``dbar_i`` of the disturbance subspace."""
+        u = self._stream.draw()  # (E, Q, S, kd)
+        # one small product per env and follower: the same sums in any batch
+        summed = (u.reshape(*u.shape[:2], 1, -1) @ self._H)[..., 0, :]
+        return summed * self.dbar[..., None]
 
     def _worst_case(self, e1: np.ndarray) -> np.ndarray:
         """``d = -dbar e1 / ||e1||`` in the disturbance subspace (so ``e1' = A e1 - d`` grows
@@ -296,7 +365,7 @@ class Simulation:
         first = np.zeros_like(proj)
         first[..., 0] = 1.0
         direction = np.where(norm > 1e-12, proj / np.maximum(norm, 1e-300), first)
-        return -_apply(P, self.dbar[:, None] * direction)
+        return -_apply(P, self.dbar[..., None] * direction)
 
     # ------------------------------------------------------------------ servicing
     def _sample_events(self, envs: np.ndarray | None = None) -> SampleEvents:
@@ -307,7 +376,7 @@ class Simulation:
         rows = np.arange(self.n_envs)[idx]
         x, xhat = self.x[idx], self.xhat[idx]
         y0 = self.x0[idx, None, :3]
-        near = _norm(y0 - xhat) <= s.eta
+        near = (_norm(y0 - xhat) <= s.eta) & self.active[idx]  # an empty slot is never met
         reach = _norm(y0 - x) <= s.R
         region = _norm(x - self.x_goal) <= s.Rg
         serviced = near & reach
@@ -323,11 +392,12 @@ class Simulation:
             e2 = _norm(self.x_goal - self.xhat[rows])
             for r, i in zip(*np.nonzero(serviced), strict=True):
                 e = rows[r]
-                self.m[e, i] = min_dwell_samples(float(e2[r, i]), s.V_T, float(self.k[i]), s.Ts)
+                self.m[e, i] = min_dwell_samples(float(e2[r, i]), s.V_T, float(self.k[e, i]), s.Ts)
                 self.lockout_until[e, i] = self.t[e] + self.m[e, i]
         gap = t - last
-        overdue = (gap > self.n_max) & ~region
+        n_max = self.n_max[idx]
+        overdue = (gap > n_max) & ~region
         return SampleEvents(
             serviced=serviced, missed=near & ~reach, in_feedback=region,
             lockout_violation=lockout, overdue=overdue,
-            newly_overdue=overdue & (gap == self.n_max + 1))
+            newly_overdue=overdue & (gap == n_max + 1))

@@ -5,8 +5,10 @@ import math
 
 import numpy as np
 import pytest
+from scipy import stats
 from scipy.signal import cont2discrete
 
+from intermittent_env.disturbance import DisturbanceStream
 from intermittent_env.dwell import (
     e1_bound,
     max_dwell_samples,
@@ -18,6 +20,7 @@ from intermittent_env.dynamics import (
     Autopilot,
     Interceptor,
     LinearSystem,
+    closed_loop_propagator,
     planar_follower,
     quadrotor_hover,
     zoh,
@@ -113,18 +116,67 @@ def test_uniform_disturbance_respects_bound_and_e2_decays_as_in_theorem_2():
         sim.step(np.zeros((4, 4)))
         assert np.all(sim.e1 <= np.array([e1_bound(1.0, f.dbar, j * s.Ts) for f in s.followers]))
         # law (6) in continuous time: ||e2|| = ||e2(t_s)|| e^{-k (t - t_s)} between resets
-        np.testing.assert_allclose(sim.e2 / e2, np.tile(np.exp(-sim.k * s.Ts), (4, 1)), rtol=1e-10)
+        np.testing.assert_allclose(sim.e2 / e2, np.exp(-sim.k * s.Ts), rtol=1e-10)
         np.testing.assert_allclose(sim.follower_est, sim.predict_estimates(xhat), atol=1e-10)
         e2, xhat = sim.e2.copy(), sim.follower_est.copy()
+
+
+@pytest.mark.parametrize("preset", [1, 2])
+def test_closed_form_law_is_the_matrix_exponential(preset):
+    """The engine's closed form of law (6) over a sample equals e^{M Ts} of the full
+    follower-observer system (dynamics.closed_loop_propagator), from random states."""
+    s = paper_scenario(preset)
+    sim = Simulation(s, n_envs=3, disturbance="zero")
+    sim.reset([0, 1, 2])
+    rng = np.random.default_rng(3)
+    sim.x = rng.uniform(-30, 30, sim.x.shape)
+    sim.xhat = sim.x + rng.uniform(-2, 2, sim.x.shape)
+    w = np.concatenate([sim.x, sim.xhat, np.ones(sim.x.shape[:-1] + (1,))], axis=-1)
+    law = closed_loop_propagator(np.array(s.follower_A), np.array(s.follower_B), sim.k[0],
+                                 sim.x_goal, s.Ts)
+    expected = np.einsum("qab,eqb->eqa", law, w)
+    sim._step_law()
+    np.testing.assert_allclose(sim.x, expected[..., :3], atol=1e-12)
+    np.testing.assert_allclose(sim.xhat, expected[..., 3:6], atol=1e-12)
 
 
 def test_disturbance_samples_lie_in_the_ball_and_plane():
     sim = Simulation(paper_scenario(1), n_envs=2)
     sim.reset([5, 6])
-    d = sim._uniform()
-    assert d.shape == (2, 10, 3, 3)
-    assert np.all(np.linalg.norm(d, axis=-1) <= sim.dbar + 1e-15)
-    assert np.all(d[..., 2] == 0)  # the paper's d_i = [d1, d2, 0]
+    u = sim._stream.draw()
+    assert u.shape == (2, 3, 10, 2)
+    assert np.all(np.linalg.norm(u, axis=-1) <= 1.0)
+    assert np.all(sim._uniform_sum()[..., 2] == 0)  # the paper's d_i = [d1, d2, 0]
+
+
+@pytest.mark.parametrize("kd", [1, 2, 3])
+def test_disturbance_is_uniform_in_the_ball(kd):
+    """Radius CDF r^kd and no preferred direction (Voelker et al.'s (kd+2)-normal trick)."""
+    stream = DisturbanceStream(1, (50, 40), kd)
+    stream.seed([0], [7])
+    u = np.concatenate([stream.draw().reshape(-1, kd) for _ in range(5)])
+    r = np.linalg.norm(u, axis=-1)
+    assert stats.kstest(r**kd, "uniform").pvalue > 1e-3
+    assert np.all(np.abs(u.mean(axis=0)) < 0.02)
+    # and the direction is uniform on the sphere: each coordinate of u/r has mean 0,
+    # variance 1/kd
+    np.testing.assert_allclose(((u / r[:, None]) ** 2).mean(axis=0), 1.0 / kd, atol=0.02)
+
+
+def test_disturbance_stream_is_independent_of_batch_and_block():
+    """Env e's disturbance depends on its seed alone: alone, or in a batch (another block
+    size), and across partial re-seeds."""
+    alone = DisturbanceStream(1, (3, 10), 2)
+    batch = DisturbanceStream(5000, (3, 10), 2)
+    assert alone.block != batch.block
+    alone.seed([0], [11])
+    batch.seed(range(5000), [11] * 5000)
+    for k in range(2 * batch.block + 3):
+        a, b = alone.draw(), batch.draw()
+        assert np.array_equal(a[0], b[4321])
+        if k == batch.block + 1:
+            alone.seed([0], [12])
+            batch.seed([4321], [12])
 
 
 def test_autopilot_reaches_targets_without_overshoot():
