@@ -58,10 +58,8 @@ class LeaderActions:
                                    scenario.max_speed)
         self.interceptor = Interceptor(scenario.gravity, scenario.Ts, self.bound,
                                        scenario.max_speed)
-        D = scenario.regions.get("D")
-        self.keep_in = None if D is None else (np.array(D.lo), np.array(D.hi))
-        # station s is the s-th station by name, as in the observation's region slots
-        self.stations = np.array([scenario.regions[s].center for s in sorted(scenario.stations)])
+        self.keep_in, self.stations = _targets(scenario)
+        self.n_stations: int | np.ndarray = len(self.stations)
         self._choice = np.empty(0, dtype=np.int64)
         self.reset(1)
         if action_type == "input":
@@ -83,6 +81,20 @@ class LeaderActions:
         self._step = np.zeros(n_envs, dtype=np.int64)
         self._length = np.zeros(n_envs, dtype=np.int64)
         self._choice = np.full(n_envs, -1, dtype=np.int64)
+
+    def configure(self, n_envs: int, rows: np.ndarray, scenarios: list[Scenario]) -> None:
+        """Env ``rows[j]`` of a batch of ``n_envs`` flies in ``scenarios[j]`` (its stations
+        and its region ``D``) from now on."""
+        if isinstance(self.n_stations, int):  # per env from now on
+            keep_in, stations = _targets(self.scenario, padded=True)
+            self.keep_in = (np.tile(keep_in[0], (n_envs, 1)), np.tile(keep_in[1], (n_envs, 1)))
+            self.stations = np.repeat(stations[None], n_envs, axis=0)
+            self.n_stations = np.full(n_envs, self.n_stations, dtype=np.int64)
+        for r, scenario in zip(rows.tolist(), scenarios, strict=True):
+            keep_in, stations = _targets(scenario, padded=True)
+            self.keep_in[0][r], self.keep_in[1][r] = keep_in
+            self.stations[r] = stations
+            self.n_stations[r] = len(scenario.stations)
 
     def samples_to_arrival(self) -> np.ndarray:
         """Samples until the current target plan arrives, ``(E,)`` (0: no plan)."""
@@ -157,10 +169,13 @@ class LeaderActions:
         E = sim.n_envs
         choice = np.asarray(choice, dtype=np.int64).reshape(E)
         points = np.repeat(sim.leader_pos[None], horizon, axis=0)
-        follower = np.flatnonzero(choice < sim.Q)
+        follower = np.flatnonzero(choice < sim.n_followers)
         station = np.flatnonzero((choice >= MAX_FOLLOWERS)
-                                 & (choice < MAX_FOLLOWERS + len(self.stations)))
-        points[:, station] = self.stations[choice[station] - MAX_FOLLOWERS]
+                                 & (choice < MAX_FOLLOWERS + self.n_stations))
+        if isinstance(self.n_stations, int):
+            points[:, station] = self.stations[choice[station] - MAX_FOLLOWERS]
+        else:
+            points[:, station] = self.stations[station, choice[station] - MAX_FOLLOWERS]
         xhat = sim.follower_est
         for h in range(horizon):
             xhat = sim.predict_estimates(xhat)
@@ -168,3 +183,21 @@ class LeaderActions:
         points[:, follower, 2] = self.scenario.service_altitude
         return points
 
+
+
+def _targets(scenario: Scenario, padded: bool = False
+             ) -> tuple[tuple[np.ndarray, np.ndarray] | None, np.ndarray]:
+    """The region ``D`` the target loop keeps to (``None`` without one; ``padded``: the
+    whole space instead) and the station centres, ``s``-th by name as in the observation's
+    region slots (``padded``: ``MAX_STATIONS`` rows)."""
+    D = scenario.regions.get("D")
+    if D is not None:
+        keep_in: tuple[np.ndarray, np.ndarray] | None = (np.array(D.lo), np.array(D.hi))
+    elif padded:
+        keep_in = (np.full(3, -np.inf), np.full(3, np.inf))
+    else:
+        keep_in = None
+    centers = [scenario.regions[s].center for s in sorted(scenario.stations)]
+    stations = np.zeros((MAX_STATIONS if padded else len(centers), 3))
+    stations[:len(centers)] = np.reshape(centers, (-1, 3))
+    return keep_in, stations

@@ -10,7 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..mtl import Formula, parse
 from ..scenarios import Scenario, get_scenario, perturb, random_scenario
+from ..scenarios.generator import RANDOM_SPECS
 
 __all__ = ["EpisodeSource"]
 
@@ -45,6 +47,11 @@ class EpisodeSource:
     def varies(self) -> bool:
         """Whether episodes may run different scenarios."""
         return self.random or self.start_shift > 0 or self.disturbance_scale != 1.0
+
+    @property
+    def specs(self) -> tuple[Formula, ...]:
+        """Every ``phi_p`` an episode may have."""
+        return tuple(parse(s) for s in RANDOM_SPECS) if self.random else (self.base.phi_p,)
 
     def draw(self, rng: np.random.Generator) -> tuple[Scenario, int]:
         """The next episode's scenario and simulation seed, drawn from ``rng``."""

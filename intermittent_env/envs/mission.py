@@ -6,15 +6,16 @@ same trajectories, rewards and infos for the same seed and actions.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ..mtl.batch_monitor import BatchMonitor
-from ..scenarios import Scenario
+from ..mtl import Formula, InRegion
+from ..mtl.batch_monitor import AtomTable, BatchMonitor
+from ..scenarios import MAX_FOLLOWERS, Scenario
 from ..simulation import Disturbance, SampleEvents, Simulation
-from .actions import ActionType, LeaderActions
+from .actions import MAX_STATIONS, ActionType, LeaderActions
 from .observations import LeaderObserver, follower_observations
 from .rewards import TERMS, RewardWeights
 from .spec_windows import SpecWindows
@@ -45,32 +46,77 @@ def _replace_rows(old: np.ndarray, rows: np.ndarray, new: np.ndarray) -> np.ndar
 
 
 class Mission:
-    """A batch of ``n_envs`` missions of one scenario."""
+    """A batch of ``n_envs`` missions, of ``scenario`` until :meth:`reset` gives an env
+    another one.
+
+    A batch of varied scenarios (``varied=True``: the single env's random and perturbed
+    scenarios) has ``MAX_FOLLOWERS`` follower slots and keeps every scenario's regions per
+    env; its spec monitors run each env's own ``phi_p`` over one table of the atoms of
+    ``specs`` (every formula its envs may get).
+    """
 
     def __init__(self, scenario: Scenario, n_envs: int = 1, action_type: ActionType = "input",
                  disturbance: Disturbance = "uniform",
-                 reward_weights: RewardWeights | Mapping[str, float] | None = None):
+                 reward_weights: RewardWeights | Mapping[str, float] | None = None,
+                 specs: Sequence[Formula] | None = None):
         self.scenario = scenario
-        self.sim = Simulation(scenario, n_envs, disturbance)
+        self.varied = specs is not None
+        width = MAX_FOLLOWERS if self.varied else None
+        self.sim = Simulation(scenario, n_envs, disturbance, width)
         self.actions = LeaderActions(scenario, action_type)
         self.observe_leader = LeaderObserver(scenario)
         self.weights = RewardWeights.coerce(reward_weights)
-        regions = dict(scenario.regions)
-        self.monitor = BatchMonitor(scenario.phi_p, regions, n_envs)
-        self.windows = SpecWindows(scenario.phi_p, regions, n_envs)
-        boxes = [scenario.regions[s] for s in scenario.stations]
-        self._station_lo = np.array([b.lo for b in boxes]).reshape(-1, 3)
-        self._station_hi = np.array([b.hi for b in boxes]).reshape(-1, 3)
+        if self.varied:
+            atoms = AtomTable([scenario.phi_p, *specs], None)
+            self.monitor = BatchMonitor(scenario.phi_p, None, n_envs, atoms)
+            self.windows = SpecWindows(scenario.phi_p, None, n_envs, atoms)
+            self._atom_boxes = np.zeros((2, n_envs, len(atoms.atoms), 3))
+            self._station_boxes = np.zeros((2, n_envs, MAX_STATIONS, 3))
+            self._configure(np.arange(n_envs), [scenario] * n_envs)
+        else:
+            regions = dict(scenario.regions)
+            self.monitor = BatchMonitor(scenario.phi_p, regions, n_envs)
+            self.windows = SpecWindows(scenario.phi_p, regions, n_envs)
+            boxes = [scenario.regions[s] for s in scenario.stations]
+            self._station_boxes = np.array([[b.lo for b in boxes], [b.hi for b in boxes]]
+                                           ).reshape(2, -1, 3)
 
     @property
     def n_envs(self) -> int:
         return self.sim.n_envs
 
+    def scenario_of(self, e: int) -> Scenario:
+        """The scenario env ``e`` runs."""
+        return self.sim.scenarios[e]
+
+    def _configure(self, rows: np.ndarray, scenarios: Sequence[Scenario]) -> None:
+        """Per-env region data of a varied batch: every atom's box (an absent region is
+        the empty box, margin ``-inf``) and the station boxes."""
+        E = self.n_envs
+        self.observe_leader.configure(E, rows, list(scenarios))
+        self.actions.configure(E, rows, list(scenarios))
+        empty = np.array([np.inf, -np.inf])[:, None, None]
+        for r, scenario in zip(rows.tolist(), scenarios, strict=True):
+            self._atom_boxes[:, r] = empty
+            for j, atom in enumerate(self.monitor.atoms.atoms):
+                if not isinstance(atom, InRegion):
+                    raise ValueError(f"a batch of varied scenarios monitors in(...) atoms "
+                                     f"only, got {atom}")
+                box = scenario.regions.get(atom.region)
+                if box is not None:
+                    self._atom_boxes[:, r, j] = box.lo, box.hi
+            self._station_boxes[:, r] = empty
+            for j, name in enumerate(scenario.stations):
+                box = scenario.regions[name]
+                self._station_boxes[:, r, j] = box.lo, box.hi
+
     def reset(self, seeds: list[int | None] | None = None,
-              envs: np.ndarray | None = None) -> SampleEvents:
+              envs: np.ndarray | None = None,
+              scenarios: Sequence[Scenario] | None = None) -> SampleEvents:
         """Start every env, or only ``envs`` (the others keep their state and their last
         events, rewards and infos, as a vector env's autoreset needs); ``seeds`` as
-        :meth:`Simulation.reset`. Returns the events of the envs started."""
+        :meth:`Simulation.reset`; ``scenarios`` (a varied batch only), one per env started,
+        their missions from now on. Returns the events of the envs started."""
         E = self.n_envs
         if envs is None or not hasattr(self, "last_events"):
             envs = None
@@ -82,10 +128,17 @@ class Mission:
         else:
             envs = np.asarray(envs, dtype=np.int64).reshape(-1)
         idx = slice(None) if envs is None else envs
-        events = self.sim.reset(seeds, envs)
+        phis = None
+        if scenarios is not None:
+            if not self.varied:
+                raise ValueError("only a varied batch (Mission(..., specs=...)) changes "
+                                 "scenarios at reset")
+            self._configure(np.arange(E)[idx], scenarios)
+            phis = [scenario.phi_p for scenario in scenarios]
+        events = self.sim.reset(seeds, envs, scenarios)
         self.actions.reset(E, envs)
-        self.monitor.reset(envs)
-        self.windows.reset(envs)
+        self.monitor.reset(envs, phis)
+        self.windows.reset(envs, phis)
         self.since_recharge[idx] = 0
         self._spec_penalty[idx] = 0.0
         self._observe_spec(envs)
@@ -109,16 +162,25 @@ class Mission:
         zeros), one per env fed."""
         idx = slice(None) if envs is None else envs
         y0 = self.sim.leader_pos[idx]
-        margins = self.monitor.atoms({"y0": y0})  # every atom once: monitor and windows
+        p = y0[:, None, :]
+        if self.varied:  # every atom is in(y0, box), each env its own boxes
+            if not np.all(np.isfinite(y0)):
+                raise ValueError("sample values of 'y0' must be finite")
+            lo, hi = self._atom_boxes[:, idx]
+            margins = np.minimum(p - lo, hi - p).min(axis=2)
+            rest = self.windows.has_rest(envs)
+        else:
+            margins = self.monitor.atoms({"y0": y0})  # every atom once: monitor and windows
+            rest = bool(self.windows.rest)
         violations = self.windows.update(y0, envs, margins)
         self.monitor.update(None, envs, margins)
         change = np.zeros(len(y0))
-        if self.windows.rest:
+        if np.any(rest):
             penalty = np.minimum(self.monitor.weak_robustness[idx], 0.0)
-            change = penalty - self._spec_penalty[idx]
-            self._spec_penalty[idx] = penalty
-        p = y0[:, None, :]
-        charged = ((p >= self._station_lo) & (p <= self._station_hi)).all(axis=2).any(axis=1)
+            change = np.where(rest, penalty - self._spec_penalty[idx], 0.0)
+            self._spec_penalty[idx] = np.where(rest, penalty, self._spec_penalty[idx])
+        lo, hi = self._station_boxes if not self.varied else self._station_boxes[:, idx]
+        charged = ((p >= lo) & (p <= hi)).all(axis=2).any(axis=1)
         self.since_recharge[idx] = np.where(charged, 0, self.since_recharge[idx] + 1)
         return violations, change
 
@@ -186,7 +248,7 @@ class Mission:
             "services": ev.serviced,
             "missed_services": ev.missed,
             "service_count": sim.service_count,
-            "in_feedback": ev.in_feedback,
+            "in_feedback": ev.in_feedback & sim.active if self.varied else ev.in_feedback,
             "e1": sim.e1,
             "e2": sim.e2,
             "dwell_slack": sim.dwell_slack,

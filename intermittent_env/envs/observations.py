@@ -65,50 +65,87 @@ def follower_observation_space() -> spaces.Box:
 
 
 class LeaderObserver:
-    """Builds the leader's observation for a batch, ``(E, LEADER_OBS_SIZE)``."""
+    """Builds the leader's observation for a batch, ``(E, LEADER_OBS_SIZE)``.
+
+    Every env observes ``scenario``'s regions until :meth:`configure` gives it another's
+    (a batch of varied scenarios: region slots and follower slots per env)."""
 
     def __init__(self, scenario: Scenario):
-        if len(scenario.regions) > MAX_REGIONS:
-            raise ValueError(f"at most {MAX_REGIONS} regions fit the observation, "
-                             f"scenario has {len(scenario.regions)}")
         self.scenario = scenario
-        names = sorted(scenario.regions)
-        self.boxes = [scenario.regions[n] for n in names]
-        self.is_station = np.array([n in scenario.stations for n in names], float)
-        self.lo = np.array([b.lo for b in self.boxes])
-        self.hi = np.array([b.hi for b in self.boxes])
-        self.centers = (self.lo + self.hi) / 2
-        self.n_max = np.array(scenario.max_dwell, float)
+        k = len(scenario.regions)
+        self.lo, self.hi, self.centers, self.is_station, self.present = (
+            a[:k] for a in _region_slots(scenario))
+        self._varied = False
+        self._buffer = np.zeros((0, LEADER_OBS_SIZE))
+
+    def configure(self, n_envs: int, rows: np.ndarray, scenarios: list[Scenario]) -> None:
+        """Env ``rows[j]`` of a batch of ``n_envs`` observes ``scenarios[j]``'s regions."""
+        if not self._varied:
+            self._varied = True
+            self.lo, self.hi, self.centers, self.is_station, self.present = (
+                np.repeat(a[None], n_envs, axis=0) for a in _region_slots(self.scenario))
+        slots: dict[int, tuple] = {}
+        for r, scenario in zip(rows.tolist(), scenarios, strict=True):
+            values = slots.get(id(scenario))
+            if values is None:
+                values = slots[id(scenario)] = _region_slots(scenario)
+            for table, value in zip((self.lo, self.hi, self.centers, self.is_station,
+                                     self.present), values, strict=True):
+                table[r] = value
 
     def __call__(self, sim: Simulation, since_recharge: np.ndarray,
                  samples_to_arrival: np.ndarray | None = None,
                  plan_target: np.ndarray | None = None) -> np.ndarray:
         E, Q, L = sim.n_envs, sim.Q, LENGTH_SCALE
-        obs = np.zeros((E, LEADER_OBS_SIZE))
+        if self._buffer.shape[0] != E:
+            self._buffer = np.zeros((E, LEADER_OBS_SIZE))
+        obs = self._buffer
+        obs[:, PLAN:] = 0.0
         x0, y0 = sim.x0, sim.leader_pos
         obs[:, 0:5] = x0[:, 0:5] / L
         obs[:, 5:8] = x0[:, 5:8]
         f = obs[:, 8:56].reshape(E, MAX_FOLLOWERS, FOLLOWER_FEATURES)[:, :Q]  # a view
         f[..., 0] = 1.0
         f[..., 1:4] = (sim.follower_est - y0[:, None, :]) / L
-        f[..., 4] = (sim.t[:, None] - sim.last_service) / self.n_max
-        f[..., 5] = sim.lockout_left / self.n_max
+        f[..., 4] = (sim.t[:, None] - sim.last_service) / sim.n_max
+        f[..., 5] = sim.lockout_left / sim.n_max
         f[..., 6] = sim.in_feedback
         f[..., 7] = sim.e2 / L
+        if self._varied:  # empty follower slots are zeros
+            f[...] = np.where(sim.active[..., None], f, 0.0)
         obs[:, 56] = since_recharge / self.scenario.recharge_period
-        k = len(self.boxes)
+        k = MAX_REGIONS if self._varied else self.lo.shape[0]
         r = obs[:, 57:93].reshape(E, MAX_REGIONS, REGION_FEATURES)[:, :k]  # a view
-        r[..., 0] = 1.0
+        r[..., 0] = self.present
         r[..., 1] = self.is_station
         p = y0[:, None, :]
         r[..., 2] = np.minimum(p - self.lo, self.hi - p).min(axis=-1) / L
         r[..., 3:6] = (self.centers - p) / L
+        if self._varied:  # empty region slots are zeros
+            r[...] = np.where(self.present[..., None] > 0, r, 0.0)
         obs[:, 93] = sim.t / self.scenario.episode_steps
         if samples_to_arrival is not None and plan_target is not None:
             flying = samples_to_arrival > 0
             obs[:, PLAN] = samples_to_arrival / PLAN_SCALE
             obs[np.flatnonzero(flying), PLAN + 1 + plan_target[flying]] = 1.0
-        return np.minimum(np.maximum(obs, -OBS_BOUND), OBS_BOUND).astype(np.float32)
+        np.clip(obs, -OBS_BOUND, OBS_BOUND, out=obs)
+        return obs.astype(np.float32)
+
+
+def _region_slots(scenario: Scenario) -> tuple[np.ndarray, ...]:
+    """A scenario's region slots (sorted by name, empty ones zero): ``lo``, ``hi``,
+    ``centers`` ``(R, 3)`` and ``is_station``, ``present`` ``(R,)``, ``R = MAX_REGIONS``."""
+    if len(scenario.regions) > MAX_REGIONS:
+        raise ValueError(f"at most {MAX_REGIONS} regions fit the observation, "
+                         f"scenario has {len(scenario.regions)}")
+    names = sorted(scenario.regions)
+    lo, hi = np.zeros((MAX_REGIONS, 3)), np.zeros((MAX_REGIONS, 3))
+    station, present = np.zeros(MAX_REGIONS), np.zeros(MAX_REGIONS)
+    for i, name in enumerate(names):
+        box = scenario.regions[name]
+        lo[i], hi[i] = box.lo, box.hi
+        station[i], present[i] = float(name in scenario.stations), 1.0
+    return lo, hi, (lo + hi) / 2, station, present
 
 
 def follower_observations(sim: Simulation) -> np.ndarray:

@@ -114,23 +114,55 @@ class SpecWindows:
 
     The last ``span`` samples of every env (each atom's robustness, and the leader
     position) are kept in arrays ``(E, span, ...)``, so every body is evaluated for all envs
-    whose window closes in one batched call, and every atom once per sample."""
+    whose window closes in one batched call, and every atom once per sample. Envs may watch
+    different formulas (:meth:`reset` with ``phis``) over one table of atoms (``atoms``)."""
 
-    def __init__(self, phi: Formula, regions: Mapping[str, Box], n_envs: int):
-        self.bodies, self.rest = invariants(phi)
-        self.regions = dict(regions)
-        self.atoms = AtomTable(phi, self.regions)
-        self._signals = [_window_signal(body, self.regions, self.atoms.index)
-                         for body, _ in self.bodies]
-        self.span = max((length for _, length in self.bodies), default=0) + 1
+    def __init__(self, phi: Formula, regions: Mapping[str, Box] | None, n_envs: int,
+                 atoms: AtomTable | None = None):
+        self.regions = None if regions is None else dict(regions)
+        self.atoms = AtomTable(phi, self.regions) if atoms is None else atoms
         self.n_envs = n_envs
-        self._margins = np.zeros((n_envs, self.span, len(self.atoms.atoms)))
-        self._positions = np.zeros((n_envs, self.span, 3))
+        self._specs: dict[Formula, int] = {}
+        # per watched formula: its invariant bodies (psi, L), their signals, other conjuncts
+        self._programs: list[tuple[list[tuple[Formula, int]], list[Signal], list[Formula]]] = []
+        self.span = 1
+        self._margins = np.zeros((n_envs, 1, len(self.atoms.atoms)))
+        self._positions = np.zeros((n_envs, 1, 3))
         self._count = np.zeros(n_envs, dtype=np.int64)
+        self._spec = np.full(n_envs, self._watch(phi), dtype=np.int64)
+        self.bodies, self.rest = self._programs[0][0], self._programs[0][2]
 
-    def reset(self, envs: np.ndarray | None = None) -> None:
-        """Forget the samples of every env, or of ``envs`` only."""
-        self._count[slice(None) if envs is None else envs] = 0
+    def _watch(self, phi: Formula) -> int:
+        """The id of a formula's programs (compiled once); grows the windows if needed."""
+        i = self._specs.get(phi)
+        if i is None:
+            bodies, rest = invariants(phi)
+            signals = [_window_signal(body, self.regions or {}, self.atoms.index)
+                       for body, _ in bodies]
+            i = self._specs[phi] = len(self._programs)
+            self._programs.append((bodies, signals, rest))
+            span = max((length for _, length in bodies), default=0) + 1
+            if span > self.span:  # older samples in front: the newest stay last
+                grow = span - self.span
+                pad = ((0, 0), (grow, 0), (0, 0))
+                self._margins = np.pad(self._margins, pad)
+                self._positions = np.pad(self._positions, pad)
+                self.span = span
+        return i
+
+    def has_rest(self, envs: np.ndarray | None = None) -> np.ndarray:
+        """Whether each env's formula has conjuncts that are not bounded invariants."""
+        flags = np.array([bool(p[2]) for p in self._programs])
+        return flags[self._spec[slice(None) if envs is None else envs]]
+
+    def reset(self, envs: np.ndarray | None = None,
+              phis: list[Formula] | None = None) -> None:
+        """Forget the samples of every env, or of ``envs`` only; ``phis`` (one per env
+        reset) are the formulas they watch from now on."""
+        idx = slice(None) if envs is None else envs
+        self._count[idx] = 0
+        if phis is not None:
+            self._spec[idx] = [self._watch(phi) for phi in phis]
 
     def update(self, y0: np.ndarray, envs: np.ndarray | None = None,
                margins: np.ndarray | None = None) -> np.ndarray:
@@ -150,10 +182,15 @@ class SpecWindows:
         count = self._count[idx] + 1
         self._count[idx] = count
         violated = np.zeros(len(count))
-        for signal, (_, length) in zip(self._signals, self.bodies, strict=True):
-            rows = np.flatnonzero(count > length)
-            if len(rows):
-                first = self.span - length - 1
-                value = signal(histories[0][rows, first:], histories[1][rows, first:], 1)
-                violated[rows] += value[:, 0] < 0
+        specs = self._spec[idx]
+        several = len(self._programs) > 1
+        for i, (bodies, signals, _) in enumerate(self._programs):
+            watching = specs == i if several else None
+            for signal, (_, length) in zip(signals, bodies, strict=True):
+                closing = count > length
+                rows = np.flatnonzero(closing if watching is None else closing & watching)
+                if len(rows):
+                    first = self.span - length - 1
+                    value = signal(histories[0][rows, first:], histories[1][rows, first:], 1)
+                    violated[rows] += value[:, 0] < 0
         return violated

@@ -32,11 +32,11 @@ class IntermittentMASVectorEnv(VectorEnv):
     ``num_envs`` copies of :class:`~intermittent_env.envs.leader.IntermittentMASEnv` (the
     leader's view, followers on the paper's law (6)) stepped together: one
     :class:`~intermittent_env.envs.mission.Mission` holds the whole batch when every env
-    runs the same scenario, so a step is a few numpy calls whatever ``num_envs``. With
+    holds the whole batch, so a step is a few numpy calls whatever ``num_envs``. With
     ``scenario="random"``, ``start_shift`` > 0 or ``disturbance_scale`` != 1 every env
     draws its own scenario at each of its resets (1-6 followers, own regions, ``n_i``,
-    ``m_i``, ``dbar_i`` and spec) and runs in its own mission of one (correct, not batched:
-    about as fast as ``num_envs`` single envs).
+    ``m_i``, ``dbar_i`` and spec), still in the one batch: 6 follower slots, the regions
+    and the spec monitors per env.
 
     Env ``i`` seeded with ``seed + i`` gives exactly the trajectory, rewards, terminations,
     truncations and infos of a single env ``gym.make(id)`` seeded with ``seed + i`` and
@@ -130,65 +130,44 @@ class IntermittentMASVectorEnv(VectorEnv):
         self.single_observation_space = leader_observation_space()
         self.action_space = batch_space(self.single_action_space, num_envs)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
-        # one mission for the whole batch, or (scenarios vary) one mission per env
-        self.batched = not self.episodes.varies
-        self.width = self.episodes.base.n_followers if self.batched else MAX_FOLLOWERS
-        if self.batched:
-            self._missions = [self._mission(self.episodes.base, num_envs)]
-        else:
-            self._missions = [self._mission(self.episodes.base, 1) for _ in range(num_envs)]
+        # one mission for the whole batch, of varied scenarios if episodes differ
+        self.varied = self.episodes.varies
+        self.width = MAX_FOLLOWERS if self.varied else self.episodes.base.n_followers
+        self._mission = Mission(self.episodes.base, num_envs, action_type, disturbance,
+                                self.reward_weights,
+                                specs=self.episodes.specs if self.varied else None)
         self._rngs = [seeding.np_random()[0] for _ in range(num_envs)]
         self._ended = np.zeros(num_envs, dtype=bool)
         self._started = False
         self._renderer: Renderer | None = None
 
-    def _mission(self, scenario: Scenario, n_envs: int) -> Mission:
-        return Mission(scenario, n_envs, self.action_type, self.disturbance, self.reward_weights)
-
     # ------------------------------------------------------------------ helpers
-    def _where(self, e: int) -> tuple[Mission, int]:
-        """Env ``e``'s mission and its row there."""
-        return (self._missions[0], e) if self.batched else (self._missions[e], 0)
-
     def scenario(self, e: int = 0) -> Scenario:
         """The scenario env ``e`` runs in its current episode."""
-        return self._where(e)[0].scenario
+        return self._mission.scenario_of(e)
 
     def _start(self, envs: np.ndarray) -> None:
         """Reset ``envs`` (each draws its scenario and its simulation seed)."""
         draws = [self.episodes.draw(self._rngs[e]) for e in envs.tolist()]
-        if self.batched:
-            self._missions[0].reset([seed for _, seed in draws], envs)
+        seeds = [seed for _, seed in draws]
+        if self.varied:
+            self._mission.reset(seeds, envs, [scenario for scenario, _ in draws])
         else:
-            for e, (scenario, seed) in zip(envs.tolist(), draws, strict=True):
-                if scenario is not self._missions[e].scenario:
-                    self._missions[e] = self._mission(scenario, 1)
-                self._missions[e].reset([seed])
+            self._mission.reset(seeds, envs)
         self._ended[envs] = False
         if self._renderer is not None and 0 in envs:
             self._renderer.clear()
 
     def _observations(self) -> np.ndarray:
-        if self.batched:
-            return self._missions[0].leader_observation()
-        return np.concatenate([m.leader_observation() for m in self._missions])
+        return self._mission.leader_observation()
 
     def _infos(self) -> dict[str, Any]:
         """Every env's info in Gymnasium's vector layout (``_key`` masks)."""
         return _with_masks(self._plain_infos(), self.num_envs)
 
     def _plain_infos(self) -> dict[str, Any]:
-        if self.batched:
-            infos = self._missions[0].infos()
-        else:
-            infos = _stack([_pad(m.infos(), m.sim.Q, self.width) for m in self._missions])
-        present = np.zeros((self.num_envs, self.width), dtype=bool)
-        if self.batched:
-            present[:] = True
-        else:
-            for e, m in enumerate(self._missions):
-                present[e, :m.sim.Q] = True
-        infos["follower_mask"] = present
+        infos = self._mission.infos()
+        infos["follower_mask"] = self._mission.sim.active.copy()
         return infos
 
     # ------------------------------------------------------------------ API
@@ -214,22 +193,14 @@ class IntermittentMASVectorEnv(VectorEnv):
         n = self.num_envs
         restart = np.flatnonzero(self._ended) if self.autoreset_mode is AutoresetMode.NEXT_STEP \
             else np.empty(0, dtype=np.int64)
-        a = self._missions[0].actions.validate_batch(actions, n)
-        reward = np.zeros(n)
-        success = np.zeros(n, dtype=bool)
-        if self.batched:
-            # ending envs are stepped with the rest (one call) and then restarted
-            result = self._missions[0].step(a)
-            reward[:], success[:] = result.leader_reward, result.success
-        else:
-            skip = set(restart.tolist())
-            for e, m in enumerate(self._missions):
-                if e not in skip:
-                    result = m.step(a[e:e + 1])
-                    reward[e], success[e] = result.leader_reward[0], result.success[0]
-        t = np.concatenate([m.sim.t for m in self._missions])
+        mission = self._mission
+        a = mission.actions.validate_batch(actions, n)
+        # ending envs are stepped with the rest (one call) and then restarted
+        result = mission.step(a)
+        reward, success = result.leader_reward.copy(), result.success.copy()
+        t = mission.sim.t
         terminated = success
-        truncated = np.concatenate([m.truncated() for m in self._missions])
+        truncated = mission.truncated()
         if self.max_episode_steps is not None:
             truncated |= t >= self.max_episode_steps
         extra: dict[str, Any] = {}
@@ -259,15 +230,13 @@ class IntermittentMASVectorEnv(VectorEnv):
             return None
         if self._renderer is None:
             self._record()
-        mission, row = self._where(0)
-        return self._renderer.draw(mission, row)  # type: ignore[union-attr]
+        return self._renderer.draw(self._mission, 0)  # type: ignore[union-attr]
 
     def _record(self) -> None:
         if self.render_mode is not None and self._started:
             if self._renderer is None:
                 self._renderer = Renderer(self.render_mode)
-            mission, row = self._where(0)
-            self._renderer.record(mission, row)
+            self._renderer.record(self._mission, 0)
 
     def close_extras(self, **kwargs: Any) -> None:
         if self._renderer is not None:
@@ -276,30 +245,6 @@ class IntermittentMASVectorEnv(VectorEnv):
 
 
 # ---------------------------------------------------------------------- infos
-def _pad(infos: dict, q: int, width: int) -> dict:
-    """Per-follower entries ``(E, q, ...)`` padded with zeros to ``(E, width, ...)``."""
-    out = {}
-    for key, value in infos.items():
-        if key in _PER_FOLLOWER and value.shape[1] != width:
-            padded = np.zeros((value.shape[0], width) + value.shape[2:], dtype=value.dtype)
-            padded[:, :q] = value
-            out[key] = padded
-        else:
-            out[key] = value
-    return out
-
-
-_PER_FOLLOWER = ("services", "missed_services", "service_count", "in_feedback", "e1", "e2",
-                 "dwell_slack", "lockout_left", "min_dwell", "overdue", "newly_overdue",
-                 "lockout_violations")
-
-
-def _stack(parts: list[dict]) -> dict:
-    """Concatenate batched infos along the env axis."""
-    return {key: _stack([p[key] for p in parts]) if isinstance(value, dict)
-            else np.concatenate([p[key] for p in parts]) for key, value in parts[0].items()}
-
-
 def _with_masks(infos: dict, n: int, rows: np.ndarray | None = None) -> dict:
     """Gymnasium's vector info layout: every key with a ``_key`` mask (all envs, or
     ``rows``), nested dicts likewise."""

@@ -11,7 +11,7 @@ not per trace (min, max and negation are exact, so numpy and Python give the sam
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -56,13 +56,22 @@ def _compile_batch(expr: Rho) -> BatchProgram:
 
 
 class AtomTable:
-    """The atoms of a formula (in :class:`~.monitor.Monitor`'s order) and their robustness
-    for a batch of samples, in one numpy call when every atom is ``in(signal, box)``."""
+    """The atoms of a formula (in :class:`~.monitor.Monitor`'s order), or of several (each
+    atom once, in order of first appearance), and their robustness for a batch of samples,
+    in one numpy call when every atom is ``in(signal, box)``."""
 
-    def __init__(self, phi: Formula, regions: Mapping[str, Box] | None):
-        one = Monitor(phi, regions)
-        self.atoms, self.index, self.strict = one._atoms, one._index, one._strict
+    def __init__(self, phi: Formula | Sequence[Formula], regions: Mapping[str, Box] | None):
+        phis = [phi] if isinstance(phi, Formula) else list(phi)
+        one = Monitor(phis[0], regions)
         self._boxes, self.regions = one._boxes, regions
+        self.atoms = list(one._atoms)
+        for other in phis[1:]:
+            more = Monitor(other, regions)._atoms
+            self.atoms += [a for a in more if a not in self.atoms]
+            self._boxes = None
+        self.index = {a: i for i, a in enumerate(self.atoms)}
+        self.strict = np.array([getattr(a, "op", "<=") in ("<", ">") for a in self.atoms],
+                               dtype=bool)
 
     def __call__(self, sample: Mapping[str, np.ndarray]) -> np.ndarray:
         """Signal -> ``(k, ...)`` values; returns ``(k, n_atoms)``."""
@@ -83,29 +92,45 @@ class AtomTable:
 
 class BatchMonitor:
     """``n`` online monitors of ``phi`` (at t = 0), one per trace, as arrays ``(n,)``:
-    :attr:`strong`, :attr:`weak`, :attr:`strong_robustness`, :attr:`weak_robustness`."""
+    :attr:`strong`, :attr:`weak`, :attr:`strong_robustness`, :attr:`weak_robustness`.
 
-    def __init__(self, phi: Formula, regions: Mapping[str, Box] | None, n: int):
-        self.atoms = AtomTable(phi, regions)
+    Traces may monitor different formulas (:meth:`reset` with ``phis``) over one table of
+    atoms (``atoms``, default ``phi``'s): each then gives exactly its own formula's monitor.
+    """
+
+    def __init__(self, phi: Formula, regions: Mapping[str, Box] | None, n: int,
+                 atoms: AtomTable | None = None):
+        self.atoms = AtomTable(phi, regions) if atoms is None else atoms
         self.phi, self.regions, self.n = phi, regions, n
         self._ids: dict[Formula, int] = {}
         self._formulas: list[Formula] = []
         self._boolean: dict[tuple[int, tuple[bool, ...]], tuple[int, bool, bool]] = {}
         # skeleton -> (next skeleton, batched programs, the single monitor's programs)
         self._quantitative: dict[int, tuple[int, tuple, tuple]] = {}
-        self._root = self._intern(phi)
-        start = (tail_value(phi, "strong") > 0, tail_value(phi, "weak") > 0,
-                 float(tail_value(phi, "strong", boolean=False)),
-                 float(tail_value(phi, "weak", boolean=False)))
-        self._start = start
+        self._starts: dict[int, tuple[bool, bool, float, float]] = {}
+        root = self._root(phi)
         self.t = np.zeros(n, dtype=np.int64)
-        self._residual = np.full(n, self._root, dtype=np.int64)
-        self._skeleton = np.full(n, self._root, dtype=np.int64)
+        self._roots = np.full(n, root, dtype=np.int64)
+        self._residual = np.full(n, root, dtype=np.int64)
+        self._skeleton = np.full(n, root, dtype=np.int64)
         self._slots = np.zeros((n, 0))
+        start = self._starts[root]
         self.strong = np.full(n, start[0])
         self.weak = np.full(n, start[1])
         self.strong_robustness = np.full(n, start[2])
         self.weak_robustness = np.full(n, start[3])
+
+    def _root(self, phi: Formula) -> int:
+        """The id of a formula to monitor from t = 0 (its atoms must be in the table)."""
+        i = self._intern(phi)
+        if i not in self._starts:
+            missing = [a for a in Monitor(phi, self.regions)._atoms if a not in self.atoms.index]
+            if missing:
+                raise ValueError(f"atoms {missing} of {phi} are not in the monitor's table")
+            self._starts[i] = (tail_value(phi, "strong") > 0, tail_value(phi, "weak") > 0,
+                               float(tail_value(phi, "strong", boolean=False)),
+                               float(tail_value(phi, "weak", boolean=False)))
+        return i
 
     def _intern(self, phi: Formula) -> int:
         i = self._ids.get(phi)
@@ -114,13 +139,26 @@ class BatchMonitor:
             self._formulas.append(phi)
         return i
 
-    def reset(self, envs: np.ndarray | None = None) -> None:
-        """Forget every sample of every trace, or of ``envs`` only."""
+    def reset(self, envs: np.ndarray | None = None,
+              phis: Sequence[Formula] | None = None) -> None:
+        """Forget every sample of every trace, or of ``envs`` only; ``phis`` (one per trace
+        reset) are the formulas they monitor from now on."""
         idx = slice(None) if envs is None else envs
+        if phis is not None:
+            self._roots[idx] = [self._root(phi) for phi in phis]
+        roots = self._roots[idx]
         self.t[idx] = 0
-        self._residual[idx] = self._skeleton[idx] = self._root
-        self.strong[idx], self.weak[idx] = self._start[0], self._start[1]
-        self.strong_robustness[idx], self.weak_robustness[idx] = self._start[2:]
+        self._residual[idx] = self._skeleton[idx] = roots
+        if phis is None and len(self._starts) == 1:
+            start = next(iter(self._starts.values()))
+            self.strong[idx], self.weak[idx] = start[0], start[1]
+            self.strong_robustness[idx], self.weak_robustness[idx] = start[2:]
+            return
+        starts = [self._starts[r] for r in np.atleast_1d(roots).tolist()]
+        self.strong[idx] = [v[0] for v in starts]
+        self.weak[idx] = [v[1] for v in starts]
+        self.strong_robustness[idx] = [v[2] for v in starts]
+        self.weak_robustness[idx] = [v[3] for v in starts]
 
     def margins(self, sample: Mapping[str, np.ndarray]) -> np.ndarray:
         """Every atom's robustness for a batch of samples, ``(k, n_atoms)``."""

@@ -17,7 +17,12 @@ from ..mtl import Box
 from .presets import PHI_P1
 from .scenario import MAX_FOLLOWERS, Follower, Scenario
 
-__all__ = ["random_scenario", "perturb"]
+__all__ = ["random_scenario", "perturb", "RANDOM_SPECS"]
+
+ONE_STATION = "G F[0,6] in(y0, G1) & G in(y0, D)"
+AVOID_E = " & !F G[0,2] in(y0, E)"
+# every phi_p a random scenario may have: one or two stations, with or without region E
+RANDOM_SPECS = tuple(spec + avoid for spec in (PHI_P1, ONE_STATION) for avoid in ("", AVOID_E))
 
 
 def random_scenario(seed: int | np.random.Generator, n_followers: int | None = None) -> Scenario:
@@ -32,11 +37,11 @@ def random_scenario(seed: int | np.random.Generator, n_followers: int | None = N
         c = rng.uniform(-0.8 * half, 0.8 * half, size=2)
         regions[f"G{s + 1}"] = Box.from_center((c[0], c[1], 2.5), (2.0, 2.0, 5.0))
         stations.append(f"G{s + 1}")
-    spec = PHI_P1 if n_stations == 2 else "G F[0,6] in(y0, G1) & G in(y0, D)"
+    spec = PHI_P1 if n_stations == 2 else ONE_STATION
     if rng.random() < 0.5:
         e = float(rng.uniform(8.0, 15.0))
         regions["E"] = Box((-e, -e, 2.0), (e, e, 10.0))
-        spec += " & !F G[0,2] in(y0, E)"
+        spec += AVOID_E
     followers = []
     for _ in range(q):
         radius = rng.uniform(10.0, 1.35 * half)
