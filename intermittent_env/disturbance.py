@@ -29,7 +29,8 @@ _MAX_BLOCK = 64
 
 class DisturbanceStream:
     """Uniform points in the unit ``kd``-ball, ``(W, S)`` of them per env and sample (the
-    first ``counts[e]`` of the ``W`` follower slots drawn, the others a fixed point).
+    first ``counts[e]`` of the ``W`` follower slots drawn; the others hold stale finite
+    values, for followers that do not exist).
 
     Args:
         n_envs: batch size ``E``.
@@ -45,9 +46,10 @@ class DisturbanceStream:
         self.block = int(np.clip(_BLOCK_NORMALS // (n_envs * per_sample), 1, _MAX_BLOCK))
         self.counts = np.full(n_envs, width, dtype=np.int64)
         self._rngs = [np.random.default_rng() for _ in range(n_envs)]
-        self._normals = np.empty((n_envs, self.block * per_sample))
-        self._pos = np.zeros(n_envs, dtype=np.int64)  # next unused normal of each env
-        self._filled = np.zeros(n_envs, dtype=np.int64)
+        # row j of env e's block: sample j's normals (the first counts[e] slots' worth)
+        self._normals = np.ones((n_envs, self.block, per_sample))
+        self._next = np.full(n_envs, self.block)  # next unused row of each block
+        self._carry: dict[int, np.ndarray] = {}  # normals drawn, not used, of a past layout
 
     def seed(self, envs: Sequence[int], seeds: Sequence[int | None],
              counts: Sequence[int] | None = None) -> None:
@@ -56,29 +58,40 @@ class DisturbanceStream:
         for j, (e, seed) in enumerate(zip(envs, seeds, strict=True)):
             if seed is not None:
                 self._rngs[e] = np.random.default_rng(seed)
-                self._pos[e] = self._filled[e] = 0
-            if counts is not None:
+                self._next[e] = self.block
+                self._carry.pop(e, None)
+            if counts is not None and counts[j] != self.counts[e]:
+                if self._next[e] < self.block:  # the stream goes on in the new layout
+                    used = self.counts[e] * self._per_follower
+                    left = self._normals[e, self._next[e]:, :used].ravel()
+                    # the block's rows come before what it did not take of an older carry
+                    self._carry[e] = np.concatenate([left, self._carry.get(e, left[:0])])
+                    self._next[e] = self.block
                 self.counts[e] = counts[j]
+
+    def _refill(self, e: int) -> None:
+        """The next block of env ``e``'s stream, laid out one sample per row."""
+        need = int(self.counts[e]) * self._per_follower
+        rows = self._normals[e]
+        carry = self._carry.pop(e, None)
+        if carry is None and need == rows.shape[1]:
+            self._rngs[e].standard_normal(out=rows)
+        else:
+            flat = self._rngs[e].standard_normal(self.block * need - (
+                0 if carry is None else min(len(carry), self.block * need)))
+            if carry is not None:
+                if len(carry) > self.block * need:
+                    self._carry[e] = carry[self.block * need:]
+                flat = np.concatenate([carry[:self.block * need], flat])
+            rows[:, :need] = flat.reshape(self.block, need)
+        self._next[e] = 0
 
     def draw(self) -> np.ndarray:
         """The next sample of every env: points in the unit ball, ``(E, W, S, kd)``."""
         E, (width, substeps), kd = self.n_envs, self.shape, self.kd
-        need = self.counts * self._per_follower
-        for e in np.flatnonzero(self._pos + need > self._filled).tolist():
-            left = int(self._filled[e] - self._pos[e])  # unused normals move to the front
-            buffer = self._normals[e]
-            buffer[:left] = buffer[self._pos[e]:self._filled[e]]
-            self._rngs[e].standard_normal(out=buffer[left:])
-            self._pos[e], self._filled[e] = 0, len(buffer)
-        columns = np.arange(width * self._per_follower)
-        index = self._pos[:, None] + columns
-        full = bool(np.all(self.counts == width))
-        if not full:
-            index = np.minimum(index, self._normals.shape[1] - 1)
-        g = self._normals[np.arange(E)[:, None], index]
-        self._pos += need
-        if not full:  # empty slots: a fixed point (their dbar is 0)
-            g = np.where(columns < need[:, None], g, 1.0)
-        g = g.reshape(E, width, substeps, kd + 2)
+        for e in np.flatnonzero(self._next == self.block).tolist():
+            self._refill(e)
+        g = self._normals[np.arange(E), self._next].reshape(E, width, substeps, kd + 2)
+        self._next += 1
         norm = np.sqrt(np.einsum("...i,...i->...", g, g))
         return g[..., :kd] / norm[..., None]

@@ -164,19 +164,29 @@ def test_disturbance_is_uniform_in_the_ball(kd):
 
 
 def test_disturbance_stream_is_independent_of_batch_and_block():
-    """Env e's disturbance depends on its seed alone: alone, or in a batch (another block
-    size), and across partial re-seeds."""
-    alone = DisturbanceStream(1, (3, 10), 2)
-    batch = DisturbanceStream(5000, (3, 10), 2)
+    """Env e's disturbance is its seed's sequence of normals, taken sample by sample: alone
+    or in a batch (another block size), across re-seeds and changes of its follower count
+    without a re-seed (the stream goes on)."""
+    S, kd = 10, 2
+    per = S * (kd + 2)
+    alone = DisturbanceStream(1, (6, S), kd)
+    batch = DisturbanceStream(3000, (6, S), kd)
     assert alone.block != batch.block
-    alone.seed([0], [11])
-    batch.seed(range(5000), [11] * 5000)
-    for k in range(2 * batch.block + 3):
+    alone.seed([0], [11], [3])
+    batch.seed(range(3000), [11] * 3000, [3] * 3000)
+    reference, used = np.random.default_rng(11).standard_normal(100_000), 0
+    counts = {5: 6, 40: 1, 41: 4}  # at these steps the follower count changes
+    for k in range(2 * batch.block + alone.block + 3):
+        if k in counts:
+            alone.seed([0], [None], [counts[k]])
+            batch.seed([2345], [None], [counts[k]])
+        q = int(alone.counts[0])
         a, b = alone.draw(), batch.draw()
-        assert np.array_equal(a[0], b[4321])
-        if k == batch.block + 1:
-            alone.seed([0], [12])
-            batch.seed([4321], [12])
+        assert np.array_equal(a[0, :q], b[2345, :q])
+        g = reference[used:used + q * per].reshape(q, S, kd + 2)
+        used += q * per
+        np.testing.assert_allclose(a[0, :q], g[..., :kd] / np.linalg.norm(g, axis=-1,
+                                                                        keepdims=True))
 
 
 def test_autopilot_reaches_targets_without_overshoot():
