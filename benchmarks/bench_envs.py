@@ -70,8 +70,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=5000, help="steps of each single env")
     ap.add_argument("--num-envs", type=int, default=1024, help="envs of the vector env")
-    ap.add_argument("--vec-steps", type=int, default=200,
-                    help="vector steps (paper scenarios; random scenarios run a tenth)")
+    ap.add_argument("--vec-steps", type=int, default=200, help="steps of the vector env")
     ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds; best is kept")
     args = ap.parse_args()
     from mpe2 import simple_spread_v4
@@ -93,9 +92,9 @@ def main() -> None:
         f"native vector, {E} envs, paper-1, target": lambda: vector_env_steps_per_second(
             "IntermittentMAS-v0", E, V, "target"),
         f"native vector, {E} envs, random, input": lambda: vector_env_steps_per_second(
-            "IntermittentMAS-Random-v0", E, max(1, V // 10), "input"),
+            "IntermittentMAS-Random-v0", E, V, "input"),
         f"native vector, {E} envs, random, target": lambda: vector_env_steps_per_second(
-            "IntermittentMAS-Random-v0", E, max(1, V // 10), "target"),
+            "IntermittentMAS-Random-v0", E, V, "target"),
     }
     best = dict.fromkeys(cases, 0.0)
     for _ in range(args.repeats):  # interleaved, so load changes hit every case alike
@@ -103,7 +102,7 @@ def main() -> None:
             best[name] = max(best[name], run())
     peer = best[PEER]
     print(f"(env-)steps per second, best of {args.repeats} interleaved rounds; single envs: "
-          f"{n} random steps, vector env: {E} envs x {V} steps ({max(1, V // 10)} random)")
+          f"{n} random steps, vector env: {E} envs x {V} steps")
     for name, sps in best.items():
         print(f"{name:<50} {sps:>10.0f}  {sps / peer:>7.2f}x simple_spread")
 
