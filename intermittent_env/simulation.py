@@ -271,10 +271,11 @@ class Simulation:
         """Samples during which a new service would break the ``m_i`` lockout, ``(E, Q)``."""
         return np.maximum(self.lockout_until - self.t[:, None], 0)
 
-    def predict_estimates(self, xhat: np.ndarray) -> np.ndarray:
-        """Estimates one sample on from ``xhat`` ``(E, Q, m)`` under law (6), before any reset
-        (what the leader's copy of the observers predicts, Assumption 2)."""
-        return self._pull(xhat, self._gain_T)
+    def predict_estimates(self, xhat: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """Estimates one sample on from ``xhat`` ``(E, Q, m)`` (or of envs ``rows`` only)
+        under law (6), before any reset (what the leader's copy of the observers predicts,
+        Assumption 2)."""
+        return self._pull(xhat, self._gain_T if rows is None else self._gain_T[rows])
 
     def _pull(self, xhat: np.ndarray, gain: np.ndarray) -> np.ndarray:
         """Law (6) on the estimate, exactly: ``xhat' = P k (x_g - xhat)`` (``P = B B^+``, and

@@ -150,14 +150,18 @@ class LeaderActions:
     def _target_inputs(self, sim: Simulation, choice: np.ndarray) -> np.ndarray:
         if self._choice.shape[0] != sim.n_envs:
             self.reset(sim.n_envs)
-        new = self._step >= self._length  # a plan in flight runs to its arrival
-        if new.any():
+        new = np.flatnonzero(self._step >= self._length)  # a plan in flight runs on
+        if len(new):  # plan only where a choice is made
             H = self.interceptor.horizon
-            first = self.target_points(sim, choice[:, 0], H)
-            then = self.target_points(sim, choice[:, 1], 2 * H)
-            plan, length, _, _ = self.interceptor.plan(sim.x0, first, then, self.keep_in)
-            self._plan[new], self._choice[new], self._step[new] = plan[new], choice[new, 0], 0
-            self._length[new] = length[new]  # an infeasible plan is 1 sample of a stop
+            estimates = self._predicted_estimates(sim, new, 2 * H)
+            first = self._points(sim, new, choice[new, 0], estimates[:H])
+            then = self._points(sim, new, choice[new, 1], estimates)
+            keep_in = self.keep_in
+            if keep_in is not None and keep_in[0].ndim == 2:  # per env
+                keep_in = (keep_in[0][new], keep_in[1][new])
+            plan, length, _, _ = self.interceptor.plan(sim.x0[new], first, then, keep_in)
+            self._plan[new], self._choice[new], self._step[new] = plan, choice[new, 0], 0
+            self._length[new] = length  # an infeasible plan is 1 sample of a stop
         u = self._plan[np.arange(sim.n_envs), self._step]
         self._step += 1
         return u
@@ -166,23 +170,35 @@ class LeaderActions:
         """Where each target action's point is ``1..horizon`` samples on, ``(horizon, E, 3)``
         (m): a follower's estimate as law (6) moves it (before any reset), a station's
         centre, or the leader's own position for an empty slot."""
-        E = sim.n_envs
-        choice = np.asarray(choice, dtype=np.int64).reshape(E)
-        points = np.repeat(sim.leader_pos[None], horizon, axis=0)
-        follower = np.flatnonzero(choice < sim.n_followers)
-        station = np.flatnonzero((choice >= MAX_FOLLOWERS)
-                                 & (choice < MAX_FOLLOWERS + self.n_stations))
+        rows = np.arange(sim.n_envs)
+        choice = np.asarray(choice, dtype=np.int64).reshape(sim.n_envs)
+        return self._points(sim, rows, choice, self._predicted_estimates(sim, rows, horizon))
+
+    @staticmethod
+    def _predicted_estimates(sim: Simulation, rows: np.ndarray, horizon: int) -> np.ndarray:
+        """The estimates of envs ``rows`` ``1..horizon`` samples on, ``(horizon, n, W, 3)``."""
+        xhat, out = sim.follower_est[rows], []
+        for _ in range(horizon):
+            xhat = sim.predict_estimates(xhat, rows)
+            out.append(xhat)
+        return np.stack(out)
+
+    def _points(self, sim: Simulation, rows: np.ndarray, choice: np.ndarray,
+                estimates: np.ndarray) -> np.ndarray:
+        """:meth:`target_points` of envs ``rows`` choosing ``choice``, from their predicted
+        ``estimates``."""
+        points = np.repeat(sim.leader_pos[rows][None], len(estimates), axis=0)
+        follower = np.flatnonzero(choice < sim.n_followers[rows])
+        n_stations = self.n_stations if isinstance(self.n_stations, int) else self.n_stations[rows]
+        station = np.flatnonzero((choice >= MAX_FOLLOWERS) & (choice < MAX_FOLLOWERS + n_stations))
+        slot = choice[station] - MAX_FOLLOWERS
         if isinstance(self.n_stations, int):
-            points[:, station] = self.stations[choice[station] - MAX_FOLLOWERS]
+            points[:, station] = self.stations[slot]
         else:
-            points[:, station] = self.stations[station, choice[station] - MAX_FOLLOWERS]
-        xhat = sim.follower_est
-        for h in range(horizon):
-            xhat = sim.predict_estimates(xhat)
-            points[h, follower, :2] = xhat[follower, choice[follower], :2]
+            points[:, station] = self.stations[rows[station], slot]
+        points[:, follower, :2] = estimates[:, follower, choice[follower], :2]
         points[:, follower, 2] = self.scenario.service_altitude
         return points
-
 
 
 def _targets(scenario: Scenario, padded: bool = False
