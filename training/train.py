@@ -14,7 +14,6 @@ import json
 import logging
 import os
 import re
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,6 +22,7 @@ import numpy as np
 import yaml
 
 import intermittent_env  # noqa: F401  (registers the ids)
+from intermittent_env.utils import atomic_write
 
 log = logging.getLogger(__name__)
 
@@ -124,13 +124,6 @@ def _latest_checkpoint(folder: Path) -> tuple[Path, Path | None, int] | None:
     return best
 
 
-def _atomic_json(path: Path, data: dict) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(data, fh, indent=2)
-    os.replace(tmp, path)
-
-
 def train(config: TrainConfig, timesteps: int, seed: int, out: str | os.PathLike,
           resume: bool = False, vec: str | None = None, progress_bar: bool = True) -> dict:
     """Train (or resume) a run; returns the final evaluation. ``vec``: ``"native"`` (one
@@ -197,7 +190,7 @@ def train(config: TrainConfig, timesteps: int, seed: int, out: str | os.PathLike
               "std_reward": float(np.std(rewards)), "mean_length": float(np.mean(lengths)),
               "success_rate": float(np.mean(successes)) if successes else 0.0,
               "episodes": len(rewards)}
-    _atomic_json(out / "evaluation.json", result)
+    atomic_write(out / "evaluation.json", json.dumps(result, indent=2))
     env.close()
     eval_env.close()
     return result

@@ -9,7 +9,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -17,6 +16,7 @@ from typing import Any
 import yaml
 
 from ..mtl import Box
+from ..utils import atomic_write
 from .scenario import Follower, Scenario, ScenarioError
 
 __all__ = ["scenario_to_dict", "scenario_from_dict", "load_scenario", "save_scenario"]
@@ -105,8 +105,4 @@ def save_scenario(scenario: Scenario, path: str | os.PathLike) -> Path:
     text = (json.dumps(data, indent=2) if path.suffix == ".json"
             else yaml.safe_dump(data, sort_keys=False, default_flow_style=None))
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
-    return path
+    return atomic_write(path, text)
