@@ -8,11 +8,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import gymnasium as gym
-import numpy as np
 
 import intermittent_env  # noqa: F401  (registers the ids)
 from intermittent_env.envs.rendering import draw_top_view
+from intermittent_env.utils import atomic_write
 from policies import EarliestDeadlineFirst, RandomTargets
+
+from .episodes import run_episode
 
 log = logging.getLogger(__name__)
 
@@ -42,32 +44,13 @@ def rollout(env_id: str, policy_name: str, seed: int, out: Path,
         raise ValueError(f"unknown policy {policy_name!r}; choose from {sorted(BASELINES)}")
     policy = BASELINES[policy_name]() if policy_name != "random" else RandomTargets(seed)
     env = gym.make(env_id, action_type=policy.action_type, disturbance=disturbance)
-    obs, info = env.reset(seed=seed)
-    mission = env.unwrapped.mission
-    leader, followers, estimates = [mission.sim.leader_pos[0].copy()], [], []
-    followers.append(mission.sim.follower_pos[0].copy())
-    serviced_at: list[np.ndarray] = []
-    max_e1 = np.zeros(mission.sim.Q)
-    total_reward = total_cost = 0.0
-    terminated = truncated = False
-    steps = 0
-    while not (terminated or truncated):
-        action, _ = policy.predict(obs)
-        obs, reward, terminated, truncated, info = env.step(action)
-        steps += 1
-        total_reward += reward
-        total_cost += info["cost"]
-        max_e1 = np.maximum(max_e1, info["e1"])
-        leader.append(mission.sim.leader_pos[0].copy())
-        followers.append(mission.sim.follower_pos[0].copy())
-        if info["services"].any():
-            serviced_at.append(mission.sim.leader_pos[0].copy())
-    estimates = mission.sim.follower_est[0].copy()
+    ep = run_episode(policy, env, seed)
+    steps = ep.steps
     result = RolloutResult(
-        env_id=env_id, seed=seed, steps=steps, success=bool(info["is_success"]),
-        spec_satisfied_weak=bool(info["spec_weak"]),
-        services=[int(c) for c in info["service_count"]], max_e1=[float(v) for v in max_e1],
-        total_reward=float(total_reward), total_cost=float(total_cost))
+        env_id=env_id, seed=seed, steps=steps, success=ep.success,
+        spec_satisfied_weak=ep.spec_satisfied, services=ep.service_count,
+        max_e1=[float(v) for v in ep.max_e1], total_reward=ep.total_reward,
+        total_cost=ep.total_cost)
     out.mkdir(parents=True, exist_ok=True)
     import matplotlib
 
@@ -75,12 +58,12 @@ def rollout(env_id: str, policy_name: str, seed: int, out: Path,
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 7))
-    trails = np.stack(followers, axis=1)
-    draw_top_view(ax, mission.scenario, np.array(leader), trails, estimates, serviced_at,
+    draw_top_view(ax, ep.scenario, ep.trail.leader_array(), ep.trail.follower_arrays(),
+                  ep.estimates, ep.trail.serviced,
                   title=f"{env_id}, {policy_name} leader, seed {seed}: "
                         f"{'consensus' if result.success else 'no consensus'} after {steps} steps")
     fig.savefig(out / "rollout.png", dpi=100, bbox_inches="tight")
     plt.close(fig)
-    (out / "rollout.json").write_text(json.dumps(result.__dict__, indent=2))
+    atomic_write(out / "rollout.json", json.dumps(result.__dict__, indent=2))
     log.info("wrote %s", out / "rollout.png")
     return result

@@ -11,6 +11,8 @@ import logging
 
 import numpy as np
 
+from .trail import Trail
+
 log = logging.getLogger(__name__)
 
 __all__ = ["Renderer", "RenderMixin", "draw_top_view"]
@@ -61,24 +63,18 @@ def draw_top_view(ax, scenario, leader_trail, follower_trails, estimates, servic
 
 
 class Renderer:
-    """Keeps the trails of one environment of a mission and draws frames."""
+    """Keeps the :class:`Trail` of one environment of a mission and draws frames."""
 
     def __init__(self, mode: str):
         self.mode = mode
         self.fig = None
-        self.clear()
+        self.trail = Trail()
 
     def clear(self) -> None:
-        self.leader: list[np.ndarray] = []
-        self.followers: list[np.ndarray] = []
-        self.serviced: list[np.ndarray] = []
+        self.trail.clear()
 
     def record(self, mission, e: int) -> None:
-        sim = mission.sim
-        self.leader.append(sim.leader_pos[e].copy())
-        self.followers.append(sim.follower_pos[e].copy())
-        if mission.last_events.serviced[e].any():
-            self.serviced.append(sim.leader_pos[e].copy())
+        self.trail.record(mission, e)
 
     def draw(self, mission, e: int):
         import matplotlib
@@ -102,9 +98,8 @@ class Renderer:
         self.fig.clear()
         ax = self.fig.add_subplot(111)
         sim = mission.sim
-        trails = np.stack(self.followers, axis=1)  # (Q, T, 3)
-        draw_top_view(ax, mission.scenario, np.array(self.leader), trails,
-                      sim.follower_est[e], self.serviced,
+        draw_top_view(ax, mission.scenario, self.trail.leader_array(),
+                      self.trail.follower_arrays(), sim.follower_est[e], self.trail.serviced,
                       title=f"{mission.scenario.name}  t = {sim.t[e] * mission.scenario.Ts:.1f} s")
         canvas = self.fig.canvas
         canvas.draw()

@@ -1,0 +1,99 @@
+"""The one episode runner: a leader policy on a single Gymnasium env, one seed, to the end.
+
+``evaluate``, ``rollout`` and the imitation of the expert (demonstrations and DAgger labels)
+all run their episodes here; what differs between them is the policy they pass (the
+imitation wraps the expert in a policy that records its labels) and what they keep of the
+returned :class:`Episode`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from intermittent_env.envs.trail import Trail
+
+__all__ = ["Episode", "PredictPolicy", "run_episode"]
+
+
+class PredictPolicy(Protocol):
+    """Anything with SB3's ``predict`` (our policies, SB3 models)."""
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]: ...
+
+
+@dataclass(frozen=True)
+class Episode:
+    """What one episode did.
+
+    Attributes:
+        seed: the env's reset seed.
+        steps: samples stepped.
+        success: consensus (the last step's ``is_success``).
+        spec_satisfied: ``phi_p`` weakly satisfied (the last step's ``spec_weak``).
+        dwell_violations: late services plus lockout breaks, over the episode.
+        max_e1: per follower, the largest ``||e1||`` (the reset's included).
+        effort_l1: L1 norm of the applied leader inputs.
+        total_reward: sum of the rewards.
+        total_cost: sum of ``info["cost"]``.
+        service_count: services per follower at the end.
+        latency_ms: wall time of every ``predict`` call.
+        trail: positions after the reset and every step.
+        estimates: the followers' final estimates ``(Q, 3)``.
+        scenario: the scenario the episode ran.
+    """
+
+    seed: int
+    steps: int
+    success: bool
+    spec_satisfied: bool
+    dwell_violations: int
+    max_e1: np.ndarray
+    effort_l1: float
+    total_reward: float
+    total_cost: float
+    service_count: list[int]
+    latency_ms: list[float]
+    trail: Trail
+    estimates: np.ndarray
+    scenario: Any
+
+
+def run_episode(policy: PredictPolicy, env: Any, seed: int,
+                max_steps: int | None = None) -> Episode:
+    """Reset ``env`` with ``seed`` and step ``policy`` until the episode ends (or after
+    ``max_steps`` samples). A policy with ``use_scenario`` is told the episode's scenario
+    first (random or perturbed scenarios change at every reset)."""
+    obs, info = env.reset(seed=seed)
+    mission = env.unwrapped.mission
+    if hasattr(policy, "use_scenario"):
+        policy.use_scenario(mission.scenario)
+    trail = Trail()
+    trail.record(mission, 0)
+    latency: list[float] = []
+    dwell, effort, reward_sum, cost_sum = 0, 0.0, 0.0, 0.0
+    max_e1 = np.asarray(info["e1"], dtype=float).copy()
+    start, done, steps = True, False, 0
+    while not done and (max_steps is None or steps < max_steps):
+        t = time.perf_counter()
+        action, _ = policy.predict(obs, None, np.array([start]), True)
+        latency.append((time.perf_counter() - t) * 1e3)
+        obs, reward, terminated, truncated, info = env.step(action)
+        start, done, steps = False, terminated or truncated, steps + 1
+        dwell += int(info["newly_overdue"].sum() + info["lockout_violations"].sum())
+        effort += float(np.abs(info["leader_input"]).sum())
+        reward_sum += float(reward)
+        cost_sum += float(info["cost"])
+        max_e1 = np.maximum(max_e1, info["e1"])
+        trail.record(mission, 0)
+    return Episode(
+        seed=seed, steps=steps, success=bool(info["is_success"]),
+        spec_satisfied=bool(info["spec_weak"]), dwell_violations=dwell, max_e1=max_e1,
+        effort_l1=effort, total_reward=reward_sum, total_cost=cost_sum,
+        service_count=[int(c) for c in info["service_count"]], latency_ms=latency,
+        trail=trail, estimates=mission.sim.follower_est[0].copy(), scenario=mission.scenario)
