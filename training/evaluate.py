@@ -16,11 +16,12 @@ per policy.
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import logging
-import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -28,10 +29,16 @@ import yaml
 
 import intermittent_env  # noqa: F401  (registers the ids)
 from intermittent_env.envs.rendering import draw_top_view
+from intermittent_env.scenarios import scenario_from_dict
+from intermittent_env.utils import atomic_write
+
+from .episodes import run_episode
+from .ray_support import require_ray
+from .tasks import Task, run_tasks
 
 log = logging.getLogger(__name__)
 
-__all__ = ["EpisodeMetrics", "load_policy", "evaluate"]
+__all__ = ["EpisodeMetrics", "EpisodeTask", "load_policy", "evaluate", "evaluate_episode"]
 
 
 @dataclass(frozen=True)
@@ -95,33 +102,6 @@ def load_policy(spec: str, scenario: str, real_time: bool = False):
     raise ValueError(f"unknown policy {spec!r}: milp, heuristic, random or ppo|sac|td3:PATH")
 
 
-def _run(policy, env, seed: int) -> tuple[EpisodeMetrics, dict]:
-    obs, info = env.reset(seed=seed)
-    mission = env.unwrapped.mission
-    if hasattr(policy, "use_scenario"):  # random or perturbed scenarios change every episode
-        policy.use_scenario(mission.scenario)
-    trail = {"leader": [mission.sim.leader_pos[0].copy()],
-             "followers": [mission.sim.follower_pos[0].copy()]}
-    latency, dwell, effort, max_e1 = [], 0, 0.0, float(np.max(info["e1"]))
-    start, done, steps = True, False, 0
-    while not done:
-        t = time.perf_counter()
-        action, _ = policy.predict(obs, None, np.array([start]), True)
-        latency.append((time.perf_counter() - t) * 1e3)
-        obs, _, terminated, truncated, info = env.step(action)
-        start, done, steps = False, terminated or truncated, steps + 1
-        dwell += int(info["newly_overdue"].sum() + info["lockout_violations"].sum())
-        effort += float(np.abs(info["leader_input"]).sum())
-        max_e1 = max(max_e1, float(np.max(info["e1"])))
-        trail["leader"].append(mission.sim.leader_pos[0].copy())
-        trail["followers"].append(mission.sim.follower_pos[0].copy())
-    metrics = EpisodeMetrics(seed, bool(info["is_success"]), bool(info["spec_weak"]), dwell,
-                             max_e1, steps, effort, latency)
-    trail["estimates"] = mission.sim.follower_est[0].copy()
-    trail["scenario"] = mission.scenario
-    return metrics, trail
-
-
 def _aggregate(name: str, episodes: list[EpisodeMetrics]) -> dict:
     lat = np.concatenate([e.latency_ms for e in episodes])
     wins = [e.steps for e in episodes if e.success]
@@ -138,36 +118,145 @@ def _aggregate(name: str, episodes: list[EpisodeMetrics]) -> dict:
     }
 
 
+@dataclass(frozen=True)
+class EpisodeTask:
+    """One evaluation episode: everything its result depends on (a pure function of this,
+    so it runs alike in this process, another process or a Ray worker). ``model_sha``: the
+    SHA-256 of an SB3 policy's model file (a changed model is not taken for a finished
+    episode)."""
+
+    policy: str
+    env_id: str
+    scenario: str
+    env_kwargs: tuple[tuple[str, Any], ...]
+    seed: int
+    real_time: bool = False
+    max_steps: int | None = None
+    model_sha: str | None = None
+
+    def identity(self) -> dict:
+        """The task as JSON data (as stored beside its result)."""
+        return json.loads(json.dumps(asdict(self)))
+
+
+_CACHE: dict[tuple[str, str | None], Any] = {}  # stateless policies, built once a process
+
+
+def _policy_for(task: EpisodeTask):
+    """A policy that starts ``task``'s episode fresh: the expert is built anew (its search
+    keeps state across samples), the random leader draws from the episode's seed, the
+    stateless ones (heuristic, SB3 models) are loaded once per process."""
+    if task.policy == "random":
+        from policies import RandomTargets
+
+        return RandomTargets(task.seed)
+    if task.policy == "milp":
+        return load_policy("milp", task.scenario, task.real_time)
+    key = (task.policy, task.model_sha)
+    if key not in _CACHE:
+        _CACHE[key] = load_policy(task.policy, task.scenario, task.real_time)
+    return _CACHE[key]
+
+
+def evaluate_episode(task: EpisodeTask) -> dict:
+    """Run one evaluation episode; returns its record (JSON data): ``task``, ``metrics``
+    (an :class:`EpisodeMetrics`), ``trail`` and ``scenario``."""
+    from intermittent_env.scenarios import scenario_to_dict
+
+    policy = _policy_for(task)
+    kwargs = dict(task.env_kwargs) | {"action_type": policy.action_type}
+    if task.env_id != "IntermittentMAS-Random-v0":
+        kwargs["scenario"] = task.scenario
+    env = gym.make(task.env_id, **kwargs)
+    try:
+        ep = run_episode(policy, env, task.seed, task.max_steps)
+    finally:
+        env.close()
+    metrics = EpisodeMetrics(task.seed, ep.success, ep.spec_satisfied, ep.dwell_violations,
+                             float(np.max(ep.max_e1)), ep.steps, ep.effort_l1, ep.latency_ms)
+    trail = {"leader": ep.trail.leader_array().tolist(),
+             "followers": np.array(ep.trail.followers).tolist(),
+             "serviced": np.array(ep.trail.serviced).tolist(),
+             "estimates": ep.estimates.tolist()}
+    return {"task": task.identity(), "metrics": asdict(metrics), "trail": trail,
+            "scenario": scenario_to_dict(ep.scenario)}
+
+
+def _episode_file(out: Path, task: EpisodeTask) -> Path:
+    safe = task.policy.replace(":", "_").replace("/", "_")
+    return out / "episodes" / safe / f"seed_{task.seed}.json"
+
+
+def _stored(path: Path, task: EpisodeTask) -> dict | None:
+    """The record on disk for ``task``, if one was written by the same task."""
+    try:
+        record = json.loads(path.read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return None
+    return record if record.get("task") == task.identity() else None
+
+
+def _model_sha(spec: str) -> str | None:
+    algo, _, path = spec.partition(":")
+    if algo not in ("ppo", "sac", "td3") or not path or not Path(path).is_file():
+        return None
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
 def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, seed: int,
-             out: Path, env_kwargs: dict | None = None, real_time: bool = False) -> list[dict]:
+             out: Path, env_kwargs: dict | None = None, real_time: bool = False,
+             ray_address: str | None = None, max_steps: int | None = None) -> list[dict]:
     """Every policy on seeds ``seed .. seed + episodes - 1``; writes the results to ``out``
-    (``real_time``: see :func:`load_policy`)."""
+    (``real_time``: see :func:`load_policy`). Each episode is a task (see
+    :mod:`training.tasks`): in this process, or on Ray with ``ray_address`` (``"local"``
+    or a cluster address). Each episode's record is written to
+    ``out/episodes/<policy>/seed_<seed>.json`` as it finishes; a record already there from
+    the same task is reused (resume). Episodes that failed twice are listed in the tables."""
+    if ray_address is not None:  # before anything is written
+        require_ray()
     out.mkdir(parents=True, exist_ok=True)
+    for spec in policies:  # an unknown policy is a usage error before any episode runs
+        if spec not in ("milp", "heuristic", "random"):
+            load_policy(spec, scenario, real_time)
+    kwargs = tuple(sorted((env_kwargs or {}).items()))
+    shas = {spec: _model_sha(spec) for spec in policies}
+    tasks = [EpisodeTask(spec, env_id, scenario, kwargs, seed + k, real_time, max_steps,
+                         shas[spec]) for spec in policies for k in range(episodes)]
+    records: dict[EpisodeTask, dict] = {}
+    for task in tasks:
+        stored = _stored(_episode_file(out, task), task)
+        if stored is not None:
+            records[task] = stored
+    todo = [t for t in tasks if t not in records]
+    if records:
+        log.info("%d of %d episodes already in %s; running the rest", len(records),
+                 len(tasks), out / "episodes")
+
+    def save(job: Task, record: dict) -> None:
+        task = job.args[0]
+        path = _episode_file(out, task)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(path, json.dumps(record))
+        records[task] = record
+
+    failures = run_tasks([Task(f"{t.policy}/{t.seed}", t.seed, evaluate_episode, (t,))
+                          for t in todo], save, ray_address, desc="evaluate")
     rows, per_episode, trails = [], {}, {}
     for spec in policies:
-        policy = load_policy(spec, scenario, real_time)
-        kwargs = dict(env_kwargs or {}) | {"action_type": policy.action_type}
-        if env_id != "IntermittentMAS-Random-v0":
-            kwargs["scenario"] = scenario
-        env = gym.make(env_id, **kwargs)
-        results = []
-        for k in range(episodes):
-            try:
-                metrics, trail = _run(policy, env, seed + k)
-            except Exception:  # a crash in one episode is recorded, not fatal to the batch
-                log.exception("policy %s crashed on seed %d", spec, seed + k)
-                continue
-            results.append(metrics)
-            trails.setdefault(spec, trail)
+        done = [records[t] for t in tasks if t.policy == spec and t in records]
+        results = [EpisodeMetrics(**r["metrics"]) for r in done]
         if results:
             rows.append(_aggregate(spec, results))
             per_episode[spec] = [asdict(r) | {"latency_ms": None} for r in results]
-        env.close()
-    _write(rows, per_episode, trails, out, env_id, scenario, seed, episodes)
+            trails[spec] = done[0]
+    failed = [{"policy": f.key.rpartition("/")[0], "seed": f.seed, "error": f.error}
+              for f in failures]
+    _write(rows, per_episode, trails, out, env_id, scenario, seed, episodes, failed)
     return rows
 
 
-def _write(rows, per_episode, trails, out: Path, env_id, scenario, seed, episodes) -> None:
+def _write(rows, per_episode, trails, out: Path, env_id, scenario, seed, episodes,
+           failed: list[dict]) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -178,9 +267,9 @@ def _write(rows, per_episode, trails, out: Path, env_id, scenario, seed, episode
         writer = csv.DictWriter(fh, fieldnames=keys)
         writer.writeheader()
         writer.writerows(rows)
-    (out / "results.json").write_text(json.dumps(
+    atomic_write(out / "results.json", json.dumps(
         {"env": env_id, "scenario": scenario, "seed": seed, "episodes": episodes,
-         "results": rows, "per_episode": per_episode}, indent=2))
+         "results": rows, "per_episode": per_episode, "failed": failed}, indent=2))
     header = ("| policy | success | spec | dwell viol./ep | max e1 | steps | effort L1 "
               "| latency ms (median / p95) |")
     lines = [header, "|" + "---|" * 8]
@@ -190,9 +279,12 @@ def _write(rows, per_episode, trails, out: Path, env_id, scenario, seed, episode
                      f"{r['dwell_violations_per_episode']:.2f} | {r['max_e1']:.3g} | "
                      f"{r['steps_to_consensus']:.1f} | {r['effort_l1']:.0f} | "
                      f"{r['latency_median_ms']:.3g} / {r['latency_p95_ms']:.3g} |")
-    (out / "results.md").write_text(
-        f"{env_id} ({scenario}), {episodes} episodes from seed {seed}\n\n" + "\n".join(lines)
-        + "\n")
+    if failed:
+        lines += ["", "Failed episodes (each run twice, then given up; not in the rows above):"]
+        lines += [f"- {f['policy']} seed {f['seed']}: {f['error']}" for f in failed]
+    atomic_write(out / "results.md",
+                 f"{env_id} ({scenario}), {episodes} episodes from seed {seed}\n\n"
+                 + "\n".join(lines) + "\n")
     metrics = ["success_rate", "spec_satisfaction_rate", "dwell_violations_per_episode",
                "latency_median_ms"]
     fig, axes = plt.subplots(1, len(metrics), figsize=(4 * len(metrics), 3.2))
@@ -205,10 +297,11 @@ def _write(rows, per_episode, trails, out: Path, env_id, scenario, seed, episode
     fig.tight_layout()
     fig.savefig(out / "metrics.png", dpi=100)
     plt.close(fig)
-    for name, trail in trails.items():
+    for name, record in trails.items():
+        trail = record["trail"]
         fig, ax = plt.subplots(figsize=(6, 6))
-        draw_top_view(ax, trail["scenario"], np.array(trail["leader"]),
-                      np.stack(trail["followers"], axis=1), trail["estimates"],
+        draw_top_view(ax, scenario_from_dict(record["scenario"]), np.array(trail["leader"]),
+                      np.stack(trail["followers"], axis=1), np.array(trail["estimates"]),
                       title=f"{name} on {env_id}")
         safe = name.replace(":", "_").replace("/", "_")
         fig.savefig(out / f"trajectory_{safe}.png", dpi=100, bbox_inches="tight")

@@ -9,17 +9,15 @@ Expert labels in each action type: ``input``, the expert's inputs normalised to 
 ``velocity``, the set-point (over ``max_speed``) for which the env's velocity loop applies
 exactly the expert's input (``Autopilot.velocity_reference``, the loop inverted);
 ``target``, the next two followers (or stations) the expert's plan reaches.
-Demonstrations are written one episode per file, atomically, so an interrupted recording
-resumes where it stopped; episodes are recorded in parallel processes.
+Demonstrations (and DAgger's labels) are written one episode per file, atomically, as the
+episodes finish, so an interrupted recording resumes where it stopped; episodes are recorded
+in parallel processes, or as Ray tasks (:mod:`training.tasks`).
 """
 
 from __future__ import annotations
 
+import hashlib
 import logging
-import os
-import tempfile
-from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,11 +27,17 @@ import numpy as np
 import intermittent_env  # noqa: F401  (registers the ids)
 from intermittent_env.envs.actions import MAX_STATIONS
 from intermittent_env.scenarios import MAX_FOLLOWERS
+from intermittent_env.utils import atomic_open
+
+from .episodes import run_episode
+from .ray_support import require_ray
+from .tasks import Failure, Task, run_tasks
 
 log = logging.getLogger(__name__)
 
-__all__ = ["expert_label", "record_episode", "record_demonstrations", "load_demonstrations",
-           "behaviour_cloning", "dagger", "Demonstrations"]
+__all__ = ["expert_label", "demonstration", "record_episode", "record_demonstrations",
+           "load_demonstrations", "behaviour_cloning", "dagger", "dagger_episode",
+           "Demonstrations"]
 
 
 @dataclass(frozen=True)
@@ -83,57 +87,83 @@ def _label(expert, action_type: str, u: np.ndarray) -> np.ndarray:
     raise ValueError(f"unknown action type {action_type!r}")
 
 
-def record_episode(scenario: str, seed: int, action_type: str, path: Path,
-                   max_steps: int | None = None, real_time: bool = False) -> int:
-    """One expert episode on ``IntermittentMAS-v0`` with ``scenario``; the expert acts on raw
-    inputs, its labels are stored in ``action_type``. Returns the number of samples."""
+class _Demonstrator:
+    """The expert acting on raw inputs, recording each observation and its label."""
+
+    def __init__(self, expert, action_type: str):
+        self.expert, self.action_type = expert, action_type
+        self.observations: list[np.ndarray] = []
+        self.labels: list[np.ndarray] = []
+
+    def _see(self, obs: np.ndarray, episode_start) -> None:
+        self.expert.see(obs, bool(np.asarray(episode_start).reshape(-1)[0]))
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        self._see(obs, episode_start)
+        label, own = expert_label(self.expert, self.action_type)
+        self.observations.append(obs)
+        self.labels.append(label)
+        return own, state
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.array(self.observations, np.float32), np.array(self.labels)
+
+
+class _Labeller(_Demonstrator):
+    """The learner acting, the expert labelling the states it visits (DAgger)."""
+
+    def __init__(self, expert, learner, action_type: str):
+        super().__init__(expert, action_type)
+        self.learner = learner
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        self._see(obs, episode_start)
+        self.observations.append(obs)
+        self.labels.append(expert_label(self.expert, self.action_type)[0])
+        return self.learner.predict(obs, deterministic=True)[0], state
+
+
+def demonstration(scenario: str, seed: int, action_type: str, max_steps: int | None = None,
+                  real_time: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """One expert episode on ``IntermittentMAS-v0`` with ``scenario`` (the expert acts on
+    raw inputs); returns its observations and its labels in ``action_type``."""
     from policies import MILPConfig, MILPPolicy
 
-    expert = MILPPolicy(scenario, MILPConfig(real_time=real_time))
+    expert = _Demonstrator(MILPPolicy(scenario, MILPConfig(real_time=real_time)), action_type)
     env = gym.make("IntermittentMAS-v0", scenario=scenario, action_type="input")
-    obs, _ = env.reset(seed=seed)
-    observations, labels = [], []
-    done, steps, start = False, 0, True
-    while not done and (max_steps is None or steps < max_steps):
-        expert.see(obs, start)
-        label, own = expert_label(expert, action_type)
-        observations.append(obs)
-        labels.append(label)
-        obs, _, terminated, truncated, _ = env.step(own)
-        done, steps, start = terminated or truncated, steps + 1, False
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".npz")
-    os.close(fd)
-    np.savez(tmp, observations=np.array(observations, np.float32), actions=np.array(labels))
-    os.replace(tmp, path)
+    run_episode(expert, env, seed, max_steps)
+    return expert.arrays()
+
+
+def _save(path: Path, observations: np.ndarray, actions: np.ndarray) -> None:
+    with atomic_open(path) as fh:
+        np.savez(fh, observations=observations, actions=actions)
+
+
+def record_episode(scenario: str, seed: int, action_type: str, path: Path,
+                   max_steps: int | None = None, real_time: bool = False) -> int:
+    """:func:`demonstration`, written atomically to ``path``; returns the samples."""
+    observations, actions = demonstration(scenario, seed, action_type, max_steps, real_time)
+    _save(path, observations, actions)
     return len(observations)
-
-
-def _record_one(job: tuple) -> tuple[int, int | str]:
-    scenario, seed, action_type, path, max_steps, real_time = job
-    try:
-        return seed, record_episode(scenario, seed, action_type, Path(path), max_steps,
-                                    real_time)
-    except Exception as err:  # recorded, not fatal to the batch
-        return seed, f"error: {err!r}"
 
 
 def record_demonstrations(scenario: str, seeds: list[int], action_type: str, out: Path,
                           workers: int = 2, max_steps: int | None = None,
-                          real_time: bool = False) -> list:
-    """Expert episodes, one ``episode_<seed>.npz`` each, in parallel processes; episodes
-    already on disk are kept (resume)."""
+                          real_time: bool = False,
+                          ray_address: str | None = None) -> list[Failure]:
+    """Expert episodes, one ``episode_<seed>.npz`` each, written as they finish, in
+    ``workers`` processes or on Ray (``ray_address``); episodes already on disk are kept
+    (resume). Returns the episodes that failed twice."""
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(scenario, s, action_type, str(out / f"episode_{s}.npz"), max_steps, real_time)
-            for s in seeds if not (out / f"episode_{s}.npz").exists()]
-    if workers <= 1 or len(jobs) <= 1:
-        results = [_record_one(j) for j in jobs]
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            results = list(pool.map(_record_one, jobs))
-    for seed, outcome in results:
-        if isinstance(outcome, str):
-            log.error("expert episode %d failed: %s", seed, outcome)
-    return results
+    tasks = [Task(f"demo/{s}", s, demonstration, (scenario, s, action_type, max_steps,
+                                                  real_time))
+             for s in seeds if not (out / f"episode_{s}.npz").exists()]
+
+    def save(task: Task, result: tuple[np.ndarray, np.ndarray]) -> None:
+        _save(out / f"episode_{task.seed}.npz", *result)
+
+    return run_tasks(tasks, save, ray_address, workers, desc="demonstrations")
 
 
 def load_demonstrations(folder: Path) -> Demonstrations:
@@ -176,48 +206,96 @@ def behaviour_cloning(model, demos: Demonstrations, epochs: int = 30, batch_size
     return losses
 
 
-def dagger(model, expert_factory: Callable, env_kwargs: dict, demos: Demonstrations,
-           rounds: int, seeds: list[int], action_type: str, epochs: int = 10,
-           max_steps: int | None = None) -> Demonstrations:
+def dagger_episode(model_bytes: bytes, scenario: str, seed: int, action_type: str,
+                   max_steps: int | None = None,
+                   real_time: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """One DAgger episode: the learner (a saved PPO model) acts on ``IntermittentMAS-v0``,
+    an expert that re-solves at every step labels the states it visits."""
+    import io
+
+    from stable_baselines3 import PPO
+
+    from policies import MILPConfig, MILPPolicy
+
+    learner = PPO.load(io.BytesIO(model_bytes), device="cpu")
+    expert = MILPPolicy(scenario, MILPConfig(replan_every_step=True, real_time=real_time))
+    labeller = _Labeller(expert, learner, action_type)
+    env = gym.make("IntermittentMAS-v0", scenario=scenario, action_type=action_type)
+    run_episode(labeller, env, seed, max_steps)
+    return labeller.arrays()
+
+
+def _policy_sha(model) -> str:
+    """A digest of the policy's parameters (a DAgger round's labels depend on them)."""
+    digest = hashlib.sha256()
+    for name, value in model.policy.state_dict().items():
+        digest.update(name.encode())
+        digest.update(value.detach().cpu().numpy().tobytes())
+    return digest.hexdigest()
+
+
+def dagger(model, scenario: str, demos: Demonstrations, rounds: int, seeds: list[int],
+           action_type: str, epochs: int = 10, max_steps: int | None = None,
+           real_time: bool = False, out: Path | None = None, workers: int = 1,
+           ray_address: str | None = None) -> tuple[Demonstrations, list[Failure]]:
     """DAgger: run the learner, let the expert label the states the learner visits, add them
-    and clone again. ``expert_factory()`` gives a fresh ``MILPPolicy``, best one that
-    re-solves at every step (the learner leaves the expert's plan)."""
+    and clone again. Each round's episodes (seed ``s + 7919 * round``) are tasks (in
+    ``workers`` processes or on Ray); with ``out``, their labels are written to
+    ``out/round_<r>_<policy digest>/episode_<seed>.npz`` as they finish and reused on a
+    rerun with the same learner (resume). Returns the demonstrations and the failures."""
+    import io
+
+    failures: list[Failure] = []
     for r in range(rounds):
-        new_obs, new_act = [], []
-        for seed in seeds:
-            expert = expert_factory()
-            env = gym.make("IntermittentMAS-v0", **(env_kwargs | {"action_type": action_type}))
-            obs, _ = env.reset(seed=seed + 7919 * (r + 1))
-            done, steps, start = False, 0, True
-            while not done and (max_steps is None or steps < max_steps):
-                expert.see(obs, start)
-                new_obs.append(obs)
-                new_act.append(expert_label(expert, action_type)[0])
-                action, _ = model.predict(obs, deterministic=True)
-                obs, _, terminated, truncated, _ = env.step(action)
-                done, steps, start = terminated or truncated, steps + 1, False
-        demos = Demonstrations(np.concatenate([demos.observations, np.array(new_obs)]),
-                               np.concatenate([demos.actions, np.array(new_act)]))
+        buffer = io.BytesIO()
+        model.save(buffer)
+        folder = None if out is None else out / f"round_{r + 1}_{_policy_sha(model)[:12]}"
+        labelled: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        if folder is not None:
+            folder.mkdir(parents=True, exist_ok=True)
+            for path in folder.glob("episode_*.npz"):
+                with np.load(path) as data:
+                    labelled[int(path.stem.split("_")[1])] = (data["observations"],
+                                                              data["actions"])
+        episode_seeds = [seed + 7919 * (r + 1) for seed in seeds]
+        tasks = [Task(f"dagger/{s}", s, dagger_episode,
+                      (buffer.getvalue(), scenario, s, action_type, max_steps, real_time))
+                 for s in episode_seeds if s not in labelled]
+
+        def save(task: Task, result: tuple[np.ndarray, np.ndarray],
+                 folder: Path | None = folder, labelled: dict = labelled) -> None:
+            labelled[task.seed] = result
+            if folder is not None:
+                _save(folder / f"episode_{task.seed}.npz", *result)
+
+        failures += run_tasks(tasks, save, ray_address, workers, desc=f"DAgger {r + 1}")
+        new = [labelled[s] for s in episode_seeds if s in labelled and len(labelled[s][0])]
+        if new:
+            demos = Demonstrations(
+                np.concatenate([demos.observations, *(o for o, _ in new)]),
+                np.concatenate([demos.actions, *(a for _, a in new)]))
         behaviour_cloning(model, demos, epochs=epochs)
         log.info("DAgger round %d: %d samples", r + 1, len(demos))
-    return demos
+    return demos, failures
 
 
 def imitate(scenario: str, action_type: str, episodes: int, seed: int, out: Path,
             dagger_rounds: int = 0, dagger_episodes: int = 2, finetune_timesteps: int = 0,
             epochs: int = 30, workers: int = 2, max_steps: int | None = None,
-            policy_kwargs: dict | None = None, real_time: bool = False) -> dict:
+            policy_kwargs: dict | None = None, real_time: bool = False,
+            ray_address: str | None = None) -> dict:
     """Record expert demonstrations, clone them into a PPO policy, optionally run DAgger and
-    fine-tune with PPO; writes ``model.zip`` and ``config.yaml`` (for ``evaluate``)."""
+    fine-tune with PPO; writes ``model.zip`` and ``config.yaml`` (for ``evaluate``). The
+    expert's episodes run in ``workers`` processes, or on Ray with ``ray_address``."""
     import yaml
     from stable_baselines3 import PPO
 
-    from policies import MILPConfig, MILPPolicy
-
+    if ray_address is not None:  # before anything is written
+        require_ray()
     out.mkdir(parents=True, exist_ok=True)
     seeds = list(range(seed, seed + episodes))
-    record_demonstrations(scenario, seeds, action_type, out / "demos", workers, max_steps,
-                          real_time)
+    failures = record_demonstrations(scenario, seeds, action_type, out / "demos", workers,
+                                     max_steps, real_time, ray_address)
     demos = load_demonstrations(out / "demos")
     env_kwargs = {"scenario": scenario, "action_type": action_type}
     env = gym.make("IntermittentMAS-v0", **env_kwargs)
@@ -226,17 +304,19 @@ def imitate(scenario: str, action_type: str, episodes: int, seed: int, out: Path
     losses = behaviour_cloning(model, demos, epochs=epochs, seed=seed)
     model.save(out / "model_bc.zip")
     if dagger_rounds:
-        demos = dagger(model, lambda: MILPPolicy(scenario, MILPConfig(replan_every_step=True,
-                                                                       real_time=real_time)),
-                       {"scenario": scenario}, demos, dagger_rounds,
-                       list(range(seed + episodes, seed + episodes + dagger_episodes)),
-                       action_type, epochs=epochs, max_steps=max_steps)
+        demos, more = dagger(model, scenario, demos, dagger_rounds,
+                             list(range(seed + episodes, seed + episodes + dagger_episodes)),
+                             action_type, epochs=epochs, max_steps=max_steps,
+                             real_time=real_time, out=out / "dagger", workers=workers,
+                             ray_address=ray_address)
+        failures += more
         model.save(out / "model_dagger.zip")
     if finetune_timesteps:
         model.learn(total_timesteps=finetune_timesteps)
     model.save(out / "model.zip")
     summary = {"samples": len(demos), "bc_loss_first": losses[0], "bc_loss_last": losses[-1],
-               "dagger_rounds": dagger_rounds, "finetune_timesteps": finetune_timesteps}
+               "dagger_rounds": dagger_rounds, "finetune_timesteps": finetune_timesteps,
+               "failed": [{"task": f.key, "seed": f.seed, "error": f.error} for f in failures]}
     (out / "config.yaml").write_text(yaml.safe_dump(
         {"algo": "ppo", "env_id": "IntermittentMAS-v0", "env_kwargs": env_kwargs,
          "imitation": summary}, sort_keys=False))

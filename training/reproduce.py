@@ -4,20 +4,23 @@ from __future__ import annotations
 
 import json
 import logging
-import os
-import tempfile
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
 from intermittent_env.envs.rendering import draw_top_view
 from intermittent_env.scenarios import get_scenario
+from intermittent_env.utils import atomic_open, atomic_write
 from policies.milp import MILPConfig
 from policies.milp.closed_loop import Episode, run_expert
 
+from .ray_support import require_ray
+from .tasks import Failure, Task, run_tasks
+
 log = logging.getLogger(__name__)
 
-__all__ = ["reproduce", "summary", "save_episode"]
+__all__ = ["reproduce", "reproduce_all", "expert_episode", "summary", "save_episode"]
 
 
 def _stats(values: list[float]) -> dict:
@@ -70,23 +73,15 @@ def summary(ep: Episode, config: MILPConfig) -> dict:
     }
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "wb") as fh:
-        fh.write(data)
-    os.replace(tmp, path)
-
-
 def save_episode(ep: Episode, config: MILPConfig, out: Path) -> dict:
     """Write ``summary.json``, ``trajectory.npz`` and the figure panels (a)-(d)."""
     out.mkdir(parents=True, exist_ok=True)
     info = summary(ep, config)
-    _atomic_write(out / "summary.json", json.dumps(info, indent=2, allow_nan=False).encode())
-    tmp = out / ".trajectory.npz"
-    np.savez(tmp, t=ep.t, leader_pos=ep.leader_pos, follower_pos=ep.follower_pos,
-             follower_est=ep.follower_est, follower_est_pre=ep.follower_est_pre,
-             leader_input=ep.leader_input, serviced=ep.serviced)
-    os.replace(tmp, out / "trajectory.npz")
+    atomic_write(out / "summary.json", json.dumps(info, indent=2, allow_nan=False))
+    with atomic_open(out / "trajectory.npz") as fh:
+        np.savez(fh, t=ep.t, leader_pos=ep.leader_pos, follower_pos=ep.follower_pos,
+                 follower_est=ep.follower_est, follower_est_pre=ep.follower_est_pre,
+                 leader_input=ep.leader_input, serviced=ep.serviced)
     _figures(ep, out)
     return info
 
@@ -141,3 +136,52 @@ def reproduce(scenario: str, out: Path, seed: int = 0, disturbance: str = "unifo
     info = save_episode(ep, config, out)
     log.info("%s: consensus %s after %d steps", scenario, ep.consensus, ep.steps)
     return info
+
+
+def expert_episode(scenario: str, seed: int, disturbance: str, config: MILPConfig,
+                   max_steps: int | None) -> Episode:
+    """One closed-loop run of the expert (a pure function of its arguments: work limits)."""
+    return run_expert(get_scenario(scenario), config, seed=seed, disturbance=disturbance,
+                      max_steps=max_steps)
+
+
+def reproduce_all(scenarios: list[str], out: Path, seed: int = 0,
+                  disturbance: str = "uniform", config: MILPConfig | None = None,
+                  max_steps: int | None = None,
+                  ray_address: str | None = None) -> tuple[list[dict], list[Failure]]:
+    """:func:`reproduce` for each scenario into ``out/<name>``, the scenarios as tasks (in
+    this process, or on Ray with ``ray_address``), each saved as it finishes. A scenario
+    whose ``out/episodes/<name>.json`` records the same run is not run again (resume).
+    Returns the summaries (in the order of ``scenarios``) and the failures."""
+    if ray_address is not None:  # before anything is written
+        require_ray()
+    config = config or MILPConfig()
+    (out / "episodes").mkdir(parents=True, exist_ok=True)
+    summaries: dict[str, dict] = {}
+    tasks = []
+
+    def identity(name: str) -> dict:
+        return json.loads(json.dumps({"scenario": name, "seed": seed, "disturbance": disturbance,
+                                      "config": asdict(config), "max_steps": max_steps}))
+
+    for name in scenarios:
+        marker = out / "episodes" / f"{name}.json"
+        try:
+            stored = json.loads(marker.read_text())
+        except (FileNotFoundError, json.JSONDecodeError):
+            stored = {}
+        if stored.get("task") == identity(name):
+            summaries[name] = stored["summary"]
+        else:
+            tasks.append(Task(name, seed, expert_episode,
+                              (name, seed, disturbance, config, max_steps)))
+
+    def save(task: Task, ep: Episode) -> None:
+        info = save_episode(ep, config, out / task.key)
+        atomic_write(out / "episodes" / f"{task.key}.json",
+                     json.dumps({"task": identity(task.key), "summary": info}, allow_nan=False))
+        summaries[task.key] = info
+        log.info("%s: consensus %s after %d steps", task.key, ep.consensus, ep.steps)
+
+    failures = run_tasks(tasks, save, ray_address, desc="reproduce")
+    return [summaries[n] for n in scenarios if n in summaries], failures
