@@ -22,20 +22,28 @@ def _rollout(args: argparse.Namespace) -> int:
 def _reproduce(args: argparse.Namespace) -> int:
     from policies.milp import MILPConfig
 
-    from .reproduce import reproduce
+    from .reproduce import reproduce, reproduce_all
 
     config = MILPConfig(horizon=args.horizon, planner=args.planner, real_time=args.real_time,
                         time_limit=args.time_limit, backend=args.backend,
                         initial_time_limit=args.initial_time_limit)
-    scenarios = ["paper-1", "paper-2"] if args.all else [args.scenario]
-    for name in scenarios:
-        out = Path(args.out) / name if args.all else Path(args.out)
-        info = reproduce(name, out, seed=args.seed, disturbance=args.disturbance, config=config,
-                         max_steps=args.max_steps)
-        keys = ("scenario", "consensus_reached", "steps", "max_e1", "service_gaps_within_n",
-                "spec_satisfied_weak", "replan_wall_s", "fallback_steps")
+    if args.ray is not None and not args.all:
+        raise ValueError("--ray runs the scenarios of --all as Ray tasks; add --all")
+    failures = []
+    if args.all:
+        infos, failures = reproduce_all(["paper-1", "paper-2"], Path(args.out), args.seed,
+                                        args.disturbance, config, args.max_steps, args.ray)
+    else:
+        infos = [reproduce(args.scenario, Path(args.out), seed=args.seed,
+                           disturbance=args.disturbance, config=config,
+                           max_steps=args.max_steps)]
+    keys = ("scenario", "consensus_reached", "steps", "max_e1", "service_gaps_within_n",
+            "spec_satisfied_weak", "replan_wall_s", "fallback_steps")
+    for info in infos:
         print(json.dumps({k: info[k] for k in keys}, allow_nan=False))
-    return 0
+    for f in failures:
+        print(json.dumps({"scenario": f.key, "failed": f.error}))
+    return 1 if failures else 0
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -54,7 +62,8 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     env_kwargs = {"start_shift": args.start_shift, "disturbance_scale": args.disturbance_scale}
     rows = evaluate(args.policy or ["heuristic"], args.env, args.scenario, args.episodes,
-                    args.seed, Path(args.out), env_kwargs, real_time=args.real_time)
+                    args.seed, Path(args.out), env_kwargs, real_time=args.real_time,
+                    ray_address=args.ray)
     print((Path(args.out) / "results.md").read_text())
     return 0 if rows else 1
 
@@ -64,9 +73,18 @@ def _imitate(args: argparse.Namespace) -> int:
 
     summary = imitate(args.scenario, args.action_type, args.episodes, args.seed, Path(args.out),
                       args.dagger_rounds, args.dagger_episodes, args.finetune_timesteps,
-                      args.epochs, args.workers, args.max_steps, real_time=args.real_time)
+                      args.epochs, args.workers, args.max_steps, real_time=args.real_time,
+                      ray_address=args.ray)
     print(json.dumps(summary))
     return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from .sweep import sweep
+
+    rows = sweep(args.config, Path(args.out), args.ray)
+    print((Path(args.out) / "results.md").read_text())
+    return 0 if all(r["status"] == "done" for r in rows) else 1
 
 
 def _expert_options(p: argparse.ArgumentParser) -> None:
@@ -74,6 +92,13 @@ def _expert_options(p: argparse.ArgumentParser) -> None:
                    help="limit the MILP expert's solves by wall-clock time (timing studies); "
                         "by default they are limited by work, so a seed gives the same "
                         "trajectory on any machine load")
+
+
+def _ray_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                   help="run each episode as a Ray task: alone, on a local Ray instance "
+                        "(this machine's cores); with an address, on that cluster "
+                        "(needs the [ray] extra)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -109,6 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=None,
                    help="stop after this many samples (default: the scenario's episode length)")
     p.add_argument("--out", default="out/reproduce")
+    _ray_option(p)
     p.set_defaults(func=_reproduce)
 
     p = sub.add_parser("train", help="train a learned leader with Stable-Baselines3")
@@ -138,6 +164,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--disturbance-scale", type=float, default=1.0)
     _expert_options(p)
     p.add_argument("--out", default="out/evaluate")
+    _ray_option(p)
     p.set_defaults(func=_evaluate)
 
     p = sub.add_parser("imitate", help="clone the MILP expert (demonstrations, BC, DAgger, "
@@ -154,7 +181,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=None, help="cap each episode (samples)")
     _expert_options(p)
     p.add_argument("--out", default="runs/imitate")
+    _ray_option(p)
     p.set_defaults(func=_imitate)
+
+    p = sub.add_parser("sweep", help="Ray Tune over training runs (algorithms, seeds, "
+                                     "hyperparameters from a YAML file); resumable")
+    p.add_argument("--config", default="training/configs/sweep.yaml")
+    p.add_argument("--out", default="runs/sweep")
+    _ray_option(p)
+    p.set_defaults(func=_sweep)
     return parser
 
 
