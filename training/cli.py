@@ -76,7 +76,7 @@ def _imitate(args: argparse.Namespace) -> int:
                       args.epochs, args.workers, args.max_steps, real_time=args.real_time,
                       ray_address=args.ray)
     print(json.dumps(summary))
-    return 0
+    return 1 if summary["failed"] else 0
 
 
 def _sweep(args: argparse.Namespace) -> int:

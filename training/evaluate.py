@@ -215,11 +215,11 @@ def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, see
     if ray_address is not None:  # before anything is written
         require_ray()
     out.mkdir(parents=True, exist_ok=True)
+    shas = {spec: _model_sha(spec) for spec in policies}
     for spec in policies:  # an unknown policy is a usage error before any episode runs
         if spec not in ("milp", "heuristic", "random"):
-            load_policy(spec, scenario, real_time)
+            _CACHE[(spec, shas[spec])] = load_policy(spec, scenario, real_time)
     kwargs = tuple(sorted((env_kwargs or {}).items()))
-    shas = {spec: _model_sha(spec) for spec in policies}
     tasks = [EpisodeTask(spec, env_id, scenario, kwargs, seed + k, real_time, max_steps,
                          shas[spec]) for spec in policies for k in range(episodes)]
     records: dict[EpisodeTask, dict] = {}
