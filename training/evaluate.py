@@ -2,7 +2,8 @@
 
 Policies: ``milp`` (the expert, raw inputs), ``heuristic`` (earliest deadline first,
 ``target`` actions), ``random`` (``target``), ``ppo:PATH`` / ``sac:PATH`` / ``td3:PATH`` (an
-SB3 model; its action type and VecNormalize statistics are read from its run folder). Each
+SB3 model; its action type and VecNormalize statistics are read from its run folder, and it
+acts by a plain forward of its network, :mod:`policies.learned`, equal to ``predict``). Each
 policy runs with the action type it was built or trained for.
 
 Per policy: success rate (consensus within the time limit), spec satisfaction rate (``phi_p``
@@ -54,35 +55,22 @@ class EpisodeMetrics:
 
 
 class _SB3Policy:
-    """An SB3 model behind ``predict``, with its VecNormalize statistics if it has them."""
+    """An SB3 model's deterministic action by a plain forward of its network
+    (:class:`policies.learned.LearnedPolicy`: one thread, its VecNormalize statistics folded
+    in, equal to ``predict``); the SB3 model is kept as ``model``."""
 
     def __init__(self, algo: str, path: Path):
-        import torch
-        from stable_baselines3 import PPO, SAC, TD3
+        from policies.learned import LearnedPolicy
 
-        # one decision is a tiny MLP: extra intra-op threads only add latency (and contend
-        # with the env and other processes on 2 cores)
-        torch.set_num_threads(1)
-
-        self.model = {"ppo": PPO, "sac": SAC, "td3": TD3}[algo].load(path)
+        self.fast = LearnedPolicy.load(path, algo)  # with the run's vecnormalize.pkl, if any
+        self.model = self.fast.model
         run = path.parent
         config = yaml.safe_load((run / "config.yaml").read_text()) if (
             run / "config.yaml").exists() else {}
         self.action_type = config.get("env_kwargs", {}).get("action_type", "input")
-        self.obs_rms, self.clip = None, 10.0
-        norm = run / "vecnormalize.pkl"
-        if norm.exists():
-            import pickle
-
-            with norm.open("rb") as fh:  # our own run's statistics (a pickle: trusted files)
-                venv = pickle.load(fh)
-            self.obs_rms, self.clip, self.eps = venv.obs_rms, venv.clip_obs, venv.epsilon
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        if self.obs_rms is not None:
-            obs = np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.eps),
-                          -self.clip, self.clip).astype(np.float32)
-        return self.model.predict(obs, state, episode_start, deterministic)
+        return self.fast.predict(obs, state, episode_start, deterministic)
 
 
 def load_policy(spec: str, scenario: str, real_time: bool = False):
