@@ -22,8 +22,8 @@ vecnormalize.normalize_obs(obs), deterministic=True)``:
   ``predict`` does; numpy's float32 arithmetic differs from torch's by rounding (< 1e-6).
 
 ``backend="torch"`` runs the same modules as one ``torch.nn.Sequential`` instead (one intra-op
-thread, scoped to the call), bit for bit SB3's forward. Building one imports torch (SB3 did);
-:mod:`policies` itself does not import this module.
+thread, scoped to the call), bit for bit SB3's forward. This module imports torch (for the
+near-tie path and the torch backend); :mod:`policies` itself does not import it.
 
 SB3 model files and ``vecnormalize.pkl`` are pickles: loading one runs code. Load only your own.
 """

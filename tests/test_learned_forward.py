@@ -123,3 +123,33 @@ def test_action_masks_and_stochastic_actions(run):
     np.testing.assert_array_equal(fast.predict(obs, action_masks=masks)[0], [5, 7])
     action, _ = fast.predict(obs, deterministic=False)  # through the kept SB3 model
     assert env.action_space.contains(action)
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo-squashed", "ppo-discrete"])
+def test_other_actors_equal_predict(algo):
+    """SAC's and TD3's actors, a squashed (gSDE) PPO and a Discrete head, untrained, no
+    normalisation: the plain forward against ``predict`` on random observations."""
+    from gymnasium import spaces
+    from stable_baselines3 import SAC, TD3
+
+    obs_space = spaces.Box(-5, 5, (7,), np.float32)
+    box = spaces.Box(np.array([-1, 0], np.float32), np.array([1, 3], np.float32))
+
+    class Env(gym.Env):
+        observation_space = obs_space
+        action_space = spaces.Discrete(5) if algo == "ppo-discrete" else box
+
+    cls = {"sac": SAC, "td3": TD3}.get(algo, PPO)
+    kwargs = {"buffer_size": 100} if cls is not PPO else {}
+    if algo == "ppo-squashed":
+        kwargs = {"use_sde": True, "policy_kwargs": {"squash_output": True}}
+    model = cls("MlpPolicy", Env(), device="cpu", seed=0, **kwargs)
+    fast = LearnedPolicy.from_sb3(model)
+    assert fast.backend == "numpy"
+    states = np.random.default_rng(1).uniform(-5, 5, (300, 7)).astype(np.float32)
+    expected = np.array([model.predict(s, deterministic=True)[0] for s in states])
+    got = np.array([fast.predict(s)[0] for s in states])
+    if algo == "ppo-discrete":
+        np.testing.assert_array_equal(got, expected)
+    else:
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-6)
