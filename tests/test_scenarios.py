@@ -68,7 +68,7 @@ def test_invalid_followers_name_the_field():
         Follower((0.0, 0.0, 0.0), k=-1.0, dbar=0.1)
     with pytest.raises(ScenarioError, match="dbar"):
         Follower((0.0, 0.0, 0.0), k=0.1, dbar=0.0)
-    with pytest.raises(ScenarioError, match="n_1 = 0"):
+    with pytest.raises(ScenarioError, match=r"'Ts'.*n_1 = 0.*followers\[0\]\.dbar"):
         dataclasses.replace(paper_scenario(1), followers=(Follower((9, 9, 0), 0.1, 5.0),))
 
 

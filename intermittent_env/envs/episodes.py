@@ -6,6 +6,7 @@ the same scenario and the same simulation seed in both.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,8 +36,14 @@ class EpisodeSource:
     def of(cls, scenario: Scenario | str, start_shift: float = 0.0,
            disturbance_scale: float = 1.0) -> EpisodeSource:
         """From an env's arguments: a preset name, a file, a ``Scenario`` or ``"random"``."""
-        if start_shift < 0 or disturbance_scale <= 0:
-            raise ValueError("need start_shift >= 0 and disturbance_scale > 0")
+        for name, value, rule, ok in (
+                ("start_shift", start_shift, ">= 0 (metres)", lambda v: v >= 0),
+                ("disturbance_scale", disturbance_scale, "> 0", lambda v: v > 0)):
+            if not (isinstance(value, (int, float, np.integer, np.floating))
+                    and not isinstance(value, bool) and math.isfinite(value) and ok(value)
+                    and value <= 1e6):
+                raise ValueError(f"{name} must be a finite number {rule} and at most 1e6, "
+                                 f"got {value!r}")
         random = isinstance(scenario, str) and scenario == "random"
         base = random_scenario(0) if random else get_scenario(scenario)
         return cls(base, random, float(start_shift), float(disturbance_scale))

@@ -25,6 +25,9 @@ def get_scenario(spec: Scenario | str | os.PathLike | dict) -> Scenario:
         return spec
     if isinstance(spec, dict):
         return scenario_from_dict(spec)
+    if not isinstance(spec, (str, os.PathLike)):
+        raise ScenarioError("<name>", f"a scenario is a preset name, a .yaml/.json path, a dict "
+                                      f"or a Scenario, got {type(spec).__name__}: {spec!r:.80}")
     if isinstance(spec, str) and spec in PRESETS:
         return PRESETS[spec]()
     path = Path(spec)

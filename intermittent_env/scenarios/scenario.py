@@ -11,15 +11,30 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ..dwell import lambda_max, max_dwell_samples, min_dwell_samples, vt_upper_bound
+from ..dwell import (
+    lambda_max,
+    max_dwell_samples,
+    max_dwell_time,
+    min_dwell_samples,
+    vt_upper_bound,
+)
 from ..mtl import Box, Formula, MTLSyntaxError, parse
 from ..mtl.predicates import is_atom
 from ..mtl.syntax import Distance, InRegion, Linear, subformulas
 
-__all__ = ["Follower", "Scenario", "ScenarioError", "TheoremWarning", "MAX_FOLLOWERS"]
+__all__ = ["Follower", "Scenario", "ScenarioError", "TheoremWarning", "MAX_FOLLOWERS",
+           "MAX_REGIONS", "MAX_STATIONS", "LIMITS", "MAX_COORDINATE"]
 
 MAX_FOLLOWERS = 6  # observation spaces are padded to this many followers
+MAX_REGIONS = 6  # ... and to this many regions
+MAX_STATIONS = 6  # the target action's station slots
 LEADER_SIGNAL = "y0"
+# Bounds that protect the machine: the work of an episode grows with these counts (samples
+# per episode, sub-steps per sample, the MILP expert's horizon, the recharge window).
+LIMITS: Mapping[str, int] = MappingProxyType({
+    "N": 100, "episode_steps": 100_000, "substeps": 1_000, "recharge_period": 100_000})
+# Positions (m) and boxes stay within this, so squared distances stay far from overflow.
+MAX_COORDINATE = 1e6
 
 
 class ScenarioError(ValueError):
@@ -34,15 +49,30 @@ class TheoremWarning(UserWarning):
     """The scenario breaks a condition of the paper's theorems; guarantees do not hold."""
 
 
-def _vector(name: str, value: object, length: int | None = None) -> tuple[float, ...]:
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ScenarioError(name, f"must be a list of numbers, got {value!r}") from None
+def _is_number(value: object) -> bool:
+    """A real number (``bool`` is not one, although Python makes it an ``int``)."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_))
+
+
+def _positive(name: str, value: object) -> float:
+    if not (_is_number(value) and math.isfinite(value) and value > 0):  # type: ignore[arg-type]
+        raise ScenarioError(name, f"must be a positive finite number, got {value!r}")
+    return float(value)  # type: ignore[arg-type]
+
+
+def _vector(name: str, value: object, length: int | None = None,
+            bound: float = MAX_COORDINATE) -> tuple[float, ...]:
+    items = list(value) if isinstance(value, (list, tuple, np.ndarray)) else None
+    if items is None or not all(_is_number(v) for v in np.asarray(items, dtype=object).ravel()):
+        raise ScenarioError(name, f"must be a list of numbers, got {value!r}")
+    arr = np.asarray(items, dtype=float).reshape(-1)
     if length is not None and arr.size != length:
-        raise ScenarioError(name, f"must have {length} entries, got {arr.size}")
+        raise ScenarioError(name, f"must have {length} entries, got {arr.size}: {arr.tolist()}")
     if not np.all(np.isfinite(arr)):
         raise ScenarioError(name, f"must be finite, got {arr.tolist()}")
+    if np.any(np.abs(arr) > bound):
+        raise ScenarioError(name, f"entries must lie within +-{bound:g}, got {arr.tolist()}")
     return tuple(float(v) for v in arr)
 
 
@@ -56,19 +86,20 @@ class Follower:
     dbar: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "position", _vector("followers[].position", self.position))
-        if not (isinstance(self.k, (int, float)) and self.k > 0 and math.isfinite(self.k)):
-            raise ScenarioError("followers[].k", f"must be a positive number, got {self.k!r}")
-        if not (isinstance(self.dbar, (int, float)) and self.dbar > 0
-                and math.isfinite(self.dbar)):
-            raise ScenarioError("followers[].dbar",
-                                f"must be a positive number, got {self.dbar!r}")
+        object.__setattr__(self, "position", _vector("followers[].position", self.position, 3))
+        object.__setattr__(self, "k", _positive("followers[].k", self.k))
+        object.__setattr__(self, "dbar", _positive("followers[].dbar", self.dbar))
 
 
 def _matrix(name: str, value: object) -> tuple[tuple[float, ...], ...]:
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim != 2 or not np.all(np.isfinite(arr)):
-        raise ScenarioError(name, f"must be a finite 2-D matrix, got {value!r}")
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.empty(0)
+    if (arr.ndim != 2 or not np.all(np.isfinite(arr)) or np.any(np.abs(arr) > 1e6)
+            or not all(_is_number(v) for v in np.asarray(value, dtype=object).ravel())):
+        raise ScenarioError(name, f"must be a 2-D matrix of finite numbers within +-1e6, "
+                                  f"got {value!r}")
     return tuple(tuple(float(v) for v in row) for row in arr)
 
 
@@ -117,7 +148,11 @@ class Scenario:
     def _normalise(self) -> None:
         set_ = object.__setattr__
         if not isinstance(self.name, str) or not self.name:
-            raise ScenarioError("name", "must be a non-empty string")
+            raise ScenarioError("name", f"must be a non-empty string, got {self.name!r}")
+        if not isinstance(self.spec, str):
+            raise ScenarioError("spec", f"must be MTL text (a string), got {self.spec!r}")
+        if not isinstance(self.description, str):
+            raise ScenarioError("description", f"must be a string, got {self.description!r}")
         followers = tuple(self.followers) if isinstance(self.followers, (list, tuple)) else None
         if not followers:
             raise ScenarioError("followers", "must be a non-empty list of followers")
@@ -134,34 +169,65 @@ class Scenario:
         set_(self, "leader_start", leader)
         if not isinstance(self.regions, Mapping):
             raise ScenarioError("regions", "must map region names to boxes")
+        if not self.regions:
+            raise ScenarioError("regions", "must hold at least one box (the stations), got {}")
+        if len(self.regions) > MAX_REGIONS:
+            raise ScenarioError("regions", f"at most {MAX_REGIONS} fit the observation, got "
+                                           f"{len(self.regions)}")
         boxes = {}
         for key, box in self.regions.items():
+            if not isinstance(key, str) or not key.isidentifier():
+                raise ScenarioError("regions", f"a region name is an identifier, got {key!r}")
             if not isinstance(box, Box):
                 raise ScenarioError(f"regions.{key}", f"must be a Box, got {box!r}")
             if len(box.lo) != 3:
-                raise ScenarioError(f"regions.{key}", "must be a 3-D box")
-            boxes[str(key)] = box
+                raise ScenarioError(f"regions.{key}", f"must be a 3-D box, got {box}")
+            if max(map(abs, box.lo + box.hi)) > MAX_COORDINATE:
+                raise ScenarioError(f"regions.{key}",
+                                    f"bounds must lie within +-{MAX_COORDINATE:g}, got {box}")
+            boxes[key] = box
         set_(self, "regions", MappingProxyType(boxes))
+        if not isinstance(self.stations, (list, tuple)) or not all(
+                isinstance(st, str) for st in self.stations):
+            raise ScenarioError("stations", f"must be a list of region names, got "
+                                            f"{self.stations!r}")
         set_(self, "stations", tuple(self.stations))
-        set_(self, "x_goal", _vector("x_goal", self.x_goal))
+        if not self.stations:
+            raise ScenarioError("stations", "must name at least one region (where the leader "
+                                            "recharges), got []")
+        if len(set(self.stations)) != len(self.stations) or len(self.stations) > MAX_STATIONS:
+            raise ScenarioError("stations", f"at most {MAX_STATIONS} distinct names, got "
+                                            f"{list(self.stations)}")
+        set_(self, "x_goal", _vector("x_goal", self.x_goal, 3))
         set_(self, "input_bound", _vector("input_bound", self.input_bound, 4))
         set_(self, "follower_A", _matrix("follower_A", self.follower_A))
         set_(self, "follower_B", _matrix("follower_B", self.follower_B))
 
     def _validate(self) -> None:
-        positive = ("R", "Rg", "V_T", "Ts", "follower_input_bound", "gravity", "max_speed")
+        positive = ("R", "Rg", "V_T", "Ts", "follower_input_bound", "gravity", "max_speed",
+                    "service_altitude")
         for name in positive:
+            object.__setattr__(self, name, _positive(name, getattr(self, name)))
+        for name, limit in (("Ts", 1e3), ("gravity", 1e3), ("max_speed", 1e4),
+                            ("follower_input_bound", 1e4), ("R", MAX_COORDINATE),
+                            ("Rg", MAX_COORDINATE), ("V_T", MAX_COORDINATE),
+                            ("service_altitude", MAX_COORDINATE)):
+            if getattr(self, name) > limit:
+                raise ScenarioError(name, f"must be at most {limit:g}, got {getattr(self, name)!r}")
+        for name, limit in LIMITS.items():
             v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise ScenarioError(name, f"must be a positive number, got {v!r}")
-        for name in ("N", "episode_steps", "substeps", "recharge_period"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            if not isinstance(v, (int, np.integer)) or isinstance(v, (bool, np.bool_)) or v < 1:
                 raise ScenarioError(name, f"must be a positive integer, got {v!r}")
-        if not (isinstance(self.eta, (int, float)) and 0 <= self.eta < self.R):
+            if v > limit:
+                raise ScenarioError(name, f"must be at most {limit} (a bound on the work of an "
+                                          f"episode), got {v}")
+            object.__setattr__(self, name, int(v))
+        if not (_is_number(self.eta) and 0 <= self.eta < self.R):
             raise ScenarioError("eta", f"must satisfy 0 <= eta < R = {self.R}, got {self.eta!r}")
-        if any(b <= 0 for b in self.input_bound):
-            raise ScenarioError("input_bound", f"must be positive, got {self.input_bound}")
+        object.__setattr__(self, "eta", float(self.eta))
+        if any(b <= 0 for b in self.input_bound) or any(b > 1e4 for b in self.input_bound):
+            raise ScenarioError("input_bound", f"must be positive and at most 1e4, got "
+                                               f"{list(self.input_bound)}")
         A, B = np.array(self.follower_A), np.array(self.follower_B)
         m = A.shape[0]
         if A.shape != (m, m):
@@ -210,9 +276,14 @@ class Scenario:
                 TheoremWarning, stacklevel=3)
         for i, (n, m) in enumerate(zip(self.max_dwell, self.initial_min_dwell, strict=True)):
             if n < 1:
+                f = self.followers[i]
+                t_max = max_dwell_time(self.lambda_A, self.V_T, f.dbar)
                 raise ScenarioError(
-                    f"followers[{i}].dbar",
-                    f"gives T_max < Ts (n_{i + 1} = 0): no service schedule can meet Theorem 1")
+                    "Ts", f"must be at most follower {i + 1}'s T_max = {t_max:.4g} s (Theorem 1, "
+                          f"from V_T = {self.V_T:g}, dbar = {f.dbar:g}, lambda_max(A) = "
+                          f"{self.lambda_A:.4g}), got Ts = {self.Ts:g}, so n_{i + 1} = 0: no "
+                          f"service schedule can meet it (lower Ts or followers[{i}].dbar, or "
+                          "raise V_T)")
             if m > n:
                 warnings.warn(
                     f"scenario {self.name!r}: follower {i + 1} has m = {m} > n = {n} at the "
