@@ -39,11 +39,33 @@ from ..scenarios import MAX_FOLLOWERS, Scenario
 from ..simulation import Simulation
 from .observations import N_TARGETS
 
-__all__ = ["ActionType", "ACTION_TYPES", "MAX_STATIONS", "LeaderActions"]
+__all__ = ["ActionType", "ACTION_TYPES", "MAX_STATIONS", "LeaderActions", "real_array"]
 
 ActionType = Literal["input", "velocity", "target"]
 ACTION_TYPES: tuple[str, ...] = ("input", "velocity", "target")
 MAX_STATIONS = 6
+
+
+def real_array(value: object, what: str) -> np.ndarray:
+    """``value`` as a ``float64`` array, or a ``ValueError`` naming ``what`` when it is not
+    real numbers (strings, complex numbers, booleans, ``None``, ragged lists)."""
+    try:
+        a = np.asarray(value)
+    except ValueError:  # ragged nested lists
+        raise ValueError(f"{what} must be an array of real numbers, got {value!r:.80}") from None
+    if a.dtype == object:
+        try:
+            if not all(isinstance(v, (int, float, np.integer, np.floating))
+                       and not isinstance(v, (bool, np.bool_)) for v in a.ravel()):
+                raise TypeError
+            a = a.astype(float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{what} must be an array of real numbers, got "
+                             f"{value!r:.80}") from None
+    if a.dtype.kind not in "iuf":
+        raise ValueError(f"{what} must be an array of real numbers, got dtype {a.dtype} "
+                         f"({value!r:.80})")
+    return a.astype(float, copy=False)
 
 
 class LeaderActions:
@@ -93,18 +115,32 @@ class LeaderActions:
         return self._choice
 
     def validate(self, action: np.ndarray) -> np.ndarray:
-        """One environment's action, checked: shape, finiteness, range (clear errors)."""
-        return self.validate_batch(np.asarray(action)[None], 1, single=True)[0]
+        """One environment's action, checked, or a ``ValueError`` naming the problem.
+
+        ``target`` actions must be two whole numbers in ``[0, 12)``. ``input`` and
+        ``velocity`` actions must be real (not strings, complex or booleans), finite and of
+        the space's shape; values outside ``[-1, 1]`` are **clipped** to it (the convention
+        of Gymnasium's ``ClipAction`` and SB3: a policy's Gaussian samples overshoot), not
+        rejected."""
+        try:
+            a = np.asarray(action)
+        except ValueError:  # ragged nested lists
+            raise ValueError(f"leader action must be an array of shape {self.space.shape} of "
+                             f"numbers, got {action!r:.80}") from None
+        return self.validate_batch(a[None], 1, single=True)[0]
 
     def validate_batch(self, actions: np.ndarray, n_envs: int,
                        single: bool = False) -> np.ndarray:
         """A batch of ``n_envs`` actions, checked as :meth:`validate` checks one (target
         actions as ``int64``, the others as ``float64`` clipped to ``[-1, 1]``)."""
         shape = (2,) if self.action_type == "target" else self.space.shape
-        a = np.asarray(actions)
         what = "" if single else f" (a batch of {n_envs})"
+        try:
+            a = np.asarray(actions)
+        except ValueError:  # ragged
+            a = np.asarray(None)
         if self.action_type == "target":
-            whole = np.issubdtype(a.dtype, np.integer) or (
+            whole = (np.issubdtype(a.dtype, np.integer) and a.dtype != np.bool_) or (
                 np.issubdtype(a.dtype, np.floating) and bool(np.isfinite(a).all())
                 and bool(np.all(np.mod(a, 1) == 0)))
             if a.shape != (n_envs, *shape) or not whole:
@@ -116,7 +152,9 @@ class LeaderActions:
                 bad = value[0] if single else value
                 raise ValueError(f"target action {bad.tolist()} is outside [0, {N_TARGETS})")
             return value
-        a = np.asarray(a, dtype=float)
+        a = real_array(actions[0] if single else actions, "leader action" + what)
+        if single:
+            a = a[None]
         if a.shape != (n_envs, *shape):
             got = a.shape[1:] if single else a.shape
             want = shape if single else (n_envs, *shape)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -11,7 +12,7 @@ from pettingzoo import ParallelEnv
 
 from ..scenarios import Scenario, get_scenario
 from ..simulation import Disturbance
-from .actions import ActionType
+from .actions import ActionType, real_array
 from .mission import Mission
 from .observations import follower_observation_space, leader_observation_space
 from .rendering import RenderMixin
@@ -98,7 +99,10 @@ class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
         if seed is not None:
+            if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
+                raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
             self._rng = np.random.default_rng(seed)
+        self._has_reset = True
         self.agents = list(self.possible_agents)
         self.mission.reset([int(self._rng.integers(2**63))])
         if self._renderer is not None:
@@ -113,23 +117,26 @@ class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
                 for i in range(self.scenario.n_followers)}
 
     def step(self, actions: dict[str, Any]):
+        if not getattr(self, "_has_reset", False):
+            raise RuntimeError("call reset() before step()")
         if not self.agents:
             raise RuntimeError("the episode is over: call reset()")
+        if not isinstance(actions, Mapping):
+            raise ValueError(f"actions must be a dict from agent name to action (agents: "
+                             f"{self.agents}), got {type(actions).__name__}: {actions!r:.80}")
         missing = [a for a in self.agents if a not in actions]
         unknown = [a for a in actions if a not in self.possible_agents]
         if missing or unknown:
             raise ValueError(f"actions needed for {self.agents}; missing {missing}, "
                              f"unknown {unknown}")
         leader = self.mission.actions.validate(actions["leader"])
-        try:
-            u = np.array([actions[a] for a in self.possible_agents[1:]], dtype=float)
-        except ValueError:
-            u = np.empty(0)
-        if u.shape != (self.scenario.n_followers, 3) or not np.isfinite(u).all():
-            for a in self.possible_agents[1:]:
-                value = np.asarray(actions[a], dtype=float)
-                if value.shape != (3,) or not np.all(np.isfinite(value)):
-                    raise ValueError(f"{a}'s action must be 3 finite numbers, got {value}")
+        rows = []
+        for a in self.possible_agents[1:]:
+            value = real_array(actions[a], f"{a}'s action")
+            if value.shape != (3,) or not np.all(np.isfinite(value)):
+                raise ValueError(f"{a}'s action must be 3 finite numbers, got {value.tolist()}")
+            rows.append(value)
+        u = np.array(rows)
         u = np.minimum(np.maximum(u, -1.0), 1.0)[None] * self.scenario.follower_input_bound
         result = self.mission.step(leader[None], u)
         self._record()

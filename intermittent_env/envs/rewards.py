@@ -23,6 +23,7 @@ constrained RL (the safety-gymnasium convention).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 
@@ -55,9 +56,11 @@ class RewardWeights:
             if unknown:
                 raise ValueError(f"unknown reward terms {sorted(unknown)}; terms are {TERMS}")
             return cls(**value)
-        raise TypeError(f"reward_weights must be a RewardWeights or a mapping, got {value!r}")
+        raise ValueError(f"reward_weights must be a RewardWeights or a mapping, got {value!r}")
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
-            if not isinstance(value, (int, float)) or value != value:
-                raise ValueError(f"reward weight {name!r} must be a number, got {value!r}")
+            if (not isinstance(value, (int, float)) or isinstance(value, bool)
+                    or not math.isfinite(value) or abs(value) > 1e6):
+                raise ValueError(f"reward weight {name!r} must be a finite number within "
+                                 f"+-1e6, got {value!r}")
