@@ -1,6 +1,7 @@
 """Training smoke test: train, checkpoint, resume, save, load, evaluate end to end."""
 
 import json
+from pathlib import Path
 
 import gymnasium as gym
 import pytest
@@ -8,6 +9,8 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
+import training
+from training.cli import default_config
 from training.train import TrainConfig, load_config, train
 
 
@@ -35,8 +38,11 @@ def test_train_resume_save_load_evaluate(tmp_path):
 
 
 def test_zoo_configs_load():
+    # shipped as package data: the default path resolves through the package, from any folder
+    assert default_config("ppo").is_file()
+    assert default_config("ppo") == Path(training.__file__).parent / "configs" / "ppo.yaml"
     for algo in ("ppo", "sac", "td3"):
-        config = load_config(f"training/configs/{algo}.yaml", algo, "IntermittentMAS-v0")
+        config = load_config(default_config(algo), algo, "IntermittentMAS-v0")
         assert config.algo == algo and "action_type" in config.env_kwargs
         assert config.normalize == {"norm_obs": True, "norm_reward": False}
 

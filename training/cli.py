@@ -1,14 +1,166 @@
-"""The ``intermittent-mas`` command line."""
+"""The ``intermittent-mas`` command line.
+
+Every argument is checked here, before any work starts and before any output folder is
+created: a bad one is a *usage error*, one line on stderr (``intermittent-mas: error:
+<command>: argument --X: ...``, naming the argument, the value and the rule) and exit code
+2, never a traceback.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
 import logging
+import math
 import sys
+import zipfile
+from collections.abc import Callable
+from importlib import resources
 from pathlib import Path
+from typing import NoReturn
 
-__all__ = ["main"]
+__all__ = ["main", "build_parser", "default_config", "model_algo", "UsageError"]
+
+ALGOS = ("ppo", "sac", "td3")
+
+
+class UsageError(Exception):
+    """A bad command-line argument, found after parsing (``argument`` names it)."""
+
+    def __init__(self, argument: str, message: str):
+        self.argument = argument
+        super().__init__(f"argument {argument}: {message}")
+
+
+class _Parser(argparse.ArgumentParser):
+    """``argparse`` with one-line usage errors (no usage block): ``prog: error: message``."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {' '.join(str(message).split())}\n")
+
+
+def _integer(low: int, rule: str) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer {rule}, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be an integer {rule}, got {value}")
+        return value
+    return parse
+
+
+def _number(low: float, strict: bool, rule: str) -> Callable[[str], float]:
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number {rule}, got {text!r}") from None
+        if not math.isfinite(value) or value < low or (strict and value == low):
+            raise argparse.ArgumentTypeError(f"must be a finite number {rule}, got {text}")
+        return value
+    return parse
+
+
+positive_int = _integer(1, ">= 1")
+non_negative_int = _integer(0, ">= 0")
+positive_float = _number(0.0, True, "> 0")
+non_negative_float = _number(0.0, False, ">= 0")
+
+
+def default_config(algo: str) -> Path:
+    """The shipped zoo-style config of ``algo`` (package data: works from any folder)."""
+    return Path(str(resources.files("training") / "configs" / f"{algo}.yaml"))
+
+
+def _check_env(env_id: str) -> None:
+    from intermittent_env.registration import ENV_IDS
+
+    if env_id.removeprefix("intermittent_env:") not in ENV_IDS:
+        raise UsageError("--env", f"unknown env id {env_id!r}; choose from {', '.join(ENV_IDS)}")
+
+
+def _check_out(out: str) -> None:
+    path = Path(out)
+    for folder in (path, *path.parents):
+        if folder.exists() and not folder.is_dir():
+            raise UsageError("--out", f"{out!r} must be a folder, but {str(folder)!r} is an "
+                                      "existing file")
+
+
+def _check_scenario(scenario: str) -> None:
+    from intermittent_env.scenarios import get_scenario
+
+    if scenario == "random":
+        return
+    try:
+        get_scenario(scenario)
+    except ValueError as err:  # ScenarioError: the field and the rule
+        raise UsageError("--scenario", f"{str(err).splitlines()[0]}") from None
+
+
+def model_algo(path: Path) -> str | None:
+    """The SB3 algorithm that saved the model file at ``path`` (``ppo``, ``sac``, ``td3``),
+    read from its policy class in the zip's ``data`` (JSON, no code runs); ``None`` if
+    unknown. Raises ``ValueError`` if the file is not an SB3 model."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            data = json.loads(z.read("data"))
+        module = str(data["policy_class"]["__module__"])
+    except (OSError, KeyError, TypeError, zipfile.BadZipFile, json.JSONDecodeError,
+            UnicodeDecodeError):
+        raise ValueError("is not a Stable-Baselines3 model file") from None
+    for algo in ("sac", "td3"):
+        if f".{algo}." in module:
+            return algo
+    return "ppo" if module.endswith("common.policies") else None
+
+
+def _check_policy(spec: str) -> None:
+    if spec in ("milp", "heuristic", "random"):
+        return
+    algo, sep, path_text = spec.partition(":")
+    if not sep or algo not in ALGOS or not path_text:
+        raise UsageError("--policy", f"{spec!r}: must be milp, heuristic, random or "
+                                     "ppo|sac|td3:PATH")
+    path = Path(path_text)
+    if not path.is_file() and path.suffix != ".zip" and Path(f"{path_text}.zip").is_file():
+        path = Path(f"{path_text}.zip")
+    if not path.is_file():
+        raise UsageError("--policy", f"{spec!r}: no model file at {path_text}")
+    try:
+        saved_by = model_algo(path)
+    except ValueError as err:
+        raise UsageError("--policy", f"{spec!r}: {path} {err}") from None
+    if saved_by is not None and saved_by != algo:
+        raise UsageError("--policy", f"{spec!r}: {path} is a {saved_by.upper()} model, not "
+                                     f"{algo.upper()}: write {saved_by}:{path_text}")
+
+
+def _check(args: argparse.Namespace) -> None:
+    """Every argument that needs more than its type: env ids, scenarios, models, folders."""
+    if getattr(args, "env", None) is not None:
+        _check_env(args.env)
+    if args.command in ("evaluate", "imitate") or (args.command == "reproduce"
+                                                   and not args.all):
+        _check_scenario(args.scenario)
+    if args.command == "reproduce":
+        from intermittent_env.scenarios import LIMITS
+
+        if args.horizon > LIMITS["N"]:
+            raise UsageError("--horizon", f"must be at most {LIMITS['N']}, got {args.horizon}")
+    if args.command == "evaluate":
+        for spec in args.policy or []:
+            _check_policy(spec)
+    if args.command == "train":
+        config = Path(args.config) if args.config else default_config(args.algo)
+        if not config.is_file():
+            raise UsageError("--config", f"no config file at {config}")
+    _check_out(args.out)
+    if args.command == "reproduce" and args.all:
+        for name in ("paper-1", "paper-2"):
+            _check_out(str(Path(args.out) / name))
 
 
 def _rollout(args: argparse.Namespace) -> int:
@@ -41,8 +193,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 def _train(args: argparse.Namespace) -> int:
     from .train import load_config, train
 
-    config = load_config(args.config or f"training/configs/{args.algo}.yaml", args.algo,
-                         args.env)
+    config = load_config(args.config or default_config(args.algo), args.algo, args.env)
     result = train(config, args.timesteps, args.seed, Path(args.out), resume=args.resume,
                    vec=args.vec, progress_bar=not args.no_progress)
     print(json.dumps(result))
@@ -77,7 +228,7 @@ def _expert_options(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="intermittent-mas",
         description="Multi-agent control with intermittent communication (Xu et al.).")
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress")
@@ -85,7 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("rollout", help="run one episode of a baseline leader, save a figure")
     p.add_argument("--env", default="IntermittentMAS-v0", help="a registered Gymnasium id")
     p.add_argument("--policy", default="heuristic", choices=["heuristic", "random"])
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--disturbance", default="uniform", choices=["uniform", "worst-case", "zero"])
     p.add_argument("--out", default="out/rollout", help="folder for rollout.png/.json")
     p.set_defaults(func=_rollout)
@@ -96,17 +247,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a preset (paper-1, paper-2, paper-1-full, ...) or a YAML/JSON file")
     p.add_argument("--all", action="store_true", help="both paper scenarios, in OUT/<name>")
     p.add_argument("--disturbance", default="uniform", choices=["uniform", "worst-case", "zero"])
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--horizon", type=int, default=20, help="N, samples (the paper's 20)")
+    p.add_argument("--seed", type=non_negative_int, default=0)
+    p.add_argument("--horizon", type=positive_int, default=20,
+                   help="N, samples (the paper's 20)")
     _expert_options(p)
     p.add_argument("--planner", default="search", choices=["search", "milp"],
                    help="the schedule search (default) or the generic MILP alone")
-    p.add_argument("--time-limit", type=float, default=None,
+    p.add_argument("--time-limit", type=non_negative_float, default=None,
                    help="with --real-time: seconds per re-solve (default 0.9 Ts; 0: none)")
-    p.add_argument("--initial-time-limit", type=float, default=60.0,
+    p.add_argument("--initial-time-limit", type=positive_float, default=60.0,
                    help="with --real-time: seconds for the first solve, before the mission")
     p.add_argument("--backend", default="highspy", choices=["highspy", "cvxpy"])
-    p.add_argument("--max-steps", type=int, default=None,
+    p.add_argument("--max-steps", type=positive_int, default=None,
                    help="stop after this many samples (default: the scenario's episode length)")
     p.add_argument("--out", default="out/reproduce")
     p.set_defaults(func=_reproduce)
@@ -115,9 +267,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--algo", default="ppo", choices=["ppo", "sac", "td3"])
     p.add_argument("--env", default="IntermittentMAS-v0")
     p.add_argument("--config", default=None,
-                   help="zoo-style YAML (default: training/configs/<algo>.yaml)")
-    p.add_argument("--timesteps", type=int, default=200_000)
-    p.add_argument("--seed", type=int, default=0)
+                   help="zoo-style YAML (default: the package's configs/<algo>.yaml)")
+    p.add_argument("--timesteps", type=positive_int, default=200_000)
+    p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--out", default="runs/ppo")
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
     p.add_argument("--vec", default=None, choices=["native", "subproc", "dummy"],
@@ -132,10 +284,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="milp, heuristic, random or ppo|sac|td3:PATH (repeat the option)")
     p.add_argument("--env", default="IntermittentMAS-v0")
     p.add_argument("--scenario", default="paper-1")
-    p.add_argument("--episodes", type=int, default=50)
-    p.add_argument("--seed", type=int, default=1000)
-    p.add_argument("--start-shift", type=float, default=0.0, help="perturbed starts (m)")
-    p.add_argument("--disturbance-scale", type=float, default=1.0)
+    p.add_argument("--episodes", type=positive_int, default=50)
+    p.add_argument("--seed", type=non_negative_int, default=1000)
+    p.add_argument("--start-shift", type=non_negative_float, default=0.0,
+                   help="perturbed starts (m)")
+    p.add_argument("--disturbance-scale", type=positive_float, default=1.0)
     _expert_options(p)
     p.add_argument("--out", default="out/evaluate")
     p.set_defaults(func=_evaluate)
@@ -144,14 +297,15 @@ def build_parser() -> argparse.ArgumentParser:
                                        "PPO fine-tuning)")
     p.add_argument("--scenario", default="paper-1")
     p.add_argument("--action-type", default="velocity", choices=["input", "velocity", "target"])
-    p.add_argument("--episodes", type=int, default=10, help="expert episodes to record")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--dagger-rounds", type=int, default=0)
-    p.add_argument("--dagger-episodes", type=int, default=2)
-    p.add_argument("--finetune-timesteps", type=int, default=0)
-    p.add_argument("--epochs", type=int, default=30)
-    p.add_argument("--workers", type=int, default=2, help="processes recording episodes")
-    p.add_argument("--max-steps", type=int, default=None, help="cap each episode (samples)")
+    p.add_argument("--episodes", type=positive_int, default=10, help="expert episodes to record")
+    p.add_argument("--seed", type=non_negative_int, default=0)
+    p.add_argument("--dagger-rounds", type=non_negative_int, default=0)
+    p.add_argument("--dagger-episodes", type=positive_int, default=2)
+    p.add_argument("--finetune-timesteps", type=non_negative_int, default=0)
+    p.add_argument("--epochs", type=positive_int, default=30)
+    p.add_argument("--workers", type=positive_int, default=2, help="processes recording episodes")
+    p.add_argument("--max-steps", type=positive_int, default=None,
+                   help="cap each episode (samples)")
     _expert_options(p)
     p.add_argument("--out", default="runs/imitate")
     p.set_defaults(func=_imitate)
@@ -159,13 +313,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     try:
-        return args.func(args)
-    except (ValueError, KeyError) as err:
-        print(f"intermittent-mas: error: {err}", file=sys.stderr)
+        _check(args)
+    except UsageError as err:  # as the sub-command's parser reports a bad type
+        print(f"{parser.prog} {args.command}: error: {' '.join(str(err).split())}",
+              file=sys.stderr)
+        return 2
+    try:
+        return int(args.func(args))
+    except (ValueError, KeyError) as err:  # a value the checks above could not see
+        first = str(err).splitlines()[0] if str(err) else type(err).__name__
+        print(f"intermittent-mas {args.command}: error: {first}", file=sys.stderr)
         return 2
 
 

@@ -142,6 +142,8 @@ def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, see
              out: Path, env_kwargs: dict | None = None, real_time: bool = False) -> list[dict]:
     """Every policy on seeds ``seed .. seed + episodes - 1``; writes the results to ``out``
     (``real_time``: see :func:`load_policy`)."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
     out.mkdir(parents=True, exist_ok=True)
     rows, per_episode, trails = [], {}, {}
     for spec in policies:

@@ -135,6 +135,8 @@ def _figures(ep: Episode, out: Path) -> None:
 def reproduce(scenario: str, out: Path, seed: int = 0, disturbance: str = "uniform",
               config: MILPConfig | None = None, max_steps: int | None = None) -> dict:
     """One closed-loop run of the MILP expert, saved into ``out``."""
+    if max_steps is not None and max_steps < 1:
+        raise ValueError(f"max_steps must be >= 1, got {max_steps}")
     config = config or MILPConfig()
     ep = run_expert(get_scenario(scenario), config, seed=seed, disturbance=disturbance,
                     max_steps=max_steps)

@@ -140,6 +140,8 @@ def train(config: TrainConfig, timesteps: int, seed: int, out: str | os.PathLike
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.vec_env import VecNormalize
 
+    if timesteps < 1:
+        raise ValueError(f"timesteps must be >= 1, got {timesteps}")
     out = Path(out)
     (out / "checkpoints").mkdir(parents=True, exist_ok=True)
     vec = default_vec(config.algo) if vec is None else vec
