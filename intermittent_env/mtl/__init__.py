@@ -16,6 +16,7 @@ from .progression import progress, tail_value
 from .robustness import robustness, robustness_signal
 from .syntax import (
     FALSE,
+    MAX_DEPTH,
     TRUE,
     Always,
     And,
@@ -35,6 +36,7 @@ from .syntax import (
     disjunction,
     dist,
     eventually,
+    formula_depth,
     implies,
     in_region,
     necessary_length,
@@ -44,10 +46,11 @@ from .syntax import (
 )
 
 __all__ = [
-    "FALSE", "TRUE", "Always", "And", "Box", "Const", "Distance", "Eventually", "Formula",
-    "Implies", "InRegion", "Linear", "MTLEvaluationError", "MTLSyntaxError", "Monitor", "Not",
-    "Or", "SignalRef", "Until", "always", "conjunction", "disjunction", "dist", "eventually",
-    "implies", "in_region", "necessary_length", "parse", "progress", "robustness",
+    "FALSE", "MAX_DEPTH", "TRUE", "Always", "And", "Box", "Const", "Distance", "Eventually",
+    "Formula", "Implies", "InRegion", "Linear", "MTLEvaluationError", "MTLSyntaxError",
+    "Monitor", "Not", "Or", "SignalRef", "Until", "always", "conjunction", "disjunction",
+    "dist", "eventually",
+    "formula_depth", "implies", "in_region", "necessary_length", "parse", "progress", "robustness",
     "robustness_signal", "satisfaction_signal", "satisfies", "signal", "subformulas",
     "tail_value", "until",
 ]

@@ -16,7 +16,7 @@ from collections.abc import Callable, Mapping
 import numpy as np
 
 from .monitor import Monitor, _compile, _number_slots
-from .predicates import Box, atom_margin
+from .predicates import Box, atom_margin, check_depth
 from .progression import Rho, step, tail_value
 from .syntax import FALSE, TRUE, Formula, Value
 
@@ -86,6 +86,7 @@ class BatchMonitor:
     :attr:`strong`, :attr:`weak`, :attr:`strong_robustness`, :attr:`weak_robustness`."""
 
     def __init__(self, phi: Formula, regions: Mapping[str, Box] | None, n: int):
+        check_depth(phi)
         self.atoms = AtomTable(phi, regions)
         self.phi, self.regions, self.n = phi, regions, n
         self._ids: dict[Formula, int] = {}

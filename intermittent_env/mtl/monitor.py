@@ -19,7 +19,7 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from .predicates import Box, atom_margin, is_atom
+from .predicates import Box, atom_margin, check_depth, is_atom
 from .progression import Rho, formula_size, step, tail_value
 from .syntax import (
     FALSE,
@@ -117,6 +117,7 @@ class Monitor:
     def __init__(self, phi: Formula, regions: Mapping[str, Box] | None = None):
         if not isinstance(phi, Formula):
             raise TypeError(f"Monitor needs a Formula, got {type(phi).__name__}")
+        check_depth(phi)
         self.phi = phi
         self.regions = regions
         self._atoms = [a for a in subformulas(phi) if is_atom(a)]

@@ -16,7 +16,10 @@ Grammar (tightest first: unary operators, ``U``, ``&``, ``|``, ``->``)::
     CMP      := '<' | '<=' | '>' | '>='
 
 No interval means ``[0, inf]``. Components of vector signals are 0-based: ``y0[2]`` is the
-third coordinate. A syntax error raises :class:`MTLSyntaxError` with the character position.
+third coordinate. A syntax error raises :class:`MTLSyntaxError` with the character position;
+so does nesting deeper than ``MAX_DEPTH`` (100) levels of operators
+(:func:`~.syntax.formula_depth`) or of parentheses (a formula of any length is fine:
+``a & b & c ...`` is one level).
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from dataclasses import dataclass
 
 from .syntax import (
     INF,
+    MAX_DEPTH,
     Always,
     Comparison,
     Const,
@@ -41,6 +45,7 @@ from .syntax import (
     Until,
     conjunction,
     disjunction,
+    formula_depth,
 )
 
 __all__ = ["MTLSyntaxError", "parse"]
@@ -93,6 +98,25 @@ class _Parser:
         self.text = text
         self.toks = _tokenize(text)
         self.i = 0
+        self.depth = 0  # operators above the token being parsed (the recursion)
+        self.parens = 0  # parentheses open at it
+        self.depths: dict[Formula, int] = {}  # formula_depth of every node built
+
+    def made(self, phi: Formula, tok: _Tok) -> Formula:
+        """``phi``, built at ``tok``; an error if it is nested deeper than MAX_DEPTH."""
+        d = 1 + max((self.depths[c] if c in self.depths else formula_depth(c)
+                     for c in phi.children()), default=-1)
+        if d > MAX_DEPTH:
+            raise self.error(f"formula nested deeper than {MAX_DEPTH} levels", tok)
+        self.depths[phi] = d
+        return phi
+
+    def nest(self, tok: _Tok) -> None:
+        """One operator deeper, at ``tok``; an error beyond :data:`MAX_DEPTH` (checked
+        before recursing, so that no input can exhaust the stack)."""
+        self.depth += 1
+        if self.depth > MAX_DEPTH:
+            raise self.error(f"formula nested deeper than {MAX_DEPTH} levels", tok)
 
     # -- token helpers --
     @property
@@ -129,39 +153,54 @@ class _Parser:
 
     def implication(self) -> Formula:
         left = self.disjunction()
-        if self.accept("->", "implies"):
-            return Implies(left, self.implication())
+        op = self.accept("->", "implies")
+        if op:
+            self.nest(op)
+            right = self.implication()
+            self.depth -= 1
+            return self.made(Implies(left, right), op)
         return left
 
     def disjunction(self) -> Formula:
         args = [self.conjunction()]
-        while self.accept("|", "or"):
+        op = None
+        while t := self.accept("|", "or"):
+            op = op or t
             args.append(self.conjunction())
-        return disjunction(*args)
+        return self.made(disjunction(*args), op) if op else args[0]
 
     def conjunction(self) -> Formula:
         args = [self.until()]
-        while self.accept("&", "and"):
+        op = None
+        while t := self.accept("&", "and"):
+            op = op or t
             args.append(self.until())
-        return conjunction(*args)
+        return self.made(conjunction(*args), op) if op else args[0]
 
     def until(self) -> Formula:
         left = self.unary()
-        if self.accept("U", "until"):
+        op = self.accept("U", "until")
+        if op:
+            self.nest(op)
             lo, hi = self.interval()
-            return Until(left, self.until(), lo, hi)
+            right = self.until()
+            self.depth -= 1
+            return self.made(Until(left, right, lo, hi), op)
         return left
 
     def unary(self) -> Formula:
-        if self.accept("!", "not"):
-            return Not(self.unary())
-        if self.accept("G", "always"):
+        op = self.accept("!", "not", "G", "always", "F", "eventually")
+        if op is None:
+            return self.atom()
+        self.nest(op)
+        if op.text in ("!", "not"):
+            phi: Formula = Not(self.unary())
+        else:
             lo, hi = self.interval()
-            return Always(self.unary(), lo, hi)
-        if self.accept("F", "eventually"):
-            lo, hi = self.interval()
-            return Eventually(self.unary(), lo, hi)
-        return self.atom()
+            cls = Always if op.text in ("G", "always") else Eventually
+            phi = cls(self.unary(), lo, hi)
+        self.depth -= 1
+        return self.made(phi, op)
 
     def interval(self) -> tuple[int, float]:
         start = self.accept("[")
@@ -209,8 +248,12 @@ class _Parser:
         if self.accept("false"):
             return Const(False)
         if self.accept("("):
+            self.parens += 1
+            if self.parens > MAX_DEPTH:
+                raise self.error(f"parentheses nested deeper than {MAX_DEPTH} levels", t)
             phi = self.implication()
             self.expect(")", "')'")
+            self.parens -= 1
             return phi
         if self.accept("in"):
             self.expect("(", "'(' after in")

@@ -12,17 +12,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .syntax import Distance, Formula, InRegion, Linear
+from .syntax import MAX_DEPTH, Distance, Formula, InRegion, Linear, formula_depth
 
-__all__ = ["Box", "MTLEvaluationError", "as_trace", "atom_margin", "atom_holds", "is_atom"]
+__all__ = ["Box", "MTLEvaluationError", "as_trace", "atom_margin", "atom_holds", "is_atom",
+           "check_depth"]
 
 Trace = Mapping[str, np.ndarray]
 
 
 class MTLEvaluationError(ValueError):
     """A formula refers to a signal or region the evaluation does not provide, or shapes
-    do not fit."""
+    do not fit, or it is nested deeper than ``MAX_DEPTH``."""
 
+
+def check_depth(phi: object) -> None:
+    """An :class:`MTLEvaluationError` if ``phi`` is nested deeper than ``MAX_DEPTH``."""
+    if isinstance(phi, Formula):
+        depth = formula_depth(phi)
+        if depth > MAX_DEPTH:
+            raise MTLEvaluationError(f"the formula is nested {depth} levels deep; at most "
+                                     f"MAX_DEPTH = {MAX_DEPTH} levels are supported")
 
 @dataclass(frozen=True)
 class Box:

@@ -26,7 +26,7 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from .predicates import Box, as_trace, atom_holds, atom_margin, is_atom
+from .predicates import Box, as_trace, atom_holds, atom_margin, check_depth, is_atom
 from .syntax import (
     FALSE,
     TRUE,
@@ -277,6 +277,7 @@ def progress(
     With ``quantitative=True`` atoms become their robustness margins instead of truth
     values, and the residual's robustness on any extension equals ``phi``'s on the whole.
     """
+    check_depth(phi)
     margins, n = atom_tables(phi, trace, regions)
     if isinstance(now, bool) or not isinstance(now, (int, np.integer)) or not 0 <= now < n:
         raise ValueError(f"now must be a sample index in [0, {n - 1}], got {now!r}")

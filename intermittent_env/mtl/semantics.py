@@ -22,7 +22,7 @@ from typing import Literal
 import numpy as np
 
 from . import windows
-from .predicates import Box, as_trace, atom_holds, atom_margin, is_atom
+from .predicates import Box, as_trace, atom_holds, atom_margin, check_depth, is_atom
 from .syntax import (
     Always,
     And,
@@ -118,6 +118,7 @@ def evaluate(
     """
     if not isinstance(phi, Formula):
         raise TypeError(f"expected a Formula, got {type(phi).__name__}; use parse() on text")
+    check_depth(phi)
     check_view(view)
     arrays, n = as_trace(trace) if trace is not None else ({}, 0)
     ev = _Evaluator(arrays, n, regions, boolean)

@@ -455,6 +455,27 @@ def dist(a: str, b: str) -> DistanceExpr:
     return DistanceExpr(a, b)
 
 
+MAX_DEPTH = 100
+"""The deepest nesting of a formula (:func:`formula_depth`; the parser also counts
+parentheses) that the parser accepts and that every evaluator (robustness, satisfaction,
+progression, :class:`~.monitor.Monitor`, the batch monitor) handles within Python's
+default recursion limit. The parser raises :class:`~.parser.MTLSyntaxError` above it and
+the evaluators :class:`~.predicates.MTLEvaluationError` for a deeper formula built in
+Python."""
+
+
+def formula_depth(phi: Formula) -> int:
+    """The nesting depth of ``phi``: 0 for an atom or a constant, one more for each operator
+    above it (``G F x <= 1`` has depth 2; ``a & b & c`` is one node of depth 1). Computed
+    with an explicit stack: any depth, no recursion."""
+    best, stack = 0, [(phi, 0)]
+    while stack:
+        node, d = stack.pop()
+        best = max(best, d)
+        stack.extend((c, d + 1) for c in node.children())
+    return best
+
+
 def subformulas(phi: Formula) -> list[Formula]:
     """Every node of ``phi``, children before parents (post-order, with repeats removed)."""
     seen: dict[Formula, None] = {}
