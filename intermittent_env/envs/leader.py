@@ -135,6 +135,9 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
         return self.mission.scenario
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)
+                                 or seed < 0):
+            raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
         super().reset(seed=seed)
         scenario, sim_seed = self.episodes.draw(self.np_random)
         if scenario is not self.mission.scenario:
