@@ -7,6 +7,7 @@ import numpy as np
 from intermittent_env.dynamics import follower_law
 from intermittent_env.envs.observations import LENGTH_SCALE
 from intermittent_env.scenarios import Scenario
+from intermittent_env.state_layout import FOBS_ESTIMATE
 
 __all__ = ["FollowerLaw"]
 
@@ -23,7 +24,7 @@ class FollowerLaw:
 
     def __call__(self, agent: str, observation: np.ndarray) -> np.ndarray:
         i = int(agent.rsplit("_", 1)[1]) - 1
-        xhat = np.asarray(observation[:3], float)[None] * LENGTH_SCALE
+        xhat = np.asarray(observation[FOBS_ESTIMATE], float)[None] * LENGTH_SCALE
         u = follower_law(self.A, self.B, self.k[i:i + 1], xhat, self.x_goal)[0]
         return np.clip(u / self.scenario.follower_input_bound, -1, 1).astype(np.float32)
 

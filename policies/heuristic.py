@@ -17,14 +17,26 @@ from intermittent_env.envs.observations import (
     REGION_FEATURES,
 )
 from intermittent_env.scenarios import MAX_FOLLOWERS
+from intermittent_env.state_layout import (
+    F_IN_FEEDBACK,
+    F_LOCKOUT,
+    F_OFFSET,
+    F_PRESENT,
+    F_SINCE_SERVICE,
+    OBS_FOLLOWERS,
+    OBS_REGIONS,
+    OBS_SINCE_RECHARGE,
+    R_OFFSET,
+    R_PRESENT,
+    R_STATION,
+)
 
 from .base import Policy
 
 __all__ = ["EarliestDeadlineFirst", "RandomTargets"]
 
-_F0 = 8
-_RECHARGE = _F0 + MAX_FOLLOWERS * FOLLOWER_FEATURES
-_R0 = _RECHARGE + 1
+_OFFSET_XY = slice(F_OFFSET.start, F_OFFSET.start + 2)  # estimate - leader, horizontal
+_CENTRE_XY = slice(R_OFFSET.start, R_OFFSET.start + 2)  # station centre - leader, horizontal
 
 
 class EarliestDeadlineFirst(Policy):
@@ -53,16 +65,18 @@ class EarliestDeadlineFirst(Policy):
         if obs[PLAN] > 0:  # mid-flight: the action is ignored; repeat the target
             a = int(np.argmax(obs[PLAN + 1:PLAN + 1 + N_TARGETS]))
             return np.array([a, a])
-        f = obs[_F0:_RECHARGE].reshape(MAX_FOLLOWERS, FOLLOWER_FEATURES)
-        r = obs[_R0:_R0 + MAX_REGIONS * REGION_FEATURES].reshape(MAX_REGIONS, REGION_FEATURES)
+        f = obs[OBS_FOLLOWERS].reshape(MAX_FOLLOWERS, FOLLOWER_FEATURES)
+        r = obs[OBS_REGIONS].reshape(MAX_REGIONS, REGION_FEATURES)
         # station actions follow the stations' region slots (both sorted by name)
-        stations = r[(r[:, 0] > 0) & (r[:, 1] > 0), 3:5][:MAX_STATIONS] * LENGTH_SCALE
-        since = obs[_RECHARGE] * self.recharge_period
+        stations = r[(r[:, R_PRESENT] > 0) & (r[:, R_STATION] > 0),
+                     _CENTRE_XY][:MAX_STATIONS] * LENGTH_SCALE
+        since = obs[OBS_SINCE_RECHARGE] * self.recharge_period
         urgency = np.full(MAX_FOLLOWERS, np.inf)
         for i in range(MAX_FOLLOWERS):
-            present, locked, released = f[i, 0] > 0, f[i, 5] > 0, f[i, 6] > 0
+            present, locked = f[i, F_PRESENT] > 0, f[i, F_LOCKOUT] > 0
+            released = f[i, F_IN_FEEDBACK] > 0
             if present and not locked and not released:
-                urgency[i] = 1.0 - f[i, 4]  # slack as a fraction of n_i
+                urgency[i] = 1.0 - f[i, F_SINCE_SERVICE]  # slack as a fraction of n_i
         order = [int(i) for i in np.argsort(urgency, kind="stable") if np.isfinite(urgency[i])]
         nearest_station = (MAX_FOLLOWERS + int(np.argmin(np.linalg.norm(stations, axis=1)))
                            if len(stations) else MAX_FOLLOWERS + MAX_STATIONS - 1)
@@ -71,7 +85,7 @@ class EarliestDeadlineFirst(Policy):
         i = order[0]
         after = order[1] if len(order) > 1 else i
         if len(stations):  # after servicing i, can a station still be reached in time?
-            to_i = f[i, 1:3] * LENGTH_SCALE
+            to_i = f[i, _OFFSET_XY] * LENGTH_SCALE
             then = np.linalg.norm(stations - to_i, axis=1)
             trip = since + self._travel(np.linalg.norm(to_i)) + self._travel(then.min())
             if trip > self.recharge_period:

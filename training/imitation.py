@@ -29,6 +29,7 @@ import numpy as np
 import intermittent_env  # noqa: F401  (registers the ids)
 from intermittent_env.envs.actions import MAX_STATIONS
 from intermittent_env.scenarios import MAX_FOLLOWERS
+from intermittent_env.state_layout import POSITION
 
 log = logging.getLogger(__name__)
 
@@ -69,10 +70,10 @@ def _label(expert, action_type: str, u: np.ndarray) -> np.ndarray:
             xhat = ex.xhat.copy()
             for state in plan.states[ex.plan_step:]:
                 xhat = ex._predict(xhat)  # noqa: SLF001 - the expert's own observer copy
-                d = np.linalg.norm(state[:3] - xhat, axis=1)
+                d = np.linalg.norm(state[POSITION] - xhat, axis=1)
                 hit = int(np.argmin(d)) if (d <= s.eta).any() else next(
                     (MAX_FOLLOWERS + k for k, name in enumerate(sorted(s.stations)[:MAX_STATIONS])
-                     if s.regions[name].contains(state[:3])), None)
+                     if s.regions[name].contains(state[POSITION])), None)
                 if hit is not None and (not visits or visits[-1] != hit):
                     visits.append(hit)
                 if len(visits) == 2:

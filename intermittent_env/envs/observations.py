@@ -34,6 +34,36 @@ from gymnasium import spaces
 
 from ..scenarios import MAX_FOLLOWERS, Scenario
 from ..simulation import Simulation
+from ..state_layout import (
+    ATTITUDE,
+    F_E2,
+    F_IN_FEEDBACK,
+    F_LOCKOUT,
+    F_OFFSET,
+    F_PRESENT,
+    F_SINCE_SERVICE,
+    FOBS_ESTIMATE,
+    FOBS_IN_FEEDBACK,
+    FOBS_LEADER,
+    FOBS_SEEN,
+    FOBS_SINCE_SERVICE,
+    FOBS_TO_GOAL,
+    FOLLOWER_FEATURES,
+    OBS_ATTITUDE,
+    OBS_ELAPSED,
+    OBS_FOLLOWERS,
+    OBS_PLAN,
+    OBS_PLAN_TARGET,
+    OBS_REGIONS,
+    OBS_SINCE_RECHARGE,
+    OBS_TRANSLATION,
+    R_MARGIN,
+    R_OFFSET,
+    R_PRESENT,
+    R_STATION,
+    REGION_FEATURES,
+    TRANSLATION,
+)
 
 __all__ = [
     "LENGTH_SCALE", "MAX_REGIONS", "LEADER_OBS_SIZE", "FOLLOWER_OBS_SIZE",
@@ -44,13 +74,12 @@ __all__ = [
 LENGTH_SCALE = 50.0
 PLAN_SCALE = 4  # the target loop's longest plan (samples)
 N_TARGETS = 12  # the target action's choices: 6 follower slots, 6 stations
-PLAN = 94  # index of the plan features
+PLAN = OBS_PLAN  # index of the plan features
 MAX_REGIONS = 6
-FOLLOWER_FEATURES = 8
-REGION_FEATURES = 6
 LEADER_OBS_SIZE = (8 + MAX_FOLLOWERS * FOLLOWER_FEATURES + 1 + MAX_REGIONS * REGION_FEATURES + 2
                    + N_TARGETS)
 FOLLOWER_OBS_SIZE = 12
+assert OBS_PLAN_TARGET.stop == LEADER_OBS_SIZE  # the layout of ..state_layout
 
 
 OBS_BOUND = 1000.0  # every entry is clipped to [-OBS_BOUND, OBS_BOUND]
@@ -86,28 +115,28 @@ class LeaderObserver:
         E, Q, L = sim.n_envs, sim.Q, LENGTH_SCALE
         obs = np.zeros((E, LEADER_OBS_SIZE))
         x0, y0 = sim.x0, sim.leader_pos
-        obs[:, 0:5] = x0[:, 0:5] / L
-        obs[:, 5:8] = x0[:, 5:8]
-        f = obs[:, 8:56].reshape(E, MAX_FOLLOWERS, FOLLOWER_FEATURES)[:, :Q]  # a view
-        f[..., 0] = 1.0
-        f[..., 1:4] = (sim.follower_est - y0[:, None, :]) / L
-        f[..., 4] = (sim.t[:, None] - sim.last_service) / self.n_max
-        f[..., 5] = sim.lockout_left / self.n_max
-        f[..., 6] = sim.in_feedback
-        f[..., 7] = sim.e2 / L
-        obs[:, 56] = since_recharge / self.scenario.recharge_period
+        obs[:, OBS_TRANSLATION] = x0[:, TRANSLATION] / L
+        obs[:, OBS_ATTITUDE] = x0[:, ATTITUDE]
+        f = obs[:, OBS_FOLLOWERS].reshape(E, MAX_FOLLOWERS, FOLLOWER_FEATURES)[:, :Q]  # a view
+        f[..., F_PRESENT] = 1.0
+        f[..., F_OFFSET] = (sim.follower_est - y0[:, None, :]) / L
+        f[..., F_SINCE_SERVICE] = (sim.t[:, None] - sim.last_service) / self.n_max
+        f[..., F_LOCKOUT] = sim.lockout_left / self.n_max
+        f[..., F_IN_FEEDBACK] = sim.in_feedback
+        f[..., F_E2] = sim.e2 / L
+        obs[:, OBS_SINCE_RECHARGE] = since_recharge / self.scenario.recharge_period
         k = len(self.boxes)
-        r = obs[:, 57:93].reshape(E, MAX_REGIONS, REGION_FEATURES)[:, :k]  # a view
-        r[..., 0] = 1.0
-        r[..., 1] = self.is_station
+        r = obs[:, OBS_REGIONS].reshape(E, MAX_REGIONS, REGION_FEATURES)[:, :k]  # a view
+        r[..., R_PRESENT] = 1.0
+        r[..., R_STATION] = self.is_station
         p = y0[:, None, :]
-        r[..., 2] = np.minimum(p - self.lo, self.hi - p).min(axis=-1) / L
-        r[..., 3:6] = (self.centers - p) / L
-        obs[:, 93] = sim.t / self.scenario.episode_steps
+        r[..., R_MARGIN] = np.minimum(p - self.lo, self.hi - p).min(axis=-1) / L
+        r[..., R_OFFSET] = (self.centers - p) / L
+        obs[:, OBS_ELAPSED] = sim.t / self.scenario.episode_steps
         if samples_to_arrival is not None and plan_target is not None:
             flying = samples_to_arrival > 0
             obs[:, PLAN] = samples_to_arrival / PLAN_SCALE
-            obs[np.flatnonzero(flying), PLAN + 1 + plan_target[flying]] = 1.0
+            obs[np.flatnonzero(flying), OBS_PLAN_TARGET.start + plan_target[flying]] = 1.0
         return np.minimum(np.maximum(obs, -OBS_BOUND), OBS_BOUND).astype(np.float32)
 
 
@@ -115,12 +144,12 @@ def follower_observations(sim: Simulation) -> np.ndarray:
     """Every follower's observation, ``(E, Q, FOLLOWER_OBS_SIZE)``."""
     L, s = LENGTH_SCALE, sim.scenario
     obs = np.empty((sim.n_envs, sim.Q, FOLLOWER_OBS_SIZE))
-    obs[..., 0:3] = sim.follower_est / L
-    obs[..., 3:6] = (sim.x_goal - sim.follower_est) / L
+    obs[..., FOBS_ESTIMATE] = sim.follower_est / L
+    obs[..., FOBS_TO_GOAL] = (sim.x_goal - sim.follower_est) / L
     rel = sim.leader_pos[:, None, :] - sim.follower_pos  # relative sensing, no absolute fix
     seen = np.einsum("...i,...i->...", rel, rel) <= s.R**2
-    obs[..., 6:9] = rel * (seen[..., None] / L)
-    obs[..., 9] = seen
-    obs[..., 10] = sim.in_feedback
-    obs[..., 11] = (sim.t[:, None] - sim.last_service) / sim.n_max
+    obs[..., FOBS_LEADER] = rel * (seen[..., None] / L)
+    obs[..., FOBS_SEEN] = seen
+    obs[..., FOBS_IN_FEEDBACK] = sim.in_feedback
+    obs[..., FOBS_SINCE_SERVICE] = (sim.t[:, None] - sim.last_service) / sim.n_max
     return np.minimum(np.maximum(obs, -OBS_BOUND), OBS_BOUND).astype(np.float32)

@@ -10,6 +10,7 @@ import numpy as np
 from intermittent_env.mtl import satisfies
 from intermittent_env.scenarios import Scenario
 from intermittent_env.simulation import Simulation
+from intermittent_env.state_layout import POSITION
 
 from .planner import LeaderKnowledge, MILPExpert
 from .problem import MILPConfig, SolveRecord
@@ -49,7 +50,7 @@ class Episode:
 
     @property
     def leader_pos(self) -> np.ndarray:
-        return self.leader_state[:, :3]
+        return self.leader_state[:, POSITION]
 
     @property
     def max_e1(self) -> np.ndarray:

@@ -21,6 +21,7 @@ import numpy as np
 from intermittent_env.dwell import min_dwell_samples
 from intermittent_env.dynamics import Autopilot, closed_loop_propagator
 from intermittent_env.scenarios import Scenario
+from intermittent_env.state_layout import POSITION
 
 from .problem import LeaderProblem, MILPConfig, Plan, SolveRecord
 
@@ -102,7 +103,7 @@ class MILPExpert:
                            for d, k in zip(goal_dist, self.k, strict=True)])
         self.xhat = knowledge.estimates.copy()
         reset = np.ones(Q)  # t_0 = 0 counts as a service
-        self.history.push(knowledge.x0[:3], knowledge.estimates, reset,
+        self.history.push(knowledge.x0[POSITION], knowledge.estimates, reset,
                           knowledge.in_feedback, self.m)
         self.x0 = knowledge.x0.copy()
         self._replan_reason = "start"
@@ -114,7 +115,7 @@ class MILPExpert:
         region_reset = knowledge.in_feedback & ~knowledge.serviced
         # lock<i> at a sample is the m_i of the last service *before* it: the lockout that a
         # pass at this sample is judged against; this sample's service sets the next one
-        self.history.push(knowledge.x0[:3], predicted, region_reset.astype(float),
+        self.history.push(knowledge.x0[POSITION], predicted, region_reset.astype(float),
                           knowledge.in_feedback, self.m)
         for i in np.flatnonzero(knowledge.serviced):
             e2 = float(np.linalg.norm(self.x_goal - knowledge.estimates[i]))
@@ -240,8 +241,8 @@ class MILPExpert:
             xhat = self._predict(xhat)
             # a follower whose estimate enters the feedback region is expected to be released
             free = free | (np.linalg.norm(xhat - self.x_goal, axis=1) <= self.scenario.Rg)
-            near = (np.linalg.norm(state[:3] - xhat, axis=1) <= self.scenario.eta) & ~free
-            hist.push(state[:3], xhat, np.zeros(len(m)), free, m)
+            near = (np.linalg.norm(state[POSITION] - xhat, axis=1) <= self.scenario.eta) & ~free
+            hist.push(state[POSITION], xhat, np.zeros(len(m)), free, m)
             if near.any() or tau == plan.time + steps:  # type: ignore[union-attr]
                 for i in np.flatnonzero(near):
                     e2 = float(np.linalg.norm(self.x_goal - xhat[i]))

@@ -8,6 +8,16 @@ import numpy as np
 
 from intermittent_env.envs.observations import FOLLOWER_FEATURES, LENGTH_SCALE
 from intermittent_env.scenarios import MAX_FOLLOWERS, Scenario, get_scenario
+from intermittent_env.state_layout import (
+    F_IN_FEEDBACK,
+    F_OFFSET,
+    F_SINCE_SERVICE,
+    OBS_ATTITUDE,
+    OBS_ELAPSED,
+    OBS_FOLLOWERS,
+    OBS_TRANSLATION,
+    POSITION,
+)
 
 from ..base import Policy
 from .planner import LeaderKnowledge, MILPExpert
@@ -44,18 +54,18 @@ class MILPPolicy(Policy):
     def knowledge(self, obs: np.ndarray) -> LeaderKnowledge:
         L, Q = LENGTH_SCALE, self.scenario.n_followers
         o = np.asarray(obs, dtype=np.float64)
-        x0 = np.concatenate([o[0:5] * L, o[5:8]])
-        f = o[8:8 + MAX_FOLLOWERS * FOLLOWER_FEATURES].reshape(MAX_FOLLOWERS, FOLLOWER_FEATURES)
-        estimates = f[:Q, 1:4] * L + x0[:3]
-        in_feedback = f[:Q, 6] > 0.5
-        just_reset = f[:Q, 4] == 0.0
+        x0 = np.concatenate([o[OBS_TRANSLATION] * L, o[OBS_ATTITUDE]])
+        f = o[OBS_FOLLOWERS].reshape(MAX_FOLLOWERS, FOLLOWER_FEATURES)
+        estimates = f[:Q, F_OFFSET] * L + x0[POSITION]
+        in_feedback = f[:Q, F_IN_FEEDBACK] > 0.5
+        just_reset = f[:Q, F_SINCE_SERVICE] == 0.0
         return LeaderKnowledge(x0, estimates, just_reset & ~in_feedback, in_feedback)
 
     def see(self, obs: np.ndarray, episode_start: bool = False) -> None:
         """Feed one observation to the expert: a new episode starts on ``episode_start``, on
         the first call, or when the observation's elapsed-time entry is 0."""
         k = self.knowledge(obs)
-        if episode_start or not self._started or obs[93] == 0.0:
+        if episode_start or not self._started or obs[OBS_ELAPSED] == 0.0:
             self.expert.reset(k)
             self._started = True
         else:

@@ -28,6 +28,7 @@ import numpy as np
 from intermittent_env.dynamics import quadrotor_hover
 from intermittent_env.mtl import Always, And, necessary_length, satisfaction_signal
 from intermittent_env.scenarios import Scenario
+from intermittent_env.state_layout import POSITION
 
 from .encoding import HorizonEncoder, to_nnf
 from .highs import quiet_highs
@@ -158,7 +159,7 @@ class Plan:
 
     @property
     def positions(self) -> np.ndarray:
-        return self.states[:, :3]
+        return self.states[:, POSITION]
 
 
 class LeaderProblem:
@@ -211,7 +212,7 @@ class LeaderProblem:
                 X[0] == A @ x0 + B @ u[0]]
         if N > 1:
             cons.append(X[1:] == X[:-1] @ A.T + u[1:] @ B.T)
-        enc = HorizonEncoder(self.spec.formula, X[:, :3], "y0", self.scenario.regions, self.P,
+        enc = HorizonEncoder(self.spec.formula, X[:, POSITION], "y0", self.scenario.regions, self.P,
                              relaxed=relaxed, polytope_sides=self.config.polytope_sides,
                              within_height=self.config.within_height,
                              names=[name for name, _ in self.spec.parts])
@@ -355,7 +356,7 @@ class LeaderProblem:
         if run.best is None and not run.exhausted and not ahead and not cfg.real_time:
             run.advance(SECOND_CHANCE * work)  # far cheaper than the generic MILP
         result = run.result()
-        broken = [] if result.states is None else self.verify(result.states[:, :3], past,
+        broken = [] if result.states is None else self.verify(result.states[:, POSITION], past,
                                                               future, now)
         if broken:
             log.warning("sample %d: the search's plan breaks %s; solving the MILP", now,
@@ -415,7 +416,7 @@ class LeaderProblem:
             return None
         u = built.up.value - built.un.value
         states = built.X.value.copy()
-        self._previous, self._previous_time = states[:, :3], now
+        self._previous, self._previous_time = states[:, POSITION], now
         return Plan(u, states, record, now)
 
     def _solve_cvxpy(self, built: _Built, limit: float):
