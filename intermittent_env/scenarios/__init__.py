@@ -8,10 +8,20 @@ from pathlib import Path
 from .generator import perturb, random_scenario
 from .io import load_scenario, save_scenario, scenario_from_dict, scenario_to_dict
 from .presets import PRESETS, paper_scenario
-from .scenario import MAX_FOLLOWERS, Follower, Scenario, ScenarioError, TheoremWarning
+from .scenario import (
+    LIMITS,
+    MAX_COORDINATE,
+    MAX_FOLLOWERS,
+    RANGES,
+    Follower,
+    Scenario,
+    ScenarioError,
+    TheoremWarning,
+)
 
 __all__ = [
-    "MAX_FOLLOWERS", "PRESETS", "Follower", "Scenario", "ScenarioError", "TheoremWarning",
+    "LIMITS", "MAX_COORDINATE", "MAX_FOLLOWERS", "PRESETS", "RANGES", "Follower", "Scenario",
+    "ScenarioError", "TheoremWarning",
     "get_scenario", "load_scenario", "paper_scenario", "perturb", "random_scenario",
     "save_scenario", "scenario_from_dict", "scenario_to_dict",
 ]

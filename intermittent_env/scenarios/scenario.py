@@ -23,7 +23,7 @@ from ..mtl.predicates import is_atom
 from ..mtl.syntax import Distance, InRegion, Linear, subformulas
 
 __all__ = ["Follower", "Scenario", "ScenarioError", "TheoremWarning", "MAX_FOLLOWERS",
-           "MAX_REGIONS", "MAX_STATIONS", "LIMITS", "MAX_COORDINATE"]
+           "MAX_REGIONS", "MAX_STATIONS", "LIMITS", "MAX_COORDINATE", "RANGES"]
 
 MAX_FOLLOWERS = 6  # observation spaces are padded to this many followers
 MAX_REGIONS = 6  # ... and to this many regions
@@ -55,9 +55,22 @@ def _is_number(value: object) -> bool:
         value, (bool, np.bool_))
 
 
+# The range of every positive number (its units in the Scenario docstring): far beyond any
+# physical mission, but inside what the models can compute (a tiny gravity or Ts makes the
+# inner loops singular; a tiny gain k makes m_i overflow; a huge one, the followers' state).
+RANGES: Mapping[str, tuple[float, float]] = MappingProxyType({
+    "R": (1e-6, MAX_COORDINATE), "Rg": (1e-6, MAX_COORDINATE), "V_T": (1e-6, MAX_COORDINATE),
+    "Ts": (1e-3, 1e3), "follower_input_bound": (1e-6, 1e4), "gravity": (1e-2, 1e3),
+    "max_speed": (1e-6, 1e4), "service_altitude": (1e-6, MAX_COORDINATE),
+    "followers[].k": (1e-6, 1e3), "followers[].dbar": (1e-9, 1e6),
+})
+
+
 def _positive(name: str, value: object) -> float:
-    if not (_is_number(value) and math.isfinite(value) and value > 0):  # type: ignore[arg-type]
-        raise ScenarioError(name, f"must be a positive finite number, got {value!r}")
+    lo, hi = RANGES[name]
+    if not (_is_number(value) and math.isfinite(value)  # type: ignore[arg-type]
+            and lo <= value <= hi):  # type: ignore[operator]
+        raise ScenarioError(name, f"must be a number in [{lo:g}, {hi:g}], got {value!r}")
     return float(value)  # type: ignore[arg-type]
 
 
@@ -208,12 +221,6 @@ class Scenario:
                     "service_altitude")
         for name in positive:
             object.__setattr__(self, name, _positive(name, getattr(self, name)))
-        for name, limit in (("Ts", 1e3), ("gravity", 1e3), ("max_speed", 1e4),
-                            ("follower_input_bound", 1e4), ("R", MAX_COORDINATE),
-                            ("Rg", MAX_COORDINATE), ("V_T", MAX_COORDINATE),
-                            ("service_altitude", MAX_COORDINATE)):
-            if getattr(self, name) > limit:
-                raise ScenarioError(name, f"must be at most {limit:g}, got {getattr(self, name)!r}")
         for name, limit in LIMITS.items():
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or isinstance(v, (bool, np.bool_)) or v < 1:
@@ -225,8 +232,8 @@ class Scenario:
         if not (_is_number(self.eta) and 0 <= self.eta < self.R):
             raise ScenarioError("eta", f"must satisfy 0 <= eta < R = {self.R}, got {self.eta!r}")
         object.__setattr__(self, "eta", float(self.eta))
-        if any(b <= 0 for b in self.input_bound) or any(b > 1e4 for b in self.input_bound):
-            raise ScenarioError("input_bound", f"must be positive and at most 1e4, got "
+        if any(not 1e-6 <= b <= 1e4 for b in self.input_bound):
+            raise ScenarioError("input_bound", f"entries must lie in [1e-06, 1e4], got "
                                                f"{list(self.input_bound)}")
         A, B = np.array(self.follower_A), np.array(self.follower_B)
         m = A.shape[0]
