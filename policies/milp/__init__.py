@@ -2,10 +2,11 @@
 
 from .encoding import EncodingError, HorizonEncoder, to_nnf
 from .planner import LeaderKnowledge, MILPExpert
-from .problem import LeaderProblem, MILPConfig, Plan, SolveRecord
+from .problem import LeaderProblem, MILPConfig, Plan, ReplanReason, SolveRecord, SolveStatus
 from .spec import MissionSpec, mission_spec
 
 __all__ = [
     "EncodingError", "HorizonEncoder", "LeaderKnowledge", "LeaderProblem", "MILPConfig",
-    "MILPExpert", "MissionSpec", "Plan", "SolveRecord", "mission_spec", "to_nnf",
+    "MILPExpert", "MissionSpec", "Plan", "ReplanReason", "SolveRecord", "SolveStatus",
+    "mission_spec", "to_nnf",
 ]

@@ -23,7 +23,7 @@ from intermittent_env.dynamics import Autopilot, closed_loop_propagator
 from intermittent_env.scenarios import Scenario
 from intermittent_env.state_layout import POSITION
 
-from .problem import LeaderProblem, MILPConfig, Plan, SolveRecord
+from .problem import LeaderProblem, MILPConfig, Plan, ReplanReason, SolveRecord, SolveStatus
 
 log = logging.getLogger(__name__)
 
@@ -106,7 +106,7 @@ class MILPExpert:
         self.history.push(knowledge.x0[POSITION], knowledge.estimates, reset,
                           knowledge.in_feedback, self.m)
         self.x0 = knowledge.x0.copy()
-        self._replan_reason = "start"
+        self._replan_reason: ReplanReason | None = ReplanReason.START
 
     def observe(self, knowledge: LeaderKnowledge) -> None:
         """The next sample's knowledge (call after each env step)."""
@@ -125,11 +125,11 @@ class MILPExpert:
         self.x0 = knowledge.x0.copy()
         self.plan_step += 1
         if knowledge.serviced.any():
-            self._replan_reason = "service"
+            self._replan_reason = ReplanReason.SERVICE
         elif self.plan is None or self.plan_step >= len(self.plan.inputs):
-            self._replan_reason = "plan exhausted"
+            self._replan_reason = ReplanReason.PLAN_EXHAUSTED
         elif self.config.replan_every_step:
-            self._replan_reason = "every step"
+            self._replan_reason = ReplanReason.EVERY_STEP
 
     def act(self) -> np.ndarray:
         """The leader's input ``(4,)`` for the current sample."""
@@ -139,11 +139,11 @@ class MILPExpert:
         return u
 
     def _act(self) -> np.ndarray:
-        replanned = bool(self._replan_reason)
+        replanned = self._replan_reason is not None
         start = len(self.records)
-        if replanned:
+        if self._replan_reason is not None:
             self._replan(self._replan_reason)
-            self._replan_reason = ""
+            self._replan_reason = None
         # the generic MILP spends the whole sample on a re-solve; the search leaves the rest
         # of the sample's work (sample_lps) to the solve ahead of time
         left = self.config.sample_lps - sum(r.lps for r in self.records[start:])
@@ -190,7 +190,7 @@ class MILPExpert:
             out[f"lock{i + 1}"] = lock[:, i]
         return out
 
-    def _replan(self, reason: str) -> None:
+    def _replan(self, reason: ReplanReason) -> None:
         in_feedback = np.array(self.history.free[-1], dtype=bool)
         if (self.m > self.config.lock_window).any():
             log.warning("m = %s exceeds the encoded lockout window %d at sample %d",
@@ -210,11 +210,11 @@ class MILPExpert:
         if plan is None and self._remainder_valid(past, future):
             self.kept_steps.append(self.t)  # no new plan; the old one still holds
         elif plan is None:
-            if searched and problem.records[-1].status != "infeasible":
+            if searched and problem.records[-1].status != SolveStatus.INFEASIBLE:
                 plan = problem.solve(self.x0, past, future, self.t,
-                                     reason + " (generic MILP)", planner="milp")
+                                     f"{reason} (generic MILP)", planner="milp")
             if plan is None:
-                plan = problem.solve(self.x0, past, future, self.t, reason + " (relaxed)",
+                plan = problem.solve(self.x0, past, future, self.t, f"{reason} (relaxed)",
                                      relaxed=True)
                 if plan is not None:
                     self.relaxed_steps.append(self.t)
@@ -256,12 +256,12 @@ class MILPExpert:
         past, future = self.past_data(), self.future_data(free)
         self.history, self.xhat, self.m = saved
         known = self._anticipated
-        if known is not None and known.time == tau and known.record.status == "optimal":
+        if known is not None and known.time == tau and known.record.status == SolveStatus.OPTIMAL:
             return  # already solved to optimality for this very sample
         start = len(self.problem.records)
         base = known if (known is not None and known.time == tau) else plan
         self.problem.warm_start_from(base)  # type: ignore[arg-type]
-        ahead = self.problem.solve(state, past, future, tau, "anticipate", ahead=True,
+        ahead = self.problem.solve(state, past, future, tau, ReplanReason.ANTICIPATE, ahead=True,
                                    work=work)
         self.records.extend(self.problem.records[start:])
         if ahead is not None:

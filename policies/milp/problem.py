@@ -21,6 +21,7 @@ import threading
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from enum import Enum
 
 import cvxpy as cp
 import numpy as np
@@ -118,15 +119,58 @@ class MILPConfig:
             raise ValueError("milp_nodes and relaxed_nodes must be >= 0 (0: no limit)")
 
 
+class SolveStatus(str, Enum):
+    """How a solve ended. A ``str`` (JSON and comparisons see the value, as before); a
+    solver status that is none of these (a HiGHS or cvxpy name) is kept by its name."""
+
+    OPTIMAL = "optimal"
+    FEASIBLE = "feasible"  # a plan, not proved optimal (work or time limit)
+    TIME_LIMIT_FEASIBLE = "time_limit_feasible"
+    TIME_LIMIT = "time_limit"  # no plan within the time limit
+    INFEASIBLE = "infeasible"  # proved: the spec cannot be met
+    NO_PLAN = "no_plan"  # the search found none within its budget
+
+    def __str__(self) -> str:
+        return str(self.value)
+
+    def __format__(self, spec: str) -> str:
+        return format(str(self.value), spec)
+
+    @classmethod
+    def _missing_(cls, value: object) -> SolveStatus | None:
+        if not isinstance(value, str):
+            return None
+        member = str.__new__(cls, value)
+        member._name_, member._value_ = value.upper().replace(" ", "_"), value
+        return member
+
+
+class ReplanReason(str, Enum):
+    """Why the expert re-plans (``SolveRecord.reason``; a fallback solve's reason carries
+    its kind: ``"service (relaxed)"``, and a direct caller may label a solve freely)."""
+
+    START = "start"
+    SERVICE = "service"
+    PLAN_EXHAUSTED = "plan exhausted"
+    EVERY_STEP = "every step"
+    ANTICIPATE = "anticipate"  # the problem expected at the next service, solved ahead
+
+    def __str__(self) -> str:
+        return str(self.value)
+
+    def __format__(self, spec: str) -> str:
+        return format(str(self.value), spec)
+
+
 @dataclass(frozen=True)
 class SolveRecord:
     """One solve: why, how long, what came out."""
 
     step: int
-    reason: str
+    reason: ReplanReason | str
     wall_s: float
     solver_s: float
-    status: str
+    status: SolveStatus
     objective: float | None
     mip_gap: float | None
     rows: int
@@ -142,7 +186,8 @@ class SolveRecord:
 
     @property
     def has_plan(self) -> bool:
-        return self.status in ("optimal", "time_limit_feasible", "feasible")
+        return self.status in (SolveStatus.OPTIMAL, SolveStatus.TIME_LIMIT_FEASIBLE,
+                               SolveStatus.FEASIBLE)
 
 
 @dataclass(frozen=True)
@@ -253,7 +298,8 @@ class LeaderProblem:
         return lo, hi
 
     def solve(self, x0: np.ndarray, past: Mapping[str, np.ndarray],
-              future: Mapping[str, np.ndarray], now: int, reason: str = "",
+              future: Mapping[str, np.ndarray], now: int,
+              reason: ReplanReason | str = ReplanReason.START,
               relaxed: bool = False, ahead: bool = False,
               planner: str | None = None, work: int | None = None) -> Plan | None:
         """Plan from leader state ``x0`` at sample ``now``; ``past`` holds every signal at
@@ -317,7 +363,8 @@ class LeaderProblem:
             return None
         record = SolveRecord(
             step=now, reason=reason, wall_s=time.perf_counter() - t,
-            solver_s=time.perf_counter() - t, status="feasible", objective=result.objective,
+            solver_s=time.perf_counter() - t, status=SolveStatus.FEASIBLE,
+            objective=result.objective,
             mip_gap=None, rows=search.n_rows, cols=search.n_cols,  # type: ignore[union-attr]
             binaries=0, warm_start="none", relaxed=True,
             slack=((f"deadlines of phi_1 and recurrences of phi_p, extended by {slack} "
@@ -369,7 +416,7 @@ class LeaderProblem:
             gap = 0.0
         elapsed = time.perf_counter() - t
         record = SolveRecord(step=now, reason=reason, wall_s=elapsed, solver_s=elapsed,
-                             status=status, objective=result.objective if ok else None,
+                             status=SolveStatus(status), objective=result.objective if ok else None,
                              mip_gap=gap, rows=self.search.n_rows,  # type: ignore[union-attr]
                              cols=self.search.n_cols,  # type: ignore[union-attr]
                              binaries=0, warm_start="accepted" if self._hint else "none",
@@ -407,7 +454,8 @@ class LeaderProblem:
         relaxed = built.encoder.relaxed
         slack = tuple(built.encoder.slack_report()) if relaxed else ()
         record = SolveRecord(step=now, reason=reason, wall_s=time.perf_counter() - t,
-                             solver_s=solver_s, status=status, objective=obj, mip_gap=gap,
+                             solver_s=solver_s, status=SolveStatus(status), objective=obj,
+                             mip_gap=gap,
                              rows=rows, cols=cols, binaries=built.encoder.binaries,
                              warm_start=warm, relaxed=relaxed, slack=slack)
         self.records.append(record)
