@@ -8,6 +8,7 @@ and ``render()`` returns ``None``, as Gymnasium asks.
 from __future__ import annotations
 
 import logging
+from typing import Any
 
 import numpy as np
 
@@ -65,7 +66,7 @@ class Renderer:
 
     def __init__(self, mode: str):
         self.mode = mode
-        self.fig = None
+        self.fig: Any = None  # a matplotlib Figure once drawn
         self.clear()
 
     def clear(self) -> None:

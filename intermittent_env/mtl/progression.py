@@ -114,8 +114,8 @@ def _merge_windows(args: list[Formula], conjunctive: bool) -> list[Formula]:
         for k, other in enumerate(out):
             if type(phi) is not type(other):
                 continue
-            if isinstance(phi, (Always, Eventually)) and phi.child == other.child:  # type: ignore[union-attr]
-                a, b = (phi.lo, phi.hi), (other.lo, other.hi)  # type: ignore[union-attr]
+            if isinstance(phi, (Always, Eventually)) and phi.child == other.child:  # type: ignore[attr-defined]
+                a, b = (phi.lo, phi.hi), (other.lo, other.hi)  # type: ignore[attr-defined]
                 if isinstance(phi, union_kind) and _touch(a, b):
                     out[k] = type(phi)(phi.child, min(a[0], b[0]), max(a[1], b[1]))
                     merged = True

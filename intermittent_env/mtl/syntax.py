@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal, TypeVar
 
 Comparison = Literal["<", "<=", ">", ">="]
 COMPARISONS: tuple[str, ...] = ("<=", ">=", "<", ">")
@@ -68,21 +68,31 @@ class Formula:
         return ()
 
 
-def node(cls: type) -> type:
+_C = TypeVar("_C", bound=type)
+
+if TYPE_CHECKING:  # tells mypy that @node makes frozen dataclasses (typeshed has it)
+    from typing_extensions import dataclass_transform
+else:
+    def dataclass_transform(**_: object):
+        return lambda f: f
+
+
+@dataclass_transform(frozen_default=True)
+def node(cls: _C) -> _C:
     """Make ``cls`` a frozen dataclass whose hash is computed once (formulas are trees and
     hashing them recursively at every dictionary lookup would cost O(size) each time)."""
     cls = dataclass(frozen=True)(cls)
-    field_hash = cls.__hash__
+    field_hash = cls.__hash__  # type: ignore[misc]
 
     def __hash__(self) -> int:  # noqa: N807
         try:
             return self.__dict__["_hash"]
         except KeyError:
-            h = field_hash(self)
+            h = field_hash(self)  # type: ignore[call-arg]
             object.__setattr__(self, "_hash", h)
             return h
 
-    cls.__hash__ = __hash__  # type: ignore[method-assign]
+    cls.__hash__ = __hash__  # type: ignore[assignment, method-assign]
     return cls
 
 

@@ -91,8 +91,8 @@ class MILPExpert:
         self.problem.reset()
         self.records, self.fallback_steps = [], []
         self.act_wall_s: list[float] = []
-        self.kept_steps: list[int] = []
-        self.relaxed_steps: list[int] = []
+        self.kept_steps = []
+        self.relaxed_steps = []
         self.plan: Plan | None = None
         self._anticipated: Plan | None = None
         self.plan_step = 0

@@ -544,7 +544,7 @@ class LeaderProblem:
             shifted = np.vstack([prev[shift:], np.repeat(prev[-1:], shift, axis=0)])
             start = built.warm_start(shifted, data, shift)
             if start is not None:
-                start_point = self._repair(h, built, data, *start, limit)
+                start_point = self._repair(h, built, data, *start, limit)  # type: ignore[call-arg]
                 warm = "rejected" if start_point is None else "accepted"
         left = max(1e-3, float(limit) - (time.perf_counter() - t0)) if limit > 0 else 0.0
         # a portfolio over the cores: the same model, different random seeds, best kept
@@ -595,8 +595,8 @@ def _history_length(formula) -> int:
     """Samples of the past the windows of ``G psi`` can reach back to: ``max ||psi|| - 1``
     over the top-level conjuncts with bounded windows (at least 1)."""
     conjuncts = formula.args if isinstance(formula, And) else (formula,)
-    needs = [necessary_length(to_nnf(c).child) for c in conjuncts
-             if isinstance(to_nnf(c), Always)]
+    nnf = [to_nnf(c) for c in conjuncts]
+    needs = [necessary_length(c.child) for c in nnf if isinstance(c, Always)]
     finite = [int(n) for n in needs if n != math.inf]
     return max([1] + [n - 1 for n in finite])
 

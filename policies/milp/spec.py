@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from intermittent_env.mtl import Formula, parse
+from intermittent_env.mtl import And, Formula, parse
 from intermittent_env.scenarios import Scenario
 
 __all__ = ["MissionSpec", "mission_spec"]
@@ -61,7 +61,7 @@ def mission_spec(scenario: Scenario, lock_window: int) -> MissionSpec:
                       f"G ({near} -> ({lockout}))"))
         data += [f"yhat{i}", f"reset{i}", f"free{i}", f"lock{i}"]
     phi_p = scenario.phi_p
-    conjuncts = phi_p.args if type(phi_p).__name__ == "And" else (phi_p,)
+    conjuncts = phi_p.args if isinstance(phi_p, And) else (phi_p,)
     for c in conjuncts:
         parts.append((f"phi_p: {c}", str(c)))
     formula = parse(" & ".join(f"({t})" for _, t in parts))
