@@ -1,10 +1,10 @@
 """Dwell-time conditions of Theorems 1, 2 and 4, in seconds and in samples.
 
 ``n_i`` (max dwell, samples): the next service of follower ``i`` must come at most ``n_i``
-samples after the last (DESIGN 3.2: the theorem's bound, not ``G F[0,n]``'s ``n + 1``).
+samples after the last (docs/design.md 3.2: the theorem's bound, not ``G F[0,n]``'s ``n + 1``).
 ``m_i`` (min dwell, samples): after a service the leader must keep away from follower
 ``i``'s estimate for the next ``m_i`` samples; it is fixed at each service from ``||e2||``
-and held constant until the next (DESIGN 3.3).
+and held constant until the next (docs/design.md 3.3).
 """
 
 from __future__ import annotations

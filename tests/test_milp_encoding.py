@@ -117,7 +117,7 @@ def test_polytopes_are_sound_in_the_two_norm(d):
 
 def test_distance_plans_are_sound_at_vertices():
     """Minimising towards the centre parks the plan on a face or vertex of the inscribed
-    polytope; the exact 2-norm must still say "within" (DESIGN 3.4)."""
+    polytope; the exact 2-norm must still say "within" (docs/design.md 3.4)."""
     N = 3
     y = cp.Variable((N, 3))
     target = np.array([[10.0, 0.0, 0.0]] * N)

@@ -30,7 +30,7 @@ def test_paper_presets_read_boxes_as_half_extents():
     assert "E" not in s1.regions and "!F G[0,2] in(y0, E)" in s2.spec
     full = get_scenario("paper-1-full")
     assert full.regions["D"] == Box((-15, -15, 4), (15, 15, 10))
-    # the literal reading puts the leader's start outside D (DESIGN 3.1)
+    # the literal reading puts the leader's start outside D (docs/design.md 3.1)
     assert not full.regions["D"].contains(np.array(full.leader_start[:3]))
     assert s1.regions["D"].contains(np.array(s1.leader_start[:3]))
 

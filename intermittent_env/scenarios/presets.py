@@ -1,4 +1,4 @@
-"""The paper's two scenarios (Section V), with the box-size reading of DESIGN 3.1.
+"""The paper's two scenarios (Section V), with the box-size reading of docs/design.md 3.1.
 
 The paper gives each box by its centre and "length, width and height". Read as full
 extents, Scenario 1 is infeasible four ways (the leader starts outside D, G1 and G2 lie

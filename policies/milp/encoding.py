@@ -9,7 +9,7 @@ gets a *literal* ``L`` in ``[0, 1]`` with ``L > 0  =>  the subformula holds``:
 
 - an atom of the past, or of data signals only, is a 0/1 **Parameter** computed by the MTL
   library from the known trace (so the past is fixed exactly as by progression: the residual
-  ``[phi]^l_0`` is ``phi`` with past atoms replaced by their truth values, DESIGN 3);
+  ``[phi]^l_0`` is ``phi`` with past atoms replaced by their truth values, docs/design.md 3);
 - an atom on the decision signal at a future position is a binary with big-M constraints
   whose big-M is a Parameter, recomputed at each solve from the reachable box of the leader
   (intersected with a hard region such as ``G in(y0, D)``) and the known data;

@@ -1,4 +1,4 @@
-"""Polytopes for the 2-norm ball in a MILP (DESIGN 3.4).
+"""Polytopes for the 2-norm ball in a MILP (docs/design.md 3.4).
 
 "Within r" is encoded with an **inscribed** polytope (every point of it lies in the ball) and
 "farther than r" with the outside of a **circumscribed** one (the ball lies inside it), so

@@ -1,16 +1,16 @@
 """MILP-sol (Section IV): the leader's receding-horizon problem, built once per scenario.
 
-Specs of the mission class are solved by the schedule search (:mod:`.search`, DESIGN 3.9),
+Specs of the mission class are solved by the schedule search (:mod:`.search`, docs/design.md 3.9),
 every plan verified exactly; the generic MILP below is its fallback and reference.
 
 Variables: inputs ``u = u+ - u-`` (``|u| <= bound``), states ``x^{1..N}`` of the ZOH quadrotor
 model, and the encoder's literals and binaries. Objective: the L1 norm of the inputs (HiGHS
-has no mixed-integer QP, DESIGN 3.5). Every re-solve only sets Parameters (DPP).
+has no mixed-integer QP, docs/design.md 3.5). Every re-solve only sets Parameters (DPP).
 
 Two backends solve it: ``"cvxpy"`` (``problem.solve(solver=HIGHS)``) and ``"highspy"``, which
 takes cvxpy's canonical data (``get_problem_data``) and runs HiGHS directly, so that it can
 pass a **warm start** (the previous plan shifted by one step, its binaries re-derived from the
-shifted trajectory with a tolerance, DESIGN 3.7) and read the MIP gap.
+shifted trajectory with a tolerance, docs/design.md 3.7) and read the MIP gap.
 """
 
 from __future__ import annotations

@@ -9,8 +9,9 @@ with ``phi_p`` a conjunction of
 - ``!F G[0,w] in(y0, E)`` (avoidances: never ``w + 1`` samples in a row inside ``E``),
 
 the only combinatorial choices are the samples at which the leader serves each follower and
-the samples at which it is in a station (DESIGN 3.9). With them fixed the problem is an LP in
-the inputs and states (the L1 objective of DESIGN 3.5). This module searches over those
+the samples at which it is in a station (docs/design.md 3.9). With them fixed the problem
+is an LP in the inputs and states (the L1 objective of docs/design.md 3.5). This module
+searches over those
 *schedules* by branch and bound:
 
 - a node is a partial schedule: the events (sample, target) decided so far. It branches on
@@ -18,14 +19,14 @@ the inputs and states (the L1 objective of DESIGN 3.5). This module searches ove
   holds the dynamics, the hard boxes, and the events' sets (the inscribed prism of
   "within eta" around the predicted estimate, a station box). Dropping the undecided events
   relaxes the problem, so the LP value bounds every completion of the node;
-- deadlines (``phi_1``: the next service at most ``n_i`` samples after the last, DESIGN 3.2;
+- deadlines (``phi_1``: the next service at most ``n_i`` samples after the last, docs/design.md 3.2;
   recurrences) and lockouts (``phi_2``: no pass within eta in the ``m_i`` samples after a
   service) are checked combinatorially, so only schedules that meet them are generated;
 - the non-convex atoms ("farther than eta" at every sample that is not a planned service,
   and "outside E") are checked on the LP solution (far: of a complete schedule, in the true
   2-norm; outside E: also of a partial one, up to its last event) and, where a sample breaks
   one, the node branches over the faces that would keep it out (the circumscribed prism's
-  faces, E's faces): the same disjunction the MILP encodes, added lazily (DESIGN 3.7);
+  faces, E's faces): the same disjunction the MILP encodes, added lazily (docs/design.md 3.7);
 - the search starts from the previous plan's path through the tree and explores it from
   its deepest node up (the decisions furthest ahead are revised first, the root's subtree
   last, which ends in a proof), depth first, children cheapest first. It runs as a

@@ -6,17 +6,17 @@ knows (Assumption 2), for follower ``i``:
 - ``yhat<i>``: the estimate ``yhat_i`` (predicted by the observer into the future);
 - ``reset<i>``: 1 at samples where the estimate was reset without a planned pass within
   ``eta`` (``t_0 = 0``, feedback-region resets), else 0;
-- ``free<i>``: 1 while the follower is in the feedback region (released, DESIGN 3.3);
+- ``free<i>``: 1 while the follower is in the feedback region (released, docs/design.md 3.3);
 - ``lock<i>``: the minimum dwell ``m_i`` of the last service before the sample (recomputed
-  at each service, constant between; DESIGN 3.3).
+  at each service, constant between; docs/design.md 3.3).
 
-``phi_1`` (Theorem 1, DESIGN 3.2): after every service the next comes at most ``n_i``
+``phi_1`` (Theorem 1, docs/design.md 3.2): after every service the next comes at most ``n_i``
 samples later: ``G ((near_i | reset_i) -> F[1,n_i] (near_i | free_i))``.
 ``phi_2`` (Theorem 2): no new pass within ``eta`` during the ``m_i`` samples after one:
 ``G (near_i -> G[k,k] (far_i | free_i | lock_i < k))`` for ``k = 1..M`` (``M`` bounds
 ``m_i``). ``near_i`` is ``dist(y0, yhat_i) <= eta``; its negation ``far_i`` is what the
 encoder enforces whenever the leader is not planned near, so an unplanned pass within eta
-(a real service) can never slip through (DESIGN 3.7).
+(a real service) can never slip through (docs/design.md 3.7).
 """
 
 from __future__ import annotations
