@@ -11,8 +11,7 @@ with ``phi_p`` a conjunction of
 the only combinatorial choices are the samples at which the leader serves each follower and
 the samples at which it is in a station (docs/design.md 3.9). With them fixed the problem
 is an LP in the inputs and states (the L1 objective of docs/design.md 3.5). This module
-searches over those
-*schedules* by branch and bound:
+searches over those *schedules* by branch and bound:
 
 - a node is a partial schedule: the events (sample, target) decided so far. It branches on
   the duty due first (earliest deadline first), one child per sample of its window; its LP
