@@ -15,11 +15,11 @@ Per sample ``j -> j + 1`` (Section II):
    switching signal zeta_i, eq. 17) and ``||y0 - y_i|| <= R``; an attempt within ``eta`` but
    out of reach ``R`` is a *missed* service. A follower with ``||y_i - C x_g|| <= Rg`` is
    serviced by the **feedback region** itself at every sample (``e1 = 0`` there) and is
-   released from the dwell conditions (DESIGN 3.3). A service resets ``xhat_i := x_i``.
+   released from the dwell conditions (docs/design.md 3.3). A service resets ``xhat_i := x_i``.
 4. dwell bookkeeping: ``m_i`` is recomputed at each leader service from ``||e2||`` after the
-   reset and held until the next (DESIGN 3.3); a leader service within ``m_i`` samples of
+   reset and held until the next (docs/design.md 3.3); a leader service within ``m_i`` samples of
    the last is a *lockout violation*; a gap of more than ``n_i`` samples since the last
-   service is *overdue* (DESIGN 3.2).
+   service is *overdue* (docs/design.md 3.2).
 """
 
 from __future__ import annotations

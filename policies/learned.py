@@ -58,7 +58,7 @@ MASKED_LOGIT = -1e8
 BACKENDS = ("numpy", "torch")
 
 
-def algo_class(algo: str) -> type:
+def algo_class(algo: str) -> Any:
     """The SB3 algorithm class for a name: ``ppo``, ``a2c``, ``sac``, ``td3`` or (with
     sb3-contrib installed) ``maskable-ppo``."""
     import stable_baselines3 as sb3

@@ -202,6 +202,8 @@ def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, see
     the same task is reused (resume). Episodes that failed twice are listed in the tables."""
     if ray_address is not None:  # before anything is written
         require_ray()
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
     out.mkdir(parents=True, exist_ok=True)
     shas = {spec: _model_sha(spec) for spec in policies}
     for spec in policies:  # an unknown policy is a usage error before any episode runs

@@ -70,7 +70,8 @@ def sweep(config_path: str | Path, out: Path, ray_address: str | None = None) ->
                 run_config=tune.RunConfig(name="tune", storage_path=str(out), verbose=0))
         grid = tuner.fit()
         errors = {}
-        for result in grid:
+        for i in range(len(grid)):
+            result = grid[i]
             if result.error is not None:
                 name = result.config["trial"]["name"]
                 errors[name] = f"{type(result.error).__name__}: {result.error}".splitlines()[0]

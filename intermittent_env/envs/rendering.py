@@ -8,6 +8,7 @@ and ``render()`` returns ``None``, as Gymnasium asks.
 from __future__ import annotations
 
 import logging
+from typing import Any
 
 import numpy as np
 
@@ -67,7 +68,7 @@ class Renderer:
 
     def __init__(self, mode: str):
         self.mode = mode
-        self.fig = None
+        self.fig: Any = None  # a matplotlib Figure once drawn
         self.trail = Trail()
 
     def clear(self) -> None:

@@ -1,16 +1,16 @@
 """MILP-sol (Section IV): the leader's receding-horizon problem, built once per scenario.
 
-Specs of the mission class are solved by the schedule search (:mod:`.search`, DESIGN 3.9),
+Specs of the mission class are solved by the schedule search (:mod:`.search`, docs/design.md 3.9),
 every plan verified exactly; the generic MILP below is its fallback and reference.
 
 Variables: inputs ``u = u+ - u-`` (``|u| <= bound``), states ``x^{1..N}`` of the ZOH quadrotor
 model, and the encoder's literals and binaries. Objective: the L1 norm of the inputs (HiGHS
-has no mixed-integer QP, DESIGN 3.5). Every re-solve only sets Parameters (DPP).
+has no mixed-integer QP, docs/design.md 3.5). Every re-solve only sets Parameters (DPP).
 
 Two backends solve it: ``"cvxpy"`` (``problem.solve(solver=HIGHS)``) and ``"highspy"``, which
 takes cvxpy's canonical data (``get_problem_data``) and runs HiGHS directly, so that it can
 pass a **warm start** (the previous plan shifted by one step, its binaries re-derived from the
-shifted trajectory with a tolerance, DESIGN 3.7) and read the MIP gap.
+shifted trajectory with a tolerance, docs/design.md 3.7) and read the MIP gap.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import threading
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from enum import Enum
 
 import cvxpy as cp
 import numpy as np
@@ -28,6 +29,7 @@ import numpy as np
 from intermittent_env.dynamics import quadrotor_hover
 from intermittent_env.mtl import Always, And, necessary_length, satisfaction_signal
 from intermittent_env.scenarios import Scenario
+from intermittent_env.state_layout import POSITION
 
 from .encoding import HorizonEncoder, to_nnf
 from .highs import quiet_highs
@@ -117,15 +119,58 @@ class MILPConfig:
             raise ValueError("milp_nodes and relaxed_nodes must be >= 0 (0: no limit)")
 
 
+class SolveStatus(str, Enum):
+    """How a solve ended. A ``str`` (JSON and comparisons see the value, as before); a
+    solver status that is none of these (a HiGHS or cvxpy name) is kept by its name."""
+
+    OPTIMAL = "optimal"
+    FEASIBLE = "feasible"  # a plan, not proved optimal (work or time limit)
+    TIME_LIMIT_FEASIBLE = "time_limit_feasible"
+    TIME_LIMIT = "time_limit"  # no plan within the time limit
+    INFEASIBLE = "infeasible"  # proved: the spec cannot be met
+    NO_PLAN = "no_plan"  # the search found none within its budget
+
+    def __str__(self) -> str:
+        return str(self.value)
+
+    def __format__(self, spec: str) -> str:
+        return format(str(self.value), spec)
+
+    @classmethod
+    def _missing_(cls, value: object) -> SolveStatus | None:
+        if not isinstance(value, str):
+            return None
+        member = str.__new__(cls, value)
+        member._name_, member._value_ = value.upper().replace(" ", "_"), value
+        return member
+
+
+class ReplanReason(str, Enum):
+    """Why the expert re-plans (``SolveRecord.reason``; a fallback solve's reason carries
+    its kind: ``"service (relaxed)"``, and a direct caller may label a solve freely)."""
+
+    START = "start"
+    SERVICE = "service"
+    PLAN_EXHAUSTED = "plan exhausted"
+    EVERY_STEP = "every step"
+    ANTICIPATE = "anticipate"  # the problem expected at the next service, solved ahead
+
+    def __str__(self) -> str:
+        return str(self.value)
+
+    def __format__(self, spec: str) -> str:
+        return format(str(self.value), spec)
+
+
 @dataclass(frozen=True)
 class SolveRecord:
     """One solve: why, how long, what came out."""
 
     step: int
-    reason: str
+    reason: ReplanReason | str
     wall_s: float
     solver_s: float
-    status: str
+    status: SolveStatus
     objective: float | None
     mip_gap: float | None
     rows: int
@@ -141,7 +186,8 @@ class SolveRecord:
 
     @property
     def has_plan(self) -> bool:
-        return self.status in ("optimal", "time_limit_feasible", "feasible")
+        return self.status in (SolveStatus.OPTIMAL, SolveStatus.TIME_LIMIT_FEASIBLE,
+                               SolveStatus.FEASIBLE)
 
 
 @dataclass(frozen=True)
@@ -158,7 +204,7 @@ class Plan:
 
     @property
     def positions(self) -> np.ndarray:
-        return self.states[:, :3]
+        return self.states[:, POSITION]
 
 
 class LeaderProblem:
@@ -211,7 +257,7 @@ class LeaderProblem:
                 X[0] == A @ x0 + B @ u[0]]
         if N > 1:
             cons.append(X[1:] == X[:-1] @ A.T + u[1:] @ B.T)
-        enc = HorizonEncoder(self.spec.formula, X[:, :3], "y0", self.scenario.regions, self.P,
+        enc = HorizonEncoder(self.spec.formula, X[:, POSITION], "y0", self.scenario.regions, self.P,
                              relaxed=relaxed, polytope_sides=self.config.polytope_sides,
                              within_height=self.config.within_height,
                              names=[name for name, _ in self.spec.parts])
@@ -252,7 +298,8 @@ class LeaderProblem:
         return lo, hi
 
     def solve(self, x0: np.ndarray, past: Mapping[str, np.ndarray],
-              future: Mapping[str, np.ndarray], now: int, reason: str = "",
+              future: Mapping[str, np.ndarray], now: int,
+              reason: ReplanReason | str = ReplanReason.START,
               relaxed: bool = False, ahead: bool = False,
               planner: str | None = None, work: int | None = None) -> Plan | None:
         """Plan from leader state ``x0`` at sample ``now``; ``past`` holds every signal at
@@ -316,7 +363,8 @@ class LeaderProblem:
             return None
         record = SolveRecord(
             step=now, reason=reason, wall_s=time.perf_counter() - t,
-            solver_s=time.perf_counter() - t, status="feasible", objective=result.objective,
+            solver_s=time.perf_counter() - t, status=SolveStatus.FEASIBLE,
+            objective=result.objective,
             mip_gap=None, rows=search.n_rows, cols=search.n_cols,  # type: ignore[union-attr]
             binaries=0, warm_start="none", relaxed=True,
             slack=((f"deadlines of phi_1 and recurrences of phi_p, extended by {slack} "
@@ -355,7 +403,7 @@ class LeaderProblem:
         if run.best is None and not run.exhausted and not ahead and not cfg.real_time:
             run.advance(SECOND_CHANCE * work)  # far cheaper than the generic MILP
         result = run.result()
-        broken = [] if result.states is None else self.verify(result.states[:, :3], past,
+        broken = [] if result.states is None else self.verify(result.states[:, POSITION], past,
                                                               future, now)
         if broken:
             log.warning("sample %d: the search's plan breaks %s; solving the MILP", now,
@@ -368,7 +416,7 @@ class LeaderProblem:
             gap = 0.0
         elapsed = time.perf_counter() - t
         record = SolveRecord(step=now, reason=reason, wall_s=elapsed, solver_s=elapsed,
-                             status=status, objective=result.objective if ok else None,
+                             status=SolveStatus(status), objective=result.objective if ok else None,
                              mip_gap=gap, rows=self.search.n_rows,  # type: ignore[union-attr]
                              cols=self.search.n_cols,  # type: ignore[union-attr]
                              binaries=0, warm_start="accepted" if self._hint else "none",
@@ -406,7 +454,8 @@ class LeaderProblem:
         relaxed = built.encoder.relaxed
         slack = tuple(built.encoder.slack_report()) if relaxed else ()
         record = SolveRecord(step=now, reason=reason, wall_s=time.perf_counter() - t,
-                             solver_s=solver_s, status=status, objective=obj, mip_gap=gap,
+                             solver_s=solver_s, status=SolveStatus(status), objective=obj,
+                             mip_gap=gap,
                              rows=rows, cols=cols, binaries=built.encoder.binaries,
                              warm_start=warm, relaxed=relaxed, slack=slack)
         self.records.append(record)
@@ -415,7 +464,7 @@ class LeaderProblem:
             return None
         u = built.up.value - built.un.value
         states = built.X.value.copy()
-        self._previous, self._previous_time = states[:, :3], now
+        self._previous, self._previous_time = states[:, POSITION], now
         return Plan(u, states, record, now)
 
     def _solve_cvxpy(self, built: _Built, limit: float):
@@ -495,7 +544,7 @@ class LeaderProblem:
             shifted = np.vstack([prev[shift:], np.repeat(prev[-1:], shift, axis=0)])
             start = built.warm_start(shifted, data, shift)
             if start is not None:
-                start_point = self._repair(h, built, data, *start, limit)
+                start_point = self._repair(h, built, data, *start, limit)  # type: ignore[call-arg]
                 warm = "rejected" if start_point is None else "accepted"
         left = max(1e-3, float(limit) - (time.perf_counter() - t0)) if limit > 0 else 0.0
         # a portfolio over the cores: the same model, different random seeds, best kept
@@ -546,8 +595,8 @@ def _history_length(formula) -> int:
     """Samples of the past the windows of ``G psi`` can reach back to: ``max ||psi|| - 1``
     over the top-level conjuncts with bounded windows (at least 1)."""
     conjuncts = formula.args if isinstance(formula, And) else (formula,)
-    needs = [necessary_length(to_nnf(c).child) for c in conjuncts
-             if isinstance(to_nnf(c), Always)]
+    nnf = [to_nnf(c) for c in conjuncts]
+    needs = [necessary_length(c.child) for c in nnf if isinstance(c, Always)]
     finite = [int(n) for n in needs if n != math.inf]
     return max([1] + [n - 1 for n in finite])
 
