@@ -21,9 +21,13 @@ from training.train import TrainConfig, train
 N_STATES = 1000
 
 
-@pytest.fixture(scope="module", params=["target", "input"])
-def run(request, tmp_path_factory):
-    action_type = request.param
+_RUNS: dict = {}
+
+
+def _trained(action_type, tmp_path_factory):
+    """A tiny PPO run with ``action_type`` actions (trained once per module)."""
+    if action_type in _RUNS:
+        return _RUNS[action_type]
     config = TrainConfig(
         algo="ppo", env_id="IntermittentMAS-v0", n_envs=2,
         normalize={"norm_obs": True, "norm_reward": False},
@@ -33,7 +37,13 @@ def run(request, tmp_path_factory):
                      "learning_rate": 3e-3, "policy_kwargs": {"net_arch": [64, 64]}})
     out = tmp_path_factory.mktemp(f"ppo_{action_type}")
     train(config, 256, seed=0, out=out, vec="dummy", progress_bar=False)
-    return action_type, out
+    _RUNS[action_type] = (action_type, out)
+    return _RUNS[action_type]
+
+
+@pytest.fixture(scope="module", params=["target", "input"])
+def run(request, tmp_path_factory):
+    return _trained(request.param, tmp_path_factory)
 
 
 def _reference(out, action_type):
@@ -111,10 +121,9 @@ def test_learned_policy_runs_an_evaluation_episode(run):
     assert episode.steps == 10 and len(episode.latency_ms) == 10
 
 
-def test_action_masks_and_stochastic_actions(run):
-    action_type, out = run
-    if action_type != "target":
-        pytest.skip("masks are for discrete actions")
+def test_action_masks_and_stochastic_actions(tmp_path_factory):
+    """Masks are for discrete actions: the target run."""
+    _, out = _trained("target", tmp_path_factory)
     fast = LearnedPolicy.load(out / "model.zip")
     env = gym.make("IntermittentMAS-v0", action_type="target")
     obs, _ = env.reset(seed=0)
