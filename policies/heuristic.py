@@ -67,7 +67,7 @@ class EarliestDeadlineFirst(Policy):
             return np.array([a, a])
         f = obs[OBS_FOLLOWERS].reshape(MAX_FOLLOWERS, FOLLOWER_FEATURES)
         r = obs[OBS_REGIONS].reshape(MAX_REGIONS, REGION_FEATURES)
-        # station actions follow the stations' region slots (both sorted by name)
+        # station actions follow the stations' region slots (the first slots, by name)
         stations = r[(r[:, R_PRESENT] > 0) & (r[:, R_STATION] > 0),
                      _CENTRE_XY][:MAX_STATIONS] * LENGTH_SCALE
         since = obs[OBS_SINCE_RECHARGE] * self.recharge_period

@@ -369,3 +369,50 @@ def test_stepping_after_the_end_raises_and_long_episodes_stay_finite():
         assert np.isfinite(obs).all() and np.isfinite(reward).all()
         assert np.isfinite(info["e1"]).all()
     assert trunc[0]
+
+
+def test_leader_observation_layout_round_trip_and_docstring():
+    """decode/encode invert each other on real observations, and the docstring's table gives
+    the index ranges of LEADER_PARTS."""
+    import re
+
+    from intermittent_env.envs import observations as ob
+
+    env = gym.make("IntermittentMAS-Random-v0", action_type="target")
+    obs, _ = env.reset(seed=4)
+    for _ in range(5):
+        obs, *_ = env.step(env.action_space.sample())
+        parts = ob.decode_leader_observation(obs)
+        assert parts["followers"].shape == (6, 8) and parts["regions"].shape == (6, 6)
+        np.testing.assert_array_equal(ob.encode_leader_observation(parts), obs)
+    table = [tuple(int(v) for v in m.groups() if v is not None)
+             for m in re.finditer(r"^(\d+)(?:-(\d+))?\s+\d", ob.__doc__, re.M)]
+    starts = sorted(p.start for p, _ in ob.LEADER_PARTS.values())
+    assert [row[0] for row in table] == [0, 8, 56, 57, 93, 94, 95]
+    assert set(row[0] for row in table) <= set(starts) | {0}
+    assert max(p.stop for p, _ in ob.LEADER_PARTS.values()) == ob.LEADER_OBS_SIZE
+
+
+def test_region_slots_by_role_are_the_same_in_every_scenario():
+    """Stations first (station s of the target action is slot s), then D: adding E
+    (paper-2) moves neither; random scenarios follow the same order."""
+    from intermittent_env.envs.observations import decode_leader_observation, region_order
+    from intermittent_env.scenarios import get_scenario, random_scenario
+    from intermittent_env.state_layout import R_PRESENT, R_STATION
+
+    assert region_order(get_scenario("paper-1")) == ["G1", "G2", "D"]
+    assert region_order(get_scenario("paper-2")) == ["G1", "G2", "D", "E"]
+    slots = {}
+    for name in ("paper-1", "paper-2"):
+        obs, _ = gym.make("IntermittentMAS-v0", scenario=name).reset(seed=0)
+        slots[name] = decode_leader_observation(obs)["regions"]
+    np.testing.assert_array_equal(slots["paper-1"][:3], slots["paper-2"][:3])
+    assert slots["paper-2"][3, R_PRESENT] == 1 and slots["paper-1"][3, R_PRESENT] == 0
+    for seed in range(20):
+        s = random_scenario(seed)
+        order = region_order(s)
+        n = len(s.stations)
+        assert order[:n] == sorted(s.stations) and order[n] == "D"
+        obs, _ = gym.make("IntermittentMAS-v0", scenario=s).reset(seed=seed)
+        r = decode_leader_observation(obs)["regions"]
+        assert list(r[:, R_STATION]) == [1.0] * n + [0.0] * (6 - n)

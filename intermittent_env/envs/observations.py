@@ -14,7 +14,8 @@ index      count  content
                   samples since service / n_i, lockout left / n_i, in feedback region,
                   ``||e2||`` (scaled); zeros for empty slots
 56         1      samples since the last recharge / recharge period
-57-92      6 x 6  per region slot (sorted by name): present, is a station, signed margin
+57-92      6 x 6  per region slot (by role: the stations by name, then D, then the other
+                  regions by name): present, is a station, signed margin
                   of the leader to the box, box centre - leader ``(dx, dy, dz)``
 93         1      elapsed samples / episode_steps
 94         1      samples until the ``target`` plan arrives / 4 (0 with no plan or for
@@ -68,7 +69,8 @@ from ..state_layout import (
 __all__ = [
     "LENGTH_SCALE", "MAX_REGIONS", "LEADER_OBS_SIZE", "FOLLOWER_OBS_SIZE",
     "leader_observation_space", "follower_observation_space", "LeaderObserver",
-    "follower_observations",
+    "follower_observations", "region_order", "LEADER_PARTS", "decode_leader_observation",
+    "encode_leader_observation",
 ]
 
 LENGTH_SCALE = 50.0
@@ -83,6 +85,36 @@ assert OBS_PLAN_TARGET.stop == LEADER_OBS_SIZE  # the layout of ..state_layout
 
 
 OBS_BOUND = 1000.0  # every entry is clipped to [-OBS_BOUND, OBS_BOUND]
+
+
+# The leader's observation, part by part (the docstring's table; tested against it).
+LEADER_PARTS: dict[str, tuple[slice, tuple[int, ...]]] = {
+    "translation": (OBS_TRANSLATION, (5,)),
+    "attitude": (OBS_ATTITUDE, (3,)),
+    "followers": (OBS_FOLLOWERS, (MAX_FOLLOWERS, FOLLOWER_FEATURES)),
+    "since_recharge": (slice(OBS_SINCE_RECHARGE, OBS_SINCE_RECHARGE + 1), (1,)),
+    "regions": (OBS_REGIONS, (MAX_REGIONS, REGION_FEATURES)),
+    "elapsed": (slice(OBS_ELAPSED, OBS_ELAPSED + 1), (1,)),
+    "plan": (slice(OBS_PLAN, OBS_PLAN + 1), (1,)),
+    "plan_target": (OBS_PLAN_TARGET, (N_TARGETS,)),
+}
+
+
+def decode_leader_observation(obs: np.ndarray) -> dict[str, np.ndarray]:
+    """The named parts of leader observations ``(..., LEADER_OBS_SIZE)``: views shaped as
+    :data:`LEADER_PARTS` says (``followers`` ``(..., 6, 8)``, ``regions`` ``(..., 6, 6)``)."""
+    obs = np.asarray(obs)
+    return {name: obs[..., part].reshape(obs.shape[:-1] + shape)
+            for name, (part, shape) in LEADER_PARTS.items()}
+
+
+def encode_leader_observation(parts: dict[str, np.ndarray]) -> np.ndarray:
+    """The inverse of :func:`decode_leader_observation` (every part given)."""
+    lead = np.asarray(parts["translation"]).shape[:-1]
+    obs = np.zeros(lead + (LEADER_OBS_SIZE,), dtype=np.float32)
+    for name, (part, _) in LEADER_PARTS.items():
+        obs[..., part] = np.asarray(parts[name]).reshape(lead + (-1,))
+    return obs
 
 
 def leader_observation_space() -> spaces.Box:
@@ -161,13 +193,26 @@ class LeaderObserver:
         return obs.astype(np.float32)
 
 
+def region_order(scenario: Scenario) -> list[str]:
+    """The regions in the observation's slot order, by role: the stations by name (so
+    station ``s`` of the ``target`` action is slot ``s``), then ``D``, then the other regions
+    by name. One policy then reads every scenario alike: adding a region ``E`` (paper-2)
+    moves no station and no ``D``."""
+    stations = sorted(scenario.stations)
+    rest = sorted(set(scenario.regions) - set(stations))
+    if "D" in rest:
+        rest.remove("D")
+        rest.insert(0, "D")
+    return stations + rest
+
+
 def _region_slots(scenario: Scenario) -> tuple[np.ndarray, ...]:
-    """A scenario's region slots (sorted by name, empty ones zero): ``lo``, ``hi``,
+    """A scenario's region slots (:func:`region_order`; empty ones zero): ``lo``, ``hi``,
     ``centers`` ``(R, 3)`` and ``is_station``, ``present`` ``(R,)``, ``R = MAX_REGIONS``."""
     if len(scenario.regions) > MAX_REGIONS:
         raise ValueError(f"at most {MAX_REGIONS} regions fit the observation, "
                          f"scenario has {len(scenario.regions)}")
-    names = sorted(scenario.regions)
+    names = region_order(scenario)
     lo, hi = np.zeros((MAX_REGIONS, 3)), np.zeros((MAX_REGIONS, 3))
     station, present = np.zeros(MAX_REGIONS), np.zeros(MAX_REGIONS)
     for i, name in enumerate(names):
