@@ -51,7 +51,7 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
     | 0-7   | leader state (positions and velocities / 50 m) |
     | 8-55  | 6 follower slots x (present, estimate - leader, samples since service / n_i, lockout left / n_i, in feedback region, ||e2||) |
     | 56    | samples since the last recharge / recharge period |
-    | 57-92 | 6 region slots x (present, is station, signed margin, centre - leader) |
+    | 57-92 | 6 region slots (the stations by name, then D, then the others by name) x (present, is station, signed margin, centre - leader) |
     | 93    | elapsed samples / episode_steps |
     | 94    | samples until the ``target`` plan arrives / 4 |
     | 95-106 | the target the plan flies to, one-hot |
