@@ -49,10 +49,10 @@ class Mission:
     """A batch of ``n_envs`` missions, of ``scenario`` until :meth:`reset` gives an env
     another one.
 
-    A batch of varied scenarios (``varied=True``: the single env's random and perturbed
-    scenarios) has ``MAX_FOLLOWERS`` follower slots and keeps every scenario's regions per
-    env; its spec monitors run each env's own ``phi_p`` over one table of the atoms of
-    ``specs`` (every formula its envs may get).
+    A batch of varied scenarios (``specs`` given, every ``phi_p`` its envs may get: the
+    random and perturbed envs) has ``MAX_FOLLOWERS`` follower slots and keeps every
+    scenario's regions per env; its spec monitors run each env's own ``phi_p`` over one table
+    of the atoms of ``specs`` (docs/design.md 3.12).
     """
 
     def __init__(self, scenario: Scenario, n_envs: int = 1, action_type: ActionType = "input",
