@@ -19,9 +19,10 @@ from importlib import resources
 from pathlib import Path
 from typing import NoReturn
 
+from .policy_registry import BASELINES, LEARNED, SPEC_HELP, split_spec
+
 __all__ = ["main", "build_parser", "default_config", "model_algo", "UsageError"]
 
-ALGOS = ("ppo", "sac", "td3")
 
 
 class UsageError(Exception):
@@ -118,13 +119,14 @@ def model_algo(path: Path) -> str | None:
 
 
 def _check_policy(spec: str) -> None:
-    if spec in ("milp", "heuristic", "random"):
+    try:
+        algo, model = split_spec(spec)
+    except ValueError:
+        raise UsageError("--policy", f"{spec!r}: must be {SPEC_HELP}") from None
+    if model is None:
         return
-    algo, sep, path_text = spec.partition(":")
-    if not sep or algo not in ALGOS or not path_text:
-        raise UsageError("--policy", f"{spec!r}: must be milp, heuristic, random or "
-                                     "ppo|sac|td3:PATH")
-    path = Path(path_text)
+    path_text = str(model)
+    path = model
     if not path.is_file() and path.suffix != ".zip" and Path(f"{path_text}.zip").is_file():
         path = Path(f"{path_text}.zip")
     if not path.is_file():
@@ -260,7 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("rollout", help="run one episode of a baseline leader, save a figure")
     p.add_argument("--env", default="IntermittentMAS-v0", help="a registered Gymnasium id")
-    p.add_argument("--policy", default="heuristic", choices=["heuristic", "random"])
+    p.add_argument("--policy", default="heuristic", choices=list(BASELINES))
     p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--disturbance", default="uniform", choices=["uniform", "worst-case", "zero"])
     p.add_argument("--out", default="out/rollout", help="folder for rollout.png/.json")
@@ -290,7 +292,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_reproduce)
 
     p = sub.add_parser("train", help="train a learned leader with Stable-Baselines3")
-    p.add_argument("--algo", default="ppo", choices=["ppo", "sac", "td3"])
+    p.add_argument("--algo", default="ppo", choices=list(LEARNED))
     p.add_argument("--env", default="IntermittentMAS-v0")
     p.add_argument("--config", default=None,
                    help="zoo-style YAML (default: the package's configs/<algo>.yaml)")
@@ -307,7 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("evaluate", help="evaluate policies on the same held-out seeds")
     p.add_argument("--policy", action="append",
-                   help="milp, heuristic, random or ppo|sac|td3:PATH (repeat the option)")
+                   help=f"{SPEC_HELP} (repeat the option)")
     p.add_argument("--env", default="IntermittentMAS-v0")
     p.add_argument("--scenario", default="paper-1")
     p.add_argument("--episodes", type=positive_int, default=50)

@@ -26,7 +26,6 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import yaml
 
 import intermittent_env  # noqa: F401  (registers the ids)
 from intermittent_env.envs.rendering import draw_top_view
@@ -34,6 +33,7 @@ from intermittent_env.scenarios import scenario_from_dict
 from intermittent_env.utils import atomic_write
 
 from .episodes import run_episode
+from .policy_registry import EXPERT, make_policy, split_spec
 from .ray_support import require_ray
 from .tasks import Task, run_tasks
 
@@ -54,40 +54,10 @@ class EpisodeMetrics:
     latency_ms: list[float]
 
 
-class _SB3Policy:
-    """An SB3 model's deterministic action by a plain forward of its network
-    (:class:`policies.learned.LearnedPolicy`: one thread, its VecNormalize statistics folded
-    in, equal to ``predict``); the SB3 model is kept as ``model``."""
-
-    def __init__(self, algo: str, path: Path):
-        from policies.learned import LearnedPolicy
-
-        self.fast = LearnedPolicy.load(path, algo)  # with the run's vecnormalize.pkl, if any
-        self.model = self.fast.model
-        run = path.parent
-        config = yaml.safe_load((run / "config.yaml").read_text()) if (
-            run / "config.yaml").exists() else {}
-        self.action_type = config.get("env_kwargs", {}).get("action_type", "input")
-
-    def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        return self.fast.predict(obs, state, episode_start, deterministic)
-
-
 def load_policy(spec: str, scenario: str, real_time: bool = False):
-    """A policy from its command-line name (see the module docstring); ``real_time`` gives
-    the MILP expert wall-clock limits instead of work limits."""
-    from policies import EarliestDeadlineFirst, MILPConfig, MILPPolicy, RandomTargets
-
-    if spec == "milp":
-        return MILPPolicy(scenario, MILPConfig(real_time=real_time))
-    if spec == "heuristic":
-        return EarliestDeadlineFirst()
-    if spec == "random":
-        return RandomTargets(0)
-    algo, _, path = spec.partition(":")
-    if algo in ("ppo", "sac", "td3") and path:
-        return _SB3Policy(algo, Path(path))
-    raise ValueError(f"unknown policy {spec!r}: milp, heuristic, random or ppo|sac|td3:PATH")
+    """A policy from its command-line name (:mod:`training.policy_registry`); ``real_time``
+    gives the MILP expert wall-clock limits instead of work limits."""
+    return make_policy(spec, scenario, 0, real_time)
 
 
 def _aggregate(name: str, episodes: list[EpisodeMetrics]) -> dict:
@@ -134,12 +104,8 @@ def _policy_for(task: EpisodeTask):
     """A policy that starts ``task``'s episode fresh: the expert is built anew (its search
     keeps state across samples), the random leader draws from the episode's seed, the
     stateless ones (heuristic, SB3 models) are loaded once per process."""
-    if task.policy == "random":
-        from policies import RandomTargets
-
-        return RandomTargets(task.seed)
-    if task.policy == "milp":
-        return load_policy("milp", task.scenario, task.real_time)
+    if task.policy in ("random", EXPERT):
+        return make_policy(task.policy, task.scenario, task.seed, task.real_time)
     key = (task.policy, task.model_sha)
     if key not in _CACHE:
         _CACHE[key] = load_policy(task.policy, task.scenario, task.real_time)
@@ -185,10 +151,10 @@ def _stored(path: Path, task: EpisodeTask) -> dict | None:
 
 
 def _model_sha(spec: str) -> str | None:
-    algo, _, path = spec.partition(":")
-    if algo not in ("ppo", "sac", "td3") or not path or not Path(path).is_file():
+    _, path = split_spec(spec)
+    if path is None or not path.is_file():
         return None
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, seed: int,
@@ -207,7 +173,7 @@ def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, see
     out.mkdir(parents=True, exist_ok=True)
     shas = {spec: _model_sha(spec) for spec in policies}
     for spec in policies:  # an unknown policy is a usage error before any episode runs
-        if spec not in ("milp", "heuristic", "random"):
+        if split_spec(spec)[1] is not None:
             _CACHE[(spec, shas[spec])] = load_policy(spec, scenario, real_time)
     kwargs = tuple(sorted((env_kwargs or {}).items()))
     tasks = [EpisodeTask(spec, env_id, scenario, kwargs, seed + k, real_time, max_steps,

@@ -12,15 +12,14 @@ import gymnasium as gym
 import intermittent_env  # noqa: F401  (registers the ids)
 from intermittent_env.envs.rendering import draw_top_view
 from intermittent_env.utils import atomic_write
-from policies import EarliestDeadlineFirst, RandomTargets
 
 from .episodes import run_episode
+from .policy_registry import BASELINES, make_policy
 
 log = logging.getLogger(__name__)
 
 __all__ = ["RolloutResult", "rollout", "BASELINES"]
 
-BASELINES = {"heuristic": EarliestDeadlineFirst, "random": RandomTargets}
 
 
 @dataclass(frozen=True)
@@ -42,7 +41,7 @@ def rollout(env_id: str, policy_name: str, seed: int, out: Path,
     ``rollout.json`` into ``out``."""
     if policy_name not in BASELINES:
         raise ValueError(f"unknown policy {policy_name!r}; choose from {sorted(BASELINES)}")
-    policy = BASELINES[policy_name]() if policy_name != "random" else RandomTargets(seed)
+    policy = make_policy(policy_name, seed=seed)
     env = gym.make(env_id, action_type=policy.action_type, disturbance=disturbance)
     ep = run_episode(policy, env, seed)
     steps = ep.steps
