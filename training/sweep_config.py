@@ -12,14 +12,12 @@ from typing import Any
 
 import yaml
 
-from .train import ALGOS, VEC_KINDS, TrainConfig, load_config
+from .train import ALGOS, TRAINING_KEYS, VEC_KINDS, TrainConfig, load_config
 
 __all__ = ["AlgoSweep", "SweepConfig", "TrialSpec", "load_sweep"]
 
 _TOP = {"env", "timesteps", "seeds", "max_concurrent_trials", "vec", "algos"}
 _ALGO = {"config", "set", "grid"}
-_TRAINING = {"policy", "n_envs", "normalize", "env_kwargs", "eval_freq", "eval_episodes",
-             "checkpoint_freq"}
 
 
 @dataclass(frozen=True)
@@ -48,10 +46,10 @@ class TrialSpec:
     def train_config(self) -> TrainConfig:
         """The base entry with this trial's changes (training keys or SB3 hyperparameters)."""
         base = load_config(self.config, self.algo, self.env)
-        training = {k: v for k, v in self.changes.items() if k in _TRAINING}
+        training = {k: v for k, v in self.changes.items() if k in TRAINING_KEYS}
         if "normalize" in training and training["normalize"] is True:
             training["normalize"] = {"norm_obs": True, "norm_reward": True}
-        hyper = {k: v for k, v in self.changes.items() if k not in _TRAINING}
+        hyper = {k: v for k, v in self.changes.items() if k not in TRAINING_KEYS}
         return replace(base, **training, hyperparams=base.hyperparams | hyper)
 
 

@@ -26,11 +26,13 @@ from intermittent_env.utils import atomic_write
 
 log = logging.getLogger(__name__)
 
-__all__ = ["TrainConfig", "load_config", "train", "default_vec", "ALGOS", "VEC_KINDS"]
+__all__ = ["TrainConfig", "load_config", "train", "default_vec", "ALGOS", "VEC_KINDS",
+           "TRAINING_KEYS"]
 
 ALGOS = ("ppo", "sac", "td3")
-_TRAINING_KEYS = {"policy", "n_envs", "normalize", "env_kwargs", "eval_freq", "eval_episodes",
-                  "checkpoint_freq"}
+# the keys of a config entry that configure the run, not the SB3 algorithm
+TRAINING_KEYS = frozenset({"policy", "n_envs", "normalize", "env_kwargs", "eval_freq",
+                           "eval_episodes", "checkpoint_freq"})
 
 
 @dataclass(frozen=True)
@@ -71,7 +73,7 @@ def load_config(path: str | os.PathLike, algo: str, env_id: str) -> TrainConfig:
         raise ValueError(f"{path}: no entry for {env_id!r} (entries: {known})")
     entry = dict(data[env_id])
     normalize = _vecnormalize_kwargs(entry.pop("normalize", False))
-    kwargs = {k: entry.pop(k) for k in list(entry) if k in _TRAINING_KEYS}
+    kwargs = {k: entry.pop(k) for k in list(entry) if k in TRAINING_KEYS}
     return TrainConfig(algo=algo, env_id=env_id, normalize=normalize, hyperparams=entry,
                        **kwargs)
 
