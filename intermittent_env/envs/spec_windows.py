@@ -125,6 +125,7 @@ class SpecWindows:
         self._specs: dict[Formula, int] = {}
         # per watched formula: its invariant bodies (psi, L), their signals, other conjuncts
         self._programs: list[tuple[list[tuple[Formula, int]], list[Signal], list[Formula]]] = []
+        self._has_rest = np.zeros(0, dtype=bool)  # per watched formula
         self.span = 1
         self._margins = np.zeros((n_envs, 1, len(self.atoms.atoms)))
         self._positions = np.zeros((n_envs, 1, 3))
@@ -141,6 +142,7 @@ class SpecWindows:
                        for body, _ in bodies]
             i = self._specs[phi] = len(self._programs)
             self._programs.append((bodies, signals, rest))
+            self._has_rest = np.append(self._has_rest, bool(rest))
             span = max((length for _, length in bodies), default=0) + 1
             if span > self.span:  # older samples in front: the newest stay last
                 grow = span - self.span
@@ -152,8 +154,7 @@ class SpecWindows:
 
     def has_rest(self, envs: np.ndarray | None = None) -> np.ndarray:
         """Whether each env's formula has conjuncts that are not bounded invariants."""
-        flags = np.array([bool(p[2]) for p in self._programs])
-        return flags[self._spec[slice(None) if envs is None else envs]]
+        return self._has_rest[self._spec[slice(None) if envs is None else envs]]
 
     def reset(self, envs: np.ndarray | None = None,
               phis: list[Formula] | None = None) -> None:
