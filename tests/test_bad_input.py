@@ -201,6 +201,19 @@ def _scale(v: object, f: float) -> object:
     return v * f if isinstance(v, float) else v
 
 
+def _validate_or_run(d: dict) -> ScenarioError | None:
+    """The ScenarioError a scenario dict raises, or None once the valid scenario has run."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TheoremWarning)
+        try:
+            scenario = scenario_from_dict(d)
+        except ScenarioError as err:
+            return err
+        event("valid: the env ran")
+        _check_scenario_works(scenario)
+    return None
+
+
 @ENV
 @given(st.data())
 def test_mutated_scenario_dicts_validate_or_raise_scenario_error(data):
@@ -214,16 +227,10 @@ def test_mutated_scenario_dicts_validate_or_raise_scenario_error(data):
         value = data.draw(_plausible(old) | st.just(_DELETE) | BAD_VALUES | _plausible(old))
         with contextlib.suppress(KeyError, IndexError, TypeError):  # a removed path
             _set(d, path, value)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", TheoremWarning)
-        try:
-            scenario = scenario_from_dict(d)
-        except ScenarioError as err:
-            event(f"ScenarioError {err.field_name.split('[')[0].split('.')[0]}")
-            assert err.field_name and err.rule and "\n" not in err.field_name
-            return
-        event("valid: the env ran")
-        _check_scenario_works(scenario)
+    err = _validate_or_run(d)
+    if err is not None:
+        event(f"ScenarioError {err.field_name.split('[')[0].split('.')[0]}")
+        assert err.field_name and err.rule and "\n" not in err.field_name
 
 
 NUMERIC = [("R",), ("Rg",), ("V_T",), ("eta",), ("Ts",), ("N",), ("x_goal",),
@@ -241,16 +248,10 @@ def test_scaled_scenario_values_validate_or_raise_scenario_error(data):
     d = copy.deepcopy(BASES[data.draw(st.sampled_from(sorted(BASES)))])
     path = data.draw(st.randoms(use_true_random=False)).choice(NUMERIC)
     _set(d, path, data.draw(_plausible(_get(d, path))))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", TheoremWarning)
-        try:
-            scenario = scenario_from_dict(d)
-        except ScenarioError as err:
-            event(f"ScenarioError {err.field_name}")
-            assert err.field_name and err.rule
-            return
-        event("valid: the env ran")
-        _check_scenario_works(scenario)
+    err = _validate_or_run(d)
+    if err is not None:
+        event(f"ScenarioError {err.field_name}")
+        assert err.field_name and err.rule
 
 
 @ENV
