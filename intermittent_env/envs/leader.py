@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
 from ..scenarios import Scenario
 from ..simulation import Disturbance
@@ -112,6 +113,7 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
         start_shift: float = 0.0,
         disturbance_scale: float = 1.0,
         render_mode: str | None = None,
+        shield: bool = False,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
@@ -122,13 +124,15 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
         self.reward_weights = reward_weights
         self.start_shift, self.disturbance_scale = float(start_shift), float(disturbance_scale)
         self.render_mode = render_mode
+        self.shield = bool(shield)
         self.action_space = LeaderActions(self.base_scenario, action_type).space
         self.observation_space = leader_observation_space()
         self.mission = self._mission(self.base_scenario)
         self._ended = True
 
     def _mission(self, scenario: Scenario) -> Mission:
-        return Mission(scenario, 1, self.action_type, self.disturbance, self.reward_weights)
+        return Mission(scenario, 1, self.action_type, self.disturbance, self.reward_weights,
+                       shield=self.shield)
 
     @property
     def scenario(self) -> Scenario:
@@ -148,6 +152,13 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
             self._renderer.clear()
         self._record()
         return self.mission.leader_observation()[0], self.mission.info(0)
+
+    def action_masks(self) -> np.ndarray:
+        """The spec shield's mask ``(24,)`` of the current sample (``shield=True``), in
+        sb3-contrib's ``MultiDiscrete`` layout: ``a``'s 12 entries, then ``b``'s."""
+        if not hasattr(self.mission, "last_events"):
+            raise RuntimeError("call reset() before action_masks()")
+        return self.mission.action_masks()[0]
 
     def step(self, action):
         if not hasattr(self.mission, "last_events"):

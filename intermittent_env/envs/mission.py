@@ -16,8 +16,9 @@ from ..mtl.batch_monitor import AtomTable, BatchMonitor
 from ..scenarios import MAX_FOLLOWERS, Scenario
 from ..simulation import Disturbance, SampleEvents, Simulation
 from .actions import MAX_STATIONS, ActionType, LeaderActions
-from .observations import LeaderObserver, follower_observations
+from .observations import N_TARGETS, LeaderObserver, follower_observations
 from .rewards import TERMS, RewardWeights
+from .shield import TargetShield, component_masks
 from .spec_windows import SpecWindows
 
 __all__ = ["Mission", "StepResult", "DIVERGENCE_BOUND"]
@@ -53,12 +54,21 @@ class Mission:
     random and perturbed envs) has ``MAX_FOLLOWERS`` follower slots and keeps every
     scenario's regions per env; its spec monitors run each env's own ``phi_p`` over one table
     of the atoms of ``specs`` (docs/design.md 3.12).
+
+    With ``shield`` (``target`` actions only), the safe pairs of every env that chooses at
+    the current sample are kept (:meth:`pair_masks`, :class:`~.shield.TargetShield`), and
+    :meth:`step` flies a safe pair in place of an unsafe one: the same ``a`` with the first
+    safe ``b`` if there is one, else the first safe pair (docs/design.md 3.13). When no pair
+    keeps every guarantee, the pairs that break the fewest count as safe, and the info says
+    so (``shield_empty``).
     """
 
     def __init__(self, scenario: Scenario, n_envs: int = 1, action_type: ActionType = "input",
                  disturbance: Disturbance = "uniform",
                  reward_weights: RewardWeights | Mapping[str, float] | None = None,
-                 specs: Sequence[Formula] | None = None):
+                 specs: Sequence[Formula] | None = None, shield: bool = False):
+        if shield and action_type != "target":
+            raise ValueError(f"shield applies to action_type='target', got {action_type!r}")
         self.scenario = scenario
         self.varied = specs is not None
         width = MAX_FOLLOWERS if self.varied else None
@@ -80,6 +90,7 @@ class Mission:
             boxes = [scenario.regions[s] for s in scenario.stations]
             self._station_boxes = np.array([[b.lo for b in boxes], [b.hi for b in boxes]]
                                            ).reshape(2, -1, 3)
+        self.shield = TargetShield(self) if shield else None
 
     @property
     def n_envs(self) -> int:
@@ -147,13 +158,83 @@ class Mission:
         self.last_cost[idx] = 0.0
         self.last_input[idx] = 0.0
         if envs is None:
+            self._pairs = np.ones((E, N_TARGETS, N_TARGETS), dtype=bool)
+            self.shield_empty = np.zeros(E, dtype=bool)
+            self.shield_replaced = np.zeros(E, dtype=bool)
+        else:
+            self.shield_replaced[idx] = False
+        if envs is None:
             self.last_events = events
         else:
             self.last_events = SampleEvents(**{
                 f.name: _replace_rows(getattr(self.last_events, f.name), envs,
                                       getattr(events, f.name))
                 for f in fields(SampleEvents)})
+        if self.shield is not None:
+            self._update_masks(np.arange(E)[idx])
         return events
+
+    def _margins(self, envs: np.ndarray, y0: np.ndarray) -> np.ndarray:
+        """Every monitored atom's robustness at leader positions ``y0`` ``(n, ..., 3)``,
+        env ``envs[r]``'s regions for row ``r``, ``(n, ..., n_atoms)``."""
+        if not np.all(np.isfinite(y0)):
+            raise ValueError("sample values of 'y0' must be finite")
+        if self.varied:  # every atom is in(y0, box), each env its own boxes
+            lo, hi = self._atom_boxes[:, envs]  # (n, n_atoms, 3)
+            extra = (slice(None),) + (None,) * (y0.ndim - 2)
+            p = y0[..., None, :]
+            return np.minimum(p - lo[extra], hi[extra] - p).min(axis=-1)
+        flat = y0.reshape(-1, 3)
+        return self.monitor.atoms({"y0": flat}).reshape(*y0.shape[:-1], -1)
+
+    def window_violations(self, envs: np.ndarray, positions: np.ndarray, length: np.ndarray,
+                          skip: np.ndarray | None = None) -> np.ndarray:
+        """How many invariant windows of its ``phi_p`` env ``envs[r]``, flying on through
+        leader ``positions[r]`` ``(n, h, 3)``, would close violated at samples
+        ``skip[r] + 1 .. length[r]`` (:meth:`SpecWindows.violations_ahead`), ``(n,)``."""
+        return self.windows.violations_ahead(envs, self._margins(envs, positions), positions,
+                                           length, skip)
+
+    def _update_masks(self, envs: np.ndarray) -> None:
+        """The shield's safe pairs of ``envs`` that choose at this sample (all pairs of
+        the others: their action is ignored)."""
+        choosing = envs[self.actions.samples_to_arrival()[envs] <= 0]
+        self._pairs[envs] = True
+        self.shield_empty[envs] = False
+        if len(choosing):
+            breaks = self.shield.breaks(choosing)  # type: ignore[union-attr]
+            fewest = breaks.min(axis=(1, 2), keepdims=True)
+            self._pairs[choosing] = breaks <= fewest
+            self.shield_empty[choosing] = fewest[:, 0, 0] > 0
+
+    def pair_masks(self) -> np.ndarray:
+        """Safe target pairs ``(E, 12, 12)`` at the current sample (``shield`` only)."""
+        if self.shield is None:
+            raise ValueError("action masks need the spec shield: create the env with "
+                             "shield=True (action_type='target')")
+        return self._pairs
+
+    def action_masks(self) -> np.ndarray:
+        """sb3-contrib's ``MultiDiscrete`` masks ``(E, 24)``: target ``a`` allowed when some
+        ``b`` is safe with it, then ``b`` allowed when some ``a`` is (``shield`` only)."""
+        return component_masks(self.pair_masks())
+
+    def _shielded(self, actions: np.ndarray) -> np.ndarray:
+        """``actions`` with every unsafe pair replaced (the class docstring's rule)."""
+        E = self.n_envs
+        a, b = actions[:, 0], actions[:, 1]
+        unsafe = ~self._pairs[np.arange(E), a, b]
+        self.shield_replaced = unsafe.copy()
+        if not unsafe.any():
+            return actions
+        out = actions.copy()
+        for e in np.flatnonzero(unsafe).tolist():
+            same_a = np.flatnonzero(self._pairs[e, a[e]])
+            if len(same_a):
+                out[e, 1] = same_a[0]
+            else:
+                out[e] = np.argwhere(self._pairs[e])[0]
+        return out
 
     def _observe_spec(self, envs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Feed the new sample to the monitors (of every env, or of ``envs``). Returns the
@@ -163,15 +244,9 @@ class Mission:
         idx = slice(None) if envs is None else envs
         y0 = self.sim.leader_pos[idx]
         p = y0[:, None, :]
-        if self.varied:  # every atom is in(y0, box), each env its own boxes
-            if not np.all(np.isfinite(y0)):
-                raise ValueError("sample values of 'y0' must be finite")
-            lo, hi = self._atom_boxes[:, idx]
-            margins = np.minimum(p - lo, hi - p).min(axis=2)
-            rest = self.windows.has_rest(envs)
-        else:
-            margins = self.monitor.atoms({"y0": y0})  # every atom once: monitor and windows
-            rest = bool(self.windows.rest)
+        # every atom once: monitor and windows
+        margins = self._margins(np.arange(self.n_envs)[idx], y0)
+        rest = self.windows.has_rest(envs) if self.varied else bool(self.windows.rest)
         violations = self.windows.update(y0, envs, margins)
         self.monitor.update(None, envs, margins)
         change = np.zeros(len(y0))
@@ -187,6 +262,8 @@ class Mission:
     def step(self, leader_actions: np.ndarray, follower_u: np.ndarray | None = None) -> StepResult:
         """Advance by one sample. ``leader_actions`` are validated actions, one per env."""
         sim, w = self.sim, self.weights
+        if self.shield is not None:
+            leader_actions = self._shielded(leader_actions)
         u = self.actions.inputs(sim, leader_actions)
         self.last_input = np.minimum(np.maximum(u, -self.actions.bound), self.actions.bound)
         e2_before = sim.e2
@@ -206,6 +283,8 @@ class Mission:
         cost = (events.newly_overdue.sum(axis=1) + events.lockout_violation.sum(axis=1)
                 + violations + (spec_change < 0)).astype(float)
         self.last_events, self.last_terms, self.last_cost = events, terms, cost
+        if self.shield is not None:
+            self._update_masks(np.arange(self.n_envs))
         return StepResult(
             leader_reward=sum(terms.values()), follower_rewards=e2_before - sim.e2,
             terms=terms, cost=cost, success=success, events=events)
@@ -265,7 +344,11 @@ class Mission:
             "reward_terms": self.last_terms,
             "cost": self.last_cost,
             "is_success": ev.in_feedback.all(axis=1),
-        }
+        } | ({} if self.shield is None else {
+            "action_mask": self.action_masks(),
+            "shield_empty": self.shield_empty,
+            "shield_replaced": self.shield_replaced,
+        })
 
 
 def _copy(infos: dict) -> dict:

@@ -195,3 +195,31 @@ class SpecWindows:
                     value = signal(histories[0][rows, first:], histories[1][rows, first:], 1)
                     violated[rows] += value[:, 0] < 0
         return violated
+
+    def violations_ahead(self, envs: np.ndarray, margins: np.ndarray, positions: np.ndarray,
+                         length: np.ndarray, skip: np.ndarray | None = None) -> np.ndarray:
+        """What-if: how many invariant windows env ``envs[r]``, continuing with the samples
+        ``margins[r]`` ``(n, h, n_atoms)`` (each atom's robustness, :attr:`atoms`' order) at
+        leader ``positions[r]`` ``(n, h, 3)``, would close violated at its future samples
+        ``skip[r] + 1 .. length[r]`` (``skip``: default 0), ``(n,)``.
+        Nothing is fed: the windows stay as they are (the spec shield's look-ahead)."""
+        n, h = margins.shape[:2]
+        skip = np.zeros(n, dtype=np.int64) if skip is None else skip
+        span = self.span
+        full_margins = np.concatenate([self._margins[envs], margins], axis=1)
+        full_positions = np.concatenate([self._positions[envs], positions], axis=1)
+        count, specs = self._count[envs], self._spec[envs]
+        bad = np.zeros(n)
+        for i, (bodies, signals, _) in enumerate(self._programs):
+            watching = specs == i
+            for signal, (_, L) in zip(signals, bodies, strict=True):
+                for j in range(1, h + 1):
+                    rows = np.flatnonzero(watching & (j > skip) & (j <= length)
+                                          & (count + j > L))
+                    if len(rows):
+                        first = span + j - L - 1
+                        window = slice(first, span + j)
+                        value = signal(full_margins[rows, window],
+                                       full_positions[rows, window], 1)
+                        bad[rows] += value[:, 0] < 0
+        return bad

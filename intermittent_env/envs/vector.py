@@ -107,6 +107,7 @@ class IntermittentMASVectorEnv(VectorEnv):
         max_episode_steps: int | None = None,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         render_mode: str | None = None,
+        shield: bool = False,
     ):
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -135,7 +136,9 @@ class IntermittentMASVectorEnv(VectorEnv):
         self.width = MAX_FOLLOWERS if self.varied else self.episodes.base.n_followers
         self._mission = Mission(self.episodes.base, num_envs, action_type, disturbance,
                                 self.reward_weights,
-                                specs=self.episodes.specs if self.varied else None)
+                                specs=self.episodes.specs if self.varied else None,
+                                shield=shield)
+        self.shield = bool(shield)
         self._rngs = [seeding.np_random()[0] for _ in range(num_envs)]
         self._ended = np.zeros(num_envs, dtype=bool)
         self._started = False
@@ -145,6 +148,14 @@ class IntermittentMASVectorEnv(VectorEnv):
     def scenario(self, e: int = 0) -> Scenario:
         """The scenario env ``e`` runs in its current episode."""
         return self._mission.scenario_of(e)
+
+    def action_masks(self, e: int | None = None) -> np.ndarray:
+        """The spec shield's masks ``(num_envs, 24)`` (or env ``e``'s ``(24,)``) of the
+        current sample (``shield=True``), in sb3-contrib's ``MultiDiscrete`` layout."""
+        if not self._started:
+            raise RuntimeError("call reset() before action_masks()")
+        masks = self._mission.action_masks()
+        return masks if e is None else masks[e]
 
     def _start(self, envs: np.ndarray) -> None:
         """Reset ``envs`` (each draws its scenario and its simulation seed)."""

@@ -1,0 +1,343 @@
+"""The spec shield of ``target`` actions: which pairs ``(a, b)`` keep every guarantee.
+
+A pair is **unsafe** when flying it (the leg to ``a``, as the target loop will fly it)
+breaks a guarantee, or when it leaves no target ``a'`` whose own flight ``(a', a')`` then
+breaks none: a one-step look-ahead (docs/design.md 3.13). It is not a proof of recursive
+feasibility: a safe pair may still lead, two legs on, to a state where no pair is safe
+(several deadlines due together); the info then says so (``shield_empty``). The guarantees are
+
+- **max dwell** (Theorem 1): no follower goes more than ``n_i`` samples without a service;
+- **min dwell** (Theorem 2): no service inside a follower's ``m_i`` lockout, incidental
+  passes within ``eta`` of an estimate included;
+- **the invariants of** ``phi_p`` (``G psi`` and ``!F chi`` with bounded bodies, e.g. the
+  recharge window and the regions ``D`` and ``E``): no window closes violated during the
+  flight, by the same batched windows that :class:`~.spec_windows.SpecWindows` reports.
+
+It uses only what the leader knows: its own (deterministic) dynamics, the estimates as law
+(6) moves them, the dwell counters, the lockouts and which followers are in the feedback
+region. Being within ``eta`` of an estimate counts as a service (Theorem 1 keeps the robot
+within ``R`` of it when the deadlines hold); a follower serviced during the flight is
+treated as locked out for the rest of the look-ahead (its new ``m_i`` depends on where the
+robot really is). Conjuncts of ``phi_p`` that are not bounded invariants are not shielded.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..scenarios import MAX_FOLLOWERS
+from .observations import N_TARGETS
+
+if TYPE_CHECKING:
+    from .mission import Mission
+
+__all__ = ["TargetShield", "component_masks"]
+
+_NEVER = np.iinfo(np.int64).max // 4  # "no service in this leg" / "locked for good"
+
+
+def component_masks(pairs: np.ndarray) -> np.ndarray:
+    """sb3-contrib's ``MultiDiscrete`` mask ``(..., 24)`` of pair masks ``(..., 12, 12)``:
+    ``a`` is allowed when some ``b`` is safe with it, ``b`` when some ``a`` is."""
+    return np.concatenate([pairs.any(axis=-1), pairs.any(axis=-2)], axis=-1)
+
+
+class TargetShield:
+    """Safe ``target`` pairs of a :class:`~.mission.Mission`'s envs at the current sample."""
+
+    def __init__(self, mission: Mission, depth: int = 2):
+        if depth < 1:
+            raise ValueError(f"the shield's depth is at least 1 leg, got {depth!r}")
+        self.mission = mission
+        self.depth = depth  # legs looked at: the pair's own and depth - 1 more
+        self.horizon = mission.actions.interceptor.horizon
+        self.ahead = self.horizon * (depth + 1)  # samples of predicted targets
+        self.reach = _leg_reach(mission.actions.interceptor, mission.scenario.service_altitude)
+
+    def breaks(self, envs: np.ndarray) -> np.ndarray:
+        """``(len(envs), 12, 12)``: the guarantees pair ``(a, b)`` breaks in each env, its
+        own leg and the fewest over the best :attr:`depth` ``- 1`` legs after it (samples
+        overdue, services inside a lockout, invariant windows closing violated)."""
+        n, T = len(envs), N_TARGETS
+        if n == 0:
+            return np.zeros((0, T, T))
+        sim = self.mission.sim
+        self._envs = envs
+        table, stay, self._estimates = self._target_table(envs)
+        keep_in = self.mission.actions.keep_in
+        if keep_in is not None and keep_in[0].ndim == 2:  # per env
+            keep_in = (keep_in[0][envs], keep_in[1][envs])
+        self._table, self._stay, self._keep_in = table, stay, keep_in
+        # look-ahead legs fly to a duty: every follower and station, and one "stay"
+        order = np.argsort(stay, axis=1, kind="stable")
+        count = np.minimum((~stay).sum(axis=1) + stay.any(axis=1), T)
+        width = int(count.max())
+        self._candidates = np.where(np.arange(width) < count[:, None], order[:, :width],
+                                    order[:, :1])
+        row = np.repeat(np.arange(n), T * T)
+        a = np.tile(np.repeat(np.arange(T), T), n)
+        b = np.tile(np.arange(T), n * T)
+        duty = _Duties(sim.dwell_slack[envs][row], sim.lockout_left[envs][row],
+                       (sim.active & ~self.mission.last_events.in_feedback)[envs][row],
+                       sim.n_max[envs][row])
+        zero = np.zeros(len(row), np.int64)
+        trace = np.zeros((len(row), 0, 3))
+        since = self.mission.since_recharge[envs][row]
+        score = self._legs(row, sim.x0[envs][row], a, b, duty, zero, trace, since, self.depth)
+        return score.reshape(n, T, T)
+
+    def _legs(self, row: np.ndarray, x: np.ndarray, a: np.ndarray, b: np.ndarray,
+              duty: _Duties, offset: np.ndarray, trace: np.ndarray, since: np.ndarray,
+              depth: int) -> np.ndarray:
+        """Breaks of the leg ``(a, b)`` from leader states ``x`` ``offset`` samples on (the
+        leader's positions since now in ``trace``, ``since`` samples since a recharge),
+        plus the fewest over ``depth - 1`` more legs, each to a candidate duty, and at the
+        end the deadlines no flight can meet (:meth:`_out_of_reach`), ``(N,)``."""
+        leg = self._fly(x, row, a, b, offset)
+        score, served = self._check(leg, row, duty, offset)
+        trace = _join(trace, offset, leg.positions)
+        score += self.mission.window_violations(self._envs[row], trace, offset + leg.length,
+                                                skip=offset)
+        h = offset + leg.length
+        after = duty.after(np.arange(len(row)), leg.length, served)
+        since = self._recharged(row, leg, since)
+        if depth > 1:
+            c = self._candidates.shape[1]
+            rows = np.repeat(np.arange(len(row)), c)
+            nxt = self._candidates[row].reshape(-1)
+            more = self._legs(row[rows], leg.arrival[rows], nxt, nxt, after.take(rows),
+                              h[rows], trace[rows], since[rows], depth - 1)
+            return score + more.reshape(len(row), c).min(axis=1)
+        return score + self._out_of_reach(row, leg.arrival, after, h, since)
+
+    def _out_of_reach(self, row: np.ndarray, x: np.ndarray, duty: _Duties,
+                      offset: np.ndarray, since: np.ndarray) -> np.ndarray:
+        """1 where no tour from ``x`` meets every deadline, else 0, ``(N,)``: the duties are
+        the followers that bind and the recharge (at the nearest station), each leg takes
+        the fewest samples a planned leg needs for its distance (:attr:`reach`), and
+        lockouts are ignored. An estimate, not a proof: a leg from a standstill or turning
+        back takes longer, and a tour the estimate finds may not exist."""
+        mission, W = self.mission, self.mission.sim.Q
+        at = np.minimum(offset, self.ahead - 1)
+        points = self._table[at, row]  # (N, 12, 3): the targets then
+        # duties: the followers that bind, and the recharge at the nearest station
+        due = np.where(duty.bound, duty.slack, _NEVER)  # samples it may still wait
+        station = ~self._stay[row]
+        station[:, :MAX_FOLLOWERS] = False
+        far = np.linalg.norm(points[..., :2] - x[:, None, :2], axis=2)
+        nearest = np.where(station, far, np.inf).argmin(axis=1)
+        has_station = station.any(axis=1)
+        spots = np.concatenate([points[:, :W, :2], points[np.arange(len(row)), nearest,
+                                                          None, :2]], axis=1)
+        recharge = mission.scenario.recharge_period - since
+        due = np.concatenate([due, np.where(has_station, recharge, _NEVER)[:, None]], axis=1)
+        first = self._samples(np.linalg.norm(spots - x[:, None, :2], axis=2))  # (N, D)
+        between = self._samples(np.linalg.norm(spots[:, :, None] - spots[:, None], axis=3))
+        return (~_tour_exists(first, between, due)).astype(float)
+
+    def _samples(self, distance: np.ndarray) -> np.ndarray:
+        """The fewest samples a leg needs to cover ``distance`` (m): ``h`` with
+        ``reach[h - 1] >= distance``, and past the longest leg, more legs of it."""
+        reach = self.reach
+        h = np.searchsorted(reach, distance, side="left") + 1.0
+        longer = distance > reach[-1]
+        return np.where(longer, len(reach) * np.ceil(distance / reach[-1]), h)
+
+    def _recharged(self, row: np.ndarray, leg: _Leg, since: np.ndarray) -> np.ndarray:
+        """Samples since a recharge after the flown part of ``leg``, from ``since``: 0 at
+        a sample inside a station's box."""
+        lo, hi = self.mission._station_boxes
+        if lo.ndim == 3:  # per env
+            envs = self._envs[row]
+            lo, hi = lo[envs], hi[envs]
+        else:
+            lo, hi = lo[None], hi[None]
+        for s in range(leg.positions.shape[1]):
+            p = leg.positions[:, s, None, :]
+            charged = ((p >= lo) & (p <= hi)).all(axis=2).any(axis=1)
+            since = np.where(s < leg.length, np.where(charged, 0, since + 1), since)
+        return since
+
+    # ------------------------------------------------------------------ parts
+    def _target_table(self, envs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every target's point ``1..K`` samples on, ``(K, n, 12, 3)`` (m), which
+        targets are empty slots ``(n, 12)`` (flown as "stay where you are"), and the
+        estimates ``1..K`` samples on ``(K, n, W, 3)`` (``K``: :attr:`ahead`)."""
+        mission = self.mission
+        sim, actions = mission.sim, mission.actions
+        n, W = len(envs), sim.Q
+        estimates = actions._predicted_estimates(sim, envs, self.ahead)  # (K, n, W, 3)
+        table = np.zeros((self.ahead, n, N_TARGETS, 3))
+        table[:, :, :W, :2] = estimates[..., :2]
+        table[:, :, :W, 2] = mission.scenario.service_altitude
+        stay = np.ones((n, N_TARGETS), dtype=bool)
+        stay[:, :MAX_FOLLOWERS] = np.arange(MAX_FOLLOWERS) >= sim.n_followers[envs][:, None]
+        if isinstance(actions.n_stations, int):
+            s = actions.n_stations
+            table[:, :, MAX_FOLLOWERS:MAX_FOLLOWERS + s] = actions.stations
+            stay[:, MAX_FOLLOWERS:MAX_FOLLOWERS + s] = False
+        else:
+            table[:, :, MAX_FOLLOWERS:] = actions.stations[envs]
+            stay[:, MAX_FOLLOWERS:] = (np.arange(N_TARGETS - MAX_FOLLOWERS)
+                                       >= actions.n_stations[envs][:, None])
+        return table, stay, estimates
+
+    def _fly(self, start: np.ndarray, row: np.ndarray, a: np.ndarray, b: np.ndarray,
+             offset: np.ndarray) -> _Leg:
+        """The leg to ``a`` (heading for ``b``) from leader states ``start`` ``(N, 8)``,
+        ``offset`` samples from now, as the target loop plans and flies it."""
+        mission, H = self.mission, self.horizon
+        table, stay, keep_in = self._table, self._stay, self._keep_in
+        N = len(row)
+        steps = offset[:, None] + np.arange(2 * H)[None, :]  # samples on, minus one
+        steps = np.minimum(steps, self.ahead - 1)
+
+        def points(target: np.ndarray, count: int) -> np.ndarray:
+            p = table[steps[:, :count], row[:, None], target[:, None]]  # (N, count, 3)
+            here = stay[row, target]
+            p[here] = start[here, None, :3]
+            return p.transpose(1, 0, 2)
+
+        if keep_in is not None and keep_in[0].ndim == 2:
+            keep_in = (keep_in[0][row], keep_in[1][row])
+        inputs, length, _, _ = mission.actions.interceptor.plan(
+            start, points(a, H), points(b, 2 * H), keep_in)
+        ld = mission.sim.leader_discrete
+        u = np.minimum(np.maximum(inputs[:, :H], -mission.actions.bound), mission.actions.bound)
+        x, positions = start, np.zeros((N, H, 3))
+        arrival = start.copy()
+        for s in range(H):
+            x = x @ ld.Ad.T + u[:, s] @ ld.Bd.T
+            positions[:, s] = x[:, :3]
+            arrival[length == s + 1] = x[length == s + 1]
+        return _Leg(positions, length, arrival)
+
+    def _check(self, leg: _Leg, row: np.ndarray, duty: _Duties,
+               offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The dwell guarantees a leg breaks (samples overdue and services inside a
+        lockout), ``(N,)``, and the sample of each follower's first service in it,
+        ``(N, W)`` (``_NEVER``: none)."""
+        H = self.horizon
+        s = np.arange(1, H + 1)
+        at = np.minimum(offset[:, None] + s - 1, self.ahead - 1)  # samples on, minus one
+        est = self._estimates[at, row[:, None]]  # (N, H, W, 3)
+        gap = np.linalg.norm(leg.positions[:, :, None, :] - est, axis=3)
+        flown = s[None, :] <= leg.length[:, None]  # (N, H)
+        near = (gap <= self.mission.scenario.eta) & flown[..., None] & duty.bound[:, None, :]
+        first = np.where(near.any(axis=1), near.argmax(axis=1) + 1, _NEVER)  # (N, W)
+        # a service inside the lockout, or a second one in the leg (a new m_i, unknown)
+        again = near & (s[None, :, None] > first[:, None, :])
+        locked = near & (s[None, :, None] <= duty.lockout[:, None, :])
+        score = (locked | again).sum(axis=(1, 2)).astype(float)
+        # no gap longer than n_i: until the first service, or to the leg's end
+        until = np.minimum(first - 1, leg.length[:, None])
+        late = np.where(duty.bound, np.maximum(until - np.maximum(duty.slack, 0), 0), 0)
+        late += duty.bound & (first < _NEVER) & (leg.length[:, None] - first > duty.n_max)
+        score += late.sum(axis=1)
+        duty.new_lockout = self._lockout_bound(row, est, first)
+        return score, first
+
+    def _lockout_bound(self, row: np.ndarray, est: np.ndarray, first: np.ndarray) -> np.ndarray:
+        """An upper bound on the ``m_i`` a service at sample ``first`` sets, ``(N, W)``.
+
+        ``m_i`` comes from ``||e2||`` after the reset to the robot's true position, which
+        the leader learns only then; Theorem 1 keeps it within ``V_T`` of the estimate, and
+        ``m_i`` (Theorem 2, eq. 12) decreases in ``||e2||`` above ``V_T``: so the bound is
+        ``m_i`` at ``||e2|| - V_T``, or "for good" when that may be ``V_T`` or less."""
+        sim, s = self.mission.sim, self.mission.scenario
+        envs = self._envs[row]
+        at = np.clip(first - 1, 0, est.shape[1] - 1)
+        picked = np.take_along_axis(est, at[:, None, :, None], axis=1)[:, 0]  # (N, W, 3)
+        e2 = np.linalg.norm(sim.x_goal - picked, axis=2) - s.V_T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_min = np.log(e2 / (e2 - s.V_T)) / sim.k[envs]
+            m = np.floor(t_min / s.Ts) + 1
+        return np.where(e2 > s.V_T, np.minimum(m, _NEVER), _NEVER).astype(np.int64)
+
+
+class _Leg:
+    """A planned leg: leader positions at samples ``1..H`` ``(N, H, 3)`` (the first
+    ``length`` flown), its ``length`` ``(N,)`` and the state on arrival ``(N, 8)``."""
+
+    def __init__(self, positions: np.ndarray, length: np.ndarray, arrival: np.ndarray):
+        self.positions, self.length, self.arrival = positions, length, arrival
+
+
+class _Duties:
+    """Per candidate and follower: samples before overdue (``slack``), samples of lockout
+    left, whether the dwell conditions bind (active, not in the feedback region), ``n_i``."""
+
+    def __init__(self, slack: np.ndarray, lockout: np.ndarray, bound: np.ndarray,
+                 n_max: np.ndarray, new_lockout: np.ndarray | None = None):
+        self.slack, self.lockout, self.bound, self.n_max = slack, lockout, bound, n_max
+        self.new_lockout = new_lockout  # set by the check: m_i after each first service
+
+    def after(self, rows: np.ndarray, h: np.ndarray, served_at: np.ndarray) -> _Duties:
+        """The duties of candidates ``rows`` once ``h`` samples flown, each follower
+        serviced at ``served_at`` (``_NEVER``: not), locked for :attr:`new_lockout`."""
+        served = served_at < _NEVER
+        since = h[:, None] - served_at
+        slack = np.where(served, self.n_max[rows] - since, self.slack[rows] - h[:, None])
+        locked = np.where(served, self.new_lockout[rows] - since, self.lockout[rows] - h[:, None])
+        return _Duties(slack, np.maximum(locked, 0), self.bound[rows], self.n_max[rows])
+
+    def take(self, rows: np.ndarray) -> _Duties:
+        """The duties of candidates ``rows``."""
+        return _Duties(self.slack[rows], self.lockout[rows], self.bound[rows],
+                       self.n_max[rows])
+
+
+def _join(first: np.ndarray, length: np.ndarray, then: np.ndarray) -> np.ndarray:
+    """Per row, the first ``length`` samples of ``first`` then all of ``then``,
+    ``(N, H1 + H2, ...)`` (padded at the end with ``then``'s last sample)."""
+    N, H1 = first.shape[:2]
+    H2 = then.shape[1]
+    if H1 == 0:
+        return then
+    j = np.arange(H1 + H2)[None, :]
+    from_then = np.clip(j - length[:, None], 0, H2 - 1)
+    pick = j < length[:, None]
+    return np.where(pick[..., None], first[np.arange(N)[:, None], np.minimum(j, H1 - 1)],
+                    then[np.arange(N)[:, None], from_then])
+
+
+def _tour_exists(first: np.ndarray, between: np.ndarray, due: np.ndarray) -> np.ndarray:
+    """Whether some order of visits meets every duty, ``(N,)``: duty ``j`` (``due[:, j]``
+    samples it may still wait, ``_NEVER``: no duty) is met when visited at most
+    ``due + 1`` samples on; the first visit to ``j`` takes ``first[:, j]`` samples, then
+    ``between[:, i, j]`` from ``i``. Dynamic programming over subsets (Held-Karp)."""
+    N, D = first.shape
+    pending = due < _NEVER
+    full = (pending * (1 << np.arange(D))).sum(axis=1)
+    best = np.full((N, 1 << D, D), np.inf)  # earliest time ending at j having met mask
+    ok = pending & (first - 1 <= due)
+    for j in range(D):
+        best[:, 1 << j, j] = np.where(ok[:, j], first[:, j], np.inf)
+    for mask in range(1, 1 << D):
+        members = [j for j in range(D) if mask >> j & 1]
+        if len(members) < 2:
+            continue
+        for j in members:
+            before = best[:, mask ^ (1 << j)]  # (N, D)
+            t = (before + between[:, :, j]).min(axis=1)
+            best[:, mask, j] = np.where(pending[:, j] & (t - 1 <= due[:, j]), t, np.inf)
+    done = best[np.arange(N), full].min(axis=1) < np.inf
+    return done | (full == 0)
+
+
+def _leg_reach(interceptor, altitude: float) -> np.ndarray:
+    """The farthest point (m) a planned leg reaches in ``1..horizon`` samples, flying in
+    at ``max_speed`` towards it and passing it heading on (the target loop's fastest)."""
+    d = np.linspace(1.0, 400.0, 400)
+    x0 = np.zeros((len(d), 8))
+    x0[:, 2], x0[:, 3] = altitude, interceptor.max_speed
+    a = np.zeros((len(d), 3))
+    a[:, 0], a[:, 2] = d, altitude
+    b = a.copy()
+    b[:, 0] += d  # heading on
+    H = interceptor.horizon
+    _, length, _, ok = interceptor.plan(x0, np.repeat(a[None], H, 0), np.repeat(b[None], 2 * H, 0))
+    reach = [d[ok & (length <= h)].max(initial=0.0) for h in range(1, H + 1)]
+    return np.maximum.accumulate(np.array(reach))
