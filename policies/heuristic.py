@@ -53,15 +53,16 @@ class EarliestDeadlineFirst(Policy):
 
     action_type = "target"
 
-    def __init__(self, recharge_period: int = 6, hop: float = 15.0):
+    def __init__(self, recharge_period: int = 6, hop: float = 15.0, shield: bool = False):
         self.recharge_period = recharge_period
         self.hop = hop
+        self.shield = shield
 
     def _travel(self, distance: float) -> int:
         """Samples to fly ``distance`` metres (at least one)."""
         return max(1, int(np.ceil(distance / self.hop)))
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
+    def act(self, obs: np.ndarray, action_mask: np.ndarray | None = None) -> np.ndarray:
         if obs[PLAN] > 0:  # mid-flight: the action is ignored; repeat the target
             a = int(np.argmax(obs[PLAN + 1:PLAN + 1 + N_TARGETS]))
             return np.array([a, a])
@@ -96,12 +97,17 @@ class EarliestDeadlineFirst(Policy):
 
 
 class RandomTargets(Policy):
-    """A uniformly random target pair (follower slots or stations) every sample."""
+    """A uniformly random target pair (follower slots or stations) every sample; with
+    ``shield``, ``a`` and ``b`` each uniformly among those the mask allows."""
 
     action_type = "target"
 
-    def __init__(self, seed: int | None = None):
+    def __init__(self, seed: int | None = None, shield: bool = False):
         self.rng = np.random.default_rng(seed)
+        self.shield = shield
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        return self.rng.integers(N_TARGETS, size=2)
+    def act(self, obs: np.ndarray, action_mask: np.ndarray | None = None) -> np.ndarray:
+        if action_mask is None:
+            return self.rng.integers(N_TARGETS, size=2)
+        allowed = np.reshape(action_mask, (2, N_TARGETS))
+        return np.array([self.rng.choice(np.flatnonzero(m)) for m in allowed])

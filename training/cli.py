@@ -102,9 +102,9 @@ def _check_scenario(scenario: str) -> None:
 
 
 def model_algo(path: Path) -> str | None:
-    """The SB3 algorithm that saved the model file at ``path`` (``ppo``, ``sac``, ``td3``),
-    read from its policy class in the zip's ``data`` (JSON, no code runs); ``None`` if
-    unknown. Raises ``ValueError`` if the file is not an SB3 model."""
+    """The SB3 algorithm that saved the model file at ``path`` (``ppo``, ``maskable-ppo``,
+    ``sac``, ``td3``), read from its policy class in the zip's ``data`` (JSON, no code
+    runs); ``None`` if unknown. Raises ``ValueError`` if the file is not an SB3 model."""
     try:
         with zipfile.ZipFile(path) as z:
             data = json.loads(z.read("data"))
@@ -115,6 +115,8 @@ def model_algo(path: Path) -> str | None:
     for algo in ("sac", "td3"):
         if f".{algo}." in module:
             return algo
+    if ".maskable." in module:
+        return "maskable-ppo"
     return "ppo" if module.endswith("common.policies") else None
 
 

@@ -24,7 +24,8 @@ class PredictPolicy(Protocol):
 
     def predict(self, observation: np.ndarray, state: Any = None,
                 episode_start: np.ndarray | None = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]: ...
+                deterministic: bool = True,
+                action_masks: np.ndarray | None = None) -> tuple[np.ndarray, Any]: ...
 
 
 @dataclass(frozen=True)
@@ -68,7 +69,8 @@ def run_episode(policy: PredictPolicy, env: Any, seed: int,
                 max_steps: int | None = None) -> Episode:
     """Reset ``env`` with ``seed`` and step ``policy`` until the episode ends (or after
     ``max_steps`` samples). A policy with ``use_scenario`` is told the episode's scenario
-    first (random or perturbed scenarios change at every reset)."""
+    first (random or perturbed scenarios change at every reset); a policy with ``shield``
+    gets the env's shield masks (``info["action_mask"]``) as ``action_masks``."""
     obs, info = env.reset(seed=seed)
     mission = env.unwrapped.mission
     if hasattr(policy, "use_scenario"):
@@ -79,9 +81,14 @@ def run_episode(policy: PredictPolicy, env: Any, seed: int,
     dwell, effort, reward_sum, cost_sum = 0, 0.0, 0.0, 0.0
     max_e1 = np.asarray(info["e1"], dtype=float).copy()
     start, done, steps = True, False, 0
+    masked = bool(getattr(policy, "shield", False))
     while not done and (max_steps is None or steps < max_steps):
         t = time.perf_counter()
-        action, _ = policy.predict(obs, None, np.array([start]), True)
+        if masked:
+            action, _ = policy.predict(obs, None, np.array([start]), True,
+                                       action_masks=info["action_mask"])
+        else:
+            action, _ = policy.predict(obs, None, np.array([start]), True)
         latency.append((time.perf_counter() - t) * 1e3)
         obs, reward, terminated, truncated, info = env.step(action)
         start, done, steps = False, terminated or truncated, steps + 1

@@ -1,10 +1,12 @@
 """``intermittent-mas evaluate``: every policy on the same held-out seeds, side by side.
 
 Policies: ``milp`` (the expert, raw inputs), ``heuristic`` (earliest deadline first,
-``target`` actions), ``random`` (``target``), ``ppo:PATH`` / ``sac:PATH`` / ``td3:PATH`` (an
-SB3 model; its action type and VecNormalize statistics are read from its run folder, and it
-acts by a plain forward of its network, :mod:`policies.learned`, equal to ``predict``). Each
-policy runs with the action type it was built or trained for.
+``target`` actions), ``random`` (``target``), either with the spec shield
+(``heuristic+shield``, ``random+shield``), ``ppo:PATH`` / ``maskable-ppo:PATH`` /
+``sac:PATH`` / ``td3:PATH`` (an SB3 model; its action type, shield and VecNormalize
+statistics are read from its run folder, and it acts by a plain forward of its network,
+:mod:`policies.learned`, equal to ``predict``, masked by the shield). Each policy runs with
+the action type (and shield) it was built or trained for.
 
 Per policy: success rate (consensus within the time limit), spec satisfaction rate (``phi_p``
 weakly satisfied by the realised trajectory, the online monitor), dwell-time violations per
@@ -104,7 +106,7 @@ def _policy_for(task: EpisodeTask):
     """A policy that starts ``task``'s episode fresh: the expert is built anew (its search
     keeps state across samples), the random leader draws from the episode's seed, the
     stateless ones (heuristic, SB3 models) are loaded once per process."""
-    if task.policy in ("random", EXPERT):
+    if task.policy in ("random", "random+shield", EXPERT):
         return make_policy(task.policy, task.scenario, task.seed, task.real_time)
     key = (task.policy, task.model_sha)
     if key not in _CACHE:
@@ -118,7 +120,8 @@ def evaluate_episode(task: EpisodeTask) -> dict:
     from intermittent_env.scenarios import scenario_to_dict
 
     policy = _policy_for(task)
-    kwargs = dict(task.env_kwargs) | {"action_type": policy.action_type}
+    kwargs = dict(task.env_kwargs) | {"action_type": policy.action_type,
+                                      "shield": bool(getattr(policy, "shield", False))}
     if task.env_id != "IntermittentMAS-Random-v0":
         kwargs["scenario"] = task.scenario
     env = gym.make(task.env_id, **kwargs)

@@ -1,7 +1,9 @@
 """Every leader policy the command line can name, in one place.
 
-A policy spec is ``milp`` (the expert), a baseline (``heuristic``, ``random``) or
-``ALGO:PATH`` (a trained Stable-Baselines3 model, ``ALGO`` in :data:`LEARNED`). The command
+A policy spec is ``milp`` (the expert), a baseline (``heuristic``, ``random``, or either
+with the spec shield: ``heuristic+shield``, ``random+shield``) or ``ALGO:PATH`` (a trained
+Stable-Baselines3 model, ``ALGO`` in :data:`LEARNED`; a model trained with the shield runs
+with it). The command
 line checks specs with :func:`split_spec`; ``evaluate`` and ``rollout`` build policies with
 :func:`make_policy`.
 """
@@ -19,7 +21,7 @@ __all__ = ["EXPERT", "BASELINES", "LEARNED", "SPEC_HELP", "split_spec", "make_po
            "LearnedLeader"]
 
 EXPERT = "milp"
-BASELINES = ("heuristic", "random")
+BASELINES = ("heuristic", "random", "heuristic+shield", "random+shield")
 LEARNED = ALGOS  # ppo, sac, td3: ALGO:PATH
 SPEC_HELP = f"{EXPERT}, {', '.join(BASELINES)} or {'|'.join(LEARNED)}:PATH"
 
@@ -45,10 +47,10 @@ def make_policy(spec: str, scenario: str = "paper-1", seed: int = 0,
     name, path = split_spec(spec)
     if name == EXPERT:
         return MILPPolicy(scenario, MILPConfig(real_time=real_time))
-    if name == "heuristic":
-        return EarliestDeadlineFirst()
-    if name == "random":
-        return RandomTargets(seed)
+    if name in ("heuristic", "heuristic+shield"):
+        return EarliestDeadlineFirst(shield=name.endswith("+shield"))
+    if name in ("random", "random+shield"):
+        return RandomTargets(seed, shield=name.endswith("+shield"))
     assert path is not None
     return LearnedLeader(name, path)
 
@@ -56,8 +58,8 @@ def make_policy(spec: str, scenario: str = "paper-1", seed: int = 0,
 class LearnedLeader:
     """A trained SB3 model's deterministic action by a plain forward of its network
     (:class:`policies.learned.LearnedPolicy`: one thread, its VecNormalize statistics folded
-    in, equal to ``predict``); the SB3 model is kept as ``model``, the run's action type
-    (from its ``config.yaml``) as ``action_type``."""
+    in, equal to ``predict``); the SB3 model is kept as ``model``, the run's action type and
+    shield (from its ``config.yaml``) as ``action_type`` and ``shield``."""
 
     def __init__(self, algo: str, path: Path):
         from policies.learned import LearnedPolicy
@@ -66,7 +68,10 @@ class LearnedLeader:
         self.model = self.fast.model
         config_file = path.parent / "config.yaml"
         config = yaml.safe_load(config_file.read_text()) if config_file.exists() else {}
-        self.action_type = config.get("env_kwargs", {}).get("action_type", "input")
+        env_kwargs = config.get("env_kwargs", {})
+        self.action_type = env_kwargs.get("action_type", "input")
+        self.shield = bool(env_kwargs.get("shield", False))
 
-    def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        return self.fast.predict(obs, state, episode_start, deterministic)
+    def predict(self, obs, state=None, episode_start=None, deterministic=True,
+                action_masks=None):
+        return self.fast.predict(obs, state, episode_start, deterministic, action_masks)

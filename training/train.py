@@ -29,7 +29,7 @@ log = logging.getLogger(__name__)
 __all__ = ["TrainConfig", "load_config", "train", "default_vec", "ALGOS", "VEC_KINDS",
            "TRAINING_KEYS"]
 
-ALGOS = ("ppo", "sac", "td3")
+ALGOS = ("ppo", "maskable-ppo", "sac", "td3")
 # the keys of a config entry that configure the run, not the SB3 algorithm
 TRAINING_KEYS = frozenset({"policy", "n_envs", "normalize", "env_kwargs", "eval_freq",
                            "eval_episodes", "checkpoint_freq"})
@@ -55,6 +55,15 @@ class TrainConfig:
             raise ValueError(f"algo must be one of {ALGOS}, got {self.algo!r}")
         if self.n_envs < 1 or self.eval_freq < 1 or self.checkpoint_freq < 1:
             raise ValueError("n_envs, eval_freq and checkpoint_freq must be >= 1")
+        if self.masked and not (self.env_kwargs.get("shield")
+                                and self.env_kwargs.get("action_type") == "target"):
+            raise ValueError("maskable-ppo trains on the spec shield's masks: its env_kwargs "
+                             "need shield: true and action_type: target")
+
+    @property
+    def masked(self) -> bool:
+        """Whether the algorithm takes the shield's action masks (sb3-contrib)."""
+        return self.algo == "maskable-ppo"
 
     def to_dict(self) -> dict[str, Any]:
         return {"algo": self.algo, "env_id": self.env_id, "policy": self.policy,
@@ -86,17 +95,18 @@ def _vecnormalize_kwargs(raw: bool | dict) -> dict[str, Any]:
 
 
 def _algo_class(name: str):
-    from stable_baselines3 import PPO, SAC, TD3
+    from policies.learned import algo_class
 
-    return {"ppo": PPO, "sac": SAC, "td3": TD3}[name]
+    return algo_class(name)
 
 
 VEC_KINDS = ("native", "subproc", "dummy")
 
 
 def default_vec(algo: str) -> str:
-    """The native vector env for PPO (on-policy, many envs), subprocesses otherwise."""
-    return "native" if algo == "ppo" else "subproc"
+    """The native vector env for PPO and MaskablePPO (on-policy, many envs), subprocesses
+    otherwise."""
+    return "native" if algo in ("ppo", "maskable-ppo") else "subproc"
 
 
 def _make_vec(config: TrainConfig, n_envs: int, seed: int, vec: str):
@@ -131,9 +141,15 @@ def train(config: TrainConfig, timesteps: int, seed: int, out: str | os.PathLike
     """Train (or resume) a run; returns the final evaluation. ``vec``: ``"native"`` (one
     batched vector env in this process), ``"subproc"`` (one process per env) or
     ``"dummy"`` (single envs in this process); ``None``: :func:`default_vec`."""
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
-    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
     from stable_baselines3.common.vec_env import VecNormalize
+
+    if config.masked:  # the same callbacks, passing the shield's masks to the policy
+        from sb3_contrib.common.maskable.callbacks import MaskableEvalCallback as EvalCallback
+        from sb3_contrib.common.maskable.evaluation import evaluate_policy
+    else:
+        from stable_baselines3.common.callbacks import EvalCallback
+        from stable_baselines3.common.evaluation import evaluate_policy
 
     if timesteps < 1:
         raise ValueError(f"timesteps must be >= 1, got {timesteps}")

@@ -174,7 +174,7 @@ class Mission:
             self._update_masks(np.arange(E)[idx])
         return events
 
-    def _margins(self, envs: np.ndarray, y0: np.ndarray) -> np.ndarray:
+    def atom_margins(self, envs: np.ndarray, y0: np.ndarray) -> np.ndarray:
         """Every monitored atom's robustness at leader positions ``y0`` ``(n, ..., 3)``,
         env ``envs[r]``'s regions for row ``r``, ``(n, ..., n_atoms)``."""
         if not np.all(np.isfinite(y0)):
@@ -186,14 +186,6 @@ class Mission:
             return np.minimum(p - lo[extra], hi[extra] - p).min(axis=-1)
         flat = y0.reshape(-1, 3)
         return self.monitor.atoms({"y0": flat}).reshape(*y0.shape[:-1], -1)
-
-    def window_violations(self, envs: np.ndarray, positions: np.ndarray, length: np.ndarray,
-                          skip: np.ndarray | None = None) -> np.ndarray:
-        """How many invariant windows of its ``phi_p`` env ``envs[r]``, flying on through
-        leader ``positions[r]`` ``(n, h, 3)``, would close violated at samples
-        ``skip[r] + 1 .. length[r]`` (:meth:`SpecWindows.violations_ahead`), ``(n,)``."""
-        return self.windows.violations_ahead(envs, self._margins(envs, positions), positions,
-                                           length, skip)
 
     def _update_masks(self, envs: np.ndarray) -> None:
         """The shield's safe pairs of ``envs`` that choose at this sample (all pairs of
@@ -245,7 +237,7 @@ class Mission:
         y0 = self.sim.leader_pos[idx]
         p = y0[:, None, :]
         # every atom once: monitor and windows
-        margins = self._margins(np.arange(self.n_envs)[idx], y0)
+        margins = self.atom_margins(np.arange(self.n_envs)[idx], y0)
         rest = self.windows.has_rest(envs) if self.varied else bool(self.windows.rest)
         violations = self.windows.update(y0, envs, margins)
         self.monitor.update(None, envs, margins)

@@ -36,6 +36,12 @@ if TYPE_CHECKING:
 __all__ = ["TargetShield", "component_masks"]
 
 _NEVER = np.iinfo(np.int64).max // 4  # "no service in this leg" / "locked for good"
+# A window of phi_p closing violated outweighs any number of overdue samples: when no pair
+# keeps everything, the shield gives up deadlines before phi_p, as the expert's fallback
+# does (it extends deadlines by the fewest samples, docs/design.md 3.10).
+SPEC_WEIGHT = 1000.0
+DEPTH = 2  # legs the shield looks at
+TOUR_DUTIES = 4  # the most urgent duties the tour estimate orders (Held-Karp: 2^4 subsets)
 
 
 def component_masks(pairs: np.ndarray) -> np.ndarray:
@@ -47,7 +53,7 @@ def component_masks(pairs: np.ndarray) -> np.ndarray:
 class TargetShield:
     """Safe ``target`` pairs of a :class:`~.mission.Mission`'s envs at the current sample."""
 
-    def __init__(self, mission: Mission, depth: int = 2):
+    def __init__(self, mission: Mission, depth: int = DEPTH):
         if depth < 1:
             raise ValueError(f"the shield's depth is at least 1 leg, got {depth!r}")
         self.mission = mission
@@ -70,36 +76,46 @@ class TargetShield:
         if keep_in is not None and keep_in[0].ndim == 2:  # per env
             keep_in = (keep_in[0][envs], keep_in[1][envs])
         self._table, self._stay, self._keep_in = table, stay, keep_in
-        # look-ahead legs fly to a duty: every follower and station, and one "stay"
+        # the distinct targets: every follower and station, and one "stay" (every empty
+        # slot is the same target); the look-ahead legs fly to them too
         order = np.argsort(stay, axis=1, kind="stable")
-        count = np.minimum((~stay).sum(axis=1) + stay.any(axis=1), T)
+        duties = (~stay).sum(axis=1)
+        count = np.minimum(duties + stay.any(axis=1), T)
         width = int(count.max())
         self._candidates = np.where(np.arange(width) < count[:, None], order[:, :width],
                                     order[:, :1])
-        row = np.repeat(np.arange(n), T * T)
-        a = np.tile(np.repeat(np.arange(T), T), n)
-        b = np.tile(np.arange(T), n * T)
+        slot = np.where(stay, duties[:, None], np.argsort(order, axis=1))  # target -> slot
+        row = np.repeat(np.arange(n), width * width)
+        a = self._candidates[row, np.tile(np.repeat(np.arange(width), width), n)]
+        b = self._candidates[row, np.tile(np.arange(width), n * width)]
         duty = _Duties(sim.dwell_slack[envs][row], sim.lockout_left[envs][row],
                        (sim.active & ~self.mission.last_events.in_feedback)[envs][row],
                        sim.n_max[envs][row])
         zero = np.zeros(len(row), np.int64)
-        trace = np.zeros((len(row), 0, 3))
+        n_atoms = len(self.mission.windows.atoms.atoms)
+        trace = (np.zeros((len(row), 0, 3)), np.zeros((len(row), 0, n_atoms)))
         since = self.mission.since_recharge[envs][row]
         score = self._legs(row, sim.x0[envs][row], a, b, duty, zero, trace, since, self.depth)
-        return score.reshape(n, T, T)
+        score = score.reshape(n, width, width)
+        e = np.arange(n)[:, None, None]
+        return score[e, slot[:, :, None], slot[:, None, :]]
 
     def _legs(self, row: np.ndarray, x: np.ndarray, a: np.ndarray, b: np.ndarray,
-              duty: _Duties, offset: np.ndarray, trace: np.ndarray, since: np.ndarray,
+              duty: _Duties, offset: np.ndarray, trace: tuple[np.ndarray, np.ndarray],
+              since: np.ndarray,
               depth: int) -> np.ndarray:
         """Breaks of the leg ``(a, b)`` from leader states ``x`` ``offset`` samples on (the
-        leader's positions since now in ``trace``, ``since`` samples since a recharge),
+        leader's positions since now and the atoms' robustness there in ``trace``,
+        ``since`` samples since a recharge),
         plus the fewest over ``depth - 1`` more legs, each to a candidate duty, and at the
         end the deadlines no flight can meet (:meth:`_out_of_reach`), ``(N,)``."""
         leg = self._fly(x, row, a, b, offset)
         score, served = self._check(leg, row, duty, offset)
-        trace = _join(trace, offset, leg.positions)
-        score += self.mission.window_violations(self._envs[row], trace, offset + leg.length,
-                                                skip=offset)
+        envs = self._envs[row]
+        trace = (_join(trace[0], offset, leg.positions),
+                 _join(trace[1], offset, self.mission.atom_margins(envs, leg.positions)))
+        score += SPEC_WEIGHT * self.mission.windows.violations_ahead(
+            envs, trace[1], trace[0], offset + leg.length, skip=offset)
         h = offset + leg.length
         after = duty.after(np.arange(len(row)), leg.length, served)
         since = self._recharged(row, leg, since)
@@ -108,7 +124,8 @@ class TargetShield:
             rows = np.repeat(np.arange(len(row)), c)
             nxt = self._candidates[row].reshape(-1)
             more = self._legs(row[rows], leg.arrival[rows], nxt, nxt, after.take(rows),
-                              h[rows], trace[rows], since[rows], depth - 1)
+                              h[rows], (trace[0][rows], trace[1][rows]), since[rows],
+                              depth - 1)
             return score + more.reshape(len(row), c).min(axis=1)
         return score + self._out_of_reach(row, leg.arrival, after, h, since)
 
@@ -133,6 +150,10 @@ class TargetShield:
                                                           None, :2]], axis=1)
         recharge = mission.scenario.recharge_period - since
         due = np.concatenate([due, np.where(has_station, recharge, _NEVER)[:, None]], axis=1)
+        # the most urgent few: a subset that cannot be met already proves it
+        urgent = np.argsort(due, axis=1, kind="stable")[:, :TOUR_DUTIES]
+        due = np.take_along_axis(due, urgent, axis=1)
+        spots = np.take_along_axis(spots, urgent[..., None], axis=1)
         first = self._samples(np.linalg.norm(spots - x[:, None, :2], axis=2))  # (N, D)
         between = self._samples(np.linalg.norm(spots[:, :, None] - spots[:, None], axis=3))
         return (~_tour_exists(first, between, due)).astype(float)

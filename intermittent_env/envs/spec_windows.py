@@ -152,6 +152,15 @@ class SpecWindows:
                 self.span = span
         return i
 
+    def _truth(self, margins: np.ndarray) -> np.ndarray:
+        """Atoms' robustness as their Boolean values, ``+1`` true, ``-1`` false (``>= 0``
+        is true, ``> 0`` for strict atoms): the windows then follow the Boolean semantics
+        exactly, an atom on its boundary included (a robustness of exactly 0 decides
+        nothing, and ``!in(y0, E)`` on E's face is false), so their verdicts agree with
+        the monitor's ``spec_weak``."""
+        true = np.where(self.atoms.strict, margins > 0, margins >= 0)
+        return np.where(true, 1.0, -1.0)
+
     def has_rest(self, envs: np.ndarray | None = None) -> np.ndarray:
         """Whether each env's formula has conjuncts that are not bounded invariants."""
         return self._has_rest[self._spec[slice(None) if envs is None else envs]]
@@ -173,6 +182,7 @@ class SpecWindows:
         idx = slice(None) if envs is None else envs
         if margins is None:
             margins = self.atoms({"y0": y0})
+        margins = self._truth(margins)
         histories = []
         for history, new in ((self._margins, margins), (self._positions, y0)):
             h = history[idx]
@@ -204,6 +214,7 @@ class SpecWindows:
         ``skip[r] + 1 .. length[r]`` (``skip``: default 0), ``(n,)``.
         Nothing is fed: the windows stay as they are (the spec shield's look-ahead)."""
         n, h = margins.shape[:2]
+        margins = self._truth(margins)
         skip = np.zeros(n, dtype=np.int64) if skip is None else skip
         span = self.span
         full_margins = np.concatenate([self._margins[envs], margins], axis=1)

@@ -148,7 +148,7 @@ class Scenario:
     episode_steps: int = 200
     substeps: int = 10
     max_speed: float = 50.0
-    service_altitude: float = 2.0
+    service_altitude: float = 1.5
     recharge_period: int = 6
     description: str = field(default="", compare=False)
 

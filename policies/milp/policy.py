@@ -73,7 +73,8 @@ class MILPPolicy(Policy):
 
     def predict(self, observation: np.ndarray, state: Any = None,
                 episode_start: np.ndarray | None = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+                deterministic: bool = True,
+                action_masks: np.ndarray | None = None) -> tuple[np.ndarray, Any]:
         obs = np.asarray(observation)
         batched = obs.ndim > 1
         if batched and obs.shape[0] != 1:
@@ -83,5 +84,5 @@ class MILPPolicy(Policy):
         action = np.clip(self.expert.act() / self.bound, -1, 1).astype(np.float32)
         return (action[None] if batched else action), state
 
-    def act(self, observation: np.ndarray) -> np.ndarray:
+    def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> np.ndarray:
         return self.predict(observation)[0]
