@@ -2,6 +2,7 @@
 actions), measured in the same run.
 
     python benchmarks/bench_envs.py [--steps 5000] [--num-envs 1024] [--vec-steps 200]
+                                    [--shield-steps 30]
 
 Single envs: random actions, drawn before the timed loop for every env alike (the figure is
 the env's, not the action space's sampling); resets are counted inside the timed loop.
@@ -54,9 +55,9 @@ def parallel_steps_per_second(make, steps: int) -> float:
 
 
 def vector_env_steps_per_second(env_id: str, num_envs: int, steps: int,
-                                action_type: str) -> float:
+                                action_type: str, shield: bool = False) -> float:
     env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
-                       action_type=action_type)
+                       action_type=action_type, shield=shield)
     env.reset(seed=0)
     env.action_space.seed(0)
     actions = [env.action_space.sample() for _ in range(min(steps, 50))]
@@ -71,6 +72,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=5000, help="steps of each single env")
     ap.add_argument("--num-envs", type=int, default=1024, help="envs of the vector env")
     ap.add_argument("--vec-steps", type=int, default=200, help="steps of the vector env")
+    ap.add_argument("--shield-steps", type=int, default=30,
+                    help="steps of the 16 shielded envs (random pairs: most choose each step)")
     ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds; best is kept")
     args = ap.parse_args()
     from mpe2 import simple_spread_v4
@@ -95,6 +98,10 @@ def main() -> None:
             "IntermittentMAS-Random-v0", E, V, "input"),
         f"native vector, {E} envs, random, target": lambda: vector_env_steps_per_second(
             "IntermittentMAS-Random-v0", E, V, "target"),
+        "native vector, 16 envs, paper-1, target + shield": lambda: vector_env_steps_per_second(
+            "IntermittentMAS-v0", 16, args.shield_steps, "target", shield=True),
+        "native vector, 16 envs, random, target + shield": lambda: vector_env_steps_per_second(
+            "IntermittentMAS-Random-v0", 16, args.shield_steps, "target", shield=True),
     }
     best = dict.fromkeys(cases, 0.0)
     for _ in range(args.repeats):  # interleaved, so load changes hit every case alike

@@ -63,6 +63,7 @@ class EarliestDeadlineFirst(Policy):
         return max(1, int(np.ceil(distance / self.hop)))
 
     def act(self, obs: np.ndarray, action_mask: np.ndarray | None = None) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float64)  # the same arithmetic for float32 inputs
         if obs[PLAN] > 0:  # mid-flight: the action is ignored; repeat the target
             a = int(np.argmax(obs[PLAN + 1:PLAN + 1 + N_TARGETS]))
             return np.array([a, a])
@@ -71,7 +72,8 @@ class EarliestDeadlineFirst(Policy):
         # station actions follow the stations' region slots (the first slots, by name)
         stations = r[(r[:, R_PRESENT] > 0) & (r[:, R_STATION] > 0),
                      _CENTRE_XY][:MAX_STATIONS] * LENGTH_SCALE
-        since = obs[OBS_SINCE_RECHARGE] * self.recharge_period
+        # whole samples: float32 observations round 1/6 * 6 above 1 (and float64 below)
+        since = round(float(obs[OBS_SINCE_RECHARGE]) * self.recharge_period)
         urgency = np.full(MAX_FOLLOWERS, np.inf)
         for i in range(MAX_FOLLOWERS):
             present, locked = f[i, F_PRESENT] > 0, f[i, F_LOCKOUT] > 0

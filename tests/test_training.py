@@ -41,7 +41,7 @@ def test_zoo_configs_load():
     # shipped as package data: the default path resolves through the package, from any folder
     assert default_config("ppo").is_file()
     assert default_config("ppo") == Path(training.__file__).parent / "configs" / "ppo.yaml"
-    for algo in ("ppo", "sac", "td3"):
+    for algo in ("ppo", "maskable-ppo", "sac", "td3"):
         config = load_config(default_config(algo), algo, "IntermittentMAS-v0")
         assert config.algo == algo and "action_type" in config.env_kwargs
         assert config.normalize == {"norm_obs": True, "norm_reward": False}
@@ -110,3 +110,42 @@ def test_train_through_the_native_vec_env_with_vecnormalize(tmp_path):
     assert evaluations["ep_lengths"].tolist() == [[200], [200]]
     assert "vec: native" in (tmp_path / "native" / "config.yaml").read_text()
     assert (tmp_path / "native" / "vecnormalize.pkl").exists()
+
+
+def test_maskable_ppo_trains_on_the_shield_and_evaluates_with_its_masks(tmp_path):
+    """``--algo maskable-ppo``: sb3-contrib's MaskablePPO through the native vector env's
+    ``action_masks``; ``evaluate`` runs the model on a shielded env with the masks."""
+    import numpy as np
+
+    from training.evaluate import EpisodeTask, evaluate_episode
+
+    config = TrainConfig(
+        algo="maskable-ppo", env_id="IntermittentMAS-v0", n_envs=4,
+        normalize={"norm_obs": True, "norm_reward": False},
+        env_kwargs={"action_type": "target", "shield": True}, eval_freq=256,
+        eval_episodes=1, checkpoint_freq=256,
+        hyperparams={"n_steps": 64, "batch_size": 128, "n_epochs": 2})
+    out = tmp_path / "masked"
+    result = train(config, 512, seed=0, out=out, progress_bar=False)
+    assert result["timesteps"] == 512 and result["episodes"] == 1
+    assert "vec: native" in (out / "config.yaml").read_text()
+    record = evaluate_episode(EpisodeTask(f"maskable-ppo:{out / 'model.zip'}",
+                                          "IntermittentMAS-v0", "paper-1", (), seed=1000,
+                                          max_steps=20))
+    assert record["metrics"]["steps"] == 20
+    # the policy never picks a masked first target (the forward applies the masks)
+    from training.policy_registry import make_policy
+
+    policy = make_policy(f"maskable-ppo:{out / 'model.zip'}")
+    assert policy.shield and policy.action_type == "target"
+    env = gym.make("IntermittentMAS-v0", action_type="target", shield=True)
+    obs, info = env.reset(seed=5)
+    for _ in range(20):
+        mask = info["action_mask"]
+        action, _ = policy.predict(obs, action_masks=mask)
+        assert mask[action[0]] and mask[12 + action[1]]
+        obs, _, _, _, info = env.step(action)
+    with pytest.raises(ValueError, match="shield: true"):
+        TrainConfig(algo="maskable-ppo", env_id="IntermittentMAS-v0",
+                    env_kwargs={"action_type": "target"})
+    np.testing.assert_array_equal(info["action_mask"], env.unwrapped.action_masks())

@@ -88,13 +88,23 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
 
     ``services``, ``service_count``, ``e1``, ``e2`` (per follower), ``dwell_slack``,
     ``lockout_left``, ``spec_weak``, ``spec_strong``, ``spec_robustness``,
-    ``reward_terms``, ``cost``, ``is_success`` and more (see ``Mission.info``).
+    ``reward_terms``, ``cost``, ``is_success`` and more (see ``Mission.info``). With
+    ``shield=True`` also ``action_mask`` (as :meth:`action_masks`), ``shield_empty`` (no
+    pair keeps every guarantee) and ``shield_replaced`` (the pair chosen was unsafe and a
+    safe one was flown).
+
+    ## Spec shield
+
+    ``shield=True`` (``target`` actions): :meth:`action_masks` gives the pairs that keep the
+    dwell guarantees and ``phi_p``'s invariants over a look-ahead of the planned flights
+    (sb3-contrib's ``MaskablePPO`` convention, ``(24,)``: ``a``'s flags then ``b``'s), and
+    an unsafe pair is replaced by a safe one (docs/design.md 3.13).
 
     ## Arguments
 
     ``gym.make("IntermittentMAS-v0", scenario="paper-1", action_type="input",
     disturbance="uniform", reward_weights=None, start_shift=0.0, disturbance_scale=1.0,
-    render_mode=None)``: ``scenario`` is a preset name, a YAML/JSON path, a ``Scenario`` or
+    render_mode=None, shield=False)``: ``scenario`` is a preset name, a YAML/JSON path, a ``Scenario`` or
     ``"random"``; ``disturbance`` is ``"uniform"``, ``"worst-case"`` or ``"zero"``.
 
     ## Version History

@@ -1,24 +1,27 @@
-"""The spec shield of ``target`` actions: which pairs ``(a, b)`` keep every guarantee.
+"""The spec shield of ``target`` actions: how many guarantees each pair ``(a, b)`` breaks.
 
-A pair is **unsafe** when flying it (the leg to ``a``, as the target loop will fly it)
-breaks a guarantee, or when it leaves no target ``a'`` whose own flight ``(a', a')`` then
-breaks none: a one-step look-ahead (docs/design.md 3.13). It is not a proof of recursive
-feasibility: a safe pair may still lead, two legs on, to a state where no pair is safe
-(several deadlines due together); the info then says so (``shield_empty``). The guarantees are
+A pair's score (docs/design.md 3.13) counts what flying it (the leg to ``a``, as the
+target loop will plan and fly it) breaks, plus the least that one more leg ``(a', a')``,
+to any distinct target, then breaks, plus 1 when no tour can then meet the four most
+urgent duties. The guarantees are
 
-- **max dwell** (Theorem 1): no follower goes more than ``n_i`` samples without a service;
-- **min dwell** (Theorem 2): no service inside a follower's ``m_i`` lockout, incidental
-  passes within ``eta`` of an estimate included;
-- **the invariants of** ``phi_p`` (``G psi`` and ``!F chi`` with bounded bodies, e.g. the
-  recharge window and the regions ``D`` and ``E``): no window closes violated during the
-  flight, by the same batched windows that :class:`~.spec_windows.SpecWindows` reports.
+- **max dwell** (Theorem 1): each sample a follower goes past ``n_i`` without a service;
+- **min dwell** (Theorem 2): each service inside a follower's ``m_i`` lockout, passes
+  within ``eta`` of an estimate included;
+- **the invariants of** ``phi_p`` (``G psi`` and ``!F chi`` with bounded bodies: the
+  recharge window, the regions ``D`` and ``E``): each window closing violated, by the
+  same batched windows that :class:`~.spec_windows.SpecWindows` reports, weighted
+  :data:`SPEC_WEIGHT` (``phi_p`` before deadlines, as the expert's fallback).
 
 It uses only what the leader knows: its own (deterministic) dynamics, the estimates as law
 (6) moves them, the dwell counters, the lockouts and which followers are in the feedback
 region. Being within ``eta`` of an estimate counts as a service (Theorem 1 keeps the robot
-within ``R`` of it when the deadlines hold); a follower serviced during the flight is
-treated as locked out for the rest of the look-ahead (its new ``m_i`` depends on where the
-robot really is). Conjuncts of ``phi_p`` that are not bounded invariants are not shielded.
+within ``R`` of it while the deadlines hold); a follower serviced during the look-ahead is
+locked for an upper bound of its new ``m_i`` (it depends on where the robot really is).
+The mission keeps the pairs of least score. It is a look-ahead, not a proof of recursive
+feasibility: an allowed pair may lead, two legs on, to a state where every pair breaks
+something (several deadlines due together). Conjuncts of ``phi_p`` that are not bounded
+invariants are not shielded.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ _NEVER = np.iinfo(np.int64).max // 4  # "no service in this leg" / "locked for g
 # does (it extends deadlines by the fewest samples, docs/design.md 3.10).
 SPEC_WEIGHT = 1000.0
 DEPTH = 2  # legs the shield looks at
+REACH_SPEEDS = 5  # speeds (0 to max_speed) of the leg reach tables
 TOUR_DUTIES = 4  # the most urgent duties the tour estimate orders (Held-Karp: 2^4 subsets)
 
 
@@ -51,7 +55,8 @@ def component_masks(pairs: np.ndarray) -> np.ndarray:
 
 
 class TargetShield:
-    """Safe ``target`` pairs of a :class:`~.mission.Mission`'s envs at the current sample."""
+    """Scores ``target`` pairs of a :class:`~.mission.Mission`'s envs at the current sample
+    (:meth:`breaks`); ``depth`` legs are flown in the look-ahead, the pair's own first."""
 
     def __init__(self, mission: Mission, depth: int = DEPTH):
         if depth < 1:
@@ -60,7 +65,12 @@ class TargetShield:
         self.depth = depth  # legs looked at: the pair's own and depth - 1 more
         self.horizon = mission.actions.interceptor.horizon
         self.ahead = self.horizon * (depth + 1)  # samples of predicted targets
-        self.reach = _leg_reach(mission.actions.interceptor, mission.scenario.service_altitude)
+        # the farthest a leg reaches in 1..H samples, by the speed it starts at
+        top = mission.scenario.max_speed
+        self.reach_speeds = np.linspace(0.0, top, REACH_SPEEDS)
+        self.reach = np.stack([_leg_reach(mission.actions.interceptor,
+                                          mission.scenario.service_altitude, v)
+                               for v in self.reach_speeds])
 
     def breaks(self, envs: np.ndarray) -> np.ndarray:
         """``(len(envs), 12, 12)``: the guarantees pair ``(a, b)`` breaks in each env, its
@@ -102,13 +112,12 @@ class TargetShield:
 
     def _legs(self, row: np.ndarray, x: np.ndarray, a: np.ndarray, b: np.ndarray,
               duty: _Duties, offset: np.ndarray, trace: tuple[np.ndarray, np.ndarray],
-              since: np.ndarray,
-              depth: int) -> np.ndarray:
+              since: np.ndarray, depth: int) -> np.ndarray:
         """Breaks of the leg ``(a, b)`` from leader states ``x`` ``offset`` samples on (the
         leader's positions since now and the atoms' robustness there in ``trace``,
-        ``since`` samples since a recharge),
-        plus the fewest over ``depth - 1`` more legs, each to a candidate duty, and at the
-        end the deadlines no flight can meet (:meth:`_out_of_reach`), ``(N,)``."""
+        ``since`` samples since a recharge), plus the fewest over ``depth - 1`` more legs,
+        each to a distinct target, and at the end whether a tour can still meet the most
+        urgent duties (:meth:`_out_of_reach`), ``(N,)``."""
         leg = self._fly(x, row, a, b, offset)
         score, served = self._check(leg, row, duty, offset)
         envs = self._envs[row]
@@ -133,8 +142,8 @@ class TargetShield:
                       offset: np.ndarray, since: np.ndarray) -> np.ndarray:
         """1 where no tour from ``x`` meets every deadline, else 0, ``(N,)``: the duties are
         the followers that bind and the recharge (at the nearest station), each leg takes
-        the fewest samples a planned leg needs for its distance (:attr:`reach`), and
-        lockouts are ignored. An estimate, not a proof: a leg from a standstill or turning
+        the fewest samples a planned leg needs for its distance (:attr:`reach`: the first
+        from the leader's speed, the others at full speed), and lockouts are ignored. An estimate, not a proof: a leg from a standstill or turning
         back takes longer, and a tour the estimate finds may not exist."""
         mission, W = self.mission, self.mission.sim.Q
         at = np.minimum(offset, self.ahead - 1)
@@ -154,17 +163,23 @@ class TargetShield:
         urgent = np.argsort(due, axis=1, kind="stable")[:, :TOUR_DUTIES]
         due = np.take_along_axis(due, urgent, axis=1)
         spots = np.take_along_axis(spots, urgent[..., None], axis=1)
-        first = self._samples(np.linalg.norm(spots - x[:, None, :2], axis=2))  # (N, D)
-        between = self._samples(np.linalg.norm(spots[:, :, None] - spots[:, None], axis=3))
+        # the first leg from the speed the leader has, the others flown through at full speed
+        speed = np.hypot(x[:, 3], x[:, 4])
+        k = np.clip(np.searchsorted(self.reach_speeds, speed, side="right") - 1, 0, None)
+        first = self._samples(np.linalg.norm(spots - x[:, None, :2], axis=2), k[:, None])
+        between = self._samples(np.linalg.norm(spots[:, :, None] - spots[:, None], axis=3),
+                                len(self.reach_speeds) - 1)
         return (~_tour_exists(first, between, due)).astype(float)
 
-    def _samples(self, distance: np.ndarray) -> np.ndarray:
-        """The fewest samples a leg needs to cover ``distance`` (m): ``h`` with
-        ``reach[h - 1] >= distance``, and past the longest leg, more legs of it."""
-        reach = self.reach
-        h = np.searchsorted(reach, distance, side="left") + 1.0
-        longer = distance > reach[-1]
-        return np.where(longer, len(reach) * np.ceil(distance / reach[-1]), h)
+    def _samples(self, distance: np.ndarray, speed: np.ndarray | int) -> np.ndarray:
+        """The fewest samples a leg starting at speed row ``speed`` of :attr:`reach` needs
+        to cover ``distance`` (m): ``h`` with ``reach[speed, h - 1] >= distance``, and past
+        its longest leg, more legs of the full-speed longest."""
+        reach = self.reach[speed]  # (..., H)
+        h = (reach < distance[..., None]).sum(axis=-1) + 1.0
+        longest = self.reach[-1, -1]
+        H = self.reach.shape[1]
+        return np.where(distance > reach[..., -1], H * np.ceil(distance / longest), h)
 
     def _recharged(self, row: np.ndarray, leg: _Leg, since: np.ndarray) -> np.ndarray:
         """Samples since a recharge after the flown part of ``leg``, from ``since``: 0 at
@@ -348,12 +363,12 @@ def _tour_exists(first: np.ndarray, between: np.ndarray, due: np.ndarray) -> np.
     return done | (full == 0)
 
 
-def _leg_reach(interceptor, altitude: float) -> np.ndarray:
+def _leg_reach(interceptor, altitude: float, speed: float) -> np.ndarray:
     """The farthest point (m) a planned leg reaches in ``1..horizon`` samples, flying in
-    at ``max_speed`` towards it and passing it heading on (the target loop's fastest)."""
+    at ``speed`` (m/s) towards it and passing it heading on."""
     d = np.linspace(1.0, 400.0, 400)
     x0 = np.zeros((len(d), 8))
-    x0[:, 2], x0[:, 3] = altitude, interceptor.max_speed
+    x0[:, 2], x0[:, 3] = altitude, speed
     a = np.zeros((len(d), 3))
     a[:, 0], a[:, 2] = d, altitude
     b = a.copy()

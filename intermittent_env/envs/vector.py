@@ -77,7 +77,9 @@ class IntermittentMASVectorEnv(VectorEnv):
     The single env's info keys, each an array with a leading env axis and a ``_key`` mask
     (every env reports every key at every step); per-follower entries are ``(num_envs,
     Q)``, padded to ``(num_envs, 6)`` when scenarios vary (``follower_mask`` tells which
-    slots hold a follower).
+    slots hold a follower). With ``shield=True``, :meth:`action_masks` gives every env's
+    spec-shield mask ``(num_envs, 24)`` (sb3-contrib's convention), also in
+    ``infos["action_mask"]``.
 
     ## Arguments
 
@@ -85,7 +87,7 @@ class IntermittentMASVectorEnv(VectorEnv):
     **kwargs)`` or ``IntermittentMASVectorEnv(num_envs, scenario="paper-1",
     action_type="input", disturbance="uniform", reward_weights=None, start_shift=0.0,
     disturbance_scale=1.0, max_episode_steps=None, autoreset_mode="next_step",
-    render_mode=None)``; ``render_mode="rgb_array"`` draws env 0.
+    render_mode=None, shield=False)``; ``render_mode="rgb_array"`` draws env 0.
 
     ## Version History
 
