@@ -143,8 +143,9 @@ class TargetShield:
         """1 where no tour from ``x`` meets every deadline, else 0, ``(N,)``: the duties are
         the followers that bind and the recharge (at the nearest station), each leg takes
         the fewest samples a planned leg needs for its distance (:attr:`reach`: the first
-        from the leader's speed, the others at full speed), and lockouts are ignored. An estimate, not a proof: a leg from a standstill or turning
-        back takes longer, and a tour the estimate finds may not exist."""
+        from the leader's speed, the others at full speed), and lockouts are ignored. An
+        estimate, not a proof: a leg turning back takes longer, and a tour the estimate
+        finds may not exist."""
         mission, W = self.mission, self.mission.sim.Q
         at = np.minimum(offset, self.ahead - 1)
         points = self._table[at, row]  # (N, 12, 3): the targets then
