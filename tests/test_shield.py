@@ -194,3 +194,11 @@ def test_heuristic_acts_alike_on_float32_and_float64_observations():
         obs, _, terminated, truncated, _ = env.step(action)
         if terminated or truncated:
             break
+
+
+def test_rollout_runs_the_shielded_baselines(tmp_path):
+    from training.rollout import rollout
+
+    for name in ("heuristic+shield", "random+shield"):
+        result = rollout("IntermittentMAS-v0", name, 3, tmp_path / name)
+        assert result.steps > 0 and (tmp_path / name / "rollout.json").exists()

@@ -22,7 +22,7 @@ __all__ = ["EXPERT", "BASELINES", "LEARNED", "SPEC_HELP", "split_spec", "make_po
 
 EXPERT = "milp"
 BASELINES = ("heuristic", "random", "heuristic+shield", "random+shield")
-LEARNED = ALGOS  # ppo, sac, td3: ALGO:PATH
+LEARNED = ALGOS  # ppo, maskable-ppo, sac, td3: ALGO:PATH
 SPEC_HELP = f"{EXPERT}, {', '.join(BASELINES)} or {'|'.join(LEARNED)}:PATH"
 
 

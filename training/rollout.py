@@ -42,7 +42,8 @@ def rollout(env_id: str, policy_name: str, seed: int, out: Path,
     if policy_name not in BASELINES:
         raise ValueError(f"unknown policy {policy_name!r}; choose from {sorted(BASELINES)}")
     policy = make_policy(policy_name, seed=seed)
-    env = gym.make(env_id, action_type=policy.action_type, disturbance=disturbance)
+    env = gym.make(env_id, action_type=policy.action_type, disturbance=disturbance,
+                   shield=policy.shield)
     ep = run_episode(policy, env, seed)
     steps = ep.steps
     result = RolloutResult(
