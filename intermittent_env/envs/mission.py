@@ -161,11 +161,9 @@ class Mission:
             self._pairs = np.ones((E, N_TARGETS, N_TARGETS), dtype=bool)
             self.shield_empty = np.zeros(E, dtype=bool)
             self.shield_replaced = np.zeros(E, dtype=bool)
-        else:
-            self.shield_replaced[idx] = False
-        if envs is None:
             self.last_events = events
         else:
+            self.shield_replaced[idx] = False
             self.last_events = SampleEvents(**{
                 f.name: _replace_rows(getattr(self.last_events, f.name), envs,
                                       getattr(events, f.name))
@@ -177,9 +175,9 @@ class Mission:
     def atom_margins(self, envs: np.ndarray, y0: np.ndarray) -> np.ndarray:
         """Every monitored atom's robustness at leader positions ``y0`` ``(n, ..., 3)``,
         env ``envs[r]``'s regions for row ``r``, ``(n, ..., n_atoms)``."""
-        if not np.all(np.isfinite(y0)):
-            raise ValueError("sample values of 'y0' must be finite")
         if self.varied:  # every atom is in(y0, box), each env its own boxes
+            if not np.all(np.isfinite(y0)):  # as the atom table checks (the other branch)
+                raise ValueError("sample values of 'y0' must be finite")
             lo, hi = self._atom_boxes[:, envs]  # (n, n_atoms, 3)
             extra = (slice(None),) + (None,) * (y0.ndim - 2)
             p = y0[..., None, :]
@@ -235,7 +233,6 @@ class Mission:
         zeros), one per env fed."""
         idx = slice(None) if envs is None else envs
         y0 = self.sim.leader_pos[idx]
-        p = y0[:, None, :]
         # every atom once: monitor and windows
         margins = self.atom_margins(np.arange(self.n_envs)[idx], y0)
         rest = self.windows.has_rest(envs) if self.varied else bool(self.windows.rest)
@@ -246,10 +243,16 @@ class Mission:
             penalty = np.minimum(self.monitor.weak_robustness[idx], 0.0)
             change = np.where(rest, penalty - self._spec_penalty[idx], 0.0)
             self._spec_penalty[idx] = np.where(rest, penalty, self._spec_penalty[idx])
-        lo, hi = self._station_boxes if not self.varied else self._station_boxes[:, idx]
-        charged = ((p >= lo) & (p <= hi)).all(axis=2).any(axis=1)
+        charged = self.at_station(np.arange(self.n_envs)[idx], y0)
         self.since_recharge[idx] = np.where(charged, 0, self.since_recharge[idx] + 1)
         return violations, change
+
+    def at_station(self, envs: np.ndarray, y0: np.ndarray) -> np.ndarray:
+        """Whether leader position ``y0[r]`` ``(n, 3)`` is inside one of env ``envs[r]``'s
+        station boxes (a recharge), ``(n,)``."""
+        lo, hi = self._station_boxes[:, envs] if self.varied else self._station_boxes[:, None]
+        p = y0[:, None, :]
+        return ((p >= lo) & (p <= hi)).all(axis=2).any(axis=1)
 
     def step(self, leader_actions: np.ndarray, follower_u: np.ndarray | None = None) -> StepResult:
         """Advance by one sample. ``leader_actions`` are validated actions, one per env."""

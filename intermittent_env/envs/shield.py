@@ -185,15 +185,9 @@ class TargetShield:
     def _recharged(self, row: np.ndarray, leg: _Leg, since: np.ndarray) -> np.ndarray:
         """Samples since a recharge after the flown part of ``leg``, from ``since``: 0 at
         a sample inside a station's box."""
-        lo, hi = self.mission._station_boxes
-        if lo.ndim == 3:  # per env
-            envs = self._envs[row]
-            lo, hi = lo[envs], hi[envs]
-        else:
-            lo, hi = lo[None], hi[None]
+        envs = self._envs[row]
         for s in range(leg.positions.shape[1]):
-            p = leg.positions[:, s, None, :]
-            charged = ((p >= lo) & (p <= hi)).all(axis=2).any(axis=1)
+            charged = self.mission.at_station(envs, leg.positions[:, s])
             since = np.where(s < leg.length, np.where(charged, 0, since + 1), since)
         return since
 
