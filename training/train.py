@@ -32,7 +32,7 @@ __all__ = ["TrainConfig", "load_config", "train", "default_vec", "ALGOS", "VEC_K
 ALGOS = ("ppo", "maskable-ppo", "sac", "td3")
 # the keys of a config entry that configure the run, not the SB3 algorithm
 TRAINING_KEYS = frozenset({"policy", "n_envs", "normalize", "env_kwargs", "eval_freq",
-                           "eval_episodes", "checkpoint_freq"})
+                           "eval_episodes", "checkpoint_freq", "lagrangian"})
 
 
 @dataclass(frozen=True)
@@ -48,6 +48,8 @@ class TrainConfig:
     eval_freq: int = 10_000
     eval_episodes: int = 10
     checkpoint_freq: int = 10_000
+    # a Lagrange multiplier on info["cost"] (training/lagrangian.py); {} = off
+    lagrangian: dict[str, Any] = field(default_factory=dict)
     hyperparams: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -59,6 +61,16 @@ class TrainConfig:
                                 and self.env_kwargs.get("action_type") == "target"):
             raise ValueError("maskable-ppo trains on the spec shield's masks: its env_kwargs "
                              "need shield: true and action_type: target")
+        if self.lagrangian:
+            self.lagrangian_config  # noqa: B018 - validates the settings
+
+    @property
+    def lagrangian_config(self):
+        """The multiplier's settings (:class:`training.lagrangian.LagrangianConfig`), or
+        ``None`` without ``lagrangian:``."""
+        from .lagrangian import LagrangianConfig
+
+        return LagrangianConfig.coerce(self.lagrangian or None)
 
     @property
     def masked(self) -> bool:
@@ -70,7 +82,7 @@ class TrainConfig:
                 "n_envs": self.n_envs, "normalize": self.normalize,
                 "env_kwargs": self.env_kwargs, "eval_freq": self.eval_freq,
                 "eval_episodes": self.eval_episodes, "checkpoint_freq": self.checkpoint_freq,
-                "hyperparams": self.hyperparams}
+                "lagrangian": self.lagrangian, "hyperparams": self.hyperparams}
 
 
 def load_config(path: str | os.PathLike, algo: str, env_id: str) -> TrainConfig:
@@ -160,6 +172,14 @@ def train(config: TrainConfig, timesteps: int, seed: int, out: str | os.PathLike
         config.to_dict() | {"timesteps": timesteps, "seed": seed, "vec": vec},
         sort_keys=False))
     env = _make_vec(config, config.n_envs, seed, vec)
+    lagrangian = config.lagrangian_config
+    if lagrangian is not None:  # below VecNormalize: the shaped reward is what it scales
+        from .lagrangian import LagrangeMultiplierCallback, LagrangianReward, load_multiplier
+
+        multiplier_path = out / "lagrangian.json"
+        shaping = LagrangianReward(env, load_multiplier(multiplier_path, lagrangian)
+                                   if resume else lagrangian.initial_multiplier)
+        env = shaping
     # the same wrapper chain as the training env (VecNormalize syncs through it)
     eval_env = _make_vec(config, 1, seed + 10_000, "native" if vec == "native" else "dummy")
     checkpoint = _latest_checkpoint(out / "checkpoints") if resume else None
@@ -187,6 +207,9 @@ def train(config: TrainConfig, timesteps: int, seed: int, out: str | os.PathLike
                      best_model_save_path=str(out / "eval"), log_path=str(out / "eval"),
                      deterministic=True, verbose=0),
     ])
+    if lagrangian is not None:
+        callbacks.callbacks.append(LagrangeMultiplierCallback(shaping, lagrangian,
+                                                              multiplier_path))
     if config.normalize:  # the evaluation env must see the training statistics
         callbacks.callbacks[1].eval_env.obs_rms = env.obs_rms  # type: ignore[attr-defined]
     remaining = max(0, timesteps - model.num_timesteps)
@@ -210,6 +233,8 @@ def train(config: TrainConfig, timesteps: int, seed: int, out: str | os.PathLike
               "std_reward": float(np.std(rewards)), "mean_length": float(np.mean(lengths)),
               "success_rate": float(np.mean(successes)) if successes else 0.0,
               "episodes": len(rewards)}
+    if lagrangian is not None:
+        result["lagrange_multiplier"] = shaping.multiplier
     atomic_write(out / "evaluation.json", json.dumps(result, indent=2))
     env.close()
     eval_env.close()
