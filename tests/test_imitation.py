@@ -1,5 +1,7 @@
 """Behavioural cloning: a cloned policy reproduces its demonstrator on held-out states."""
 
+import json
+
 import gymnasium as gym
 import numpy as np
 from stable_baselines3 import PPO
@@ -54,3 +56,22 @@ def test_imitate_records_the_expert_and_writes_a_model(tmp_path):
     assert demos.actions.shape == (4, 2) and set(demos.actions.ravel()) <= set(range(12))
     for name in ("model_bc.zip", "model.zip", "config.yaml"):
         assert (out / name).exists()
+
+
+def test_dagger_in_worker_processes_after_cloning_finishes(tmp_path):
+    """Cloning runs torch in this process before DAgger's rounds start their workers; forked
+    workers hung there in torch's OpenMP pool (the command never returned). Run in a child
+    process with a timeout, so a hang fails the test instead of the suite."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from training.cli import main; sys.exit(main(['imitate', "
+            "'--action-type', 'velocity', '--episodes', '1', '--max-steps', '3', '--epochs', "
+            f"'2', '--dagger-rounds', '1', '--dagger-episodes', '2', '--workers', '2', "
+            f"'--out', {str(tmp_path / 'dagger')!r}]))")
+    done = subprocess.run([sys.executable, "-c", code], timeout=300, capture_output=True,
+                          text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    summary = json.loads(done.stdout.strip().splitlines()[-1])
+    assert summary["samples"] == 3 + 2 * 3 and summary["failed"] == []
+    assert len(list((tmp_path / "dagger" / "dagger").glob("round_1_*/episode_*.npz"))) == 2

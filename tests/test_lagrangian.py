@@ -96,3 +96,14 @@ def test_maskable_ppo_trains_with_the_multiplier_and_resumes_from_it(tmp_path):
     resumed = train(config, 1024, seed=0, out=out, resume=True, progress_bar=False)
     assert resumed["timesteps"] == 1024  # nothing left to train: the saved multiplier stays
     assert resumed["lagrange_multiplier"] == saved["multiplier"]
+
+
+def test_the_shipped_lagrangian_config_loads():
+    from training.cli import default_config
+    from training.train import load_config
+
+    config = load_config(default_config("maskable-ppo-lagrangian"), "maskable-ppo",
+                         "IntermittentMAS-Random-v0")
+    assert config.lagrangian_config == LagrangianConfig(cost_limit=0.0, multiplier_lr=0.05,
+                                                        max_multiplier=20.0)
+    assert config.masked and config.env_kwargs["shield"]

@@ -10,6 +10,7 @@ naming its seed, never dropped.
 from __future__ import annotations
 
 import logging
+import multiprocessing
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
@@ -123,7 +124,10 @@ def _in_process(tasks: Sequence[Task], done: _Done) -> None:
 
 
 def _in_processes(tasks: Sequence[Task], workers: int, done: _Done) -> None:
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    # spawn, not fork: a forked child of a process that has run torch (cloning, before
+    # DAgger's rounds) hangs in the OpenMP thread pool it inherits
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
         running: dict[Future, tuple[Task, int]] = {pool.submit(_call, t): (t, 0) for t in tasks}
         while running:
             finished, _ = wait(running, return_when=FIRST_COMPLETED)
