@@ -144,3 +144,22 @@ def test_perturb_shifts_starts_and_scales_disturbance():
     for seed in range(50):  # the leader starts on D's edge: a shift never takes it out
         start = np.array(perturb(base, seed, shift=15.0).leader_start[:3])
         assert np.all(start >= D.lo) and np.all(start <= D.hi)
+
+
+def test_drawn_episodes_log_theorem_warnings_at_debug_level(caplog):
+    """Random scenarios with shifted starts often start with ``m_i > n_i`` (as the setting
+    asks): logged at DEBUG, not a warning per episode (they flooded training logs)."""
+    import logging
+    import warnings
+
+    import gymnasium as gym
+
+    env = gym.make("IntermittentMAS-Random-v0", start_shift=15.0)
+    with (caplog.at_level(logging.DEBUG, logger="intermittent_env.envs.episodes"),
+          warnings.catch_warnings()):
+        warnings.simplefilter("error", TheoremWarning)
+        for seed in range(140, 150):  # seed 145's start has m_1 = 8 > n_1 = 7
+            env.reset(seed=seed)
+    assert any("m = " in r.getMessage() for r in caplog.records)
+    with pytest.warns(TheoremWarning, match="m = "):  # a scenario built by hand still warns
+        dataclasses.replace(paper_scenario(1), followers=(Follower((1.05, 0, 0), 0.1, 0.04),))

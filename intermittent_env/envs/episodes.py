@@ -6,14 +6,18 @@ the same scenario and the same simulation seed in both.
 
 from __future__ import annotations
 
+import logging
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..mtl import Formula, parse
-from ..scenarios import Scenario, get_scenario, perturb, random_scenario
+from ..scenarios import Scenario, TheoremWarning, get_scenario, perturb, random_scenario
 from ..scenarios.generator import RANDOM_SPECS
+
+log = logging.getLogger(__name__)
 
 __all__ = ["EpisodeSource"]
 
@@ -61,8 +65,19 @@ class EpisodeSource:
         return tuple(parse(s) for s in RANDOM_SPECS) if self.random else (self.base.phi_p,)
 
     def draw(self, rng: np.random.Generator) -> tuple[Scenario, int]:
-        """The next episode's scenario and simulation seed, drawn from ``rng``."""
-        scenario = random_scenario(rng) if self.random else self.base
-        if self.start_shift > 0 or self.disturbance_scale != 1.0:
-            scenario = perturb(scenario, rng, self.start_shift, self.disturbance_scale)
+        """The next episode's scenario and simulation seed, drawn from ``rng``.
+
+        A drawn scenario whose start breaks an assumption of the theorems (a
+        :class:`TheoremWarning`: a shifted start can give ``m_i > n_i``, as the setting
+        asks) is logged at DEBUG level, not warned: training draws thousands."""
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", TheoremWarning)
+            scenario = random_scenario(rng) if self.random else self.base
+            if self.start_shift > 0 or self.disturbance_scale != 1.0:
+                scenario = perturb(scenario, rng, self.start_shift, self.disturbance_scale)
+        for w in caught:
+            if issubclass(w.category, TheoremWarning):
+                log.debug("%s", w.message)
+            else:  # anything else is the caller's to see
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         return scenario, int(rng.integers(2**63))
