@@ -47,5 +47,21 @@ def test_evaluate_writes_tables_and_figures(tmp_path):
     assert [e["seed"] for e in results["per_episode"]["random"]] == [1000, 1001]
     assert (out / "results.csv").read_text().startswith("policy,")
     assert "| heuristic |" in (out / "results.md").read_text()
+    assert (out / "results.md").read_text().startswith(
+        "IntermittentMAS-v0 (paper-1), 2 episodes from seed 1000")
     for name in ("metrics.png", "trajectory_heuristic.png", "trajectory_random.png"):
         assert (out / name).stat().st_size > 1000
+
+
+def test_evaluate_names_the_setting_it_ran(tmp_path):
+    """Random scenarios have no preset (the unused --scenario is not printed); settings
+    away from their defaults are."""
+    from training.evaluate import evaluate
+
+    evaluate(["heuristic"], "IntermittentMAS-Random-v0", "paper-1", 1, 7, tmp_path,
+             {"start_shift": 15.0, "disturbance_scale": 1.0}, max_steps=3)
+    assert (tmp_path / "results.md").read_text().startswith(
+        "IntermittentMAS-Random-v0 (start_shift 15), 1 episodes from seed 7")
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["scenario"] is None and results["env"] == "IntermittentMAS-Random-v0"
+    assert results["env_kwargs"] == {"start_shift": 15.0, "disturbance_scale": 1.0}

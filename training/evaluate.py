@@ -210,11 +210,25 @@ def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, see
             trails[spec] = done[0]
     failed = [{"policy": f.key.rpartition("/")[0], "seed": f.seed, "error": f.error}
               for f in failures]
-    _write(rows, per_episode, trails, out, env_id, scenario, seed, episodes, failed)
+    random = env_id.endswith("Random-v0")
+    where = {"env": env_id, "scenario": None if random else scenario,
+             "env_kwargs": dict(env_kwargs or {}),
+             "setting": _setting(env_id, None if random else scenario, env_kwargs)}
+    _write(rows, per_episode, trails, out, where, seed, episodes, failed)
     return rows
 
 
-def _write(rows, per_episode, trails, out: Path, env_id, scenario, seed, episodes,
+def _setting(env_id: str, scenario: str | None, env_kwargs: dict | None) -> str:
+    """What the episodes ran on, for the tables: the env id, its scenario (``None`` for
+    random scenarios) and the env settings that differ from the defaults."""
+    parts = [] if scenario is None else [scenario]
+    defaults = {"start_shift": 0.0, "disturbance_scale": 1.0}
+    parts += [f"{k} {v:g}" if isinstance(v, float) else f"{k} {v}"
+              for k, v in sorted((env_kwargs or {}).items()) if defaults.get(k) != v]
+    return f"{env_id} ({', '.join(parts)})" if parts else env_id
+
+
+def _write(rows, per_episode, trails, out: Path, where: dict, seed, episodes,
            failed: list[dict]) -> None:
     import matplotlib
 
@@ -227,8 +241,8 @@ def _write(rows, per_episode, trails, out: Path, env_id, scenario, seed, episode
         writer.writeheader()
         writer.writerows(rows)
     atomic_write(out / "results.json", json.dumps(
-        {"env": env_id, "scenario": scenario, "seed": seed, "episodes": episodes,
-         "results": rows, "per_episode": per_episode, "failed": failed}, indent=2))
+        where | {"seed": seed, "episodes": episodes, "results": rows,
+                 "per_episode": per_episode, "failed": failed}, indent=2))
     header = ("| policy | success | spec | dwell viol./ep | max e1 | steps | effort L1 "
               "| latency ms (median / p95) |")
     lines = [header, "|" + "---|" * 8]
@@ -242,7 +256,7 @@ def _write(rows, per_episode, trails, out: Path, env_id, scenario, seed, episode
         lines += ["", "Failed episodes (each run twice, then given up; not in the rows above):"]
         lines += [f"- {f['policy']} seed {f['seed']}: {f['error']}" for f in failed]
     atomic_write(out / "results.md",
-                 f"{env_id} ({scenario}), {episodes} episodes from seed {seed}\n\n"
+                 f"{where['setting']}, {episodes} episodes from seed {seed}\n\n"
                  + "\n".join(lines) + "\n")
     metrics = ["success_rate", "spec_satisfaction_rate", "dwell_violations_per_episode",
                "latency_median_ms"]
@@ -261,7 +275,7 @@ def _write(rows, per_episode, trails, out: Path, env_id, scenario, seed, episode
         fig, ax = plt.subplots(figsize=(6, 6))
         draw_top_view(ax, scenario_from_dict(record["scenario"]), np.array(trail["leader"]),
                       np.stack(trail["followers"], axis=1), np.array(trail["estimates"]),
-                      title=f"{name} on {env_id}")
+                      title=f"{name} on {where['env']}")
         safe = name.replace(":", "_").replace("/", "_")
         fig.savefig(out / f"trajectory_{safe}.png", dpi=100, bbox_inches="tight")
         plt.close(fig)
