@@ -79,11 +79,12 @@ def test_bad_lagrangian_settings_name_the_field():
 def test_maskable_ppo_trains_with_the_multiplier_and_resumes_from_it(tmp_path):
     """MaskablePPO on the shield's masks (read through the wrapper) with a multiplier: it is
     updated when the episodes end (each env's at its 200th sample, in the last rollout),
-    saved, reported, and a resumed run starts from it."""
+    saved, reported, and a resumed run starts from it. The evaluations run on the same
+    wrapper chain (VecNormalize syncs through it) with the multiplier at 0."""
     config = TrainConfig(
         algo="maskable-ppo", env_id="IntermittentMAS-v0", n_envs=4,
         normalize={"norm_obs": True, "norm_reward": True},
-        env_kwargs={"action_type": "target", "shield": True}, eval_freq=100_000,
+        env_kwargs={"action_type": "target", "shield": True}, eval_freq=512,
         eval_episodes=1, checkpoint_freq=1024,
         lagrangian={"cost_limit": 0.0, "multiplier_lr": 0.1},
         hyperparams={"n_steps": 64, "batch_size": 128, "n_epochs": 1})
@@ -93,6 +94,7 @@ def test_maskable_ppo_trains_with_the_multiplier_and_resumes_from_it(tmp_path):
     assert saved["num_timesteps"] == 1024 and saved["multiplier"] >= 0
     assert result["lagrange_multiplier"] == saved["multiplier"]
     assert "cost_limit: 0.0" in (out / "config.yaml").read_text()
+    assert (out / "eval" / "evaluations.npz").exists()
     resumed = train(config, 1024, seed=0, out=out, resume=True, progress_bar=False)
     assert resumed["timesteps"] == 1024  # nothing left to train: the saved multiplier stays
     assert resumed["lagrange_multiplier"] == saved["multiplier"]

@@ -180,8 +180,11 @@ def train(config: TrainConfig, timesteps: int, seed: int, out: str | os.PathLike
         shaping = LagrangianReward(env, load_multiplier(multiplier_path, lagrangian)
                                    if resume else lagrangian.initial_multiplier)
         env = shaping
-    # the same wrapper chain as the training env (VecNormalize syncs through it)
+    # the same wrapper chain as the training env (VecNormalize syncs through it); the
+    # evaluation's multiplier stays 0: it reports the env's own reward
     eval_env = _make_vec(config, 1, seed + 10_000, "native" if vec == "native" else "dummy")
+    if lagrangian is not None:
+        eval_env = LagrangianReward(eval_env, 0.0)
     checkpoint = _latest_checkpoint(out / "checkpoints") if resume else None
     if config.normalize:
         if checkpoint is not None and checkpoint[1] is not None:
