@@ -9,13 +9,14 @@ from training.evaluate import EpisodeTask, evaluate_episode
 from training.policy_registry import make_policy
 
 MODELS = Path(__file__).resolve().parents[1] / "docs" / "models"
-SHIPPED = {"maskable-ppo": MODELS / "maskable-ppo-random" / "model.zip",
-           "ppo": MODELS / "ppo-random" / "model.zip"}
+# folder -> algorithm
+SHIPPED = {"maskable-ppo-random": "maskable-ppo", "ppo-random": "ppo",
+           "maskable-ppo-lagrangian-random": "maskable-ppo"}
 
 
-@pytest.mark.parametrize("algo", sorted(SHIPPED))
-def test_a_shipped_model_runs_an_evaluation_episode(algo):
-    path = SHIPPED[algo]
+@pytest.mark.parametrize("folder", sorted(SHIPPED))
+def test_a_shipped_model_runs_an_evaluation_episode(folder):
+    algo, path = SHIPPED[folder], MODELS / folder / "model.zip"
     assert path.is_file() and (path.parent / "vecnormalize.pkl").is_file()
     record = evaluate_episode(EpisodeTask(f"{algo}:{path}", "IntermittentMAS-v0", "paper-2",
                                           (), seed=1000, max_steps=40))
