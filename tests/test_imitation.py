@@ -4,6 +4,7 @@ import json
 
 import gymnasium as gym
 import numpy as np
+import pytest
 from stable_baselines3 import PPO
 
 from intermittent_env.envs.observations import PLAN
@@ -75,3 +76,31 @@ def test_dagger_in_worker_processes_after_cloning_finishes(tmp_path):
     summary = json.loads(done.stdout.strip().splitlines()[-1])
     assert summary["samples"] == 3 + 2 * 3 and summary["failed"] == []
     assert len(list((tmp_path / "dagger" / "dagger").glob("round_1_*/episode_*.npz"))) == 2
+
+
+def test_dagger_mixture_flies_the_expert_with_probability_beta():
+    """DAgger's mixture: at each step the learner is asked only when the step's draw (from
+    the episode's seed) is at least ``beta``; otherwise the expert's label is flown."""
+    from policies import MILPPolicy
+    from training.episodes import run_episode
+    from training.imitation import _Labeller
+
+    class CountingLearner:
+        calls = 0
+
+        def predict(self, obs, deterministic=True):
+            CountingLearner.calls += 1
+            return np.array([0, 0]), None
+
+    steps, seed = 4, 3
+    for beta in (0.0, 0.5, 1.0):
+        CountingLearner.calls = 0
+        labeller = _Labeller(MILPPolicy("paper-1"), CountingLearner(), "target", beta, seed)
+        env = gym.make("IntermittentMAS-v0", action_type="target")
+        run_episode(labeller, env, seed, steps)
+        draws = np.random.default_rng(seed).random(steps)
+        assert CountingLearner.calls == int((draws >= beta).sum())
+        assert len(labeller.labels) == steps
+    with pytest.raises(SystemExit) as stop:  # a usage error, before anything runs
+        main(["imitate", "--dagger-beta", "1.5"])
+    assert stop.value.code == 2

@@ -70,6 +70,14 @@ positive_float = _number(0.0, True, "> 0")
 non_negative_float = _number(0.0, False, ">= 0")
 
 
+def unit_interval(text: str) -> float:
+    """A number in [0, 1]."""
+    value = non_negative_float(text)
+    if value > 1:
+        raise argparse.ArgumentTypeError(f"must be a number in [0, 1], got {text}")
+    return value
+
+
 def default_config(algo: str) -> Path:
     """The shipped zoo-style config of ``algo`` (package data: works from any folder)."""
     return Path(str(resources.files("training") / "configs" / f"{algo}.yaml"))
@@ -229,7 +237,7 @@ def _imitate(args: argparse.Namespace) -> int:
     summary = imitate(args.scenario, args.action_type, args.episodes, args.seed, Path(args.out),
                       args.dagger_rounds, args.dagger_episodes, args.finetune_timesteps,
                       args.epochs, args.workers, args.max_steps, real_time=args.real_time,
-                      ray_address=args.ray)
+                      ray_address=args.ray, dagger_beta=args.dagger_beta)
     print(json.dumps(summary))
     return 1 if summary["failed"] else 0
 
@@ -332,6 +340,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--dagger-rounds", type=non_negative_int, default=0)
     p.add_argument("--dagger-episodes", type=positive_int, default=2)
+    p.add_argument("--dagger-beta", type=unit_interval, default=0.0,
+                   help="DAgger's mixture: in round r the expert flies each step with "
+                        "probability BETA^r (default 0: the learner alone)")
     p.add_argument("--finetune-timesteps", type=non_negative_int, default=0)
     p.add_argument("--epochs", type=positive_int, default=30)
     p.add_argument("--workers", type=positive_int, default=2, help="processes recording episodes")

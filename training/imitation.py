@@ -111,16 +111,22 @@ class _Demonstrator:
 
 
 class _Labeller(_Demonstrator):
-    """The learner acting, the expert labelling the states it visits (DAgger)."""
+    """The learner acting, the expert labelling the states it visits (DAgger); with
+    ``beta > 0``, at each step with probability ``beta`` the expert's label is flown
+    instead (DAgger's mixture policy, the draws from ``seed``)."""
 
-    def __init__(self, expert, learner, action_type: str):
+    def __init__(self, expert, learner, action_type: str, beta: float = 0.0, seed: int = 0):
         super().__init__(expert, action_type)
-        self.learner = learner
+        self.learner, self.beta = learner, beta
+        self.rng = np.random.default_rng(seed)
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
         self._see(obs, episode_start)
+        label = expert_label(self.expert, self.action_type)[0]
         self.observations.append(obs)
-        self.labels.append(expert_label(self.expert, self.action_type)[0])
+        self.labels.append(label)
+        if self.rng.random() < self.beta:
+            return label, state
         return self.learner.predict(obs, deterministic=True)[0], state
 
 
@@ -208,10 +214,11 @@ def behaviour_cloning(model, demos: Demonstrations, epochs: int = 30, batch_size
 
 
 def dagger_episode(model_bytes: bytes, scenario: str, seed: int, action_type: str,
-                   max_steps: int | None = None,
-                   real_time: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """One DAgger episode: the learner (a saved PPO model) acts on ``IntermittentMAS-v0``,
-    an expert that re-solves at every step labels the states it visits."""
+                   max_steps: int | None = None, real_time: bool = False,
+                   beta: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """One DAgger episode: the learner (a saved PPO model) acts on ``IntermittentMAS-v0``
+    (the expert instead at each step with probability ``beta``), an expert that re-solves
+    at every step labels the states it visits."""
     import io
 
     from stable_baselines3 import PPO
@@ -220,7 +227,7 @@ def dagger_episode(model_bytes: bytes, scenario: str, seed: int, action_type: st
 
     learner = PPO.load(io.BytesIO(model_bytes), device="cpu")
     expert = MILPPolicy(scenario, MILPConfig(replan_every_step=True, real_time=real_time))
-    labeller = _Labeller(expert, learner, action_type)
+    labeller = _Labeller(expert, learner, action_type, beta, seed)
     env = gym.make("IntermittentMAS-v0", scenario=scenario, action_type=action_type)
     run_episode(labeller, env, seed, max_steps)
     return labeller.arrays()
@@ -238,19 +245,27 @@ def _policy_sha(model) -> str:
 def dagger(model, scenario: str, demos: Demonstrations, rounds: int, seeds: list[int],
            action_type: str, epochs: int = 10, max_steps: int | None = None,
            real_time: bool = False, out: Path | None = None, workers: int = 1,
-           ray_address: str | None = None) -> tuple[Demonstrations, list[Failure]]:
+           ray_address: str | None = None,
+           beta: float = 0.0) -> tuple[Demonstrations, list[Failure]]:
     """DAgger: run the learner, let the expert label the states the learner visits, add them
-    and clone again. Each round's episodes (seed ``s + 7919 * round``) are tasks (in
-    ``workers`` processes or on Ray); with ``out``, their labels are written to
-    ``out/round_<r>_<policy digest>/episode_<seed>.npz`` as they finish and reused on a
-    rerun with the same learner (resume). Returns the demonstrations and the failures."""
+    and clone again. In round ``r`` (from 1) the expert flies each step with probability
+    ``beta ** r`` (Ross, Gordon and Bagnell 2011: the mixture ``beta_r = p^r``, after the
+    demonstrations' round of the expert alone; 0: the learner alone). Each round's episodes
+    (seed ``s + 7919 * round``) are tasks (in ``workers`` processes or on Ray); with
+    ``out``, their labels are written to ``out/round_<r>_<policy digest>/episode_<seed>.npz``
+    as they finish and reused on a rerun with the same learner and mixture (resume).
+    Returns the demonstrations and the failures."""
     import io
 
+    if not 0.0 <= beta <= 1.0:
+        raise ValueError(f"beta must be in [0, 1], got {beta!r}")
     failures: list[Failure] = []
     for r in range(rounds):
         buffer = io.BytesIO()
         model.save(buffer)
-        folder = None if out is None else out / f"round_{r + 1}_{_policy_sha(model)[:12]}"
+        mix = beta ** (r + 1)
+        name = f"round_{r + 1}_{_policy_sha(model)[:12]}" + (f"_beta{mix:.6g}" if mix else "")
+        folder = None if out is None else out / name
         labelled: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         if folder is not None:
             folder.mkdir(parents=True, exist_ok=True)
@@ -260,7 +275,8 @@ def dagger(model, scenario: str, demos: Demonstrations, rounds: int, seeds: list
                                                               data["actions"])
         episode_seeds = [seed + 7919 * (r + 1) for seed in seeds]
         tasks = [Task(f"dagger/{s}", s, dagger_episode,
-                      (buffer.getvalue(), scenario, s, action_type, max_steps, real_time))
+                      (buffer.getvalue(), scenario, s, action_type, max_steps, real_time,
+                       mix))
                  for s in episode_seeds if s not in labelled]
 
         def save(task: Task, result: tuple[np.ndarray, np.ndarray],
@@ -276,7 +292,7 @@ def dagger(model, scenario: str, demos: Demonstrations, rounds: int, seeds: list
                 np.concatenate([demos.observations, *(o for o, _ in new)]),
                 np.concatenate([demos.actions, *(a for _, a in new)]))
         behaviour_cloning(model, demos, epochs=epochs)
-        log.info("DAgger round %d: %d samples", r + 1, len(demos))
+        log.info("DAgger round %d (beta %.3g): %d samples", r + 1, mix, len(demos))
     return demos, failures
 
 
@@ -284,7 +300,7 @@ def imitate(scenario: str, action_type: str, episodes: int, seed: int, out: Path
             dagger_rounds: int = 0, dagger_episodes: int = 2, finetune_timesteps: int = 0,
             epochs: int = 30, workers: int = 2, max_steps: int | None = None,
             policy_kwargs: dict | None = None, real_time: bool = False,
-            ray_address: str | None = None) -> dict:
+            ray_address: str | None = None, dagger_beta: float = 0.0) -> dict:
     """Record expert demonstrations, clone them into a PPO policy, optionally run DAgger and
     fine-tune with PPO; writes ``model.zip`` and ``config.yaml`` (for ``evaluate``). The
     expert's episodes run in ``workers`` processes, or on Ray with ``ray_address``."""
@@ -309,14 +325,15 @@ def imitate(scenario: str, action_type: str, episodes: int, seed: int, out: Path
                              list(range(seed + episodes, seed + episodes + dagger_episodes)),
                              action_type, epochs=epochs, max_steps=max_steps,
                              real_time=real_time, out=out / "dagger", workers=workers,
-                             ray_address=ray_address)
+                             ray_address=ray_address, beta=dagger_beta)
         failures += more
         model.save(out / "model_dagger.zip")
     if finetune_timesteps:
         model.learn(total_timesteps=finetune_timesteps)
     model.save(out / "model.zip")
     summary = {"samples": len(demos), "bc_loss_first": losses[0], "bc_loss_last": losses[-1],
-               "dagger_rounds": dagger_rounds, "finetune_timesteps": finetune_timesteps,
+               "dagger_rounds": dagger_rounds, "dagger_beta": dagger_beta,
+               "finetune_timesteps": finetune_timesteps,
                "failed": [{"task": f.key, "seed": f.seed, "error": f.error} for f in failures]}
     (out / "config.yaml").write_text(yaml.safe_dump(
         {"algo": "ppo", "env_id": "IntermittentMAS-v0", "env_kwargs": env_kwargs,
