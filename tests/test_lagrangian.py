@@ -69,6 +69,8 @@ def test_the_multiplier_takes_a_projected_gradient_step(tmp_path):
 def test_bad_lagrangian_settings_name_the_field():
     with pytest.raises(ValueError, match="lagrangian.multiplier_lr"):
         LagrangianConfig(multiplier_lr=-1.0)
+    with pytest.raises(ValueError, match="lagrangian.cost_limit"):
+        LagrangianConfig(cost_limit=True)
     with pytest.raises(ValueError, match="unknown lagrangian settings"):
         TrainConfig(algo="ppo", env_id="IntermittentMAS-v0", lagrangian={"lr": 0.1})
     with pytest.raises(ValueError, match="lagrangian.cost_limit"):

@@ -12,10 +12,11 @@ projected gradient step on the episodes that rollout finished::
 
 Here the shaping is done in the reward (:class:`LagrangianReward`, under ``VecNormalize``),
 so the algorithm's one critic learns the shaped return; the original formulation keeps a
-second critic for the cost and mixes the two advantages. The two give the same policy
-gradient when the critics are exact; the shaped critic lags a moving ``lambda``, which the
-slow multiplier step keeps small. ``VecMonitor`` sits below the shaping, so the logged
-``ep_rew_mean`` stays the env's own reward.
+second critic for the cost and mixes the two advantages. With exact critics the advantage
+is the same, ``A_r - lambda A_c`` (the original's ``1 / (1 + lambda)`` scale is removed by
+PPO's advantage normalisation); the shaped critic lags a moving ``lambda``, which the slow
+multiplier step keeps small (docs/design.md 3.14). ``VecMonitor`` sits below the shaping,
+so the logged ``ep_rew_mean`` stays the env's own reward.
 """
 
 from __future__ import annotations
@@ -33,7 +34,8 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from intermittent_env.utils import atomic_write
 
-__all__ = ["LagrangianConfig", "LagrangianReward", "LagrangeMultiplierCallback"]
+__all__ = ["LagrangianConfig", "LagrangianReward", "LagrangeMultiplierCallback",
+           "load_multiplier"]
 
 
 @dataclass(frozen=True)
@@ -54,7 +56,8 @@ class LagrangianConfig:
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+            if (isinstance(value, bool) or not isinstance(value, (int, float))
+                    or not math.isfinite(value) or value < 0):
                 raise ValueError(f"lagrangian.{name} must be a finite number >= 0, "
                                  f"got {value!r}")
         if self.initial_multiplier > self.max_multiplier:
