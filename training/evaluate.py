@@ -122,7 +122,7 @@ def evaluate_episode(task: EpisodeTask) -> dict:
     policy = _policy_for(task)
     kwargs = dict(task.env_kwargs) | {"action_type": policy.action_type,
                                       "shield": bool(getattr(policy, "shield", False))}
-    if task.env_id != "IntermittentMAS-Random-v0":
+    if not _random_scenarios(task.env_id):
         kwargs["scenario"] = task.scenario
     env = gym.make(task.env_id, **kwargs)
     try:
@@ -210,12 +210,19 @@ def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, see
             trails[spec] = done[0]
     failed = [{"policy": f.key.rpartition("/")[0], "seed": f.seed, "error": f.error}
               for f in failures]
-    random = env_id.endswith("Random-v0")
+    random = _random_scenarios(env_id)
     where = {"env": env_id, "scenario": None if random else scenario,
              "env_kwargs": dict(env_kwargs or {}),
              "setting": _setting(env_id, None if random else scenario, env_kwargs)}
     _write(rows, per_episode, trails, out, where, seed, episodes, failed)
     return rows
+
+
+def _random_scenarios(env_id: str) -> bool:
+    """Whether the registered id draws a random scenario per episode (no preset to pass)."""
+    from intermittent_env.registration import ENV_IDS
+
+    return ENV_IDS.get(env_id.removeprefix("intermittent_env:"), {}).get("scenario") == "random"
 
 
 def _setting(env_id: str, scenario: str | None, env_kwargs: dict | None) -> str:
