@@ -3,27 +3,31 @@
 Each environment owns a generator, so its trajectory depends on its own seed only (alone,
 or in a batch of any size or width). Drawing from a thousand generators one sample at a
 time would cost a thousand Python calls per sample; instead each stream fills a block of
-normals at once and hands them out sample by sample.
+samples at once and hands them out sample by sample.
 
-The block size changes nothing: a stream is a sequence of standard normals (numpy's
-``Generator.standard_normal`` fills an array with the same values as the same number of
-scalar draws), and a sample of an env with ``q`` followers takes the next
-``q x S x (kd + 2)`` of them: the point uniform in the unit ``kd``-ball is the first ``kd``
-coordinates of a ``(kd + 2)``-dimensional standard normal over its norm (Voelker, Gosmann
-and Stewart 2017, "Efficiently sampling vectors and coordinates from the n-sphere and
-n-ball"; the radius then has CDF ``r^kd``, tested).
+A stream is a sequence of points uniform in the unit ``kd``-ball, drawn by rejection: ``kd``
+uniforms on ``[-1, 1)`` (numpy's ``Generator.random``, which fills an array with the same
+values as the same number of scalar draws), kept when inside the ball (with probability
+``pi / 4`` for ``kd = 2``, ``pi / 6`` for ``kd = 3``; the radius then has CDF ``r^kd``,
+tested). A sample of an env with ``q`` followers takes the next ``q x S`` points. The block
+size changes nothing: the points a block does not use stay in the stream. Rejection costs
+about a fifth of the ``(kd + 2)``-normal method (Voelker, Gosmann and Stewart 2017) that the
+engine used until December 2026: a uniform is four times cheaper than a normal here, and a
+point takes 2.5 of them against 4 normals (docs/design.md 3.11).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["DisturbanceStream"]
+__all__ = ["DisturbanceStream", "MAX_KD"]
 
-# a batch's blocks hold about this many normals in all (8 bytes each: 32 MB)
-_BLOCK_NORMALS = 4_000_000
+MAX_KD = 3  # the follower's state dimension bounds the disturbance subspace's
+# a batch's blocks hold about this many coordinates in all (8 bytes each: 32 MB)
+_BLOCK_VALUES = 4_000_000
 _MAX_BLOCK = 64
 
 
@@ -35,21 +39,27 @@ class DisturbanceStream:
     Args:
         n_envs: batch size ``E``.
         shape: ``(W, S)``, follower slots and sub-steps per sample.
-        kd: dimension of the disturbance subspace.
+        kd: dimension of the disturbance subspace, 1 to :data:`MAX_KD`.
     """
 
     def __init__(self, n_envs: int, shape: tuple[int, int], kd: int):
+        if not 1 <= kd <= MAX_KD:
+            raise ValueError(f"the disturbance subspace has dimension 1 to {MAX_KD}, got {kd}")
         self.n_envs, self.shape, self.kd = n_envs, shape, kd
         width, substeps = shape
-        self._per_follower = substeps * (kd + 2)
+        self._per_follower = substeps * kd
         per_sample = width * self._per_follower
-        self.block = int(np.clip(_BLOCK_NORMALS // (n_envs * per_sample), 1, _MAX_BLOCK))
+        self.block = int(np.clip(_BLOCK_VALUES // (n_envs * per_sample), 1, _MAX_BLOCK))
         self.counts = np.full(n_envs, width, dtype=np.int64)
         self._rngs = [np.random.default_rng() for _ in range(n_envs)]
-        # row j of env e's block: sample j's normals (the first counts[e] slots' worth)
-        self._normals = np.ones((n_envs, self.block, per_sample))
+        # the fraction of candidates inside the ball: the volume of the ball over 2^kd
+        self._accept = math.pi ** (kd / 2) / math.gamma(kd / 2 + 1) / 2**kd
+        self._record = np.dtype((np.void, 8 * kd))
+        # row j of env e's block: sample j's coordinates (the first counts[e] slots' worth)
+        self._points = np.zeros((n_envs, self.block, per_sample))
         self._next = np.full(n_envs, self.block)  # next unused row of each block
-        self._carry: dict[int, np.ndarray] = {}  # normals drawn, not used, of a past layout
+        # points drawn and not yet laid out in a block, flat, in stream order
+        self._pool: dict[int, np.ndarray] = {}
 
     def seed(self, envs: Sequence[int], seeds: Sequence[int | None],
              counts: Sequence[int] | None = None) -> None:
@@ -59,31 +69,41 @@ class DisturbanceStream:
             if seed is not None:
                 self._rngs[e] = np.random.default_rng(seed)
                 self._next[e] = self.block
-                self._carry.pop(e, None)
+                self._pool.pop(e, None)
             if counts is not None and counts[j] != self.counts[e]:
                 if self._next[e] < self.block:  # the stream goes on in the new layout
                     used = self.counts[e] * self._per_follower
-                    left = self._normals[e, self._next[e]:, :used].ravel()
-                    # the block's rows come before what it did not take of an older carry
-                    self._carry[e] = np.concatenate([left, self._carry.get(e, left[:0])])
+                    left = self._points[e, self._next[e]:, :used].ravel()
+                    # the block's rows come before the pool's points
+                    self._pool[e] = np.concatenate([left, self._pool.get(e, left[:0])])
                     self._next[e] = self.block
                 self.counts[e] = counts[j]
+
+    def _take(self, e: int, n: int) -> np.ndarray:
+        """The next ``n`` coordinates (``n / kd`` points) of env ``e``'s stream."""
+        pool = self._pool.pop(e, np.empty(0))
+        rng, kd = self._rngs[e], self.kd
+        while len(pool) < n:
+            missing = (n - len(pool)) // kd
+            # v = u - 1/2 and 2 v are exact: the point 2 u - 1, inside when |v|^2 <= 1/4
+            v = rng.random((int(missing / self._accept * 1.05) + 8, kd))
+            v -= 0.5
+            sq = v * v
+            r2 = sq[:, 0] + sq[:, 1] if kd > 1 else sq[:, 0]
+            if kd > 2:
+                r2 += sq[:, 2]
+            # one row per point: a 1-d array of kd-double records, so the mask picks rows
+            inside = v.view(self._record).ravel()[r2 <= 0.25].view(np.float64)
+            inside *= 2.0
+            pool = np.concatenate([pool, inside])
+        if len(pool) > n:
+            self._pool[e] = pool[n:]
+        return pool[:n]
 
     def _refill(self, e: int) -> None:
         """The next block of env ``e``'s stream, laid out one sample per row."""
         need = int(self.counts[e]) * self._per_follower
-        rows = self._normals[e]
-        carry = self._carry.pop(e, None)
-        if carry is None and need == rows.shape[1]:
-            self._rngs[e].standard_normal(out=rows)
-        else:
-            flat = self._rngs[e].standard_normal(self.block * need - (
-                0 if carry is None else min(len(carry), self.block * need)))
-            if carry is not None:
-                if len(carry) > self.block * need:
-                    self._carry[e] = carry[self.block * need:]
-                flat = np.concatenate([carry[:self.block * need], flat])
-            rows[:, :need] = flat.reshape(self.block, need)
+        self._points[e, :, :need] = self._take(e, self.block * need).reshape(self.block, need)
         self._next[e] = 0
 
     def draw(self) -> np.ndarray:
@@ -91,7 +111,6 @@ class DisturbanceStream:
         E, (width, substeps), kd = self.n_envs, self.shape, self.kd
         for e in np.flatnonzero(self._next == self.block).tolist():
             self._refill(e)
-        g = self._normals[np.arange(E), self._next].reshape(E, width, substeps, kd + 2)
+        points = self._points[np.arange(E), self._next]
         self._next += 1
-        norm = np.sqrt(np.einsum("...i,...i->...", g, g))
-        return g[..., :kd] / norm[..., None]
+        return points.reshape(E, width, substeps, kd)

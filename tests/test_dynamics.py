@@ -151,7 +151,7 @@ def test_disturbance_samples_lie_in_the_ball_and_plane():
 
 @pytest.mark.parametrize("kd", [1, 2, 3])
 def test_disturbance_is_uniform_in_the_ball(kd):
-    """Radius CDF r^kd and no preferred direction (Voelker et al.'s (kd+2)-normal trick)."""
+    """Radius CDF r^kd and no preferred direction (rejection from the cube)."""
     stream = DisturbanceStream(1, (50, 40), kd)
     stream.seed([0], [7])
     u = np.concatenate([stream.draw().reshape(-1, kd) for _ in range(5)])
@@ -163,18 +163,28 @@ def test_disturbance_is_uniform_in_the_ball(kd):
     np.testing.assert_allclose(((u / r[:, None]) ** 2).mean(axis=0), 1.0 / kd, atol=0.02)
 
 
+def _rejection_reference(seed: int, kd: int, points: int) -> np.ndarray:
+    """The first ``points`` points of a seed's stream, drawn the slow way: kd uniforms on
+    [-1, 1) at a time, kept when inside the unit ball."""
+    rng, out = np.random.default_rng(seed), []
+    while len(out) < points:
+        u = 2.0 * rng.random(kd) - 1.0
+        if u @ u <= 1.0:
+            out.append(u)
+    return np.array(out)
+
+
 def test_disturbance_stream_is_independent_of_batch_and_block():
-    """Env e's disturbance is its seed's sequence of normals, taken sample by sample: alone
-    or in a batch (another block size), across re-seeds and changes of its follower count
-    without a re-seed (the stream goes on)."""
+    """Env e's disturbance is its seed's sequence of accepted points, taken sample by sample:
+    alone or in a batch (another block size), across re-seeds and changes of its follower
+    count without a re-seed (the stream goes on)."""
     S, kd = 10, 2
-    per = S * (kd + 2)
     alone = DisturbanceStream(1, (6, S), kd)
     batch = DisturbanceStream(3000, (6, S), kd)
     assert alone.block != batch.block
     alone.seed([0], [11], [3])
     batch.seed(range(3000), [11] * 3000, [3] * 3000)
-    reference, used = np.random.default_rng(11).standard_normal(100_000), 0
+    reference, used = _rejection_reference(11, kd, 20_000), 0
     counts = {5: 6, 40: 1, 41: 4}  # at these steps the follower count changes
     for k in range(2 * batch.block + alone.block + 3):
         if k in counts:
@@ -183,10 +193,14 @@ def test_disturbance_stream_is_independent_of_batch_and_block():
         q = int(alone.counts[0])
         a, b = alone.draw(), batch.draw()
         assert np.array_equal(a[0, :q], b[2345, :q])
-        g = reference[used:used + q * per].reshape(q, S, kd + 2)
-        used += q * per
-        np.testing.assert_allclose(a[0, :q], g[..., :kd] / np.linalg.norm(g, axis=-1,
-                                                                        keepdims=True))
+        expected = reference[used:used + q * S].reshape(q, S, kd)
+        used += q * S
+        np.testing.assert_array_equal(a[0, :q], expected)
+
+
+def test_disturbance_stream_rejects_a_subspace_beyond_the_state():
+    with pytest.raises(ValueError, match="dimension 1 to 3"):
+        DisturbanceStream(1, (3, 10), 4)
 
 
 def test_autopilot_reaches_targets_without_overshoot():
