@@ -13,6 +13,7 @@ import numpy as np
 
 from ..mtl import Formula, InRegion
 from ..mtl.batch_monitor import AtomTable, BatchMonitor
+from ..mtl.predicates import box_margins
 from ..scenarios import MAX_FOLLOWERS, Scenario
 from ..simulation import Disturbance, SampleEvents, Simulation
 from .actions import MAX_STATIONS, ActionType, LeaderActions
@@ -181,7 +182,7 @@ class Mission:
             lo, hi = self._atom_boxes[:, envs]  # (n, n_atoms, 3)
             extra = (slice(None),) + (None,) * (y0.ndim - 2)
             p = y0[..., None, :]
-            return np.minimum(p - lo[extra], hi[extra] - p).min(axis=-1)
+            return box_margins(p, lo[extra], hi[extra])
         flat = y0.reshape(-1, 3)
         return self.monitor.atoms({"y0": flat}).reshape(*y0.shape[:-1], -1)
 
@@ -251,8 +252,8 @@ class Mission:
         """Whether leader position ``y0[r]`` ``(n, 3)`` is inside one of env ``envs[r]``'s
         station boxes (a recharge), ``(n,)``."""
         lo, hi = self._station_boxes[:, envs] if self.varied else self._station_boxes[:, None]
-        p = y0[:, None, :]
-        return ((p >= lo) & (p <= hi)).all(axis=2).any(axis=1)
+        # inside the closed box exactly when the margin is >= 0 (p - lo >= 0 iff p >= lo)
+        return (box_margins(y0[:, None, :], lo, hi) >= 0).any(axis=1)
 
     def step(self, leader_actions: np.ndarray, follower_u: np.ndarray | None = None) -> StepResult:
         """Advance by one sample. ``leader_actions`` are validated actions, one per env."""

@@ -33,6 +33,7 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
+from ..mtl.predicates import box_margins
 from ..scenarios import MAX_FOLLOWERS, Scenario
 from ..simulation import Simulation
 from ..state_layout import (
@@ -180,7 +181,7 @@ class LeaderObserver:
         r[..., R_PRESENT] = self.present
         r[..., R_STATION] = self.is_station
         p = y0[:, None, :]
-        r[..., R_MARGIN] = np.minimum(p - self.lo, self.hi - p).min(axis=-1) / L
+        r[..., R_MARGIN] = box_margins(p, self.lo, self.hi) / L
         r[..., R_OFFSET] = (self.centers - p) / L
         if self._varied:  # empty region slots are zeros
             r[...] = np.where(self.present[..., None] > 0, r, 0.0)

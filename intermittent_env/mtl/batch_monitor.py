@@ -16,7 +16,7 @@ from collections.abc import Callable, Mapping, Sequence
 import numpy as np
 
 from .monitor import Monitor, _compile, _number_slots
-from .predicates import Box, atom_margin, check_depth
+from .predicates import Box, atom_margin, box_margins, check_depth
 from .progression import Rho, step, tail_value
 from .syntax import FALSE, TRUE, Formula, Value
 
@@ -86,7 +86,7 @@ class AtomTable:
             return np.zeros((k, 0))
         if self._boxes is not None and set(arrays) == {self._boxes[0]}:
             p = arrays[self._boxes[0]][:, None, :]
-            return np.minimum(p - self._boxes[1], self._boxes[2] - p).min(axis=2)
+            return box_margins(p, self._boxes[1], self._boxes[2])
         return np.stack([atom_margin(a, arrays, self.regions) for a in self.atoms], axis=1)
 
 

@@ -19,7 +19,7 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from .predicates import Box, atom_margin, check_depth, is_atom
+from .predicates import Box, atom_margin, box_margins, check_depth, is_atom
 from .progression import Rho, formula_size, step, tail_value
 from .syntax import (
     FALSE,
@@ -149,7 +149,7 @@ class Monitor:
             arrays[name] = arr[None, ...]
         if self._boxes is not None and set(arrays) == {self._boxes[0]}:
             p = arrays[self._boxes[0]]  # every atom is in(signal, box): one numpy call
-            return np.minimum(p - self._boxes[1], self._boxes[2] - p).min(axis=1)
+            return box_margins(p, self._boxes[1], self._boxes[2])
         return np.array([atom_margin(a, arrays, self.regions)[0] for a in self._atoms])
 
     def update(self, sample: Mapping[str, object]) -> None:

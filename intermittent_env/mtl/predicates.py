@@ -14,7 +14,7 @@ import numpy as np
 
 from .syntax import MAX_DEPTH, Distance, Formula, InRegion, Linear, formula_depth
 
-__all__ = ["Box", "MTLEvaluationError", "as_trace", "atom_margin", "atom_holds", "is_atom",
+__all__ = ["Box", "box_margins", "MTLEvaluationError", "as_trace", "atom_margin", "atom_holds", "is_atom",
            "check_depth"]
 
 Trace = Mapping[str, np.ndarray]
@@ -62,11 +62,23 @@ class Box:
 
     def margin(self, points: np.ndarray) -> np.ndarray:
         """Signed margin to the nearest face, positive inside; ``points`` is ``(..., d)``."""
-        p = np.asarray(points, float)
-        return np.minimum(p - np.asarray(self.lo), np.asarray(self.hi) - p).min(axis=-1)
+        return box_margins(np.asarray(points, float), np.asarray(self.lo), np.asarray(self.hi))
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         return self.margin(points) >= 0
+
+
+def box_margins(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Signed margins of ``points`` to boxes ``[lo, hi]`` (broadcast together, the last
+    axis the coordinates): ``min_j min(p_j - lo_j, hi_j - p_j)``, positive inside.
+
+    The minimum over the few coordinates is a chain of ``np.minimum`` (exact, the same
+    values as ``.min(axis=-1)``, which costs ten times as much over so short an axis)."""
+    gap = np.minimum(points - lo, hi - points)
+    out = gap[..., 0]
+    for j in range(1, gap.shape[-1]):
+        out = np.minimum(out, gap[..., j])
+    return out
 
 
 def as_trace(trace: Mapping[str, object]) -> tuple[dict[str, np.ndarray], int]:
