@@ -58,6 +58,7 @@ class DisturbanceStream:
         # row j of env e's block: sample j's coordinates (the first counts[e] slots' worth)
         self._points = np.zeros((n_envs, self.block, per_sample))
         self._next = np.full(n_envs, self.block)  # next unused row of each block
+        self._row_offsets = np.arange(n_envs) * self.block
         # points drawn and not yet laid out in a block, flat, in stream order
         self._pool: dict[int, np.ndarray] = {}
 
@@ -111,6 +112,8 @@ class DisturbanceStream:
         E, (width, substeps), kd = self.n_envs, self.shape, self.kd
         for e in np.flatnonzero(self._next == self.block).tolist():
             self._refill(e)
-        points = self._points[np.arange(E), self._next]
+        # one row per env: a gather of whole rows of the (E * block, per sample) table
+        rows = self._points.reshape(E * self.block, -1).take(self._row_offsets + self._next,
+                                                             axis=0)
         self._next += 1
-        return points.reshape(E, width, substeps, kd)
+        return rows.reshape(E, width, substeps, kd)

@@ -54,15 +54,25 @@ def shared_fields(scenario: Scenario) -> tuple:
 
 
 def _apply(M: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``M x`` for every vector along the last axis of ``x``. Written as an einsum (not
-    ``x @ M.T``, which BLAS may sum in an order that depends on the batch size), so that
-    an env gives bit-identical states alone or in a batch of any size."""
-    return np.einsum("ij,...j->...i", M, x)
+    """``M x`` for every vector along the last axis of ``x``, each entry summed over the
+    columns in one fixed order (not ``x @ M.T``, which BLAS may sum in an order that depends
+    on the batch size), so that an env gives bit-identical states alone or in a batch of any
+    size. Up to 3 columns (the followers' 3 x 3 maps) as elementwise products and sums, an
+    einsum otherwise (numpy's einsum over so short an axis costs several times as much)."""
+    if M.shape[1] > 3:
+        return np.einsum("ij,...j->...i", M, x)
+    out = M[:, 0] * x[..., :1]
+    for j in range(1, M.shape[1]):
+        out += M[:, j] * x[..., j:j + 1]
+    return out
 
 
 def _norm(v: np.ndarray) -> np.ndarray:
-    """Euclidean norm over the last axis."""
-    return np.sqrt(np.einsum("...i,...i->...", v, v))
+    """Euclidean norm over the last axis (of length 1 to 3, the engine's vectors)."""
+    total = v[..., 0] * v[..., 0]
+    for j in range(1, v.shape[-1]):
+        total += v[..., j] * v[..., j]
+    return np.sqrt(total)
 
 
 @dataclass(frozen=True)

@@ -72,13 +72,17 @@ def box_margins(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarra
     """Signed margins of ``points`` to boxes ``[lo, hi]`` (broadcast together, the last
     axis the coordinates): ``min_j min(p_j - lo_j, hi_j - p_j)``, positive inside.
 
-    The minimum over the few coordinates is a chain of ``np.minimum`` (exact, the same
-    values as ``.min(axis=-1)``, which costs ten times as much over so short an axis)."""
-    gap = np.minimum(points - lo, hi - points)
-    out = gap[..., 0]
-    for j in range(1, gap.shape[-1]):
-        out = np.minimum(out, gap[..., j])
-    return out
+    Computed on transposed views, one coordinate at a time, so that numpy's elementwise
+    loops run along the batch axis rather than the three coordinates (three times faster
+    here than ``np.minimum(p - lo, hi - p).min(axis=-1)``, with the same values: every
+    operation is exact or the same rounding). The result is a transposed view."""
+    n = max(np.ndim(points), np.ndim(lo), np.ndim(hi))
+    p, lo, hi = (np.asarray(a, float).reshape((1,) * (n - np.ndim(a)) + np.shape(a)).T
+                 for a in (points, lo, hi))
+    out = np.minimum(p[0] - lo[0], hi[0] - p[0])
+    for j in range(1, len(p)):
+        out = np.minimum(out, np.minimum(p[j] - lo[j], hi[j] - p[j]))
+    return out.T
 
 
 def as_trace(trace: Mapping[str, object]) -> tuple[dict[str, np.ndarray], int]:
