@@ -323,3 +323,64 @@ def test_interceptor_certificates_keep_D_and_end_at_rest():
     bad = np.flatnonzero(~ok)  # no plan: one sample of a stop, within bound
     assert np.all(h1[bad] == 1) and np.all(h2[bad] == 0)
     assert np.all(np.abs(inputs[bad, 0]) <= np.array(s.input_bound))
+
+
+def _plan_leg_by_leg(pilot, x0, first, then, keep_in=None):
+    """The planner's rule written leg by leg, as the docstring states it: the first
+    ``(h1, h2)`` (shortest ``h1``, then ``h2``) within the rate bound, the speed limit at
+    ``b`` and ``keep_in``."""
+    E = x0.shape[0]
+    inputs = np.zeros((E, 2 * pilot.horizon + pilot.STOP_SAMPLES, 4))
+    inputs[:, 0] = pilot.stop(x0)
+    h1s, h2s, found = np.ones(E, dtype=int), np.zeros(E, dtype=int), np.zeros(E, bool)
+    tilts = np.stack([x0[:, 6], -x0[:, 5]], axis=1)
+    for e in range(E):
+        inside = keep_in is not None and np.all((x0[e, :3] >= keep_in[0])
+                                                & (x0[e, :3] <= keep_in[1]))
+        for (h1, h2), (rate_map, position_map, speed_map) in pilot.legs.items():
+            a, b = first[h1 - 1, e], then[h1 + h2 - 1, e]
+            z = np.stack([x0[e, 0:2] - a[:2], x0[e, 3:5], tilts[e], b[:2] - a[:2]], axis=1)
+            rates = z @ rate_map.T  # (2, h + 3)
+            v = z @ speed_map
+            ok = np.all(np.abs(rates) <= pilot._rate_bound) and np.hypot(*v) <= pilot.max_speed
+            if inside:
+                p = z @ position_map.T + a[:2, None]
+                ok = ok and np.all((p >= keep_in[0][:2, None]) & (p <= keep_in[1][:2, None]))
+                ok = ok and keep_in[0][2] <= a[2] <= keep_in[1][2]
+            if ok:
+                n = h1 + h2 + pilot.STOP_SAMPLES
+                inputs[e, :n] = pilot._inputs(x0[e:e + 1], rates[None], a[None, 2])[0]
+                inputs[e, h1, 0] = (b[2] - a[2]) / pilot.dt
+                h1s[e], h2s[e], found[e] = h1, h2, True
+                break
+    return inputs, h1s, h2s, found
+
+
+@pytest.mark.parametrize("keep", [True, False])
+def test_interceptor_takes_the_first_leg_that_meets_every_limit(keep):
+    """The batched planner (the legs of one h1 at once) against the rule leg by leg, on
+    random moving states and moving targets, some of them outside D."""
+    s = paper_scenario(1)
+    pilot = _interceptor(s)
+    H = pilot.horizon
+    D = s.regions["D"]
+    lo, hi = np.array(D.lo), np.array(D.hi)
+    rng = np.random.default_rng(8)
+    E = 300
+    x0 = np.zeros((E, 8))
+    x0[:, :3] = rng.uniform(lo - 5, hi + 5, (E, 3))
+    x0[:, 3:5] = rng.uniform(-40, 40, (E, 2))
+    x0[:, 5:8] = rng.uniform(-1, 1, (E, 3))
+    spread = np.array([60.0, 60.0, 0.0])  # some targets out of reach in 4 samples
+    a = rng.uniform(lo - spread, [hi[0], hi[1], 4.0] + spread, (E, 3)) + rng.normal(0, 3, (H, E, 3))
+    b = rng.uniform(lo - spread, [hi[0], hi[1], 4.0] + spread, (E, 3)) + rng.normal(
+        0, 3, (2 * H, E, 3))
+    keep_in = (lo, hi) if keep else None
+    inputs, h1, h2, ok = pilot.plan(x0, a, b, keep_in)
+    ref_inputs, ref_h1, ref_h2, ref_ok = _plan_leg_by_leg(pilot, x0, a, b, keep_in)
+    assert 0.1 < ok.mean() < (0.95 if keep else 1.01)  # with D: found and not found
+    assert len(set(zip(h1[ok], h2[ok]))) > 6  # many legs chosen
+    np.testing.assert_array_equal(ok, ref_ok)
+    np.testing.assert_array_equal(h1, ref_h1)
+    np.testing.assert_array_equal(h2, ref_h2)
+    np.testing.assert_allclose(inputs, ref_inputs, rtol=1e-12, atol=1e-9)
