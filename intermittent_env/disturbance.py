@@ -26,9 +26,9 @@ import numpy as np
 __all__ = ["DisturbanceStream", "MAX_KD"]
 
 MAX_KD = 3  # the follower's state dimension bounds the disturbance subspace's
-# a batch's blocks hold about this many coordinates in all (8 bytes each: 32 MB)
-_BLOCK_VALUES = 4_000_000
-_MAX_BLOCK = 64
+# a batch's blocks hold about this many coordinates in all (8 bytes each: 64 MB)
+_BLOCK_VALUES = 8_000_000
+_MAX_BLOCK = 128
 
 
 class DisturbanceStream:

@@ -174,7 +174,7 @@ class LeaderObserver:
         f[..., F_IN_FEEDBACK] = sim.in_feedback
         f[..., F_E2] = sim.e2 / L
         if self._varied:  # empty follower slots are zeros
-            f[...] = np.where(sim.active[..., None], f, 0.0)
+            f[~sim.active] = 0.0
         obs[:, OBS_SINCE_RECHARGE] = since_recharge / self.scenario.recharge_period
         k = MAX_REGIONS if self._varied else self.lo.shape[0]
         r = obs[:, OBS_REGIONS].reshape(E, MAX_REGIONS, REGION_FEATURES)[:, :k]  # a view
@@ -184,7 +184,7 @@ class LeaderObserver:
         r[..., R_MARGIN] = box_margins(p, self.lo, self.hi) / L
         r[..., R_OFFSET] = (self.centers - p) / L
         if self._varied:  # empty region slots are zeros
-            r[...] = np.where(self.present[..., None] > 0, r, 0.0)
+            r[self.present <= 0] = 0.0
         obs[:, OBS_ELAPSED] = sim.t / self.scenario.episode_steps
         if samples_to_arrival is not None and plan_target is not None:
             flying = samples_to_arrival > 0

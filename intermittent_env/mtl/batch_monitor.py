@@ -45,12 +45,14 @@ def _compile_batch(expr: Rho) -> BatchProgram:
               if not (isinstance(a, tuple) and a[0] in ("slot", "atom"))]
 
     def program(slots: np.ndarray, margins: np.ndarray) -> np.ndarray:
+        # a chain of binary min / max over columns (exact: the same values as a reduction
+        # over a gathered table, without the gather)
         parts = [f(slots, margins) for f in others]
-        if slot_ids:
-            parts.append(op.reduce(slots[:, slot_ids], axis=1))
-        if atom_ids:
-            parts.append(op.reduce(margins[:, atom_ids], axis=1))
-        return parts[0] if len(parts) == 1 else op.reduce(parts)
+        parts += [slots[:, i] for i in slot_ids] + [margins[:, i] for i in atom_ids]
+        out = parts[0]
+        for part in parts[1:]:
+            out = op(out, part)
+        return out
 
     return program
 
