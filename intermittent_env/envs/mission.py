@@ -40,6 +40,14 @@ class StepResult:
     events: SampleEvents
 
 
+def _batch_major(shape: tuple[int, ...]) -> np.ndarray:
+    """Zeros of ``shape`` ``(2, E, K, 3)`` (lower and upper corners of K boxes per env),
+    stored coordinate-major with the env axis innermost (the view's transpose is
+    contiguous), so that :func:`~..mtl.predicates.box_margins` runs along the batch."""
+    a, e, k, d = shape
+    return np.zeros((a, d, k, e)).transpose(0, 3, 2, 1)
+
+
 def _replace_rows(old: np.ndarray, rows: np.ndarray, new: np.ndarray) -> np.ndarray:
     """A copy of ``old`` with ``rows`` replaced by ``new``."""
     out = old.copy()
@@ -81,8 +89,8 @@ class Mission:
             atoms = AtomTable([scenario.phi_p, *specs], None)
             self.monitor = BatchMonitor(scenario.phi_p, None, n_envs, atoms)
             self.windows = SpecWindows(scenario.phi_p, None, n_envs, atoms)
-            self._atom_boxes = np.zeros((2, n_envs, len(atoms.atoms), 3))
-            self._station_boxes = np.zeros((2, n_envs, MAX_STATIONS, 3))
+            self._atom_boxes = _batch_major((2, n_envs, len(atoms.atoms), 3))
+            self._station_boxes = _batch_major((2, n_envs, MAX_STATIONS, 3))
             self._configure(np.arange(n_envs), [scenario] * n_envs)
         else:
             regions = dict(scenario.regions)
@@ -173,13 +181,14 @@ class Mission:
             self._update_masks(np.arange(E)[idx])
         return events
 
-    def atom_margins(self, envs: np.ndarray, y0: np.ndarray) -> np.ndarray:
+    def atom_margins(self, envs: np.ndarray | None, y0: np.ndarray) -> np.ndarray:
         """Every monitored atom's robustness at leader positions ``y0`` ``(n, ..., 3)``,
-        env ``envs[r]``'s regions for row ``r``, ``(n, ..., n_atoms)``."""
+        env ``envs[r]``'s regions for row ``r`` (``None``: row ``r`` is env ``r``, all of
+        them), ``(n, ..., n_atoms)``."""
         if self.varied:  # every atom is in(y0, box), each env its own boxes
             if not np.all(np.isfinite(y0)):  # as the atom table checks (the other branch)
                 raise ValueError("sample values of 'y0' must be finite")
-            lo, hi = self._atom_boxes[:, envs]  # (n, n_atoms, 3)
+            lo, hi = self._atom_boxes if envs is None else self._atom_boxes[:, envs]
             extra = (slice(None),) + (None,) * (y0.ndim - 2)
             p = y0[..., None, :]
             return box_margins(p, lo[extra], hi[extra])
@@ -235,7 +244,7 @@ class Mission:
         idx = slice(None) if envs is None else envs
         y0 = self.sim.leader_pos[idx]
         # every atom once: monitor and windows
-        margins = self.atom_margins(np.arange(self.n_envs)[idx], y0)
+        margins = self.atom_margins(envs, y0)
         rest = self.windows.has_rest(envs) if self.varied else bool(self.windows.rest)
         violations = self.windows.update(y0, envs, margins)
         self.monitor.update(None, envs, margins)
@@ -244,14 +253,17 @@ class Mission:
             penalty = np.minimum(self.monitor.weak_robustness[idx], 0.0)
             change = np.where(rest, penalty - self._spec_penalty[idx], 0.0)
             self._spec_penalty[idx] = np.where(rest, penalty, self._spec_penalty[idx])
-        charged = self.at_station(np.arange(self.n_envs)[idx], y0)
+        charged = self.at_station(envs, y0)
         self.since_recharge[idx] = np.where(charged, 0, self.since_recharge[idx] + 1)
         return violations, change
 
-    def at_station(self, envs: np.ndarray, y0: np.ndarray) -> np.ndarray:
+    def at_station(self, envs: np.ndarray | None, y0: np.ndarray) -> np.ndarray:
         """Whether leader position ``y0[r]`` ``(n, 3)`` is inside one of env ``envs[r]``'s
-        station boxes (a recharge), ``(n,)``."""
-        lo, hi = self._station_boxes[:, envs] if self.varied else self._station_boxes[:, None]
+        station boxes (a recharge; ``envs`` ``None``: row ``r`` is env ``r``), ``(n,)``."""
+        if not self.varied:
+            lo, hi = self._station_boxes[:, None]
+        else:
+            lo, hi = self._station_boxes if envs is None else self._station_boxes[:, envs]
         # inside the closed box exactly when the margin is >= 0 (p - lo >= 0 iff p >= lo)
         return (box_margins(y0[:, None, :], lo, hi) >= 0).any(axis=1)
 
