@@ -47,10 +47,13 @@ PER_ENV_FIELDS = ("name", "followers", "leader_start", "regions", "spec", "stati
                   "description")
 
 
+_SHARED_FIELDS = tuple(f.name for f in dataclasses.fields(Scenario)
+                       if f.name not in PER_ENV_FIELDS)
+
+
 def shared_fields(scenario: Scenario) -> tuple:
     """The values of the scenario fields a batch shares (all but :data:`PER_ENV_FIELDS`)."""
-    return tuple(getattr(scenario, f.name) for f in dataclasses.fields(scenario)
-                 if f.name not in PER_ENV_FIELDS)
+    return tuple(getattr(scenario, name) for name in _SHARED_FIELDS)
 
 
 def _apply(M: np.ndarray, x: np.ndarray) -> np.ndarray:

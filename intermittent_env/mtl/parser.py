@@ -24,6 +24,7 @@ so does nesting deeper than ``MAX_DEPTH`` (100) levels of operators
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from dataclasses import dataclass
@@ -339,4 +340,11 @@ def parse(text: str) -> Formula:
     """Parse MTL text into a formula; raises :class:`MTLSyntaxError` naming the position."""
     if not isinstance(text, str):
         raise TypeError(f"parse() takes a string, got {type(text).__name__}")
+    return _parse(text)
+
+
+@functools.lru_cache(maxsize=1024)
+def _parse(text: str) -> Formula:
+    """Formulas are immutable, so one text's parse is shared (a batch of random scenarios
+    parses a handful of specs thousands of times); errors are not cached."""
     return _Parser(text).parse()

@@ -7,6 +7,8 @@ evaluation time.
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -44,7 +46,7 @@ class Box:
         lo, hi = tuple(float(v) for v in self.lo), tuple(float(v) for v in self.hi)
         if len(lo) != len(hi) or not lo:
             raise ValueError(f"Box needs lo and hi of one non-zero length, got {lo} and {hi}")
-        if any(not np.isfinite(v) for v in lo + hi):
+        if not all(map(math.isfinite, lo + hi)):
             raise ValueError(f"Box bounds must be finite, got lo={lo}, hi={hi}")
         if any(a > b for a, b in zip(lo, hi, strict=True)):
             raise ValueError(f"Box needs lo <= hi in every axis, got lo={lo}, hi={hi}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from collections.abc import Mapping
@@ -76,6 +77,10 @@ def _positive(name: str, value: object) -> float:
 
 def _vector(name: str, value: object, length: int | None = None,
             bound: float = MAX_COORDINATE) -> tuple[float, ...]:
+    if (isinstance(value, tuple) and all(type(v) is float for v in value)  # the common case
+            and (length is None or len(value) == length)
+            and all(math.isfinite(v) and abs(v) <= bound for v in value)):
+        return value
     items = list(value) if isinstance(value, (list, tuple, np.ndarray)) else None
     if items is None or not all(_is_number(v) for v in np.asarray(items, dtype=object).ravel()):
         raise ScenarioError(name, f"must be a list of numbers, got {value!r}")
@@ -87,6 +92,22 @@ def _vector(name: str, value: object, length: int | None = None,
     if np.any(np.abs(arr) > bound):
         raise ScenarioError(name, f"entries must lie within +-{bound:g}, got {arr.tolist()}")
     return tuple(float(v) for v in arr)
+
+
+@functools.lru_cache(maxsize=64)
+def _follower_model(A: tuple[tuple[float, ...], ...], B: tuple[tuple[float, ...], ...]
+                    ) -> tuple[float, bool]:
+    """``lambda_max(A)``, and whether law (6) applies: ``B B^+ A = A`` (``B B^+ = I`` where
+    the goal is held; the paper has B of full row rank, we accept a rank-deficient B when
+    the unactuated rows of A are zero). Cached: the scenarios of a batch share A and B."""
+    A_, B_ = np.array(A), np.array(B)
+    return lambda_max(A_), bool(np.allclose(B_ @ np.linalg.pinv(B_) @ A_, A_))
+
+
+@functools.lru_cache(maxsize=64)
+def _vt_bound(R: float, Rg: float, eta: float) -> float:
+    """Theorem 4's bound on ``V_T`` with the followers' ``C = I``."""
+    return vt_upper_bound(R, Rg, eta, np.eye(3))
 
 
 @dataclass(frozen=True)
@@ -105,6 +126,11 @@ class Follower:
 
 
 def _matrix(name: str, value: object) -> tuple[tuple[float, ...], ...]:
+    if (isinstance(value, tuple) and value and all(  # the common case: already normalised
+            isinstance(row, tuple) and len(row) == len(value[0])
+            and all(type(v) is float and math.isfinite(v) and abs(v) <= 1e6 for v in row)
+            for row in value)):
+        return value
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -142,8 +168,8 @@ class Scenario:
     x_goal: tuple[float, ...] = (0.0, 0.0, 0.0)
     input_bound: tuple[float, ...] = (100.0, 100.0, 100.0, 100.0)
     follower_input_bound: float = 100.0
-    follower_A: tuple[tuple[float, ...], ...] = ((1.0, 0, 0), (0, 1.0, 0), (0, 0, 0))
-    follower_B: tuple[tuple[float, ...], ...] = ((1.0, 0, 0), (0, 1.0, 0), (0, 0, 0))
+    follower_A: tuple[tuple[float, ...], ...] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 0.0))
+    follower_B: tuple[tuple[float, ...], ...] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 0.0))
     gravity: float = 9.81
     episode_steps: int = 200
     substeps: int = 10
@@ -243,12 +269,10 @@ class Scenario:
             raise ScenarioError("follower_B", f"must have {m} rows as follower_A, got {B.shape}")
         if m != 3:
             raise ScenarioError("follower_A", "followers move in 3-D: the state has 3 entries")
-        if lambda_max(A) <= 0:
+        lam, law_6_applies = _follower_model(self.follower_A, self.follower_B)
+        if lam <= 0:
             raise ScenarioError("follower_A", "needs lambda_max(A) > 0 (Section II-A)")
-        # Law (6) needs B B^+ A = A and B B^+ = I where the goal is held (paper: B full row
-        # rank); we accept rank-deficient B when the unactuated rows of A are zero.
-        P = B @ np.linalg.pinv(B)
-        if not np.allclose(P @ A, A):
+        if not law_6_applies:
             raise ScenarioError("follower_B", "its range must contain the range of A (law 6)")
         for i, f in enumerate(self.followers):
             if len(f.position) != m:
@@ -275,7 +299,7 @@ class Scenario:
                 raise ScenarioError("spec", "dist(...) belongs in the dwell specs, not phi_p")
 
     def _check_theorems(self) -> None:
-        bound = vt_upper_bound(self.R, self.Rg, self.eta, np.eye(3))
+        bound = _vt_bound(self.R, self.Rg, self.eta)
         if bound + 1e-12 < self.V_T:
             warnings.warn(
                 f"scenario {self.name!r}: V_T = {self.V_T} exceeds Theorem 4's bound "
@@ -309,7 +333,7 @@ class Scenario:
 
     @cached_property
     def lambda_A(self) -> float:
-        return lambda_max(np.array(self.follower_A))
+        return _follower_model(self.follower_A, self.follower_B)[0]
 
     @cached_property
     def max_dwell(self) -> tuple[int, ...]:
