@@ -402,12 +402,14 @@ class Simulation:
         last = np.where(reset, t, self.last_service[idx])
         self.last_service[idx] = last
         self.service_count[idx] += serviced
-        if serviced.any():
-            e2 = _norm(self.x_goal - self.xhat[rows])
-            for r, i in zip(*np.nonzero(serviced), strict=True):
-                e = rows[r]
-                self.m[e, i] = min_dwell_samples(float(e2[r, i]), s.V_T, float(self.k[e, i]), s.Ts)
-                self.lockout_until[e, i] = self.t[e] + self.m[e, i]
+        if serviced.any():  # m_i from ||e2|| after the reset, at each leader service
+            r, i = np.nonzero(serviced)
+            e = rows[r]
+            e2 = _norm(self.x_goal - self.xhat[e, i])
+            m = [min_dwell_samples(d, s.V_T, k, s.Ts)
+                 for d, k in zip(e2.tolist(), self.k[e, i].tolist(), strict=True)]
+            self.m[e, i] = m
+            self.lockout_until[e, i] = self.t[e] + self.m[e, i]
         gap = t - last
         n_max = self.n_max[idx]
         overdue = (gap > n_max) & ~region
