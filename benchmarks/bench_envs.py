@@ -2,12 +2,14 @@
 actions), measured in the same run.
 
     python benchmarks/bench_envs.py [--steps 5000] [--num-envs 1024] [--vec-steps 200]
-                                    [--shield-steps 30]
+                                    [--long-steps 600] [--shield-steps 30]
 
 Single envs: random actions, drawn before the timed loop for every env alike (the figure is
 the env's, not the action space's sampling); resets are counted inside the timed loop.
 Native vector env (``gym.make_vec(..., vectorization_mode="vector_entry_point")``):
-env-steps per second (``num_envs`` x steps / wall time), autoresets included. Rounds are
+env-steps per second (``num_envs`` x steps / wall time) from the first step after a reset,
+autoresets included; the long runs (``--long-steps``) last past the episodes' ends, so that
+every env resets (a new random scenario each) as in training. Rounds are
 interleaved so that load changes hit every case alike; the best round is kept.
 """
 
@@ -72,6 +74,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=5000, help="steps of each single env")
     ap.add_argument("--num-envs", type=int, default=1024, help="envs of the vector env")
     ap.add_argument("--vec-steps", type=int, default=200, help="steps of the vector env")
+    ap.add_argument("--long-steps", type=int, default=600,
+                    help="steps of the long vector runs (episodes end and envs reset)")
     ap.add_argument("--shield-steps", type=int, default=30,
                     help="steps of the 16 shielded envs (random pairs: most choose each step)")
     ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds; best is kept")
@@ -98,6 +102,12 @@ def main() -> None:
             "IntermittentMAS-Random-v0", E, V, "input"),
         f"native vector, {E} envs, random, target": lambda: vector_env_steps_per_second(
             "IntermittentMAS-Random-v0", E, V, "target"),
+        f"native vector, {E} envs, paper-1, input, {args.long_steps} steps":
+            lambda: vector_env_steps_per_second("IntermittentMAS-v0", E, args.long_steps,
+                                                "input"),
+        f"native vector, {E} envs, random, input, {args.long_steps} steps":
+            lambda: vector_env_steps_per_second("IntermittentMAS-Random-v0", E, args.long_steps,
+                                                "input"),
         "native vector, 16 envs, paper-1, target + shield": lambda: vector_env_steps_per_second(
             "IntermittentMAS-v0", 16, args.shield_steps, "target", shield=True),
         "native vector, 16 envs, random, target + shield": lambda: vector_env_steps_per_second(

@@ -379,7 +379,7 @@ def test_interceptor_takes_the_first_leg_that_meets_every_limit(keep):
     inputs, h1, h2, ok = pilot.plan(x0, a, b, keep_in)
     ref_inputs, ref_h1, ref_h2, ref_ok = _plan_leg_by_leg(pilot, x0, a, b, keep_in)
     assert 0.1 < ok.mean() < (0.95 if keep else 1.01)  # with D: found and not found
-    assert len(set(zip(h1[ok], h2[ok]))) > 6  # many legs chosen
+    assert len(set(zip(h1[ok], h2[ok], strict=True))) > 6  # many legs chosen
     np.testing.assert_array_equal(ok, ref_ok)
     np.testing.assert_array_equal(h1, ref_h1)
     np.testing.assert_array_equal(h2, ref_h2)

@@ -8,7 +8,6 @@ evaluation time.
 from __future__ import annotations
 
 import math
-
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -16,8 +15,8 @@ import numpy as np
 
 from .syntax import MAX_DEPTH, Distance, Formula, InRegion, Linear, formula_depth
 
-__all__ = ["Box", "box_margins", "MTLEvaluationError", "as_trace", "atom_margin", "atom_holds", "is_atom",
-           "check_depth"]
+__all__ = ["Box", "box_margins", "MTLEvaluationError", "as_trace", "atom_margin", "atom_holds",
+           "is_atom", "check_depth"]
 
 Trace = Mapping[str, np.ndarray]
 
@@ -77,9 +76,13 @@ def box_margins(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarra
     Computed on transposed views, one coordinate at a time, so that numpy's elementwise
     loops run along the batch axis rather than the three coordinates (three times faster
     here than ``np.minimum(p - lo, hi - p).min(axis=-1)``, with the same values: every
-    operation is exact or the same rounding). The result is a transposed view."""
-    n = max(np.ndim(points), np.ndim(lo), np.ndim(hi))
-    p, lo, hi = (np.asarray(a, float).reshape((1,) * (n - np.ndim(a)) + np.shape(a)).T
+    operation is exact or the same rounding), that reduction for a few boxes only. The
+    result may be a transposed view."""
+    points, lo, hi = np.asarray(points, float), np.asarray(lo, float), np.asarray(hi, float)
+    if max(points.size, lo.size, hi.size) <= 96:  # a few boxes: one reduction is cheaper
+        return np.minimum(points - lo, hi - points).min(axis=-1)
+    n = max(points.ndim, lo.ndim, hi.ndim)
+    p, lo, hi = (a.T if a.ndim == n else a.reshape((1,) * (n - a.ndim) + a.shape).T
                  for a in (points, lo, hi))
     out = np.minimum(p[0] - lo[0], hi[0] - p[0])
     for j in range(1, len(p)):
