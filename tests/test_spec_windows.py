@@ -21,8 +21,12 @@ NESTED = ("G F[0,4] G[1,2] (in(y0, G1) | in(y0, E)) & G (in(y0, D) | F[1,3] in(y
           " & !F (G[0,2] in(y0, E) & F[1,2] !in(y0, D))")
 
 
+# a bounded Until: the windows evaluate it with the library, on the leader positions
+UNTIL = "G (in(y0, D) U[0,3] in(y0, G1)) & G in(y0, D)"
+
+
 @pytest.mark.parametrize("scenario,spec", [("paper-1", None), ("paper-2", None),
-                                           ("paper-2", NESTED)])
+                                           ("paper-2", NESTED), ("paper-1", UNTIL)])
 def test_windows_count_every_violated_window_of_the_offline_signal(scenario, spec):
     """Over a random walk, the windows reported violated at sample t are exactly the bodies
     whose offline (strong) robustness at t - L is negative; none is missed or repeated

@@ -32,7 +32,8 @@ from ..mtl.predicates import is_atom
 
 __all__ = ["invariants", "SpecWindows"]
 
-Signal = Callable[[np.ndarray, np.ndarray, int], np.ndarray]
+# (margins, leader positions (None unless a signal reads them), need) -> values
+Signal = Callable[[np.ndarray, np.ndarray | None, int], np.ndarray]
 
 
 def _batch_window(inner: Callable[[int], np.ndarray], n: int, need: int, tail: float,
@@ -81,13 +82,28 @@ def _window_signal(phi: Formula, regions: Mapping[str, Box],
             lambda m: inner(margins, positions, m), margins.shape[1], need, empty, phi.lo,
             phi.hi, op)
 
-    def fallback(margins: np.ndarray, positions: np.ndarray, need: int) -> np.ndarray:
+    def fallback(margins: np.ndarray, positions: np.ndarray | None, need: int) -> np.ndarray:
+        assert positions is not None  # the windows keep them for such bodies
         out = np.full((len(margins), need), np.nan)
         for r, trace in enumerate(positions):
             out[r, 0] = robustness(phi, {"y0": trace}, 0, "strong", regions)
         return out
 
     return fallback
+
+
+def _needs_positions(phi: Formula) -> bool:
+    """Whether :func:`_window_signal` of ``phi`` reads the leader positions (the library's
+    fallback, for Until); the windows gather them only then."""
+    if is_atom(phi) or isinstance(phi, Const):
+        return False
+    if isinstance(phi, Not):
+        return _needs_positions(phi.child)
+    if isinstance(phi, (And, Or)):
+        return any(_needs_positions(a) for a in phi.args)
+    if isinstance(phi, (Always, Eventually)) and np.isfinite(phi.hi):
+        return _needs_positions(phi.child)
+    return True
 
 
 def invariants(phi: Formula) -> tuple[list[tuple[Formula, int]], list[Formula]]:
@@ -125,6 +141,7 @@ class SpecWindows:
         self._specs: dict[Formula, int] = {}
         # per watched formula: its invariant bodies (psi, L), their signals, other conjuncts
         self._programs: list[tuple[list[tuple[Formula, int]], list[Signal], list[Formula]]] = []
+        self._positions_read = False  # whether a body's signal reads the leader positions
         self._has_rest = np.zeros(0, dtype=bool)  # per watched formula
         self.span = 1
         self._margins = np.zeros((n_envs, 1, len(self.atoms.atoms)))
@@ -140,6 +157,7 @@ class SpecWindows:
             bodies, rest = invariants(phi)
             signals = [_window_signal(body, self.regions or {}, self.atoms.index)
                        for body, _ in bodies]
+            self._positions_read |= any(_needs_positions(body) for body, _ in bodies)
             i = self._specs[phi] = len(self._programs)
             self._programs.append((bodies, signals, rest))
             self._has_rest = np.append(self._has_rest, bool(rest))
@@ -185,6 +203,9 @@ class SpecWindows:
         margins = self._truth(margins)
         histories = []
         for history, new in ((self._margins, margins), (self._positions, y0)):
+            if history is self._positions and not self._positions_read:
+                histories.append(history)  # never read: not kept up to date
+                continue
             h = history[idx]
             h[:, :-1] = h[:, 1:]
             h[:, -1] = new
@@ -202,7 +223,8 @@ class SpecWindows:
                 rows = np.flatnonzero(closing if watching is None else closing & watching)
                 if len(rows):
                     first = self.span - length - 1
-                    value = signal(histories[0][rows, first:], histories[1][rows, first:], 1)
+                    positions = histories[1][rows, first:] if self._positions_read else None
+                    value = signal(histories[0][rows, first:], positions, 1)
                     violated[rows] += value[:, 0] < 0
         return violated
 
@@ -218,7 +240,8 @@ class SpecWindows:
         skip = np.zeros(n, dtype=np.int64) if skip is None else skip
         span = self.span
         full_margins = np.concatenate([self._margins[envs], margins], axis=1)
-        full_positions = np.concatenate([self._positions[envs], positions], axis=1)
+        full_positions = (np.concatenate([self._positions[envs], positions], axis=1)
+                          if self._positions_read else None)
         count, specs = self._count[envs], self._spec[envs]
         bad = np.zeros(n)
         for i, (bodies, signals, _) in enumerate(self._programs):
@@ -230,7 +253,7 @@ class SpecWindows:
                     if len(rows):
                         first = span + j - L - 1
                         window = slice(first, span + j)
-                        value = signal(full_margins[rows, window],
-                                       full_positions[rows, window], 1)
+                        value = signal(full_margins[rows, window], None if full_positions
+                                       is None else full_positions[rows, window], 1)
                         bad[rows] += value[:, 0] < 0
         return bad
