@@ -36,6 +36,7 @@ from .disturbance import DisturbanceStream
 from .dwell import min_dwell_samples
 from .dynamics import LinearSystem, follower_law, quadrotor_hover, zoh
 from .scenarios import Scenario
+from .utils import vectors
 
 __all__ = ["Simulation", "SampleEvents", "DISTURBANCES", "PER_ENV_FIELDS", "shared_fields"]
 
@@ -54,28 +55,6 @@ _SHARED_FIELDS = tuple(f.name for f in dataclasses.fields(Scenario)
 def shared_fields(scenario: Scenario) -> tuple:
     """The values of the scenario fields a batch shares (all but :data:`PER_ENV_FIELDS`)."""
     return tuple(getattr(scenario, name) for name in _SHARED_FIELDS)
-
-
-def _apply(M: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``M x`` for every vector along the last axis of ``x``, each entry summed over the
-    columns in one fixed order (not ``x @ M.T``, which BLAS may sum in an order that depends
-    on the batch size), so that an env gives bit-identical states alone or in a batch of any
-    size. Up to 3 columns (the followers' 3 x 3 maps) as elementwise products and sums, an
-    einsum otherwise (numpy's einsum over so short an axis costs several times as much)."""
-    if M.shape[1] > 3:
-        return np.einsum("ij,...j->...i", M, x)
-    out = M[:, 0] * x[..., :1]
-    for j in range(1, M.shape[1]):
-        out += M[:, j] * x[..., j:j + 1]
-    return out
-
-
-def _norm(v: np.ndarray) -> np.ndarray:
-    """Euclidean norm over the last axis (of length 1 to 3, the engine's vectors)."""
-    total = v[..., 0] * v[..., 0]
-    for j in range(1, v.shape[-1]):
-        total += v[..., j] * v[..., j]
-    return np.sqrt(total)
 
 
 @dataclass(frozen=True)
@@ -175,7 +154,7 @@ class Simulation:
             k = [f.k for f in scenario.followers]
             start = np.tile(self.x_goal, (W, 1))
             start[:q] = [f.position for f in scenario.followers]
-            e2 = _norm(self.x_goal - start[:q])
+            e2 = vectors.norm(self.x_goal - start[:q])
             r = np.array(members)
             self.n_followers[r] = q
             self.active[r] = np.arange(W) < q
@@ -261,18 +240,18 @@ class Simulation:
     @property
     def e1(self) -> np.ndarray:
         """``||xhat_i - x_i||`` (eq. 7), shape ``(E, Q)`` (m)."""
-        return self._derived("e1", lambda: _norm(self.xhat - self.x))
+        return self._derived("e1", lambda: vectors.norm(self.xhat - self.x))
 
     @property
     def e2(self) -> np.ndarray:
         """``||x_g - xhat_i||`` (eq. 8), shape ``(E, Q)`` (m)."""
-        return self._derived("e2", lambda: _norm(self.x_goal - self.xhat))
+        return self._derived("e2", lambda: vectors.norm(self.x_goal - self.xhat))
 
     @property
     def in_feedback(self) -> np.ndarray:
         """``||y_i - C x_g|| <= Rg``, shape ``(E, Q)``."""
         return self._derived("in_feedback",
-                             lambda: _norm(self.x - self.x_goal) <= self.scenario.Rg)
+                             lambda: vectors.norm(self.x - self.x_goal) <= self.scenario.Rg)
 
     @property
     def dwell_slack(self) -> np.ndarray:
@@ -294,7 +273,7 @@ class Simulation:
         """Law (6) on the estimate, exactly: ``xhat' = P k (x_g - xhat)`` (``P = B B^+``, and
         ``B B^+ A = A``, checked by the scenario), so ``xhat(t) = xhat + (1 - e^{-k t})
         P (x_g - xhat)`` with ``gain = 1 - e^{-k t}``, per env and follower."""
-        return xhat + gain[..., None] * _apply(self._P, self.x_goal - xhat)
+        return xhat + gain[..., None] * vectors.apply(self._P, self.x_goal - xhat)
 
     def follower_law_inputs(self) -> np.ndarray:
         """The paper's law (6) for every follower, from its estimate, ``(E, Q, n_u)``."""
@@ -315,7 +294,7 @@ class Simulation:
         leader_u = np.minimum(np.maximum(np.asarray(leader_u, float).reshape(E, 4), -bound),
                               bound)
         ld = self.leader_discrete
-        self.x0 = _apply(ld.Ad, self.x0) + _apply(ld.Bd, leader_u)
+        self.x0 = vectors.apply(ld.Ad, self.x0) + vectors.apply(ld.Bd, leader_u)
         if follower_u is None:
             self._step_law()
         else:
@@ -336,27 +315,28 @@ class Simulation:
                 e1 = self.xhat - self.x
                 d = self._worst_case(e1)
                 self.xhat = self._pull(self.xhat, self._gain_h)
-                self.x = self.xhat - _apply(self._phi_h, e1) + _apply(self._gamma_h, d)
+                self.x = (self.xhat - vectors.apply(self._phi_h, e1)
+                          + vectors.apply(self._gamma_h, d))
         else:
             e1 = self.xhat - self.x
             self.xhat = self._pull(self.xhat, self._gain_T)
-            self.x = self.xhat - _apply(self._phi_T, e1)
+            self.x = self.xhat - vectors.apply(self._phi_T, e1)
             if self.disturbance == "uniform":
                 self.x += self._uniform_sum()
 
     def _step_held(self, u: np.ndarray) -> None:
         """Followers holding inputs ``u`` over the sample (ZOH), integrated exactly."""
         fd = self.follower_discrete
-        Bu = _apply(self.follower_model.B, u)
-        xhat_next = _apply(fd.Ad, self.xhat) + _apply(fd.Bd, u)
+        Bu = vectors.apply(self.follower_model.B, u)
+        xhat_next = vectors.apply(fd.Ad, self.xhat) + vectors.apply(fd.Bd, u)
         if self.disturbance == "worst-case":
             xhat = self.xhat.copy()
             for _ in range(self.scenario.substeps):
                 d = self._worst_case(xhat - self.x)
-                self.x = _apply(self._phi_h, self.x) + _apply(self._gamma_h, Bu + d)
-                xhat = _apply(self._phi_h, xhat) + _apply(self._gamma_h, Bu)
+                self.x = vectors.apply(self._phi_h, self.x) + vectors.apply(self._gamma_h, Bu + d)
+                xhat = vectors.apply(self._phi_h, xhat) + vectors.apply(self._gamma_h, Bu)
         else:
-            x = _apply(self._phi_T, self.x) + _apply(self._gamma_T, Bu)
+            x = vectors.apply(self._phi_T, self.x) + vectors.apply(self._gamma_T, Bu)
             if self.disturbance == "uniform":
                 x += self._uniform_sum()
             self.x = x
@@ -374,12 +354,12 @@ class Simulation:
         """``d = -dbar e1 / ||e1||`` in the disturbance subspace (so ``e1' = A e1 - d`` grows
         fastest); along the first basis direction while ``e1 = 0``."""
         P = self.disturbance_basis
-        proj = _apply(P.T, e1)  # (E, Q, kd)
+        proj = vectors.apply(P.T, e1)  # (E, Q, kd)
         norm = np.linalg.norm(proj, axis=-1, keepdims=True)
         first = np.zeros_like(proj)
         first[..., 0] = 1.0
         direction = np.where(norm > 1e-12, proj / np.maximum(norm, 1e-300), first)
-        return -_apply(P, self.dbar[..., None] * direction)
+        return -vectors.apply(P, self.dbar[..., None] * direction)
 
     # ------------------------------------------------------------------ servicing
     def _sample_events(self, envs: np.ndarray | None = None) -> SampleEvents:
@@ -390,9 +370,9 @@ class Simulation:
         rows = np.arange(self.n_envs)[idx]
         x, xhat = self.x[idx], self.xhat[idx]
         y0 = self.x0[idx, None, :3]
-        near = (_norm(y0 - xhat) <= s.eta) & self.active[idx]  # an empty slot is never met
-        reach = _norm(y0 - x) <= s.R
-        region = _norm(x - self.x_goal) <= s.Rg
+        near = (vectors.norm(y0 - xhat) <= s.eta) & self.active[idx]  # an empty slot is never met
+        reach = vectors.norm(y0 - x) <= s.R
+        region = vectors.norm(x - self.x_goal) <= s.Rg
         serviced = near & reach
         t = self.t[idx, None]
         lockout = serviced & ~region & (t <= self.lockout_until[idx])
@@ -405,7 +385,7 @@ class Simulation:
         if serviced.any():  # m_i from ||e2|| after the reset, at each leader service
             r, i = np.nonzero(serviced)
             e = rows[r]
-            e2 = _norm(self.x_goal - self.xhat[e, i])
+            e2 = vectors.norm(self.x_goal - self.xhat[e, i])
             m = [min_dwell_samples(d, s.V_T, k, s.Ts)
                  for d, k in zip(e2.tolist(), self.k[e, i].tolist(), strict=True)]
             self.m[e, i] = m

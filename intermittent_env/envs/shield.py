@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..scenarios import MAX_FOLLOWERS
+from ..utils import vectors
 from .observations import N_TARGETS
 
 if TYPE_CHECKING:
@@ -153,7 +154,7 @@ class TargetShield:
         due = np.where(duty.bound, duty.slack, _NEVER)  # samples it may still wait
         station = ~self._stay[row]
         station[:, :MAX_FOLLOWERS] = False
-        far = np.linalg.norm(points[..., :2] - x[:, None, :2], axis=2)
+        far = vectors.norm(points[..., :2] - x[:, None, :2])
         nearest = np.where(station, far, np.inf).argmin(axis=1)
         has_station = station.any(axis=1)
         spots = np.concatenate([points[:, :W, :2], points[np.arange(len(row)), nearest,
@@ -167,8 +168,8 @@ class TargetShield:
         # the first leg from the speed the leader has, the others flown through at full speed
         speed = np.hypot(x[:, 3], x[:, 4])
         k = np.clip(np.searchsorted(self.reach_speeds, speed, side="right") - 1, 0, None)
-        first = self._samples(np.linalg.norm(spots - x[:, None, :2], axis=2), k[:, None])
-        between = self._samples(np.linalg.norm(spots[:, :, None] - spots[:, None], axis=3),
+        first = self._samples(vectors.norm(spots - x[:, None, :2]), k[:, None])
+        between = self._samples(vectors.norm(spots[:, :, None] - spots[:, None]),
                                 len(self.reach_speeds) - 1)
         return (~_tour_exists(first, between, due)).astype(float)
 
@@ -254,7 +255,7 @@ class TargetShield:
         s = np.arange(1, H + 1)
         at = np.minimum(offset[:, None] + s - 1, self.ahead - 1)  # samples on, minus one
         est = self._estimates[at, row[:, None]]  # (N, H, W, 3)
-        gap = np.linalg.norm(leg.positions[:, :, None, :] - est, axis=3)
+        gap = vectors.norm(leg.positions[:, :, None, :] - est)
         flown = s[None, :] <= leg.length[:, None]  # (N, H)
         near = (gap <= self.mission.scenario.eta) & flown[..., None] & duty.bound[:, None, :]
         first = np.where(near.any(axis=1), near.argmax(axis=1) + 1, _NEVER)  # (N, W)
@@ -281,7 +282,7 @@ class TargetShield:
         envs = self._envs[row]
         at = np.clip(first - 1, 0, est.shape[1] - 1)
         picked = np.take_along_axis(est, at[:, None, :, None], axis=1)[:, 0]  # (N, W, 3)
-        e2 = np.linalg.norm(sim.x_goal - picked, axis=2) - s.V_T
+        e2 = vectors.norm(sim.x_goal - picked) - s.V_T
         with np.errstate(divide="ignore", invalid="ignore"):
             t_min = np.log(e2 / (e2 - s.V_T)) / sim.k[envs]
             m = np.floor(t_min / s.Ts) + 1

@@ -1,0 +1,34 @@
+"""Linear maps and norms over the short last axis of batched arrays, in one fixed order.
+
+Each entry is summed over the few coordinates in a fixed order (not ``x @ M.T``, which BLAS
+may sum in an order that depends on the batch size), so that an env gives bit-identical
+states alone or in a batch of any size; as elementwise products and sums, since numpy's
+reductions and einsums over so short an axis cost several times as much.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["apply", "norm"]
+
+
+def apply(M: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``M x`` for every vector along the last axis of ``x``: up to 3 columns (the
+    followers' 3 x 3 maps) as elementwise products and sums, an einsum otherwise (the
+    leader's 8 x 8)."""
+    if M.shape[1] > 3:
+        return np.einsum("ij,...j->...i", M, x)
+    out = M[:, 0] * x[..., :1]
+    for j in range(1, M.shape[1]):
+        out += M[:, j] * x[..., j:j + 1]
+    return out
+
+
+def norm(v: np.ndarray) -> np.ndarray:
+    """Euclidean norm over the last axis (the same values as ``np.linalg.norm(v, axis=-1)``,
+    which also sums in order, at a fraction of its cost over 2 or 3 coordinates)."""
+    total = v[..., 0] * v[..., 0]
+    for j in range(1, v.shape[-1]):
+        total += v[..., j] * v[..., j]
+    return np.sqrt(total)
