@@ -1,11 +1,13 @@
 """The batched online monitor gives exactly the single monitors' verdicts and robustness."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from intermittent_env.mtl import Monitor
 from intermittent_env.mtl.batch_monitor import BatchMonitor
+from intermittent_env.mtl.predicates import box_margins
 from intermittent_env.scenarios import get_scenario, random_scenario
 
 from .mtl_random import REGIONS, random_formula, random_trace
@@ -60,3 +62,23 @@ def test_batch_monitor_on_the_mission_specs():
                 m.update({"y0": p})
             _assert_same(batch, monitors)
         assert not batch.weak.all() and np.isfinite(batch.weak_robustness).any()
+
+
+@pytest.mark.parametrize("points,boxes", [
+    ((1024, 1, 3), (4, 3)),  # a batch against shared boxes (the transposed path)
+    ((1024, 1, 3), (1024, 6, 3)),  # each env its own boxes
+    ((40, 12, 1, 3), (40, 1, 5, 3)),  # planned positions, per-env boxes
+    ((5, 3), (3,)),  # a few points, one box (one reduction)
+    ((3,), (3,)),
+])
+def test_box_margins_equal_the_reduction_they_replace(points, boxes):
+    rng = np.random.default_rng(4)
+    p = rng.normal(0, 10, points)
+    lo = rng.normal(-15, 5, boxes)
+    hi = lo + rng.uniform(20, 40, boxes)
+    expected = np.minimum(p - lo, hi - p).min(axis=-1)
+    got = box_margins(p, lo, hi)
+    assert got.shape == expected.shape
+    np.testing.assert_array_equal(got, expected)
+    if np.size(got) > 100:  # inside and outside both occur
+        assert (got > 0).any() and (got < 0).any()
