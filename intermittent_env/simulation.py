@@ -143,7 +143,9 @@ class Simulation:
             groups.setdefault(id(scenario), (scenario, []))[1].append(r)
             self.scenarios[r] = scenario
         W, Ts = self.Q, self.scenario.Ts
-        for scenario, members in groups.values():
+        columns: dict[str, list] = {name: [] for name in (
+            "q", "k", "dbar", "n_max", "gain_T", "gain_h", "start", "leader", "m")}
+        for scenario, _ in groups.values():  # each scenario's parameters once, padded to W
             if shared_fields(scenario) != self._shared:
                 raise ValueError(f"scenario {scenario.name!r} differs from {self.scenario.name!r} "
                                  f"in a field a batch shares (all but {PER_ENV_FIELDS})")
@@ -152,23 +154,37 @@ class Simulation:
                 raise ValueError(f"scenario {scenario.name!r} has {q} followers, the batch "
                                  f"{W} slots")
             k = [f.k for f in scenario.followers]
-            start = np.tile(self.x_goal, (W, 1))
-            start[:q] = [f.position for f in scenario.followers]
-            e2 = vectors.norm(self.x_goal - start[:q])
-            r = np.array(members)
-            self.n_followers[r] = q
-            self.active[r] = np.arange(W) < q
-            self.k[r] = k + [0.0] * (W - q)
-            self.dbar[r] = [f.dbar for f in scenario.followers] + [0.0] * (W - q)
-            self.n_max[r] = list(scenario.max_dwell) + [1] * (W - q)
-            self._gain_T[r] = [-math.expm1(-ki * Ts) for ki in k] + [0.0] * (W - q)
-            self._gain_h[r] = [-math.expm1(-ki * self._h) for ki in k] + [0.0] * (W - q)
-            self._start[r] = start
-            self._leader_start[r] = scenario.leader_start
-            self._initial_min_dwell[r] = [
-                min_dwell_samples(float(d), scenario.V_T, ki, Ts)
-                for d, ki in zip(e2, k, strict=True)] + [0] * (W - q)
-            self._stream.seed(members, [None] * len(members), [q] * len(members))
+            pad = W - q
+            start = [f.position for f in scenario.followers] + [scenario.x_goal] * pad
+            e2 = vectors.norm(self.x_goal - np.array(start[:q])).tolist()
+            columns["q"].append(q)
+            columns["k"].append(k + [0.0] * pad)
+            columns["dbar"].append([f.dbar for f in scenario.followers] + [0.0] * pad)
+            columns["n_max"].append(list(scenario.max_dwell) + [1] * pad)
+            columns["gain_T"].append([-math.expm1(-ki * Ts) for ki in k] + [0.0] * pad)
+            columns["gain_h"].append([-math.expm1(-ki * self._h) for ki in k] + [0.0] * pad)
+            columns["start"].append(start)
+            columns["leader"].append(scenario.leader_start)
+            columns["m"].append([min_dwell_samples(d, scenario.V_T, ki, Ts)
+                                 for d, ki in zip(e2, k, strict=True)] + [0] * pad)
+        # every env of a group takes its scenario's row: one assignment per array
+        members = [m for _, m in groups.values()]
+        r = np.array([e for m in members for e in m], dtype=np.int64)
+        repeats = [len(m) for m in members]
+
+        def rows_of(values: list) -> np.ndarray:
+            return np.repeat(np.array(values), repeats, axis=0)
+
+        counts = rows_of(columns["q"])
+        self.n_followers[r] = counts
+        self.active[r] = np.arange(W) < counts[:, None]
+        self.k[r], self.dbar[r] = rows_of(columns["k"]), rows_of(columns["dbar"])
+        self.n_max[r] = rows_of(columns["n_max"])
+        self._gain_T[r], self._gain_h[r] = rows_of(columns["gain_T"]), rows_of(columns["gain_h"])
+        self._start[r] = rows_of(columns["start"])
+        self._leader_start[r] = rows_of(columns["leader"])
+        self._initial_min_dwell[r] = rows_of(columns["m"])
+        self._stream.seed(r.tolist(), [None] * len(r), counts.tolist())
 
     # ------------------------------------------------------------------ state
     def reset(self, seeds: Sequence[int | None] | None = None,
