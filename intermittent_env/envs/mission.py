@@ -115,20 +115,24 @@ class Mission:
         E = self.n_envs
         self.observe_leader.configure(E, rows, list(scenarios))
         self.actions.configure(E, rows, list(scenarios))
-        empty = np.array([np.inf, -np.inf])[:, None, None]
-        for r, scenario in zip(rows.tolist(), scenarios, strict=True):
-            self._atom_boxes[:, r] = empty
-            for j, atom in enumerate(self.monitor.atoms.atoms):
-                if not isinstance(atom, InRegion):
-                    raise ValueError(f"a batch of varied scenarios monitors in(...) atoms "
-                                     f"only, got {atom}")
-                box = scenario.regions.get(atom.region)
-                if box is not None:
-                    self._atom_boxes[:, r, j] = box.lo, box.hi
-            self._station_boxes[:, r] = empty
-            for j, name in enumerate(scenario.stations):
-                box = scenario.regions[name]
-                self._station_boxes[:, r, j] = box.lo, box.hi
+        atoms = self.monitor.atoms.atoms
+        for atom in atoms:
+            if not isinstance(atom, InRegion):
+                raise ValueError(f"a batch of varied scenarios monitors in(...) atoms only, "
+                                 f"got {atom}")
+        empty = ((np.inf,) * 3, (-np.inf,) * 3)
+        atom_boxes, station_boxes = [], []  # per env: (lo, hi) of every slot
+        for scenario in scenarios:
+            boxes = [scenario.regions.get(a.region) for a in atoms]  # type: ignore[attr-defined]
+            atom_boxes.append([empty if b is None else (b.lo, b.hi) for b in boxes])
+            stations = [(scenario.regions[n].lo, scenario.regions[n].hi)
+                        for n in scenario.stations]
+            station_boxes.append(stations + [empty] * (MAX_STATIONS - len(stations)))
+        for table, values in ((self._atom_boxes, atom_boxes),
+                              (self._station_boxes, station_boxes)):
+            # (n, slots, lo/hi, 3)
+            corners = np.array(values, dtype=float).reshape(len(rows), table.shape[2], 2, 3)
+            table[0, rows], table[1, rows] = corners[:, :, 0], corners[:, :, 1]
 
     def reset(self, seeds: list[int | None] | None = None,
               envs: np.ndarray | None = None,
