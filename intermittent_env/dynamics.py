@@ -343,11 +343,12 @@ class Interceptor:
             ok = (np.abs(rates) <= self._rate_bound).all(axis=(1, 2))
             v = np.einsum("k,eak->ea", speed_map, z)
             ok &= np.hypot(v[:, 0], v[:, 1]) <= self.max_speed
-            if lo is not None:
-                p = np.einsum("jk,eak->eaj", position_map, z) + a[:, :2, None]
-                l, u = lo[todo], hi[todo]
-                ok &= ((p >= l[:, :2, None]) & (p <= u[:, :2, None])).all(axis=(1, 2))
-                ok &= (a[:, 2] >= l[:, 2]) & (a[:, 2] <= u[:, 2])
+            if lo is not None:  # the positions of the plans within the other limits only
+                c = np.flatnonzero(ok)
+                p = np.einsum("jk,eak->eaj", position_map, z[c]) + a[c, :2, None]
+                l, u = lo[todo[c]], hi[todo[c]]
+                ok[c] = (((p >= l[:, :2, None]) & (p <= u[:, :2, None])).all(axis=(1, 2))
+                         & (a[c, 2] >= l[:, 2]) & (a[c, 2] <= u[:, 2]))
             done = todo[ok]
             n = h1 + h2 + self.STOP_SAMPLES
             inputs[done, :n] = self._inputs(x0[done], rates[ok], a[ok, 2])
