@@ -343,7 +343,7 @@ class Interceptor:
             ok = (np.abs(rates) <= self._rate_bound).all(axis=(1, 2))
             v = np.einsum("k,eak->ea", speed_map, z)
             ok &= np.hypot(v[:, 0], v[:, 1]) <= self.max_speed
-            if lo is not None:  # the positions of the plans within the other limits only
+            if lo is not None and ok.any():  # positions of plans within the other limits
                 c = np.flatnonzero(ok)
                 p = np.einsum("jk,eak->eaj", position_map, z[c]) + a[c, :2, None]
                 l, u = lo[todo[c]], hi[todo[c]]

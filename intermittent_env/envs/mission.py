@@ -374,5 +374,5 @@ def _row(infos: dict, e: int) -> dict:
         if isinstance(value, dict):
             out[key] = _row(value, e)
         else:
-            out[key] = value[e].item() if value.ndim == 1 else value[e].copy()
+            out[key] = value.item(e) if value.ndim == 1 else value[e].copy()
     return out
