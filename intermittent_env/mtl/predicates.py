@@ -55,6 +55,9 @@ class Box:
     @classmethod
     def from_center(cls, center: tuple[float, ...], half_extent: tuple[float, ...]) -> Box:
         c, h = np.asarray(center, float), np.asarray(half_extent, float)
+        if c.shape == h.shape == (len(c),):  # the common case, in floats (the same values)
+            pairs = list(zip(c.tolist(), h.tolist(), strict=True))
+            return cls(tuple(a - b for a, b in pairs), tuple(a + b for a, b in pairs))
         return cls(tuple(c - h), tuple(c + h))
 
     @property

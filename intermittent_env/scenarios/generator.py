@@ -46,8 +46,8 @@ def random_scenario(seed: int | np.random.Generator, n_followers: int | None = N
     for _ in range(q):
         radius = rng.uniform(10.0, 1.35 * half)
         angle = rng.uniform(0, 2 * np.pi)
-        pos = np.clip(radius * np.array([np.cos(angle), np.sin(angle)]), -half, half)
-        followers.append(Follower((float(pos[0]), float(pos[1]), 0.0),
+        x, y = (min(max(radius * f(angle), -half), half) for f in (np.cos, np.sin))  # clip
+        followers.append(Follower((float(x), float(y), 0.0),
                                   k=float(rng.uniform(0.1, 0.2)),
                                   dbar=float(rng.uniform(0.02, 0.04))))
     start = rng.uniform(-0.9 * half, 0.9 * half, size=2)

@@ -104,6 +104,12 @@ def _follower_model(A: tuple[tuple[float, ...], ...], B: tuple[tuple[float, ...]
     return lambda_max(A_), bool(np.allclose(B_ @ np.linalg.pinv(B_) @ A_, A_))
 
 
+@functools.lru_cache(maxsize=1024)
+def _atoms(phi: Formula) -> tuple[Formula, ...]:
+    """The atoms of a formula, each occurrence (formulas are immutable: cached)."""
+    return tuple(a for a in subformulas(phi) if is_atom(a))
+
+
 @functools.lru_cache(maxsize=64)
 def _vt_bound(R: float, Rg: float, eta: float) -> float:
     """Theorem 4's bound on ``V_T`` with the followers' ``C = I``."""
@@ -284,7 +290,7 @@ class Scenario:
             phi = parse(self.spec)
         except MTLSyntaxError as err:
             raise ScenarioError("spec", str(err)) from None
-        for atom in (a for a in subformulas(phi) if is_atom(a)):
+        for atom in _atoms(phi):
             if isinstance(atom, InRegion):
                 if atom.signal != LEADER_SIGNAL:
                     raise ScenarioError("spec", f"in(...) must test {LEADER_SIGNAL}, got {atom}")
