@@ -358,8 +358,9 @@ def _plan_leg_by_leg(pilot, x0, first, then, keep_in=None):
 
 @pytest.mark.parametrize("keep", [True, False])
 def test_interceptor_takes_the_first_leg_that_meets_every_limit(keep):
-    """The batched planner (the legs of one h1 at once) against the rule leg by leg, on
-    random moving states and moving targets, some of them outside D."""
+    """The planner (each leg for the envs still without a plan, in one batched call)
+    against its rule applied env by env, on random moving states and moving targets, some
+    of them outside D."""
     s = paper_scenario(1)
     pilot = _interceptor(s)
     H = pilot.horizon

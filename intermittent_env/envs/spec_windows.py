@@ -51,7 +51,7 @@ def _batch_window(inner: Callable[[int], np.ndarray], n: int, need: int, tail: f
 
 
 def _window_signal(phi: Formula, regions: Mapping[str, Box],
-                   index: Mapping[Formula, int]) -> Signal:
+                   index: Mapping[Formula, int], fallbacks: list[Formula]) -> Signal:
     """A closure giving ``phi``'s robustness at the first ``need`` samples of a batch of
     windows, ``(margins (k, n, n_atoms), positions (k, n, 3), need) -> (k, need)``:
     ``margins`` hold every atom's robustness (in ``index``'s order) at every sample,
@@ -60,7 +60,8 @@ def _window_signal(phi: Formula, regions: Mapping[str, Box],
     Exact wherever the window covers what a sample needs (sample 0 of a window of
     ``necessary_length + 1`` samples, the only value used); nested windows past the end are
     filled with the empty min/max (as the library's sliding ``window``). Until falls back to
-    the library on the positions (sample 0 only, one window at a time)."""
+    the library on the positions (sample 0 only, one window at a time); each subformula
+    that does is appended to ``fallbacks`` (only then are the positions read)."""
     if is_atom(phi):
         column = index[phi]
         return lambda margins, positions, need: margins[:, :need, column]
@@ -68,19 +69,21 @@ def _window_signal(phi: Formula, regions: Mapping[str, Box],
         value = np.inf if phi.value else -np.inf
         return lambda margins, positions, need: np.full((len(margins), need), value)
     if isinstance(phi, Not):
-        inner = _window_signal(phi.child, regions, index)
+        inner = _window_signal(phi.child, regions, index, fallbacks)
         return lambda margins, positions, need: -inner(margins, positions, need)
     if isinstance(phi, (And, Or)):
-        parts = [_window_signal(a, regions, index) for a in phi.args]
+        parts = [_window_signal(a, regions, index, fallbacks) for a in phi.args]
         reduce = np.minimum if isinstance(phi, And) else np.maximum
         return lambda margins, positions, need: reduce.reduce(
             [p(margins, positions, need) for p in parts])
     if isinstance(phi, (Always, Eventually)) and np.isfinite(phi.hi):
-        inner = _window_signal(phi.child, regions, index)
+        inner = _window_signal(phi.child, regions, index, fallbacks)
         op, empty = (np.minimum, np.inf) if isinstance(phi, Always) else (np.maximum, -np.inf)
         return lambda margins, positions, need: _batch_window(
             lambda m: inner(margins, positions, m), margins.shape[1], need, empty, phi.lo,
             phi.hi, op)
+
+    fallbacks.append(phi)
 
     def fallback(margins: np.ndarray, positions: np.ndarray | None, need: int) -> np.ndarray:
         assert positions is not None  # the windows keep them for such bodies
@@ -90,20 +93,6 @@ def _window_signal(phi: Formula, regions: Mapping[str, Box],
         return out
 
     return fallback
-
-
-def _needs_positions(phi: Formula) -> bool:
-    """Whether :func:`_window_signal` of ``phi`` reads the leader positions (the library's
-    fallback, for Until); the windows gather them only then."""
-    if is_atom(phi) or isinstance(phi, Const):
-        return False
-    if isinstance(phi, Not):
-        return _needs_positions(phi.child)
-    if isinstance(phi, (And, Or)):
-        return any(_needs_positions(a) for a in phi.args)
-    if isinstance(phi, (Always, Eventually)) and np.isfinite(phi.hi):
-        return _needs_positions(phi.child)
-    return True
 
 
 def invariants(phi: Formula) -> tuple[list[tuple[Formula, int]], list[Formula]]:
@@ -123,6 +112,16 @@ def invariants(phi: Formula) -> tuple[list[tuple[Formula, int]], list[Formula]]:
         else:
             rest.append(part)
     return bodies, rest
+
+
+def _push(history: np.ndarray, idx: slice | np.ndarray, new: np.ndarray) -> np.ndarray:
+    """Shift the windows ``history[idx]`` ``(n, span, ...)`` one sample on, ``new`` last;
+    returns them."""
+    h = history[idx]
+    h[:, :-1] = h[:, 1:]
+    h[:, -1] = new
+    history[idx] = h
+    return h
 
 
 class SpecWindows:
@@ -155,9 +154,10 @@ class SpecWindows:
         i = self._specs.get(phi)
         if i is None:
             bodies, rest = invariants(phi)
-            signals = [_window_signal(body, self.regions or {}, self.atoms.index)
+            fallbacks: list[Formula] = []
+            signals = [_window_signal(body, self.regions or {}, self.atoms.index, fallbacks)
                        for body, _ in bodies]
-            self._positions_read |= any(_needs_positions(body) for body, _ in bodies)
+            self._positions_read |= bool(fallbacks)
             i = self._specs[phi] = len(self._programs)
             self._programs.append((bodies, signals, rest))
             self._has_rest = np.append(self._has_rest, bool(rest))
@@ -201,16 +201,9 @@ class SpecWindows:
         if margins is None:
             margins = self.atoms({"y0": y0})
         margins = self._truth(margins)
-        histories = []
-        for history, new in ((self._margins, margins), (self._positions, y0)):
-            if history is self._positions and not self._positions_read:
-                histories.append(history)  # never read: not kept up to date
-                continue
-            h = history[idx]
-            h[:, :-1] = h[:, 1:]
-            h[:, -1] = new
-            history[idx] = h
-            histories.append(h)
+        recent_margins = _push(self._margins, idx, margins)
+        # the positions are kept only for the library's fallback (never read otherwise)
+        recent_positions = _push(self._positions, idx, y0) if self._positions_read else None
         count = self._count[idx] + 1
         self._count[idx] = count
         violated = np.zeros(len(count))
@@ -223,8 +216,9 @@ class SpecWindows:
                 rows = np.flatnonzero(closing if watching is None else closing & watching)
                 if len(rows):
                     first = self.span - length - 1
-                    positions = histories[1][rows, first:] if self._positions_read else None
-                    value = signal(histories[0][rows, first:], positions, 1)
+                    positions = (None if recent_positions is None
+                                 else recent_positions[rows, first:])
+                    value = signal(recent_margins[rows, first:], positions, 1)
                     violated[rows] += value[:, 0] < 0
         return violated
 
