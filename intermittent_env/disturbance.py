@@ -31,6 +31,17 @@ _BLOCK_VALUES = 8_000_000
 _MAX_BLOCK = 128
 
 
+def _block_size(values_per_sample: int, horizon: int | None) -> int:
+    """Samples a block holds: as many as the size cap allows (``values_per_sample`` for the
+    whole batch), evened out over an episode's draws if its length ``horizon`` is known."""
+    block = int(np.clip(_BLOCK_VALUES // values_per_sample, 1, _MAX_BLOCK))
+    if horizon is None:
+        return block
+    draws = horizon + 1  # the episode's samples and the step that autoresets it
+    blocks = -(-draws // block)
+    return -(-draws // blocks)
+
+
 class DisturbanceStream:
     """Uniform points in the unit ``kd``-ball, ``(W, S)`` of them per env and sample (the
     first ``counts[e]`` of the ``W`` follower slots drawn; the others hold stale finite
@@ -40,16 +51,19 @@ class DisturbanceStream:
         n_envs: batch size ``E``.
         shape: ``(W, S)``, follower slots and sub-steps per sample.
         kd: dimension of the disturbance subspace, 1 to :data:`MAX_KD`.
+        horizon: samples of an episode, if known: blocks are then sized so that an
+            episode's draws fill whole blocks (the stream is the same whatever the size).
     """
 
-    def __init__(self, n_envs: int, shape: tuple[int, int], kd: int):
+    def __init__(self, n_envs: int, shape: tuple[int, int], kd: int,
+                 horizon: int | None = None):
         if not 1 <= kd <= MAX_KD:
             raise ValueError(f"the disturbance subspace has dimension 1 to {MAX_KD}, got {kd}")
         self.n_envs, self.shape, self.kd = n_envs, shape, kd
         width, substeps = shape
         self._per_follower = substeps * kd
         per_sample = width * self._per_follower
-        self.block = int(np.clip(_BLOCK_VALUES // (n_envs * per_sample), 1, _MAX_BLOCK))
+        self.block = _block_size(n_envs * per_sample, horizon)
         self.counts = np.full(n_envs, width, dtype=np.int64)
         self._rngs = [np.random.default_rng() for _ in range(n_envs)]
         # the fraction of candidates inside the ball: the volume of the ball over 2^kd
@@ -80,12 +94,19 @@ class DisturbanceStream:
                     self._next[e] = self.block
                 self.counts[e] = counts[j]
 
-    def _take(self, e: int, n: int) -> np.ndarray:
-        """The next ``n`` coordinates (``n / kd`` points) of env ``e``'s stream."""
-        pool = self._pool.pop(e, np.empty(0))
-        rng, kd = self._rngs[e], self.kd
-        while len(pool) < n:
-            missing = (n - len(pool)) // kd
+    def _fill(self, e: int, out: np.ndarray) -> None:
+        """Write the next ``len(out)`` coordinates (``len(out) / kd`` points) of env ``e``'s
+        stream into the flat array ``out``."""
+        n, kd, filled = len(out), self.kd, 0
+        pool = self._pool.pop(e, None)
+        if pool is not None:
+            filled = min(len(pool), n)
+            out[:filled] = pool[:filled]
+            if len(pool) > n:
+                self._pool[e] = pool[n:]
+        rng = self._rngs[e]
+        while filled < n:
+            missing = (n - filled) // kd
             # v = u - 1/2 and 2 v are exact: the point 2 u - 1, inside when |v|^2 <= 1/4
             v = rng.random((int(missing / self._accept * 1.05) + 8, kd))
             v -= 0.5
@@ -95,16 +116,22 @@ class DisturbanceStream:
                 r2 += sq[:, 2]
             # one row per point: a 1-d array of kd-double records, so the mask picks rows
             inside = v.view(self._record).ravel()[r2 <= 0.25].view(np.float64)
-            inside *= 2.0
-            pool = np.concatenate([pool, inside])
-        if len(pool) > n:
-            self._pool[e] = pool[n:]
-        return pool[:n]
+            used = min(len(inside), n - filled)
+            np.multiply(inside[:used], 2.0, out=out[filled:filled + used])
+            filled += used
+            if used < len(inside):
+                self._pool[e] = inside[used:] * 2.0
 
     def _refill(self, e: int) -> None:
         """The next block of env ``e``'s stream, laid out one sample per row."""
         need = int(self.counts[e]) * self._per_follower
-        self._points[e, :, :need] = self._take(e, self.block * need).reshape(self.block, need)
+        rows = self._points[e, :, :need]
+        if rows.flags.c_contiguous:  # every follower slot drawn: fill the block in place
+            self._fill(e, rows.reshape(-1))
+        else:
+            flat = np.empty(rows.size)
+            self._fill(e, flat)
+            rows[...] = flat.reshape(rows.shape)
         self._next[e] = 0
 
     def draw(self) -> np.ndarray:

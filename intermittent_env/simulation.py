@@ -118,7 +118,7 @@ class Simulation:
         kd = self.disturbance_basis.shape[1]
         # d_s = dbar_i P u_s with u_s in the unit kd-ball: sum_s G_s d_s = dbar_i [u] H
         self._H = (G @ self.disturbance_basis).transpose(0, 2, 1).reshape(s.substeps * kd, -1)
-        self._stream = DisturbanceStream(n_envs, (self.Q, s.substeps), kd)
+        self._stream = DisturbanceStream(n_envs, (self.Q, s.substeps), kd, s.episode_steps)
         self.x_goal = np.array(s.x_goal)
         self.input_bound = np.array(s.input_bound)
         self._shared = shared_fields(s)

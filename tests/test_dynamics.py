@@ -8,7 +8,7 @@ import pytest
 from scipy import stats
 from scipy.signal import cont2discrete
 
-from intermittent_env.disturbance import DisturbanceStream
+from intermittent_env.disturbance import DisturbanceStream, _block_size
 from intermittent_env.dwell import (
     e1_bound,
     max_dwell_samples,
@@ -181,21 +181,37 @@ def test_disturbance_stream_is_independent_of_batch_and_block():
     S, kd = 10, 2
     alone = DisturbanceStream(1, (6, S), kd)
     batch = DisturbanceStream(3000, (6, S), kd)
-    assert alone.block != batch.block
+    tiled = DisturbanceStream(3000, (6, S), kd, horizon=200)  # blocks tile 201 draws
+    assert len({alone.block, batch.block, tiled.block}) == 3
     alone.seed([0], [11], [3])
-    batch.seed(range(3000), [11] * 3000, [3] * 3000)
+    for stream in (batch, tiled):
+        stream.seed(range(3000), [11] * 3000, [3] * 3000)
     reference, used = _rejection_reference(11, kd, 20_000), 0
     counts = {5: 6, 40: 1, 41: 4}  # at these steps the follower count changes
     for k in range(2 * batch.block + alone.block + 3):
         if k in counts:
             alone.seed([0], [None], [counts[k]])
             batch.seed([2345], [None], [counts[k]])
+            tiled.seed([2345], [None], [counts[k]])
         q = int(alone.counts[0])
-        a, b = alone.draw(), batch.draw()
+        a, b, c = alone.draw(), batch.draw(), tiled.draw()
         assert np.array_equal(a[0, :q], b[2345, :q])
+        assert np.array_equal(a[0, :q], c[2345, :q])
         expected = reference[used:used + q * S].reshape(q, S, kd)
         used += q * S
         np.testing.assert_array_equal(a[0, :q], expected)
+
+
+@pytest.mark.parametrize("n_envs", [1, 1024, 3000, 10**6])
+def test_disturbance_blocks_tile_an_episode(n_envs):
+    """With the episode's length known, its 201 draws (200 samples and the autoreset
+    step's) fill as few blocks as the size cap allows, with fewer unused draws than
+    blocks."""
+    values = n_envs * 3 * 10 * 2  # a sample's coordinates: 3 followers, 10 sub-steps, kd 2
+    capped, block = _block_size(values, None), _block_size(values, 200)
+    blocks = -(-201 // block)
+    assert block <= capped and blocks == -(-201 // capped)
+    assert blocks * block - 201 < blocks  # fewer unused draws than blocks
 
 
 def test_disturbance_stream_rejects_a_subspace_beyond_the_state():
