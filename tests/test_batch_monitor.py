@@ -23,7 +23,7 @@ def _assert_same(batch, monitors):
 @settings(max_examples=120, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(1, 14))
 def test_batch_monitor_equals_single_monitors(seed, length):
-    """Five traces of a random formula, fed together, some skipped at some samples and
+    """Five traces of a random formula, fed together (all, or some skipped at some samples),
     some restarted: every verdict and robustness equals a single monitor's, exactly."""
     rng = np.random.default_rng(seed)
     phi = random_formula(rng)
@@ -41,8 +41,8 @@ def test_batch_monitor_equals_single_monitors(seed, length):
             monitors[restart[0]].reset()
         sample = {k: np.stack([traces[e][k][pos[e] % length] for e in envs])
                   for k in traces[0]} if len(envs) else None
-        if sample is not None:
-            batch.update(sample, envs)
+        if sample is not None:  # all traces fed: as envs, or as None (every trace)
+            batch.update(sample, None if len(envs) == n and rng.random() < 0.5 else envs)
             for e in envs.tolist():
                 monitors[e].update({k: v[pos[e] % length] for k, v in traces[e].items()})
                 pos[e] += 1

@@ -171,14 +171,16 @@ class BatchMonitor:
                margins: np.ndarray | None = None) -> None:
         """Consume one sample of every trace (signal -> ``(n, ...)``), or of ``envs`` only
         (signal -> ``(len(envs), ...)``); ``margins`` (of :attr:`atoms`) if already known."""
-        rows = np.arange(self.n) if envs is None else np.asarray(envs, dtype=np.int64)
+        # every trace: slices (views), not a gather of all rows
+        rows = slice(None) if envs is None else np.asarray(envs, dtype=np.int64)
         values = self.atoms(sample) if margins is None else margins
-        truth = np.where(self.atoms.strict, values > 0, values >= 0)
+        strict = self.atoms.strict
+        truth = np.where(strict, values > 0, values >= 0) if strict.any() else values >= 0
         self._step_boolean(rows, truth)
         self._step_quantitative(rows, values)
         self.t[rows] += 1
 
-    def _step_boolean(self, rows: np.ndarray, truth: np.ndarray) -> None:
+    def _step_boolean(self, rows: np.ndarray | slice, truth: np.ndarray) -> None:
         n_atoms = truth.shape[1]
         if n_atoms <= 30:  # one integer key per trace: residual id and the truth bits
             keys = (self._residual[rows] << n_atoms) | (
@@ -227,10 +229,11 @@ class BatchMonitor:
             self._cache(self._quantitative, skeleton, hit)
         return hit
 
-    def _step_quantitative(self, rows: np.ndarray, margins: np.ndarray) -> None:
+    def _step_quantitative(self, rows: np.ndarray | slice, margins: np.ndarray) -> None:
+        k = len(margins)
         skeletons = self._skeleton[rows]
-        if len(rows) == 1:
-            groups = [(int(skeletons[0]), np.zeros(1, dtype=np.int64))]
+        if k == 1 or (skeletons == skeletons[0]).all():  # one group: every row, no gather
+            groups: list[tuple[int, np.ndarray | None]] = [(int(skeletons[0]), None)]
         else:
             groups = [(s, np.flatnonzero(skeletons == s))
                       for s in np.unique(skeletons).tolist()]
@@ -240,28 +243,35 @@ class BatchMonitor:
             grown = np.zeros((self.n, width))
             grown[:, :self._slots.shape[1]] = self._slots
             self._slots = grown
-        new = np.zeros((len(rows), width))
+        new = np.zeros((k, width))
         old = self._slots[rows]
         for (_, members), (nxt, batch, scalar) in zip(groups, hits, strict=True):
-            r = rows[members]
+            # the group's rows of the batch fed (sel) and of the monitor's arrays (r)
+            sel = slice(None) if members is None else members
+            r = rows if members is None else (members if isinstance(rows, slice)
+                                              else rows[members])
             self._skeleton[r] = nxt
-            if len(members) == 1:  # one trace: the single monitor's Python programs
-                slots, m = old[members[0]].tolist(), margins[members[0]].tolist()
+            if k == 1:  # one trace: the single monitor's Python programs
+                slots, m = old[0].tolist(), margins[0].tolist()
                 programs, strong, weak = scalar
                 out = [program(slots, m) for program in programs]
-                new[members[0], :len(out)] = out
+                new[0, :len(out)] = out
                 self.strong_robustness[r] = strong(out, m)
                 self.weak_robustness[r] = weak(out, m)
                 continue
             programs, strong, weak = batch
-            slots, m = old[members], margins[members]
-            out = new[members]
+            slots, m = old[sel], margins[sel]
+            out = new[sel]  # a view when the group is every row
             for j, program in enumerate(programs):
                 out[:, j] = program(slots, m)
-            new[members] = out
+            if members is not None:
+                new[members] = out
             self.strong_robustness[r] = strong(out, m)
             self.weak_robustness[r] = weak(out, m)
-        self._slots[rows] = new
+        if isinstance(rows, slice):
+            self._slots = new
+        else:
+            self._slots[rows] = new
 
     def _cache(self, table: dict, key, value) -> None:
         if len(table) >= Monitor.max_cached_transitions:
