@@ -333,12 +333,14 @@ class Interceptor:
         inputs[:, 0] = self.stop(x0)
         first_leg, second_leg = np.ones(E, dtype=np.int64), np.zeros(E, dtype=np.int64)
         found = np.zeros(E, bool)
+        # z = (p - a, v, tilt, b - a) per axis, (E, 2, 4): v and tilt are every leg's
+        state = self._axes(x0, np.zeros((E, 3)), np.zeros((E, 3)))
+        todo = np.arange(E)
         for (h1, h2), (rate_map, position_map, speed_map) in self.legs.items():
-            todo = np.flatnonzero(~found)
-            if not len(todo):
-                break
             a, b = first[h1 - 1, todo], then[h1 + h2 - 1, todo]
-            z = self._axes(x0[todo], a, b)
+            z = state[todo] if len(todo) < E else state.copy()
+            z[:, :, 0] -= a[:, :2]
+            z[:, :, 3] = b[:, :2] - a[:, :2]
             rates = np.einsum("jk,eak->eaj", rate_map, z)  # (e, 2, h + 3)
             ok = (np.abs(rates) <= self._rate_bound).all(axis=(1, 2))
             v = np.einsum("k,eak->ea", speed_map, z)
@@ -354,4 +356,7 @@ class Interceptor:
             inputs[done, :n] = self._inputs(x0[done], rates[ok], a[ok, 2])
             inputs[done, h1, 0] = (b[ok, 2] - a[ok, 2]) / self.dt  # altitude of b
             first_leg[done], second_leg[done], found[done] = h1, h2, True
+            todo = todo[~ok]
+            if not len(todo):
+                break
         return inputs, first_leg, second_leg, found

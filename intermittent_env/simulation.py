@@ -285,6 +285,16 @@ class Simulation:
         Assumption 2)."""
         return self._pull(xhat, self._gain_T if rows is None else self._gain_T[rows])
 
+    def forecast_estimates(self, rows: np.ndarray, horizon: int) -> np.ndarray:
+        """The estimates of envs ``rows`` ``1..horizon`` samples on under law (6), before any
+        reset (:meth:`predict_estimates` applied ``horizon`` times), ``(horizon, n, Q, m)``."""
+        gain = self._gain_T[rows]
+        out = np.empty((horizon, len(rows), *self.xhat.shape[1:]))
+        xhat = self.xhat[rows]
+        for h in range(horizon):
+            xhat = out[h] = self._pull(xhat, gain)
+        return out
+
     def _pull(self, xhat: np.ndarray, gain: np.ndarray) -> np.ndarray:
         """Law (6) on the estimate, exactly: ``xhat' = P k (x_g - xhat)`` (``P = B B^+``, and
         ``B B^+ A = A``, checked by the scenario), so ``xhat(t) = xhat + (1 - e^{-k t})

@@ -25,7 +25,7 @@ from intermittent_env.dynamics import (
     quadrotor_hover,
     zoh,
 )
-from intermittent_env.scenarios import paper_scenario
+from intermittent_env.scenarios import paper_scenario, random_scenario
 from intermittent_env.simulation import Simulation
 
 
@@ -119,6 +119,17 @@ def test_uniform_disturbance_respects_bound_and_e2_decays_as_in_theorem_2():
         np.testing.assert_allclose(sim.e2 / e2, np.exp(-sim.k * s.Ts), rtol=1e-10)
         np.testing.assert_allclose(sim.follower_est, sim.predict_estimates(xhat), atol=1e-10)
         e2, xhat = sim.e2.copy(), sim.follower_est.copy()
+
+
+def test_forecast_is_the_one_sample_prediction_repeated():
+    sim = Simulation(random_scenario(4), n_envs=5, width=6)
+    sim.reset([0, 1, 2, 3, 4])
+    rows = np.array([3, 0, 3])
+    xhat, expected = sim.follower_est[rows], []
+    for _ in range(4):
+        xhat = sim.predict_estimates(xhat, rows)
+        expected.append(xhat)
+    np.testing.assert_array_equal(sim.forecast_estimates(rows, 4), np.stack(expected))
 
 
 @pytest.mark.parametrize("preset", [1, 2])

@@ -191,7 +191,7 @@ class LeaderActions:
         new = np.flatnonzero(self._step >= self._length)  # a plan in flight runs on
         if len(new):  # plan only where a choice is made
             H = self.interceptor.horizon
-            estimates = self._predicted_estimates(sim, new, 2 * H)
+            estimates = sim.forecast_estimates(new, 2 * H)
             first = self._points(sim, new, choice[new, 0], estimates[:H])
             then = self._points(sim, new, choice[new, 1], estimates)
             keep_in = self.keep_in
@@ -210,16 +210,7 @@ class LeaderActions:
         centre, or the leader's own position for an empty slot."""
         rows = np.arange(sim.n_envs)
         choice = np.asarray(choice, dtype=np.int64).reshape(sim.n_envs)
-        return self._points(sim, rows, choice, self._predicted_estimates(sim, rows, horizon))
-
-    @staticmethod
-    def _predicted_estimates(sim: Simulation, rows: np.ndarray, horizon: int) -> np.ndarray:
-        """The estimates of envs ``rows`` ``1..horizon`` samples on, ``(horizon, n, W, 3)``."""
-        xhat, out = sim.follower_est[rows], []
-        for _ in range(horizon):
-            xhat = sim.predict_estimates(xhat, rows)
-            out.append(xhat)
-        return np.stack(out)
+        return self._points(sim, rows, choice, sim.forecast_estimates(rows, horizon))
 
     def _points(self, sim: Simulation, rows: np.ndarray, choice: np.ndarray,
                 estimates: np.ndarray) -> np.ndarray:

@@ -200,7 +200,7 @@ class TargetShield:
         mission = self.mission
         sim, actions = mission.sim, mission.actions
         n, W = len(envs), sim.Q
-        estimates = actions._predicted_estimates(sim, envs, self.ahead)  # (K, n, W, 3)
+        estimates = sim.forecast_estimates(envs, self.ahead)  # (K, n, W, 3)
         table = np.zeros((self.ahead, n, N_TARGETS, 3))
         table[:, :, :W, :2] = estimates[..., :2]
         table[:, :, :W, 2] = mission.scenario.service_altitude
