@@ -15,7 +15,7 @@ import numpy as np
 
 __all__ = [
     "lambda_max", "max_dwell_time", "max_dwell_samples", "min_dwell_time",
-    "min_dwell_samples", "vt_upper_bound", "e1_bound",
+    "min_dwell_samples", "min_dwell_samples_batch", "vt_upper_bound", "e1_bound",
 ]
 
 
@@ -55,6 +55,26 @@ def min_dwell_samples(e2_norm: float, v_t: float, k: float, ts: float) -> int:
     if e2_norm <= v_t:
         return 0
     return int(math.floor(min_dwell_time(e2_norm, v_t, k) / ts)) + 1
+
+
+def min_dwell_samples_batch(e2_norm: np.ndarray, v_t: float, k: np.ndarray,
+                            ts: float) -> np.ndarray:
+    """:func:`min_dwell_samples` of arrays (``int64``), the same integers: numpy's ``log``
+    may differ from ``math.log`` in the last bit, so a ``T_min / Ts`` within ``1e-9`` of an
+    integer, where that bit could move the floor, is computed by the scalar function."""
+    e2, k = np.broadcast_arrays(np.asarray(e2_norm, float), np.asarray(k, float))
+    out = np.zeros(e2.shape, dtype=np.int64)
+    live = e2 > v_t
+    if not live.any():
+        return out
+    d, kl = e2[live], k[live]
+    ratio = np.log(d / (d - v_t)) / kl / ts
+    m = np.floor(ratio).astype(np.int64) + 1
+    near = np.abs(ratio - np.round(ratio)) <= 1e-9 * np.maximum(ratio, 1.0)
+    for j in np.flatnonzero(near).tolist():
+        m[j] = min_dwell_samples(float(d[j]), v_t, float(kl[j]), ts)
+    out[live] = m
+    return out
 
 
 def vt_upper_bound(r: float, r_g: float, eta: float, C: np.ndarray) -> float:

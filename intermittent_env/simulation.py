@@ -33,7 +33,7 @@ from typing import Literal
 import numpy as np
 
 from .disturbance import DisturbanceStream
-from .dwell import min_dwell_samples
+from .dwell import min_dwell_samples, min_dwell_samples_batch
 from .dynamics import LinearSystem, follower_law, quadrotor_hover, zoh
 from .scenarios import Scenario
 from .utils import vectors
@@ -412,9 +412,7 @@ class Simulation:
             r, i = np.nonzero(serviced)
             e = rows[r]
             e2 = vectors.norm(self.x_goal - self.xhat[e, i])
-            m = [min_dwell_samples(d, s.V_T, k, s.Ts)
-                 for d, k in zip(e2.tolist(), self.k[e, i].tolist(), strict=True)]
-            self.m[e, i] = m
+            self.m[e, i] = min_dwell_samples_batch(e2, s.V_T, self.k[e, i], s.Ts)
             self.lockout_until[e, i] = self.t[e] + self.m[e, i]
         gap = t - last
         n_max = self.n_max[idx]

@@ -14,6 +14,7 @@ from intermittent_env.dwell import (
     max_dwell_samples,
     max_dwell_time,
     min_dwell_samples,
+    min_dwell_samples_batch,
     vt_upper_bound,
 )
 from intermittent_env.dynamics import (
@@ -119,6 +120,26 @@ def test_uniform_disturbance_respects_bound_and_e2_decays_as_in_theorem_2():
         np.testing.assert_allclose(sim.e2 / e2, np.exp(-sim.k * s.Ts), rtol=1e-10)
         np.testing.assert_allclose(sim.follower_est, sim.predict_estimates(xhat), atol=1e-10)
         e2, xhat = sim.e2.copy(), sim.follower_est.copy()
+
+
+def test_batched_min_dwell_is_the_scalar_one_even_at_integer_boundaries():
+    """Random ``||e2||`` and gains, and ``||e2||`` a few ulps around each value where
+    ``T_min / Ts`` is an integer (where numpy's log and math.log could floor apart)."""
+    rng = np.random.default_rng(0)
+    v_t, ts = 0.35, 0.5
+    k = rng.uniform(0.05, 2.0, 4000)
+    e2 = np.concatenate([rng.uniform(0.0, 1.0, 2000), rng.uniform(0.3, 60.0, 2000)])
+    m = rng.integers(1, 40, 300)
+    r = np.exp(m * k[:300] * ts)  # e2 / (e2 - V_T) = e^{m k Ts} at the boundary
+    edge = v_t * r / (r - 1.0)
+    ulps = np.arange(-4, 5)
+    around = edge[:, None] + ulps * np.spacing(edge)[:, None]
+    e2 = np.concatenate([e2, around.ravel(), [v_t, np.nextafter(v_t, 1.0)]])
+    k = np.concatenate([k, np.repeat(k[:300], len(ulps)), k[:2]])
+    expected = [min_dwell_samples(d, v_t, ki, ts) for d, ki in zip(e2.tolist(), k.tolist())]
+    got = min_dwell_samples_batch(e2, v_t, k, ts)
+    assert got.dtype == np.int64 and got.tolist() == expected
+    assert len(set(expected)) > 30
 
 
 def test_forecast_is_the_one_sample_prediction_repeated():
