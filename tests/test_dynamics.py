@@ -136,7 +136,8 @@ def test_batched_min_dwell_is_the_scalar_one_even_at_integer_boundaries():
     around = edge[:, None] + ulps * np.spacing(edge)[:, None]
     e2 = np.concatenate([e2, around.ravel(), [v_t, np.nextafter(v_t, 1.0)]])
     k = np.concatenate([k, np.repeat(k[:300], len(ulps)), k[:2]])
-    expected = [min_dwell_samples(d, v_t, ki, ts) for d, ki in zip(e2.tolist(), k.tolist())]
+    expected = [min_dwell_samples(d, v_t, ki, ts)
+                for d, ki in zip(e2.tolist(), k.tolist(), strict=True)]
     got = min_dwell_samples_batch(e2, v_t, k, ts)
     assert got.dtype == np.int64 and got.tolist() == expected
     assert len(set(expected)) > 30
