@@ -174,7 +174,7 @@ class LeaderObserver:
         f[..., F_IN_FEEDBACK] = sim.in_feedback
         f[..., F_E2] = sim.e2 / L
         if self._varied:  # empty follower slots are zeros
-            f[~sim.active] = 0.0
+            np.copyto(f, 0.0, where=~sim.active[..., None])
         obs[:, OBS_SINCE_RECHARGE] = since_recharge / self.scenario.recharge_period
         k = MAX_REGIONS if self._varied else self.lo.shape[0]
         r = obs[:, OBS_REGIONS].reshape(E, MAX_REGIONS, REGION_FEATURES)[:, :k]  # a view
@@ -184,14 +184,14 @@ class LeaderObserver:
         r[..., R_MARGIN] = box_margins(p, self.lo, self.hi) / L
         r[..., R_OFFSET] = (self.centers - p) / L
         if self._varied:  # empty region slots are zeros
-            r[self.present <= 0] = 0.0
+            np.copyto(r, 0.0, where=self.present[..., None] <= 0)
         obs[:, OBS_ELAPSED] = sim.t / self.scenario.episode_steps
         if samples_to_arrival is not None and plan_target is not None:
             flying = samples_to_arrival > 0
             obs[:, PLAN] = samples_to_arrival / PLAN_SCALE
             obs[np.flatnonzero(flying), OBS_PLAN_TARGET.start + plan_target[flying]] = 1.0
-        np.clip(obs, -OBS_BOUND, OBS_BOUND, out=obs)
-        return obs.astype(np.float32)
+        # clipped in float64, then rounded to float32 (one pass)
+        return np.clip(obs, -OBS_BOUND, OBS_BOUND, out=np.empty(obs.shape, np.float32))
 
 
 def region_order(scenario: Scenario) -> list[str]:
