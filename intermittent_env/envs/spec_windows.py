@@ -36,6 +36,16 @@ __all__ = ["invariants", "SpecWindows"]
 Signal = Callable[[np.ndarray, np.ndarray | None, int], np.ndarray]
 
 
+def _chain(op: np.ufunc, parts) -> np.ndarray:
+    """``op`` folded over ``parts`` left to right (min / max: the values of ``op.reduce``,
+    which costs several times as much over so few)."""
+    parts = iter(parts)
+    out = next(parts)
+    for part in parts:
+        out = op(out, part)
+    return out
+
+
 def _batch_window(inner: Callable[[int], np.ndarray], n: int, need: int, tail: float,
                   lo: int, hi: float, op: np.ufunc) -> np.ndarray:
     """:func:`~intermittent_env.mtl.windows.window` over the last axis, at the first
@@ -44,6 +54,8 @@ def _batch_window(inner: Callable[[int], np.ndarray], n: int, need: int, tail: f
     a, b = min(lo, n), int(min(hi, n))
     m = min(n, need + b)
     values = inner(m)
+    if need == 1 and b < m:  # the window lies inside the samples: no tail
+        return _chain(op, (values[:, j] for j in range(a, b + 1)))[:, None]
     ext = np.concatenate([values, np.full((values.shape[0], need + b - m + 1), tail)], axis=1)
     if need == 1:
         return op.reduce(ext[:, a:b + 1], axis=1)[:, None]
@@ -73,9 +85,9 @@ def _window_signal(phi: Formula, regions: Mapping[str, Box],
         return lambda margins, positions, need: -inner(margins, positions, need)
     if isinstance(phi, (And, Or)):
         parts = [_window_signal(a, regions, index, fallbacks) for a in phi.args]
-        reduce = np.minimum if isinstance(phi, And) else np.maximum
-        return lambda margins, positions, need: reduce.reduce(
-            [p(margins, positions, need) for p in parts])
+        op = np.minimum if isinstance(phi, And) else np.maximum
+        return lambda margins, positions, need: _chain(
+            op, (p(margins, positions, need) for p in parts))
     if isinstance(phi, (Always, Eventually)) and np.isfinite(phi.hi):
         inner = _window_signal(phi.child, regions, index, fallbacks)
         op, empty = (np.minimum, np.inf) if isinstance(phi, Always) else (np.maximum, -np.inf)
@@ -212,14 +224,17 @@ class SpecWindows:
         for i, (bodies, signals, _) in enumerate(self._programs):
             watching = specs == i if several else None
             for signal, (_, length) in zip(signals, bodies, strict=True):
-                closing = count > length
-                rows = np.flatnonzero(closing if watching is None else closing & watching)
-                if len(rows):
-                    first = self.span - length - 1
-                    positions = (None if recent_positions is None
-                                 else recent_positions[rows, first:])
-                    value = signal(recent_margins[rows, first:], positions, 1)
-                    violated[rows] += value[:, 0] < 0
+                closing = count > length if watching is None else (count > length) & watching
+                rows: np.ndarray | slice = np.flatnonzero(closing)
+                if not len(rows):
+                    continue
+                if len(rows) == len(count):  # every window closes: views, no gather
+                    rows = slice(None)
+                first = self.span - length - 1
+                positions = (None if recent_positions is None
+                             else recent_positions[rows, first:])
+                value = signal(recent_margins[rows, first:], positions, 1)
+                violated[rows] += value[:, 0] < 0
         return violated
 
     def violations_ahead(self, envs: np.ndarray, margins: np.ndarray, positions: np.ndarray,
