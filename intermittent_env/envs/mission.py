@@ -16,6 +16,7 @@ from ..mtl.batch_monitor import AtomTable, BatchMonitor
 from ..mtl.predicates import box_margins
 from ..scenarios import MAX_FOLLOWERS, Scenario
 from ..simulation import Disturbance, SampleEvents, Simulation
+from ..utils import vectors
 from .actions import MAX_STATIONS, ActionType, LeaderActions
 from .observations import N_TARGETS, LeaderObserver, follower_observations
 from .rewards import TERMS, RewardWeights
@@ -269,7 +270,7 @@ class Mission:
         else:
             lo, hi = self._station_boxes if envs is None else self._station_boxes[:, envs]
         # inside the closed box exactly when the margin is >= 0 (p - lo >= 0 iff p >= lo)
-        return (box_margins(y0[:, None, :], lo, hi) >= 0).any(axis=1)
+        return vectors.fold(np.logical_or, box_margins(y0[:, None, :], lo, hi) >= 0)
 
     def step(self, leader_actions: np.ndarray, follower_u: np.ndarray | None = None) -> StepResult:
         """Advance by one sample. ``leader_actions`` are validated actions, one per env."""
@@ -281,19 +282,20 @@ class Mission:
         e2_before = sim.e2
         events = sim.step(u, follower_u)
         violations, spec_change = self._observe_spec()
-        success = events.in_feedback.all(axis=1)
-        effort = np.abs(u / self.actions.bound).mean(axis=1)
+        success = vectors.fold(np.logical_and, events.in_feedback)
+        effort = vectors.fold(np.add, np.abs(u / self.actions.bound)) / u.shape[1]  # the mean
+        lockouts = vectors.count(events.lockout_violation)
         raw = {
             "spec": spec_change - violations,
-            "overdue": -events.overdue.sum(axis=1).astype(float),
-            "lockout": -events.lockout_violation.sum(axis=1).astype(float),
-            "service": events.serviced.sum(axis=1).astype(float),
+            "overdue": -vectors.count(events.overdue).astype(float),
+            "lockout": -lockouts.astype(float),
+            "service": vectors.count(events.serviced).astype(float),
             "effort": -effort,
             "consensus": success.astype(float),
         }
         terms = {k: getattr(w, k) * v for k, v in raw.items()}
-        cost = (events.newly_overdue.sum(axis=1) + events.lockout_violation.sum(axis=1)
-                + violations + (spec_change < 0)).astype(float)
+        cost = (vectors.count(events.newly_overdue) + lockouts + violations
+                + (spec_change < 0)).astype(float)
         self.last_events, self.last_terms, self.last_cost = events, terms, cost
         if self.shield is not None:
             self._update_masks(np.arange(self.n_envs))
@@ -306,7 +308,7 @@ class Mission:
         # the true state drifts (e1), the estimates follow the stabilising law (e2 bounds
         # them); the leader's bounded inputs cannot take it that far
         bound = DIVERGENCE_BOUND
-        return ((self.sim.e1 > bound) | (self.sim.e2 > bound)).any(axis=1)
+        return vectors.fold(np.logical_or, (self.sim.e1 > bound) | (self.sim.e2 > bound))
 
     def truncated(self) -> np.ndarray:
         """Envs at the end of their episode without success: the scenario's
@@ -355,7 +357,7 @@ class Mission:
             "since_recharge": self.since_recharge,
             "reward_terms": self.last_terms,
             "cost": self.last_cost,
-            "is_success": ev.in_feedback.all(axis=1),
+            "is_success": vectors.fold(np.logical_and, ev.in_feedback),
         } | ({} if self.shield is None else {
             "action_mask": self.action_masks(),
             "shield_empty": self.shield_empty,

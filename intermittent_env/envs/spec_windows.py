@@ -11,6 +11,7 @@ tell a leader that never recharges again from one that recharges late once).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Mapping
 
 import numpy as np
@@ -29,21 +30,12 @@ from ..mtl import (
 )
 from ..mtl.batch_monitor import AtomTable
 from ..mtl.predicates import is_atom
+from ..utils import vectors
 
 __all__ = ["invariants", "SpecWindows"]
 
 # (margins, leader positions (None unless a signal reads them), need) -> values
 Signal = Callable[[np.ndarray, np.ndarray | None, int], np.ndarray]
-
-
-def _chain(op: np.ufunc, parts) -> np.ndarray:
-    """``op`` folded over ``parts`` left to right (min / max: the values of ``op.reduce``,
-    which costs several times as much over so few)."""
-    parts = iter(parts)
-    out = next(parts)
-    for part in parts:
-        out = op(out, part)
-    return out
 
 
 def _batch_window(inner: Callable[[int], np.ndarray], n: int, need: int, tail: float,
@@ -54,8 +46,8 @@ def _batch_window(inner: Callable[[int], np.ndarray], n: int, need: int, tail: f
     a, b = min(lo, n), int(min(hi, n))
     m = min(n, need + b)
     values = inner(m)
-    if need == 1 and b < m:  # the window lies inside the samples: no tail
-        return _chain(op, (values[:, j] for j in range(a, b + 1)))[:, None]
+    if need == 1 and b < m:  # inside the samples (no tail); a fold costs less than a reduce
+        return vectors.fold(op, values[:, a:b + 1])[:, None]
     ext = np.concatenate([values, np.full((values.shape[0], need + b - m + 1), tail)], axis=1)
     if need == 1:
         return op.reduce(ext[:, a:b + 1], axis=1)[:, None]
@@ -86,8 +78,8 @@ def _window_signal(phi: Formula, regions: Mapping[str, Box],
     if isinstance(phi, (And, Or)):
         parts = [_window_signal(a, regions, index, fallbacks) for a in phi.args]
         op = np.minimum if isinstance(phi, And) else np.maximum
-        return lambda margins, positions, need: _chain(
-            op, (p(margins, positions, need) for p in parts))
+        return lambda margins, positions, need: functools.reduce(
+            op, [p(margins, positions, need) for p in parts])
     if isinstance(phi, (Always, Eventually)) and np.isfinite(phi.hi):
         inner = _window_signal(phi.child, regions, index, fallbacks)
         op, empty = (np.minimum, np.inf) if isinstance(phi, Always) else (np.maximum, -np.inf)

@@ -1,4 +1,5 @@
-"""Linear maps and norms over the short last axis of batched arrays, in one fixed order.
+"""Linear maps, norms and reductions over the short last axis of batched arrays, in one
+fixed order.
 
 Each entry is summed over the few coordinates in a fixed order (not ``x @ M.T``, which BLAS
 may sum in an order that depends on the batch size), so that an env gives bit-identical
@@ -10,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["apply", "norm"]
+__all__ = ["apply", "count", "fold", "norm"]
 
 
 def apply(M: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -32,3 +33,21 @@ def norm(v: np.ndarray) -> np.ndarray:
     for j in range(1, v.shape[-1]):
         total += v[..., j] * v[..., j]
     return np.sqrt(total)
+
+
+def fold(op: np.ufunc, x: np.ndarray) -> np.ndarray:
+    """``op`` folded over the last axis left to right, ``op(op(x0, x1), x2) ...``: for
+    ``np.minimum``, ``np.maximum``, ``np.logical_and`` and ``np.logical_or`` the values of
+    ``op.reduce(x, axis=-1)``; for ``np.add`` the sum in order."""
+    out = x[..., 0]
+    for j in range(1, x.shape[-1]):
+        out = op(out, x[..., j])
+    return out
+
+
+def count(mask: np.ndarray) -> np.ndarray:
+    """The true entries of a boolean array along its last axis (``int64``)."""
+    out = mask[..., 0].astype(np.int64)
+    for j in range(1, mask.shape[-1]):
+        out += mask[..., j]
+    return out
