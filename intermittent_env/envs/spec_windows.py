@@ -134,7 +134,8 @@ class SpecWindows:
     The last ``span`` samples of every env (each atom's robustness, and the leader
     position) are kept in arrays ``(E, span, ...)``, so every body is evaluated for all envs
     whose window closes in one batched call, and every atom once per sample. Envs may watch
-    different formulas (:meth:`reset` with ``phis``) over one table of atoms (``atoms``)."""
+    different formulas (:meth:`reset` with ``phis``) over one table of atoms (``atoms``); a
+    body that several formulas hold is evaluated once for all the envs watching them."""
 
     def __init__(self, phi: Formula, regions: Mapping[str, Box] | None, n_envs: int,
                  atoms: AtomTable | None = None):
@@ -142,37 +143,54 @@ class SpecWindows:
         self.atoms = AtomTable(phi, self.regions) if atoms is None else atoms
         self.n_envs = n_envs
         self._specs: dict[Formula, int] = {}
-        # per watched formula: its invariant bodies (psi, L), their signals, other conjuncts
-        self._programs: list[tuple[list[tuple[Formula, int]], list[Signal], list[Formula]]] = []
+        # every distinct invariant body (psi, L) of the watched formulas, evaluated once a
+        # sample for all the envs that watch a formula holding it
+        self._bodies: dict[tuple[Formula, int], int] = {}
+        self._signals: list[Signal] = []
+        self._lengths: list[int] = []
+        self._uses = np.zeros((0, 0), dtype=bool)  # [formula, body]: the formula holds it
         self._positions_read = False  # whether a body's signal reads the leader positions
         self._has_rest = np.zeros(0, dtype=bool)  # per watched formula
         self.span = 1
         self._margins = np.zeros((n_envs, 1, len(self.atoms.atoms)))
         self._positions = np.zeros((n_envs, 1, 3))
         self._count = np.zeros(n_envs, dtype=np.int64)
+        self.bodies, self.rest = invariants(phi)
         self._spec = np.full(n_envs, self._watch(phi), dtype=np.int64)
-        self.bodies, self.rest = self._programs[0][0], self._programs[0][2]
 
     def _watch(self, phi: Formula) -> int:
-        """The id of a formula's programs (compiled once); grows the windows if needed."""
+        """The id of a formula (its bodies compiled once); grows the windows if needed."""
         i = self._specs.get(phi)
-        if i is None:
-            bodies, rest = invariants(phi)
-            fallbacks: list[Formula] = []
-            signals = [_window_signal(body, self.regions or {}, self.atoms.index, fallbacks)
-                       for body, _ in bodies]
-            self._positions_read |= bool(fallbacks)
-            i = self._specs[phi] = len(self._programs)
-            self._programs.append((bodies, signals, rest))
-            self._has_rest = np.append(self._has_rest, bool(rest))
-            span = max((length for _, length in bodies), default=0) + 1
-            if span > self.span:  # older samples in front: the newest stay last
-                grow = span - self.span
-                pad = ((0, 0), (grow, 0), (0, 0))
-                self._margins = np.pad(self._margins, pad)
-                self._positions = np.pad(self._positions, pad)
-                self.span = span
+        if i is not None:
+            return i
+        bodies, rest = invariants(phi)
+        ids = [self._body(body, length) for body, length in bodies]
+        i = self._specs[phi] = len(self._has_rest)
+        self._has_rest = np.append(self._has_rest, bool(rest))
+        uses = np.zeros((i + 1, len(self._signals)), dtype=bool)
+        uses[:i, :self._uses.shape[1]] = self._uses
+        uses[i, ids] = True
+        self._uses = uses
+        span = max((length for _, length in bodies), default=0) + 1
+        if span > self.span:  # older samples in front: the newest stay last
+            grow = span - self.span
+            pad = ((0, 0), (grow, 0), (0, 0))
+            self._margins = np.pad(self._margins, pad)
+            self._positions = np.pad(self._positions, pad)
+            self.span = span
         return i
+
+    def _body(self, body: Formula, length: int) -> int:
+        """The id of an invariant body, its signal compiled the first time."""
+        b = self._bodies.get((body, length))
+        if b is None:
+            fallbacks: list[Formula] = []
+            self._signals.append(_window_signal(body, self.regions or {}, self.atoms.index,
+                                                fallbacks))
+            self._positions_read |= bool(fallbacks)
+            self._lengths.append(length)
+            b = self._bodies[(body, length)] = len(self._lengths) - 1
+        return b
 
     def _truth(self, margins: np.ndarray) -> np.ndarray:
         """Atoms' robustness as their Boolean values, ``+1`` true, ``-1`` false (``>= 0``
@@ -212,21 +230,20 @@ class SpecWindows:
         self._count[idx] = count
         violated = np.zeros(len(count))
         specs = self._spec[idx]
-        several = len(self._programs) > 1
-        for i, (bodies, signals, _) in enumerate(self._programs):
-            watching = specs == i if several else None
-            for signal, (_, length) in zip(signals, bodies, strict=True):
-                closing = count > length if watching is None else (count > length) & watching
-                rows: np.ndarray | slice = np.flatnonzero(closing)
-                if not len(rows):
-                    continue
-                if len(rows) == len(count):  # every window closes: views, no gather
-                    rows = slice(None)
-                first = self.span - length - 1
-                positions = (None if recent_positions is None
-                             else recent_positions[rows, first:])
-                value = signal(recent_margins[rows, first:], positions, 1)
-                violated[rows] += value[:, 0] < 0
+        several = len(self._has_rest) > 1
+        for b, (signal, length) in enumerate(zip(self._signals, self._lengths, strict=True)):
+            closing = count > length
+            if several:  # the envs whose formula holds this body
+                closing &= self._uses[specs, b]
+            rows: np.ndarray | slice = np.flatnonzero(closing)
+            if not len(rows):
+                continue
+            if len(rows) == len(count):  # every window closes: views, no gather
+                rows = slice(None)
+            first = self.span - length - 1
+            positions = None if recent_positions is None else recent_positions[rows, first:]
+            value = signal(recent_margins[rows, first:], positions, 1)
+            violated[rows] += value[:, 0] < 0
         return violated
 
     def violations_ahead(self, envs: np.ndarray, margins: np.ndarray, positions: np.ndarray,
@@ -245,16 +262,14 @@ class SpecWindows:
                           if self._positions_read else None)
         count, specs = self._count[envs], self._spec[envs]
         bad = np.zeros(n)
-        for i, (bodies, signals, _) in enumerate(self._programs):
-            watching = specs == i
-            for signal, (_, L) in zip(signals, bodies, strict=True):
-                for j in range(1, h + 1):
-                    rows = np.flatnonzero(watching & (j > skip) & (j <= length)
-                                          & (count + j > L))
-                    if len(rows):
-                        first = span + j - L - 1
-                        window = slice(first, span + j)
-                        value = signal(full_margins[rows, window], None if full_positions
-                                       is None else full_positions[rows, window], 1)
-                        bad[rows] += value[:, 0] < 0
+        for b, (signal, L) in enumerate(zip(self._signals, self._lengths, strict=True)):
+            watching = self._uses[specs, b]
+            for j in range(1, h + 1):
+                rows = np.flatnonzero(watching & (j > skip) & (j <= length) & (count + j > L))
+                if len(rows):
+                    first = span + j - L - 1
+                    window = slice(first, span + j)
+                    value = signal(full_margins[rows, window], None if full_positions
+                                   is None else full_positions[rows, window], 1)
+                    bad[rows] += value[:, 0] < 0
         return bad
