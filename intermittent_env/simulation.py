@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import operator
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -33,7 +34,7 @@ from typing import Literal
 import numpy as np
 
 from .disturbance import DisturbanceStream
-from .dwell import min_dwell_samples, min_dwell_samples_batch
+from .dwell import min_dwell_samples_batch
 from .dynamics import LinearSystem, follower_law, quadrotor_hover, zoh
 from .scenarios import Scenario
 from .utils import vectors
@@ -50,11 +51,12 @@ PER_ENV_FIELDS = ("name", "followers", "leader_start", "regions", "spec", "stati
 
 _SHARED_FIELDS = tuple(f.name for f in dataclasses.fields(Scenario)
                        if f.name not in PER_ENV_FIELDS)
+_shared_values = operator.attrgetter(*_SHARED_FIELDS)
 
 
 def shared_fields(scenario: Scenario) -> tuple:
     """The values of the scenario fields a batch shares (all but :data:`PER_ENV_FIELDS`)."""
-    return tuple(getattr(scenario, name) for name in _SHARED_FIELDS)
+    return _shared_values(scenario)
 
 
 @dataclass(frozen=True)
@@ -156,7 +158,6 @@ class Simulation:
             k = [f.k for f in scenario.followers]
             pad = W - q
             start = [f.position for f in scenario.followers] + [scenario.x_goal] * pad
-            e2 = vectors.norm(self.x_goal - np.array(start[:q])).tolist()
             columns["q"].append(q)
             columns["k"].append(k + [0.0] * pad)
             columns["dbar"].append([f.dbar for f in scenario.followers] + [0.0] * pad)
@@ -165,8 +166,7 @@ class Simulation:
             columns["gain_h"].append([-math.expm1(-ki * self._h) for ki in k] + [0.0] * pad)
             columns["start"].append(start)
             columns["leader"].append(scenario.leader_start)
-            columns["m"].append([min_dwell_samples(d, scenario.V_T, ki, Ts)
-                                 for d, ki in zip(e2, k, strict=True)] + [0] * pad)
+            columns["m"].append(list(scenario.initial_min_dwell) + [0] * pad)
         # every env of a group takes its scenario's row: one assignment per array
         members = [m for _, m in groups.values()]
         r = np.array([e for m in members for e in m], dtype=np.int64)

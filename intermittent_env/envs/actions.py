@@ -242,7 +242,9 @@ def _targets(scenario: Scenario, padded: bool = False
         keep_in = (np.full(3, -np.inf), np.full(3, np.inf))
     else:
         keep_in = None
-    centers = [scenario.regions[s].center for s in sorted(scenario.stations)]
-    stations = np.zeros((MAX_STATIONS if padded else len(centers), 3))
-    stations[:len(centers)] = np.reshape(centers, (-1, 3))
+    boxes = [scenario.regions[s] for s in sorted(scenario.stations)]
+    stations = np.zeros((MAX_STATIONS if padded else len(boxes), 3))
+    # the centres (lo + hi) / 2, in floats (Box.center's values)
+    stations[:len(boxes)] = [[(a + b) / 2 for a, b in zip(box.lo, box.hi, strict=True)]
+                             for box in boxes]
     return keep_in, stations

@@ -214,12 +214,13 @@ def _region_slots(scenario: Scenario) -> tuple[np.ndarray, ...]:
         raise ValueError(f"at most {MAX_REGIONS} regions fit the observation, "
                          f"scenario has {len(scenario.regions)}")
     names = region_order(scenario)
+    k = len(names)
     lo, hi = np.zeros((MAX_REGIONS, 3)), np.zeros((MAX_REGIONS, 3))
     station, present = np.zeros(MAX_REGIONS), np.zeros(MAX_REGIONS)
-    for i, name in enumerate(names):
-        box = scenario.regions[name]
-        lo[i], hi[i] = box.lo, box.hi
-        station[i], present[i] = float(name in scenario.stations), 1.0
+    lo[:k] = [scenario.regions[name].lo for name in names]
+    hi[:k] = [scenario.regions[name].hi for name in names]
+    station[:k] = [float(name in scenario.stations) for name in names]
+    present[:k] = 1.0
     return lo, hi, (lo + hi) / 2, station, present
 
 

@@ -22,6 +22,7 @@ from ..dwell import (
 from ..mtl import Box, Formula, MTLSyntaxError, parse
 from ..mtl.predicates import is_atom
 from ..mtl.syntax import Distance, InRegion, Linear, subformulas
+from ..utils import vectors
 
 __all__ = ["Follower", "Scenario", "ScenarioError", "TheoremWarning", "MAX_FOLLOWERS",
            "MAX_REGIONS", "MAX_STATIONS", "LIMITS", "MAX_COORDINATE", "RANGES"]
@@ -69,6 +70,8 @@ RANGES: Mapping[str, tuple[float, float]] = MappingProxyType({
 
 def _positive(name: str, value: object) -> float:
     lo, hi = RANGES[name]
+    if type(value) is float and lo <= value <= hi:  # the common case (NaN fails the test)
+        return value
     if not (_is_number(value) and math.isfinite(value)  # type: ignore[arg-type]
             and lo <= value <= hi):  # type: ignore[operator]
         raise ScenarioError(name, f"must be a number in [{lo:g}, {hi:g}], got {value!r}")
@@ -267,12 +270,13 @@ class Scenario:
         if any(not 1e-6 <= b <= 1e4 for b in self.input_bound):
             raise ScenarioError("input_bound", f"entries must lie in [1e-06, 1e4], got "
                                                f"{list(self.input_bound)}")
-        A, B = np.array(self.follower_A), np.array(self.follower_B)
-        m = A.shape[0]
-        if A.shape != (m, m):
-            raise ScenarioError("follower_A", f"must be square, got shape {A.shape}")
-        if B.shape[0] != m:
-            raise ScenarioError("follower_B", f"must have {m} rows as follower_A, got {B.shape}")
+        A, B = self.follower_A, self.follower_B  # normalised: rectangular, non-empty
+        m = len(A)
+        if len(A[0]) != m:
+            raise ScenarioError("follower_A", f"must be square, got shape {(m, len(A[0]))}")
+        if len(B) != m:
+            raise ScenarioError("follower_B", f"must have {m} rows as follower_A, got "
+                                              f"{(len(B), len(B[0]))}")
         if m != 3:
             raise ScenarioError("follower_A", "followers move in 3-D: the state has 3 entries")
         lam, law_6_applies = _follower_model(self.follower_A, self.follower_B)
@@ -350,11 +354,8 @@ class Scenario:
     @cached_property
     def initial_min_dwell(self) -> tuple[int, ...]:
         """``m_i`` at the start (Theorem 2 with ``e2(0) = x_g - x_i(0)``), in samples."""
-        goal = np.array(self.x_goal)
-        return tuple(
-            min_dwell_samples(float(np.linalg.norm(goal - np.array(f.position))), self.V_T, f.k,
-                              self.Ts)
-            for f in self.followers)
+        return tuple(min_dwell_samples(vectors.distance(self.x_goal, f.position), self.V_T,
+                                       f.k, self.Ts) for f in self.followers)
 
     def __hash__(self) -> int:
         return hash((self.name, self.followers, self.leader_start, self.spec))

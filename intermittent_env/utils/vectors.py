@@ -9,9 +9,12 @@ reductions and einsums over so short an axis cost several times as much.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
+
 import numpy as np
 
-__all__ = ["apply", "count", "fold", "norm"]
+__all__ = ["apply", "count", "distance", "fold", "norm"]
 
 
 def apply(M: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -33,6 +36,16 @@ def norm(v: np.ndarray) -> np.ndarray:
     for j in range(1, v.shape[-1]):
         total += v[..., j] * v[..., j]
     return np.sqrt(total)
+
+
+def distance(a: Sequence[float], b: Sequence[float]) -> float:
+    """``||a - b||`` of two points given as numbers, summed as :func:`norm` sums (the same
+    bits as ``norm(np.subtract(a, b))``)."""
+    total = 0.0  # 0 + d0^2 is d0^2 exactly: norm's first term
+    for x, y in zip(a, b, strict=True):
+        d = x - y
+        total += d * d
+    return math.sqrt(total)
 
 
 def fold(op: np.ufunc, x: np.ndarray) -> np.ndarray:
