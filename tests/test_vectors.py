@@ -37,3 +37,12 @@ def test_fold_and_count_are_the_reductions(width):
     assert np.array_equal(vectors.count(mask), mask.sum(axis=-1))
     a = np.abs(x[:, :4]) if width >= 4 else np.abs(x)
     np.testing.assert_allclose(vectors.fold(np.add, a), a.sum(axis=-1), rtol=1e-15)
+
+
+def test_distance_of_numbers_is_norm_bit_for_bit():
+    rng = np.random.default_rng(2)
+    a, b = rng.normal(size=(2000, 3)) * 50, rng.normal(size=(2000, 3)) * 50
+    a[:5] = b[:5]  # zero distances too
+    expected = vectors.norm(a - b)
+    got = [vectors.distance(p, q) for p, q in zip(a.tolist(), b.tolist(), strict=True)]
+    assert np.array_equal(np.array(got), expected)
