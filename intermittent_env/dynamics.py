@@ -329,10 +329,12 @@ class Interceptor:
             inside = ((x0[:, :3] >= keep_in[0]) & (x0[:, :3] <= keep_in[1])).all(axis=1)
             lo = np.where(inside[:, None], keep_in[0], -np.inf)
             hi = np.where(inside[:, None], keep_in[1], np.inf)
-        inputs = np.zeros((E, 2 * H + self.STOP_SAMPLES, 4))
-        inputs[:, 0] = self.stop(x0)
+        N = 2 * H + self.STOP_SAMPLES
         first_leg, second_leg = np.ones(E, dtype=np.int64), np.zeros(E, dtype=np.int64)
         found = np.zeros(E, bool)
+        # the plans found: per-axis rates as the inputs take them (roll's negated), zero past
+        # the plan's end, and the altitudes of a and b
+        rates_of, a_z, b_z = np.zeros((E, 2, N)), np.zeros(E), np.zeros(E)
         # z = (p - a, v, tilt, b - a) per axis, (E, 2, 4): v and tilt are every leg's
         state = self._axes(x0, np.zeros((E, 3)), np.zeros((E, 3)))
         todo = np.arange(E)
@@ -351,12 +353,21 @@ class Interceptor:
                 l, u = lo[todo[c]], hi[todo[c]]
                 ok[c] = (((p >= l[:, :2, None]) & (p <= u[:, :2, None])).all(axis=(1, 2))
                          & (a[c, 2] >= l[:, 2]) & (a[c, 2] <= u[:, 2]))
-            done = todo[ok]
-            n = h1 + h2 + self.STOP_SAMPLES
-            inputs[done, :n] = self._inputs(x0[done], rates[ok], a[ok, 2])
-            inputs[done, h1, 0] = (b[ok, 2] - a[ok, 2]) / self.dt  # altitude of b
+            done, n = todo[ok], h1 + h2 + self.STOP_SAMPLES
+            planned = rates[ok]
+            rates_of[done, 0, :n], rates_of[done, 1, :n] = planned[:, 0], -planned[:, 1]
+            a_z[done], b_z[done] = a[ok, 2], b[ok, 2]
             first_leg[done], second_leg[done], found[done] = h1, h2, True
             todo = todo[~ok]
             if not len(todo):
                 break
+        inputs = np.zeros((E, N, 4))
+        inputs[:, :, 2], inputs[:, :, 1] = rates_of[:, 0], rates_of[:, 1]  # pitch, roll rates
+        inputs[:, 0, 0] = (a_z - x0[:, 2]) / self.dt  # altitude of a in one sample
+        inputs[:, 0, 3] = -x0[:, 7] / self.dt  # yaw to 0
+        inputs[np.arange(E), first_leg, 0] = (b_z - a_z) / self.dt  # altitude of b
+        if not found.all():  # no plan: one sample of a deadbeat stop
+            lost = ~found
+            inputs[lost] = 0.0
+            inputs[lost, 0] = self.stop(x0[lost])
         return inputs, first_leg, second_leg, found
