@@ -403,7 +403,9 @@ class Simulation:
         t = self.t[idx, None]
         lockout = serviced & ~region & (t <= self.lockout_until[idx])
         reset = serviced | region
-        self.xhat[idx] = np.where(reset[..., None], x, xhat)
+        np.copyto(xhat, x, where=reset[..., None])  # the estimate resets to the state
+        if envs is not None:  # xhat is a copy of the rows
+            self.xhat[idx] = xhat
         self._memo = {"in_feedback": region} if envs is None else {}
         last = np.where(reset, t, self.last_service[idx])
         self.last_service[idx] = last

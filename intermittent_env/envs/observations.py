@@ -190,8 +190,10 @@ class LeaderObserver:
             flying = samples_to_arrival > 0
             obs[:, PLAN] = samples_to_arrival / PLAN_SCALE
             obs[np.flatnonzero(flying), OBS_PLAN_TARGET.start + plan_target[flying]] = 1.0
-        # clipped in float64, then rounded to float32 (one pass)
-        return np.clip(obs, -OBS_BOUND, OBS_BOUND, out=np.empty(obs.shape, np.float32))
+        # rounded to float32, then clipped: the same values as clipping first (rounding is
+        # monotone and the bound a float32), on half the bytes
+        out = obs.astype(np.float32)
+        return np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
 
 
 def region_order(scenario: Scenario) -> list[str]:
