@@ -16,6 +16,9 @@ from intermittent_env import ENV_IDS, parallel_env
 from intermittent_env.envs import RewardWeights
 from intermittent_env.scenarios import ScenarioError
 
+# a numpy overflow or invalid-value warning reaching the user is a bug
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
+
 ACTION_TYPES = ("input", "velocity", "target")
 
 

@@ -9,6 +9,9 @@ from intermittent_env import ENV_IDS, IntermittentMASVectorEnv
 from intermittent_env.scenarios import MAX_FOLLOWERS
 from policies.heuristic import EarliestDeadlineFirst
 
+# a numpy overflow or invalid-value warning reaching the user is a bug
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
+
 ACTION_TYPES = ("input", "velocity", "target")
 PER_FOLLOWER = ("services", "missed_services", "service_count", "in_feedback", "e1", "e2",
                 "dwell_slack", "lockout_left", "min_dwell", "overdue", "newly_overdue",

@@ -191,8 +191,9 @@ class LeaderObserver:
             obs[:, PLAN] = samples_to_arrival / PLAN_SCALE
             obs[np.flatnonzero(flying), OBS_PLAN_TARGET.start + plan_target[flying]] = 1.0
         # rounded to float32, then clipped: the same values as clipping first (rounding is
-        # monotone and the bound a float32), on half the bytes
-        out = obs.astype(np.float32)
+        # monotone and the bound a float32; what overflows to +-inf is clipped), half the bytes
+        with np.errstate(over="ignore"):
+            out = obs.astype(np.float32)
         return np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
 
 
