@@ -136,7 +136,7 @@ class TargetShield:
             more = self._legs(row[rows], leg.arrival[rows], nxt, nxt, after.take(rows),
                               h[rows], (trace[0][rows], trace[1][rows]), since[rows],
                               depth - 1)
-            return score + more.reshape(len(row), c).min(axis=1)
+            return score + vectors.fold(np.minimum, more.reshape(len(row), c))
         return score + self._out_of_reach(row, leg.arrival, after, h, since)
 
     def _out_of_reach(self, row: np.ndarray, x: np.ndarray, duty: _Duties,
@@ -178,7 +178,7 @@ class TargetShield:
         to cover ``distance`` (m): ``h`` with ``reach[speed, h - 1] >= distance``, and past
         its longest leg, more legs of the full-speed longest."""
         reach = self.reach[speed]  # (..., H)
-        h = (reach < distance[..., None]).sum(axis=-1) + 1.0
+        h = vectors.count(reach < distance[..., None]) + 1.0
         longest = self.reach[-1, -1]
         H = self.reach.shape[1]
         return np.where(distance > reach[..., -1], H * np.ceil(distance / longest), h)
@@ -267,7 +267,7 @@ class TargetShield:
         until = np.minimum(first - 1, leg.length[:, None])
         late = np.where(duty.bound, np.maximum(until - np.maximum(duty.slack, 0), 0), 0)
         late += duty.bound & (first < _NEVER) & (leg.length[:, None] - first > duty.n_max)
-        score += late.sum(axis=1)
+        score += vectors.fold(np.add, late)  # integers: exact in any order
         duty.new_lockout = self._lockout_bound(row, est, first)
         return score, first
 
@@ -329,10 +329,10 @@ def _join(first: np.ndarray, length: np.ndarray, then: np.ndarray) -> np.ndarray
     if H1 == 0:
         return then
     j = np.arange(H1 + H2)[None, :]
-    from_then = np.clip(j - length[:, None], 0, H2 - 1)
-    pick = j < length[:, None]
-    return np.where(pick[..., None], first[np.arange(N)[:, None], np.minimum(j, H1 - 1)],
-                    then[np.arange(N)[:, None], from_then])
+    # one gather from both, side by side: sample j of first, else H1 + (j - length) of then
+    pick = np.where(j < length[:, None], j, H1 + np.minimum(j - length[:, None], H2 - 1))
+    both = np.concatenate([first, then], axis=1)
+    return both[np.arange(N)[:, None], pick]
 
 
 def _tour_exists(first: np.ndarray, between: np.ndarray, due: np.ndarray) -> np.ndarray:
@@ -353,9 +353,9 @@ def _tour_exists(first: np.ndarray, between: np.ndarray, due: np.ndarray) -> np.
             continue
         for j in members:
             before = best[:, mask ^ (1 << j)]  # (N, D)
-            t = (before + between[:, :, j]).min(axis=1)
+            t = vectors.fold(np.minimum, before + between[:, :, j])
             best[:, mask, j] = np.where(pending[:, j] & (t - 1 <= due[:, j]), t, np.inf)
-    done = best[np.arange(N), full].min(axis=1) < np.inf
+    done = vectors.fold(np.minimum, best[np.arange(N), full]) < np.inf
     return done | (full == 0)
 
 
