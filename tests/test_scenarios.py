@@ -163,3 +163,12 @@ def test_drawn_episodes_log_theorem_warnings_at_debug_level(caplog):
     assert any("m = " in r.getMessage() for r in caplog.records)
     with pytest.warns(TheoremWarning, match="m = "):  # a scenario built by hand still warns
         dataclasses.replace(paper_scenario(1), followers=(Follower((1.05, 0, 0), 0.1, 0.04),))
+
+
+def test_the_generators_uniform_draws_are_numpys():
+    from intermittent_env.scenarios.generator import _uniform
+
+    ours, numpys = np.random.default_rng(9), np.random.default_rng(9)
+    for low, high, size in [(25.0, 35.0, None), (0, 2 * np.pi, None), (-24.8, 24.8, 2),
+                            (0.02, 0.04, None), (-27.0, 27.0, 5)] * 200:
+        assert np.array_equal(_uniform(ours, low, high, size), numpys.uniform(low, high, size))

@@ -25,36 +25,42 @@ AVOID_E = " & !F G[0,2] in(y0, E)"
 RANDOM_SPECS = tuple(spec + avoid for spec in (PHI_P1, ONE_STATION) for avoid in ("", AVOID_E))
 
 
+def _uniform(rng: np.random.Generator, low: float, high: float, size: int | None = None):
+    """``rng.uniform(low, high, size)``, the same values from the same draws (numpy computes
+    ``low + (high - low) u``) at a third of its call's cost."""
+    return low + (high - low) * rng.random(size)
+
+
 def random_scenario(seed: int | np.random.Generator, n_followers: int | None = None) -> Scenario:
     """A new random scenario; the same seed gives the same scenario."""
     rng = np.random.default_rng(seed)
     q = int(rng.integers(1, MAX_FOLLOWERS + 1)) if n_followers is None else int(n_followers)
-    half = float(rng.uniform(25.0, 35.0))
+    half = float(_uniform(rng, 25.0, 35.0))
     regions = {"D": Box((-half, -half, 1.0), (half, half, 13.0))}
     n_stations = int(rng.integers(1, 3))
     stations = []
     for s in range(n_stations):
-        c = rng.uniform(-0.8 * half, 0.8 * half, size=2)
+        c = _uniform(rng, -0.8 * half, 0.8 * half, size=2)
         regions[f"G{s + 1}"] = Box.from_center((c[0], c[1], 2.5), (2.0, 2.0, 5.0))
         stations.append(f"G{s + 1}")
     spec = PHI_P1 if n_stations == 2 else ONE_STATION
     if rng.random() < 0.5:
-        e = float(rng.uniform(8.0, 15.0))
+        e = float(_uniform(rng, 8.0, 15.0))
         regions["E"] = Box((-e, -e, 2.0), (e, e, 10.0))
         spec += AVOID_E
     followers = []
     for _ in range(q):
-        radius = rng.uniform(10.0, 1.35 * half)
-        angle = rng.uniform(0, 2 * np.pi)
+        radius = _uniform(rng, 10.0, 1.35 * half)
+        angle = _uniform(rng, 0, 2 * np.pi)
         x, y = (min(max(radius * f(angle), -half), half) for f in (np.cos, np.sin))  # clip
         followers.append(Follower((float(x), float(y), 0.0),
-                                  k=float(rng.uniform(0.1, 0.2)),
-                                  dbar=float(rng.uniform(0.02, 0.04))))
-    start = rng.uniform(-0.9 * half, 0.9 * half, size=2)
+                                  k=float(_uniform(rng, 0.1, 0.2)),
+                                  dbar=float(_uniform(rng, 0.02, 0.04))))
+    start = _uniform(rng, -0.9 * half, 0.9 * half, size=2)
     return Scenario(
         name=f"random-{q}",
         followers=tuple(followers),
-        leader_start=(float(start[0]), float(start[1]), float(rng.uniform(3.0, 8.0))),
+        leader_start=(float(start[0]), float(start[1]), float(_uniform(rng, 3.0, 8.0))),
         regions=regions,
         spec=spec,
         stations=tuple(stations),
