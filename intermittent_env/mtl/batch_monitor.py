@@ -251,11 +251,13 @@ class BatchMonitor:
             r = rows if members is None else (members if isinstance(rows, slice)
                                               else rows[members])
             self._skeleton[r] = nxt
-            if k == 1:  # one trace: the single monitor's Python programs
-                slots, m = old[0].tolist(), margins[0].tolist()
+            if k == 1 or (members is not None and len(members) == 1):
+                # one trace: the single monitor's Python programs
+                i = 0 if members is None else int(members[0])
+                slots, m = old[i].tolist(), margins[i].tolist()
                 programs, strong, weak = scalar
                 out = [program(slots, m) for program in programs]
-                new[0, :len(out)] = out
+                new[i, :len(out)] = out
                 self.strong_robustness[r] = strong(out, m)
                 self.weak_robustness[r] = weak(out, m)
                 continue
