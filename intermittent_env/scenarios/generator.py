@@ -25,7 +25,8 @@ AVOID_E = " & !F G[0,2] in(y0, E)"
 RANDOM_SPECS = tuple(spec + avoid for spec in (PHI_P1, ONE_STATION) for avoid in ("", AVOID_E))
 
 
-def _uniform(rng: np.random.Generator, low: float, high: float, size: int | None = None):
+def _uniform(rng: np.random.Generator, low: float, high: float,
+             size: int | None = None) -> float | np.ndarray:
     """``rng.uniform(low, high, size)``, the same values from the same draws (numpy computes
     ``low + (high - low) u``) at a third of its call's cost."""
     return low + (high - low) * rng.random(size)
