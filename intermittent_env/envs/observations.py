@@ -146,7 +146,13 @@ class LeaderObserver:
             self._varied = True
             self.lo, self.hi, self.centers, self.is_station, self.present = (
                 np.repeat(a[None], n_envs, axis=0) for a in _region_slots(self.scenario))
+            # the entries of empty follower and region slots, zeroed at each sample
+            self._empty_followers = np.zeros((n_envs, OBS_FOLLOWERS.stop - OBS_FOLLOWERS.start),
+                                             dtype=bool)
+            self._empty_regions = np.zeros((n_envs, OBS_REGIONS.stop - OBS_REGIONS.start),
+                                           dtype=bool)
         slots: dict[int, tuple] = {}
+        entries = np.arange(MAX_FOLLOWERS * FOLLOWER_FEATURES)
         for r, scenario in zip(rows.tolist(), scenarios, strict=True):
             values = slots.get(id(scenario))
             if values is None:
@@ -154,6 +160,8 @@ class LeaderObserver:
             for table, value in zip((self.lo, self.hi, self.centers, self.is_station,
                                      self.present), values, strict=True):
                 table[r] = value
+            self._empty_followers[r] = entries >= scenario.n_followers * FOLLOWER_FEATURES
+            self._empty_regions[r] = np.repeat(values[4] <= 0, REGION_FEATURES)
 
     def __call__(self, sim: Simulation, since_recharge: np.ndarray,
                  samples_to_arrival: np.ndarray | None = None,
@@ -174,7 +182,7 @@ class LeaderObserver:
         f[..., F_IN_FEEDBACK] = sim.in_feedback
         f[..., F_E2] = sim.e2 / L
         if self._varied:  # empty follower slots are zeros
-            np.copyto(f, 0.0, where=~sim.active[..., None])
+            np.copyto(obs[:, OBS_FOLLOWERS], 0.0, where=self._empty_followers)
         obs[:, OBS_SINCE_RECHARGE] = since_recharge / self.scenario.recharge_period
         k = MAX_REGIONS if self._varied else self.lo.shape[0]
         r = obs[:, OBS_REGIONS].reshape(E, MAX_REGIONS, REGION_FEATURES)[:, :k]  # a view
@@ -184,7 +192,7 @@ class LeaderObserver:
         r[..., R_MARGIN] = box_margins(p, self.lo, self.hi) / L
         r[..., R_OFFSET] = (self.centers - p) / L
         if self._varied:  # empty region slots are zeros
-            np.copyto(r, 0.0, where=self.present[..., None] <= 0)
+            np.copyto(obs[:, OBS_REGIONS], 0.0, where=self._empty_regions)
         obs[:, OBS_ELAPSED] = sim.t / self.scenario.episode_steps
         if samples_to_arrival is not None and plan_target is not None:
             flying = samples_to_arrival > 0
