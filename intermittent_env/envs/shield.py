@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..dwell import min_dwell_samples_batch
 from ..scenarios import MAX_FOLLOWERS
 from ..utils import vectors
 from .observations import N_TARGETS
@@ -283,10 +284,8 @@ class TargetShield:
         at = np.clip(first - 1, 0, est.shape[1] - 1)
         picked = np.take_along_axis(est, at[:, None, :, None], axis=1)[:, 0]  # (N, W, 3)
         e2 = vectors.norm(sim.x_goal - picked) - s.V_T
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t_min = np.log(e2 / (e2 - s.V_T)) / sim.k[envs]
-            m = np.floor(t_min / s.Ts) + 1
-        return np.where(e2 > s.V_T, np.minimum(m, _NEVER), _NEVER).astype(np.int64)
+        m = min_dwell_samples_batch(e2, s.V_T, sim.k[envs], s.Ts)  # Theorem 2, where e2 > V_T
+        return np.where(e2 > s.V_T, np.minimum(m, _NEVER), _NEVER)
 
 
 class _Leg:
