@@ -11,6 +11,7 @@ not per trace (min, max and negation are exact, so numpy and Python give the sam
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
@@ -49,10 +50,7 @@ def _compile_batch(expr: Rho) -> BatchProgram:
         # over a gathered table, without the gather)
         parts = [f(slots, margins) for f in others]
         parts += [slots[:, i] for i in slot_ids] + [margins[:, i] for i in atom_ids]
-        out = parts[0]
-        for part in parts[1:]:
-            out = op(out, part)
-        return out
+        return functools.reduce(op, parts)
 
     return program
 
