@@ -289,6 +289,13 @@ def _interceptor(s):
     return Interceptor(s.gravity, s.Ts, np.array(s.input_bound), s.max_speed)
 
 
+def _paper_pilot():
+    """Paper-1, its interceptor and the corners of its region D."""
+    s = paper_scenario(1)
+    D = s.regions["D"]
+    return s, _interceptor(s), np.array(D.lo), np.array(D.hi)
+
+
 def _fly(s, x0, inputs):
     """Leader states after each input, by the scenario's own discrete model."""
     sim = Simulation(s, disturbance="zero")
@@ -345,11 +352,8 @@ def test_interceptor_certificates_keep_D_and_end_at_rest():
     """Random moving states and target pairs in D: every feasible certificate (through a,
     through b, the stop), flown on the real model, is exact at a and b, within the rate
     bound and the speed limit at b, inside D at every sample, and at rest at the end."""
-    s = paper_scenario(1)
-    pilot = _interceptor(s)
+    s, pilot, lo, hi = _paper_pilot()
     H = pilot.horizon
-    D = s.regions["D"]
-    lo, hi = np.array(D.lo), np.array(D.hi)
     rng = np.random.default_rng(3)
     E = 400
     x0 = np.zeros((E, 8))
@@ -410,11 +414,8 @@ def test_interceptor_takes_the_first_leg_that_meets_every_limit(keep):
     """The planner (each leg for the envs still without a plan, in one batched call)
     against its rule applied env by env, on random moving states and moving targets, some
     of them outside D."""
-    s = paper_scenario(1)
-    pilot = _interceptor(s)
+    s, pilot, lo, hi = _paper_pilot()
     H = pilot.horizon
-    D = s.regions["D"]
-    lo, hi = np.array(D.lo), np.array(D.hi)
     rng = np.random.default_rng(8)
     E = 300
     x0 = np.zeros((E, 8))
