@@ -8,7 +8,7 @@ import pytest
 from scipy import stats
 from scipy.signal import cont2discrete
 
-from intermittent_env.disturbance import DisturbanceStream, _block_size
+from intermittent_env.disturbance import DisturbanceStream, _block_size, _keep_inside
 from intermittent_env.dwell import (
     e1_bound,
     max_dwell_samples,
@@ -233,6 +233,32 @@ def test_disturbance_stream_is_independent_of_batch_and_block():
         expected = reference[used:used + q * S].reshape(q, S, kd)
         used += q * S
         np.testing.assert_array_equal(a[0, :q], expected)
+
+
+@pytest.mark.parametrize("kd", [1, 2, 3])
+def test_rejection_kernel_keeps_what_numpy_keeps(kd):
+    """The compiled rejection pass keeps the points numpy's formulation keeps, bit for bit
+    and in order, the ball's boundary included; what does not fit the block spills over."""
+    rng = np.random.default_rng(kd)
+    candidates = rng.random((200_000, kd))
+    candidates[:64] = rng.choice([0.0, 0.5, np.nextafter(0.0, 1.0), 0.25, 0.75], (64, kd))
+    v = candidates - 0.5
+    kept = 2.0 * v[np.sum(v * v, axis=1) <= 0.25].ravel()  # in coordinate order
+    # in 1-d every candidate lies in [-1, 1): all kept
+    assert kept.size == candidates.size if kd == 1 else 0 < kept.size < candidates.size
+    flat = candidates.ravel()
+    half = kept.size // (2 * kd) * kd
+    for start, size in [(0, kept.size), (kd, half), (0, kept.size + kd), (0, half + 1)]:
+        out, spill = np.full(size, np.nan), np.full(flat.size, np.nan)
+        out[:start] = -7.0  # points already in the block stay
+        filled, spilled = _keep_inside(flat, kd, out, start, spill)
+        assert filled == min(size // kd * kd, start + kept.size)
+        assert np.array_equal(out[start:filled], kept[:filled - start])
+        assert np.all(out[:start] == -7.0)
+        assert np.array_equal(spill[:spilled], kept[filled - start:])
+        assert np.all(np.isnan(out[filled:]))  # a slot too short for a point stays as it was
+    with pytest.raises(ValueError, match="spill"):
+        _keep_inside(flat, kd, out, 0, spill[:-1])
 
 
 @pytest.mark.parametrize("n_envs", [1, 1024, 3000, 10**6])
