@@ -13,19 +13,24 @@ tested). A sample of an env with ``q`` followers takes the next ``q x S`` points
 size changes nothing: the points a block does not use stay in the stream. Rejection costs
 about a fifth of the ``(kd + 2)``-normal method (Voelker, Gosmann and Stewart 2017) that the
 engine used until December 2026: a uniform is four times cheaper than a normal here, and a
-point takes 2.5 of them against 4 normals (docs/design.md 3.11). The uniforms come from
-numpy's generator in one call per block; the test and the compaction of the kept points are
-one compiled pass (:func:`_keep_inside`, numba: a block of paper-1's took 57 us, now 35 us, of
-which the uniforms are 22 us), with bit for bit the values of the numpy steps it replaced.
+point takes 2.5 of them against 4 normals (docs/design.md 3.11).
+
+The uniforms are numpy's ``Generator(PCG64(seed)).random()`` values, drawn in compiled code
+(:mod:`.utils.pcg64`, bit for bit numpy's): one call fills the blocks of every env that needs
+one, without the GIL, and wide batches fill each env's next block in a background thread
+while the batch steps.
 """
 
 from __future__ import annotations
 
-import math
+import os
 from collections.abc import Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import numba
 import numpy as np
+
+from .utils.pcg64 import next_double, state_words
 
 __all__ = ["DisturbanceStream", "MAX_KD"]
 
@@ -33,48 +38,65 @@ MAX_KD = 3  # the follower's state dimension bounds the disturbance subspace's
 # a batch's blocks hold about this many coordinates in all (8 bytes each: 64 MB)
 _BLOCK_VALUES = 8_000_000
 _MAX_BLOCK = 128
+# batches at least this wide fill each env's next block in a background thread
+PREFETCH_MIN_ENVS = 64
+
+_prefetcher: ThreadPoolExecutor | None = None
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _write_point(candidates: np.ndarray, i: int, kd: int, dest: np.ndarray, at: int) -> bool:
-    """Write candidate ``i``'s point ``2 (u - 1/2)`` at ``dest[at:at + kd]``; whether it lies
-    in the unit ball (``|u - 1/2|^2 <= 1/4``, summed in coordinate order; all exact but the
-    sum)."""
-    a = candidates[i] - 0.5
-    r2 = a * a
-    dest[at] = a * 2.0
-    if kd > 1:
-        b = candidates[i + 1] - 0.5
-        r2 += b * b
-        dest[at + 1] = b * 2.0
-    if kd > 2:
-        c = candidates[i + 2] - 0.5
-        r2 += c * c
-        dest[at + 2] = c * 2.0
-    return r2 <= 0.25
+def _prefetch_thread() -> ThreadPoolExecutor:
+    """The one worker thread that fills blocks ahead for every stream of the process."""
+    global _prefetcher
+    if _prefetcher is None:
+        _prefetcher = ThreadPoolExecutor(1, thread_name_prefix="disturbance-prefetch")
+    return _prefetcher
+
+
+def _forget_prefetch_thread() -> None:
+    """A forked child has no copy of the parent's threads: it starts its own when needed."""
+    global _prefetcher
+    _prefetcher = None
+
+
+os.register_at_fork(after_in_child=_forget_prefetch_thread)
 
 
 @numba.njit(cache=True, nogil=True)
-def _keep_inside(candidates: np.ndarray, kd: int, out: np.ndarray, filled: int,
-                 spill: np.ndarray) -> tuple[int, int]:
-    """The candidates ``u`` (flat, ``kd`` uniforms on ``[0, 1)`` a point) whose point
-    ``2 u - 1`` lies in the unit ball, in order: into ``out[filled:]`` until it is full, then
-    into ``spill``. Returns the new ``filled`` and how many coordinates went to ``spill``.
-    Each point is written before it is tested, and the write position moves on only if it is
-    kept (no branch to mispredict). ``spill`` holds at least ``len(candidates)`` values; a
-    last slot of ``out`` shorter than ``kd`` stays unwritten."""
-    if spill.shape[0] < candidates.shape[0]:
-        raise ValueError("the spill must hold as many values as the candidates")
-    n, m = out.shape[0] - kd, candidates.shape[0] - kd + 1
-    i = 0
-    while filled <= n and i < m:
-        filled += kd * _write_point(candidates, i, kd, out, filled)
-        i += kd
-    spilled = 0
-    while i < m:
-        spilled += kd * _write_point(candidates, i, kd, spill, spilled)
-        i += kd
-    return filled, spilled
+def _fill_rows(words: np.ndarray, envs: np.ndarray, blocks: np.ndarray, dest: np.ndarray,
+               need: np.ndarray, starts: np.ndarray, kd: int) -> None:
+    """For each ``k``: the next points of env ``envs[k]``'s stream (generator state
+    ``words[envs[k]]``, advanced) into ``blocks[dest[k], :, :need[k]]`` row by row, from
+    flat position ``starts[k]`` on. A point is ``kd`` uniforms ``u`` taken as ``2 u - 1``
+    and kept when inside the unit ball: ``v = u - 1/2`` and ``2 v`` are exact, the test is
+    ``|v|^2 <= 1/4`` summed in coordinate order."""
+    rows = blocks.shape[1]
+    for k in range(envs.shape[0]):
+        e, d, width = envs[k], dest[k], need[k]
+        high, low, inc_high, inc_low = words[e, 0], words[e, 1], words[e, 2], words[e, 3]
+        row, col = divmod(starts[k], width)
+        while row < rows:
+            high, low, u = next_double(high, low, inc_high, inc_low)
+            a = u - 0.5
+            r2 = a * a
+            b = c = 0.0
+            if kd > 1:
+                high, low, u = next_double(high, low, inc_high, inc_low)
+                b = u - 0.5
+                r2 += b * b
+            if kd > 2:
+                high, low, u = next_double(high, low, inc_high, inc_low)
+                c = u - 0.5
+                r2 += c * c
+            if r2 <= 0.25:
+                blocks[d, row, col] = a * 2.0
+                if kd > 1:
+                    blocks[d, row, col + 1] = b * 2.0
+                if kd > 2:
+                    blocks[d, row, col + 2] = c * 2.0
+                col += kd
+                if col == width:
+                    row, col = row + 1, 0
+        words[e, 0], words[e, 1] = high, low
 
 
 def _block_size(values_per_sample: int, horizon: int | None) -> int:
@@ -93,94 +115,132 @@ class DisturbanceStream:
     first ``counts[e]`` of the ``W`` follower slots drawn; the others hold stale finite
     values, for followers that do not exist).
 
+    Batches of at least :data:`PREFETCH_MIN_ENVS` envs keep two blocks per env: the one
+    being read, and the next, filled by a background thread while the batch steps (numpy's
+    generator and the rejection pass run without the GIL, so the fill takes the second core).
+    Each env's stream is filled in order by one thread at a time, so the values do not depend
+    on the timing; an env's pending fill is waited for before its stream is read, re-seeded or
+    re-laid out.
+
     Args:
         n_envs: batch size ``E``.
         shape: ``(W, S)``, follower slots and sub-steps per sample.
         kd: dimension of the disturbance subspace, 1 to :data:`MAX_KD`.
         horizon: samples of an episode, if known: blocks are then sized so that an
             episode's draws fill whole blocks (the stream is the same whatever the size).
+        prefetch: fill blocks ahead in the background (default: for batches of at least
+            :data:`PREFETCH_MIN_ENVS` envs).
     """
 
     def __init__(self, n_envs: int, shape: tuple[int, int], kd: int,
-                 horizon: int | None = None):
+                 horizon: int | None = None, prefetch: bool | None = None):
         if not 1 <= kd <= MAX_KD:
             raise ValueError(f"the disturbance subspace has dimension 1 to {MAX_KD}, got {kd}")
         self.n_envs, self.shape, self.kd = n_envs, shape, kd
+        self.prefetch = n_envs >= PREFETCH_MIN_ENVS if prefetch is None else bool(prefetch)
         width, substeps = shape
         self._per_follower = substeps * kd
         per_sample = width * self._per_follower
-        self.block = _block_size(n_envs * per_sample, horizon)
+        self.block = _block_size(n_envs * per_sample * (1 + self.prefetch), horizon)
         self.counts = np.full(n_envs, width, dtype=np.int64)
-        self._rngs = [np.random.default_rng() for _ in range(n_envs)]
-        # the fraction of candidates inside the ball: the volume of the ball over 2^kd
-        self._accept = math.pi ** (kd / 2) / math.gamma(kd / 2 + 1) / 2**kd
-        # row j of env e's block: sample j's coordinates (the first counts[e] slots' worth)
-        self._points = np.zeros((n_envs, self.block, per_sample))
-        self._next = np.full(n_envs, self.block)  # next unused row of each block
+        # each env's generator (numpy's PCG64, unseeded until seeded) as 4 uint64 words
+        self._words = np.stack([state_words(np.random.PCG64()) for _ in range(n_envs)])
+        # blocks[b * E + e], b = 0, 1: env e's two blocks, row j holding a sample's
+        # coordinates (the first counts[e] slots' worth); reading blocks[current[e] * E + e]
+        self._blocks = np.zeros((2 * n_envs if self.prefetch else n_envs, self.block,
+                                 per_sample))
+        self._current = np.zeros(n_envs, dtype=np.int64)
+        self._ahead = np.zeros(n_envs, dtype=bool)  # the other block holds the next rows
+        self._next = np.full(n_envs, self.block)  # next unused row of the current block
         self._row_offsets = np.arange(n_envs) * self.block
-        # scratch space for one block's candidate uniforms and the kept points beyond it
-        self._candidates, self._spill = np.empty(0), np.empty(0)
         # points drawn and not yet laid out in a block, flat, in stream order
         self._pool: dict[int, np.ndarray] = {}
+        self._jobs: dict[int, Future] = {}  # env -> the background fill of its next block
+        self._pid = os.getpid()
+
+    def __getstate__(self) -> dict:
+        self._settle(list(self._jobs))
+        return {k: v for k, v in self.__dict__.items() if k != "_jobs"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state, _jobs={}, _pid=os.getpid())
+
+    def _settle(self, envs: Sequence[int]) -> None:
+        """Wait for the background fills of ``envs``' next blocks (re-raising their errors)."""
+        if not self._jobs:
+            return
+        jobs = {id(job): job for e in envs if (job := self._jobs.pop(e, None)) is not None}
+        if self._pid != os.getpid() and not all(job.done() for job in jobs.values()):
+            raise RuntimeError("this process was forked while a disturbance stream filled "
+                               "blocks in the background: create the env in the child")
+        for job in jobs.values():
+            job.result()
 
     def seed(self, envs: Sequence[int], seeds: Sequence[int | None],
              counts: Sequence[int] | None = None) -> None:
         """Restart the stream of each env of ``envs`` from its seed (``None``: go on), and
         set how many followers it draws for (``counts``; default: unchanged)."""
+        self._settle(envs)
+        E = self.n_envs
         for j, (e, seed) in enumerate(zip(envs, seeds, strict=True)):
             if seed is not None:
-                self._rngs[e] = np.random.default_rng(seed)
-                self._next[e] = self.block
+                self._words[e] = state_words(np.random.PCG64(seed))
+                self._next[e], self._ahead[e] = self.block, False
                 self._pool.pop(e, None)
             if counts is not None and counts[j] != self.counts[e]:
-                if self._next[e] < self.block:  # the stream goes on in the new layout
-                    used = self.counts[e] * self._per_follower
-                    left = self._points[e, self._next[e]:, :used].ravel()
-                    # the block's rows come before the pool's points
-                    self._pool[e] = np.concatenate([left, self._pool.get(e, left[:0])])
-                    self._next[e] = self.block
+                # the stream goes on in the new layout: the current block's unread rows,
+                # then the block ahead, then the pool
+                used = self.counts[e] * self._per_follower
+                b = self._current[e]
+                parts = [self._blocks[b * E + e, self._next[e]:, :used].ravel()]
+                if self._ahead[e]:
+                    parts.append(self._blocks[(1 - b) * E + e, :, :used].ravel())
+                parts.append(self._pool.get(e, parts[0][:0]))
+                self._pool[e] = np.concatenate(parts)
+                self._next[e], self._ahead[e] = self.block, False
                 self.counts[e] = counts[j]
 
-    def _fill(self, e: int, out: np.ndarray) -> None:
-        """Write the next ``len(out)`` coordinates (``len(out) / kd`` points) of env ``e``'s
-        stream into the flat array ``out``."""
-        n, kd, filled = len(out), self.kd, 0
-        pool = self._pool.pop(e, None)
-        if pool is not None:
-            filled = min(len(pool), n)
-            out[:filled] = pool[:filled]
-            if len(pool) > n:
-                self._pool[e] = pool[n:]
-        rng = self._rngs[e]
-        while filled < n:
-            missing = (n - filled) // kd
-            size = (int(missing / self._accept * 1.05) + 8) * kd
-            if size > len(self._candidates):
-                self._candidates, self._spill = np.empty(size), np.empty(size)
-            candidates = rng.random(out=self._candidates[:size])
-            filled, spilled = _keep_inside(candidates, kd, out, filled, self._spill)
-            if spilled:  # points drawn beyond this block: the stream's next ones
-                self._pool[e] = self._spill[:spilled].copy()
+    def _fill_blocks(self, envs: np.ndarray, which: np.ndarray) -> None:
+        """Each env of ``envs``'s next ``block`` samples into its block ``which`` (0 or 1),
+        one sample per row: the pool's points first, then its generator's."""
+        E = self.n_envs
+        dest, need = which * E + envs, self.counts[envs] * self._per_follower
+        starts = np.zeros(len(envs), dtype=np.int64)
+        for k in [k for k, e in enumerate(envs.tolist()) if e in self._pool]:
+            pool, total = self._pool.pop(int(envs[k])), self.block * int(need[k])
+            taken = min(len(pool), total)
+            flat = np.arange(taken)
+            self._blocks[dest[k], flat // need[k], flat % need[k]] = pool[:taken]
+            if len(pool) > taken:
+                self._pool[int(envs[k])] = pool[taken:]
+            starts[k] = taken
+        _fill_rows(self._words, envs, self._blocks, dest, need, starts, self.kd)
 
-    def _refill(self, e: int) -> None:
-        """The next block of env ``e``'s stream, laid out one sample per row."""
-        need = int(self.counts[e]) * self._per_follower
-        rows = self._points[e, :, :need]
-        if rows.flags.c_contiguous:  # every follower slot drawn: fill the block in place
-            self._fill(e, rows.reshape(-1))
-        else:
-            flat = np.empty(rows.size)
-            self._fill(e, flat)
-            rows[...] = flat.reshape(rows.shape)
-        self._next[e] = 0
+    def _advance(self, envs: np.ndarray) -> None:
+        """Give ``envs`` (their current blocks read to the end) their next blocks: the
+        block filled ahead if there is one, else filled now; then fill the one after."""
+        listed = envs.tolist()
+        self._settle(listed)
+        ahead = self._ahead[envs]
+        self._current[envs[ahead]] ^= 1
+        if not ahead.all():
+            late = envs[~ahead]
+            self._fill_blocks(late, self._current[late])
+        self._next[envs] = 0
+        self._row_offsets[envs] = (self._current[envs] * self.n_envs + envs) * self.block
+        self._ahead[envs] = self.prefetch  # settled before it is read
+        if self.prefetch:
+            job = _prefetch_thread().submit(self._fill_blocks, envs, 1 - self._current[envs])
+            self._jobs.update(dict.fromkeys(listed, job))
 
     def draw(self) -> np.ndarray:
         """The next sample of every env: points in the unit ball, ``(E, W, S, kd)``."""
         E, (width, substeps), kd = self.n_envs, self.shape, self.kd
-        for e in np.flatnonzero(self._next == self.block).tolist():
-            self._refill(e)
-        # one row per env: a gather of whole rows of the (E * block, per sample) table
-        rows = self._points.reshape(E * self.block, -1).take(self._row_offsets + self._next,
-                                                             axis=0)
+        ended = np.flatnonzero(self._next == self.block)
+        if len(ended):
+            self._advance(ended)
+        # one row per env: a gather of whole rows of the (blocks * block, per sample) table
+        rows = self._blocks.reshape(-1, self._blocks.shape[2]).take(
+            self._row_offsets + self._next, axis=0)
         self._next += 1
         return rows.reshape(E, width, substeps, kd)

@@ -1,6 +1,7 @@
 """Models and theorems: ZOH against scipy and analytic answers, dwell times of the paper,
 Theorem 1 in simulation, the inner loops."""
 
+import copy
 import math
 
 import numpy as np
@@ -8,7 +9,7 @@ import pytest
 from scipy import stats
 from scipy.signal import cont2discrete
 
-from intermittent_env.disturbance import DisturbanceStream, _block_size, _keep_inside
+from intermittent_env.disturbance import DisturbanceStream, _block_size
 from intermittent_env.dwell import (
     e1_bound,
     max_dwell_samples,
@@ -213,8 +214,10 @@ def test_disturbance_stream_is_independent_of_batch_and_block():
     count without a re-seed (the stream goes on)."""
     S, kd = 10, 2
     alone = DisturbanceStream(1, (6, S), kd)
-    batch = DisturbanceStream(3000, (6, S), kd)
-    tiled = DisturbanceStream(3000, (6, S), kd, horizon=200)  # blocks tile 201 draws
+    batch = DisturbanceStream(3000, (6, S), kd, prefetch=False)
+    # blocks tile 25 draws, and each env's next block is filled in the background
+    tiled = DisturbanceStream(3000, (6, S), kd, horizon=24)
+    assert tiled.prefetch and not batch.prefetch
     assert len({alone.block, batch.block, tiled.block}) == 3
     alone.seed([0], [11], [3])
     for stream in (batch, tiled):
@@ -235,30 +238,28 @@ def test_disturbance_stream_is_independent_of_batch_and_block():
         np.testing.assert_array_equal(a[0, :q], expected)
 
 
-@pytest.mark.parametrize("kd", [1, 2, 3])
-def test_rejection_kernel_keeps_what_numpy_keeps(kd):
-    """The compiled rejection pass keeps the points numpy's formulation keeps, bit for bit
-    and in order, the ball's boundary included; what does not fit the block spills over."""
-    rng = np.random.default_rng(kd)
-    candidates = rng.random((200_000, kd))
-    candidates[:64] = rng.choice([0.0, 0.5, np.nextafter(0.0, 1.0), 0.25, 0.75], (64, kd))
-    v = candidates - 0.5
-    kept = 2.0 * v[np.sum(v * v, axis=1) <= 0.25].ravel()  # in coordinate order
-    # in 1-d every candidate lies in [-1, 1): all kept
-    assert kept.size == candidates.size if kd == 1 else 0 < kept.size < candidates.size
-    flat = candidates.ravel()
-    half = kept.size // (2 * kd) * kd
-    for start, size in [(0, kept.size), (kd, half), (0, kept.size + kd), (0, half + 1)]:
-        out, spill = np.full(size, np.nan), np.full(flat.size, np.nan)
-        out[:start] = -7.0  # points already in the block stay
-        filled, spilled = _keep_inside(flat, kd, out, start, spill)
-        assert filled == min(size // kd * kd, start + kept.size)
-        assert np.array_equal(out[start:filled], kept[:filled - start])
-        assert np.all(out[:start] == -7.0)
-        assert np.array_equal(spill[:spilled], kept[filled - start:])
-        assert np.all(np.isnan(out[filled:]))  # a slot too short for a point stays as it was
-    with pytest.raises(ValueError, match="spill"):
-        _keep_inside(flat, kd, out, 0, spill[:-1])
+def test_disturbance_prefetch_gives_the_same_streams():
+    """Blocks filled ahead in the background give each env the stream it gets without:
+    through re-seeds and follower-count changes at random steps (some while a fill is under
+    way), and across a deep copy mid-stream."""
+    E, shape, kd = 80, (4, 5), 2
+    rng = np.random.default_rng(0)
+    plain = DisturbanceStream(E, shape, kd, horizon=30, prefetch=False)
+    ahead = DisturbanceStream(E, shape, kd, horizon=30, prefetch=True)
+    for stream in (plain, ahead):
+        stream.seed(range(E), range(E), [4] * E)
+    for k in range(120):
+        if k == 60:
+            ahead = copy.deepcopy(ahead)
+        envs = np.flatnonzero(rng.random(E) < 0.05).tolist()
+        seeds = [int(s) if s < 500 else None for s in rng.integers(0, 1000, len(envs))]
+        counts = rng.integers(1, 5, len(envs)).tolist()
+        for stream in (plain, ahead):
+            stream.seed(envs, seeds, counts)
+        a, b = plain.draw(), ahead.draw()
+        for e in range(E):
+            q = int(plain.counts[e])
+            assert np.array_equal(a[e, :q], b[e, :q]), (k, e)
 
 
 @pytest.mark.parametrize("n_envs", [1, 1024, 3000, 10**6])
