@@ -55,7 +55,7 @@ def next_double(high: np.uint64, low: np.uint64, inc_high: np.uint64, inc_low: n
     state and the ``Generator.random()`` value it gives, a multiple of ``2^-53`` in
     ``[0, 1)``."""
     product_low = low * _MULT_LOW  # state * multiplier + inc, modulo 2^128
-    high = _mul_high(low, _MULT_LOW) + high * _MULT_LOW + low * _MULT_HIGH
+    high = _mul_high(low, _MULT_LOW) + high * _MULT_LOW + low * _MULT_HIGH  # type: ignore[call-arg]
     low = product_low + inc_low
     high = high + inc_high + (_ONE if low < product_low else _ZERO)
     value, rotation = high ^ low, high >> _SHIFT_ROTATION  # XSL-RR
