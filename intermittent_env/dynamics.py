@@ -14,8 +14,10 @@ so Theorem 1 holds exactly either way.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy.linalg import expm
 
@@ -223,6 +225,68 @@ class Autopilot:
         return self._inputs(x0, rate, (target[:, 2] - x0[:, 2]) / self.dt)
 
 
+@numba.njit(inline="always")
+def _dot4(m: np.ndarray, z0: float, z1: float, z2: float, z3: float) -> float:
+    """``m . z`` over 4 terms, summed as numpy's einsum sums them on this machine's SIMD
+    (even and odd terms apart, then together, into a zeroed output: so a zero is +0): the
+    values of the einsums it replaced, bit for bit."""
+    return 0.0 + ((m[0] * z0 + m[2] * z2) + (m[1] * z1 + m[3] * z3))
+
+
+@numba.njit(cache=True, nogil=True)
+def _first_plans(x0: np.ndarray, first: np.ndarray, then: np.ndarray, lo: np.ndarray,
+                 hi: np.ndarray, keep_in: bool, rate_maps: np.ndarray,
+                 position_maps: np.ndarray, speed_maps: np.ndarray, legs: np.ndarray,
+                 rate_bound: np.ndarray, max_speed: float, rates_of: np.ndarray,
+                 altitudes: np.ndarray, chosen: np.ndarray) -> None:
+    """:meth:`Interceptor.plan`'s search, env by env: the first leg pair ``legs[l] = (h1,
+    h2)`` whose rates (``rate_maps[l] @ z`` per axis) are within ``rate_bound``, whose speed at
+    ``b`` is at most ``max_speed`` and (``keep_in``) whose positions and ``a``'s altitude lie
+    in ``[lo, hi]``. Writes its per-axis rates (roll's negated) into ``rates_of``, ``a``'s and
+    ``b``'s altitudes into ``altitudes`` and ``(h1, h2)`` into ``chosen`` (left as given where
+    no pair passes)."""
+    for e in range(x0.shape[0]):
+        tilt = (x0[e, 6], -x0[e, 5])
+        for l in range(legs.shape[0]):
+            h1, h2 = legs[l, 0], legs[l, 1]
+            n = h1 + h2 + 3
+            a, b = first[h1 - 1, e], then[h1 + h2 - 1, e]
+            ok = True
+            speed = (0.0, 0.0)
+            for axis in range(2):
+                z0, z1 = x0[e, axis] - a[axis], x0[e, 3 + axis]
+                z2, z3 = tilt[axis], b[axis] - a[axis]
+                for j in range(n):
+                    if not abs(_dot4(rate_maps[l, j], z0, z1, z2, z3)) <= rate_bound[axis]:
+                        ok = False
+                        break
+                if not ok:
+                    break
+                v = _dot4(speed_maps[l], z0, z1, z2, z3)
+                speed = (v, speed[1]) if axis == 0 else (speed[0], v)
+            if not ok or not math.hypot(speed[0], speed[1]) <= max_speed:
+                continue
+            if keep_in:
+                ok = lo[e, 2] <= a[2] <= hi[e, 2]
+                for axis in range(2):
+                    z0, z1 = x0[e, axis] - a[axis], x0[e, 3 + axis]
+                    z2, z3 = tilt[axis], b[axis] - a[axis]
+                    for j in range(n):
+                        p = _dot4(position_maps[l, j], z0, z1, z2, z3) + a[axis]
+                        ok = ok and lo[e, axis] <= p <= hi[e, axis]
+                if not ok:
+                    continue
+            for axis in range(2):
+                z0, z1 = x0[e, axis] - a[axis], x0[e, 3 + axis]
+                z2, z3 = tilt[axis], b[axis] - a[axis]
+                sign = 1.0 if axis == 0 else -1.0
+                for j in range(n):
+                    rates_of[e, axis, j] = sign * _dot4(rate_maps[l, j], z0, z1, z2, z3)
+            altitudes[e, 0], altitudes[e, 1] = a[2], b[2]
+            chosen[e, 0], chosen[e, 1] = h1, h2
+            break
+
+
 class Interceptor:
     """Fly-through plans for the ``target`` action: be *at* a point ``a`` at a sample,
     already heading for the next point ``b``.
@@ -284,6 +348,14 @@ class Interceptor:
                     if j == h - 1:
                         speed = S[1].copy()
                 self.legs[(h1, h2)] = (np.array(rates), np.array(positions), speed)
+        # the legs packed for the compiled search, in the order plan takes them
+        N = 2 * horizon + self.STOP_SAMPLES
+        self._legs = np.array(list(self.legs), dtype=np.int64)
+        self._rate_maps, self._position_maps = np.zeros((2, len(self.legs), N, 4))
+        for l, (rate_map, position_map, _) in enumerate(self.legs.values()):
+            self._rate_maps[l, :len(rate_map)] = rate_map
+            self._position_maps[l, :len(position_map)] = position_map
+        self._speed_maps = np.array([speed for _, _, speed in self.legs.values()])
         self.dt = dt
         self.horizon, self.max_speed = horizon, float(max_speed)
         self.input_bound = np.asarray(input_bound, float)
@@ -324,43 +396,23 @@ class Interceptor:
         again at the next sample.
         """
         E, H = x0.shape[0], self.horizon
-        lo = hi = None
+        N = 2 * H + self.STOP_SAMPLES
+        lo = hi = np.zeros((E, 3))
         if keep_in is not None:  # a leader already outside D is not held to it
             inside = ((x0[:, :3] >= keep_in[0]) & (x0[:, :3] <= keep_in[1])).all(axis=1)
             lo = np.where(inside[:, None], keep_in[0], -np.inf)
             hi = np.where(inside[:, None], keep_in[1], np.inf)
-        N = 2 * H + self.STOP_SAMPLES
-        first_leg, second_leg = np.ones(E, dtype=np.int64), np.zeros(E, dtype=np.int64)
-        found = np.zeros(E, bool)
         # the plans found: per-axis rates as the inputs take them (roll's negated), zero past
-        # the plan's end, and the altitudes of a and b
-        rates_of, a_z, b_z = np.zeros((E, 2, N)), np.zeros(E), np.zeros(E)
-        # z = (p - a, v, tilt, b - a) per axis, (E, 2, 4): v and tilt are every leg's
-        state = self._axes(x0, np.zeros((E, 3)), np.zeros((E, 3)))
-        todo = np.arange(E)
-        for (h1, h2), (rate_map, position_map, speed_map) in self.legs.items():
-            a, b = first[h1 - 1, todo], then[h1 + h2 - 1, todo]
-            z = state[todo] if len(todo) < E else state.copy()
-            z[:, :, 0] -= a[:, :2]
-            z[:, :, 3] = b[:, :2] - a[:, :2]
-            rates = np.einsum("jk,eak->eaj", rate_map, z)  # (e, 2, h + 3)
-            ok = (np.abs(rates) <= self._rate_bound).all(axis=(1, 2))
-            v = np.einsum("k,eak->ea", speed_map, z)
-            ok &= np.hypot(v[:, 0], v[:, 1]) <= self.max_speed
-            if lo is not None and ok.any():  # positions of plans within the other limits
-                c = np.flatnonzero(ok)
-                p = np.einsum("jk,eak->eaj", position_map, z[c]) + a[c, :2, None]
-                l, u = lo[todo[c]], hi[todo[c]]
-                ok[c] = (((p >= l[:, :2, None]) & (p <= u[:, :2, None])).all(axis=(1, 2))
-                         & (a[c, 2] >= l[:, 2]) & (a[c, 2] <= u[:, 2]))
-            done, n = todo[ok], h1 + h2 + self.STOP_SAMPLES
-            planned = rates[ok]
-            rates_of[done, 0, :n], rates_of[done, 1, :n] = planned[:, 0], -planned[:, 1]
-            a_z[done], b_z[done] = a[ok, 2], b[ok, 2]
-            first_leg[done], second_leg[done], found[done] = h1, h2, True
-            todo = todo[~ok]
-            if not len(todo):
-                break
+        # the plan's end, the altitudes of a and b, and (h1, h2); (1, 0) where none is found
+        rates_of, altitudes = np.zeros((E, 2, N)), np.zeros((E, 2))
+        chosen = np.zeros((E, 2), dtype=np.int64)
+        _first_plans(np.ascontiguousarray(x0, dtype=float), first, then, lo, hi,
+                     keep_in is not None, self._rate_maps, self._position_maps,
+                     self._speed_maps, self._legs, self._rate_bound[:, 0], self.max_speed,
+                     rates_of, altitudes, chosen)
+        found = chosen[:, 0] > 0
+        first_leg, second_leg = np.where(found, chosen[:, 0], 1), chosen[:, 1]
+        a_z, b_z = altitudes[:, 0], altitudes[:, 1]
         inputs = np.zeros((E, N, 4))
         inputs[:, :, 2], inputs[:, :, 1] = rates_of[:, 0], rates_of[:, 1]  # pitch, roll rates
         inputs[:, 0, 0] = (a_z - x0[:, 2]) / self.dt  # altitude of a in one sample
