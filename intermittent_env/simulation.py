@@ -31,6 +31,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
+import numba
 import numpy as np
 
 from .disturbance import DisturbanceStream
@@ -57,6 +58,49 @@ _shared_values = operator.attrgetter(*_SHARED_FIELDS)
 def shared_fields(scenario: Scenario) -> tuple:
     """The values of the scenario fields a batch shares (all but :data:`PER_ENV_FIELDS`)."""
     return _shared_values(scenario)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _map3(M: np.ndarray, v0: float, v1: float, v2: float, i: int) -> float:
+    """Row ``i`` of ``M v`` summed as :func:`.utils.vectors.apply` sums it, in column order."""
+    return (M[i, 0] * v0 + M[i, 1] * v1) + M[i, 2] * v2
+
+
+@numba.njit(cache=True, nogil=True)
+def _pull_forecast(xhat: np.ndarray, gain: np.ndarray, P: np.ndarray, x_goal: np.ndarray,
+                   out: np.ndarray) -> None:
+    """:meth:`Simulation._pull` applied ``len(out)`` times to ``xhat`` ``(n, Q, 3)``, the
+    ``h``-th result into ``out[h]``: ``xhat' = xhat + gain P (x_g - xhat)`` per follower,
+    with the same operations in the same order (so the same values)."""
+    for e in range(xhat.shape[0]):
+        for q in range(xhat.shape[1]):
+            g = gain[e, q]
+            y0, y1, y2 = xhat[e, q, 0], xhat[e, q, 1], xhat[e, q, 2]
+            for h in range(out.shape[0]):
+                v0, v1, v2 = x_goal[0] - y0, x_goal[1] - y1, x_goal[2] - y2
+                y0, y1, y2 = (y0 + g * _map3(P, v0, v1, v2, 0), y1 + g * _map3(P, v0, v1, v2, 1),
+                              y2 + g * _map3(P, v0, v1, v2, 2))
+                out[h, e, q, 0], out[h, e, q, 1], out[h, e, q, 2] = y0, y1, y2
+
+
+@numba.njit(cache=True, nogil=True)
+def _law_step(x: np.ndarray, xhat: np.ndarray, gain: np.ndarray, P: np.ndarray,
+              phi: np.ndarray, x_goal: np.ndarray) -> None:
+    """One sample of law (6) without the disturbance, in place: ``xhat`` by
+    :meth:`Simulation._pull`, then ``x = xhat' - Phi (xhat - x)`` (docs/design.md 3.11), the
+    operations of the numpy expressions in their order."""
+    for e in range(x.shape[0]):
+        for q in range(x.shape[1]):
+            g = gain[e, q]
+            y0, y1, y2 = xhat[e, q, 0], xhat[e, q, 1], xhat[e, q, 2]
+            d0, d1, d2 = y0 - x[e, q, 0], y1 - x[e, q, 1], y2 - x[e, q, 2]  # e1
+            v0, v1, v2 = x_goal[0] - y0, x_goal[1] - y1, x_goal[2] - y2
+            y0, y1, y2 = (y0 + g * _map3(P, v0, v1, v2, 0), y1 + g * _map3(P, v0, v1, v2, 1),
+                          y2 + g * _map3(P, v0, v1, v2, 2))
+            xhat[e, q, 0], xhat[e, q, 1], xhat[e, q, 2] = y0, y1, y2
+            x[e, q, 0] = y0 - _map3(phi, d0, d1, d2, 0)
+            x[e, q, 1] = y1 - _map3(phi, d0, d1, d2, 1)
+            x[e, q, 2] = y2 - _map3(phi, d0, d1, d2, 2)
 
 
 @dataclass(frozen=True)
@@ -288,11 +332,8 @@ class Simulation:
     def forecast_estimates(self, rows: np.ndarray, horizon: int) -> np.ndarray:
         """The estimates of envs ``rows`` ``1..horizon`` samples on under law (6), before any
         reset (:meth:`predict_estimates` applied ``horizon`` times), ``(horizon, n, Q, m)``."""
-        gain = self._gain_T[rows]
         out = np.empty((horizon, len(rows), *self.xhat.shape[1:]))
-        xhat = self.xhat[rows]
-        for h in range(horizon):
-            xhat = out[h] = self._pull(xhat, gain)
+        _pull_forecast(self.xhat[rows], self._gain_T[rows], self._P, self.x_goal, out)
         return out
 
     def _pull(self, xhat: np.ndarray, gain: np.ndarray) -> np.ndarray:
@@ -335,7 +376,8 @@ class Simulation:
     def _step_law(self) -> None:
         """Followers on law (6) in continuous time, integrated exactly (disturbance held on
         each sub-step): the estimate by :meth:`_pull`; the error ``e1 = xhat - x`` obeys
-        ``e1' = A e1 - d`` whatever the input (eq. 8), so ``x = xhat - e^{A t} e1``."""
+        ``e1' = A e1 - d`` whatever the input (eq. 8), so ``x = xhat - e^{A t} e1``
+        (compiled, :func:`_law_step`, but for the worst case's sub-steps)."""
         if self.disturbance == "worst-case":
             for _ in range(self.scenario.substeps):
                 e1 = self.xhat - self.x
@@ -344,9 +386,8 @@ class Simulation:
                 self.x = (self.xhat - vectors.apply(self._phi_h, e1)
                           + vectors.apply(self._gamma_h, d))
         else:
-            e1 = self.xhat - self.x
-            self.xhat = self._pull(self.xhat, self._gain_T)
-            self.x = self.xhat - vectors.apply(self._phi_T, e1)
+            self.x, self.xhat = self.x.copy(), self.xhat.copy()  # new arrays, as before
+            _law_step(self.x, self.xhat, self._gain_T, self._P, self._phi_T, self.x_goal)
             if self.disturbance == "uniform":
                 self.x += self._uniform_sum()
 
