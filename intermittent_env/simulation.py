@@ -103,6 +103,39 @@ def _law_step(x: np.ndarray, xhat: np.ndarray, gain: np.ndarray, P: np.ndarray,
             x[e, q, 2] = y2 - _map3(phi, d0, d1, d2, 2)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _distance3(a: np.ndarray, b: np.ndarray) -> float:
+    """``||a - b||`` of two 3-vectors, summed as :func:`.utils.vectors.norm` sums it."""
+    d0, d1, d2 = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+    return math.sqrt((d0 * d0 + d1 * d1) + d2 * d2)
+
+
+@numba.njit(cache=True, nogil=True)
+def _service(x0: np.ndarray, x: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray,
+             active: np.ndarray, t: np.ndarray, lockout_until: np.ndarray,
+             last_service: np.ndarray, service_count: np.ndarray, n_max: np.ndarray,
+             eta: float, R: float, Rg: float, events: np.ndarray) -> None:
+    """Step 3 and 4 of the sample (the module docstring) for every env and follower: the
+    estimate resets (``xhat``), ``last_service`` and ``service_count`` updated in place, and
+    ``events[k]`` ``(E, Q)`` = serviced, missed, in the feedback region, lockout violation,
+    overdue, newly overdue. The norms are summed as :func:`.utils.vectors.norm` sums them."""
+    for e in range(x.shape[0]):
+        for i in range(x.shape[1]):
+            near = _distance3(x0[e], xhat[e, i]) <= eta and active[e, i]
+            reach = _distance3(x0[e], x[e, i]) <= R
+            region = _distance3(x[e, i], x_goal) <= Rg
+            serviced = near and reach
+            if serviced or region:  # the estimate resets to the state
+                xhat[e, i, 0], xhat[e, i, 1], xhat[e, i, 2] = x[e, i, 0], x[e, i, 1], x[e, i, 2]
+                last_service[e, i] = t[e]
+            gap = t[e] - last_service[e, i]
+            overdue = gap > n_max[e, i] and not region
+            service_count[e, i] += serviced
+            events[0, e, i], events[1, e, i], events[2, e, i] = serviced, near and not reach, region
+            events[3, e, i] = serviced and not region and t[e] <= lockout_until[e, i]
+            events[4, e, i], events[5, e, i] = overdue, overdue and gap == n_max[e, i] + 1
+
+
 @dataclass(frozen=True)
 class SampleEvents:
     """What happened at one sample, per environment and follower (arrays ``(E, Q)``)."""
@@ -429,12 +462,29 @@ class Simulation:
         return -vectors.apply(P, self.dbar[..., None] * direction)
 
     # ------------------------------------------------------------------ servicing
+    def _start_lockouts(self, e: np.ndarray, i: np.ndarray) -> None:
+        """``m_i`` from ``||e2||`` after the reset, at each leader service of follower ``i``
+        of env ``e`` (Theorem 2), and the lockout it starts."""
+        s = self.scenario
+        e2 = vectors.norm(self.x_goal - self.xhat[e, i])
+        self.m[e, i] = min_dwell_samples_batch(e2, s.V_T, self.k[e, i], s.Ts)
+        self.lockout_until[e, i] = self.t[e] + self.m[e, i]
+
     def _sample_events(self, envs: np.ndarray | None = None) -> SampleEvents:
         """Servicing and dwell bookkeeping at the current sample, for every environment or
         only ``envs`` (a partial reset); the events have one row per environment handled."""
         s = self.scenario
-        idx = slice(None) if envs is None else envs
-        rows = np.arange(self.n_envs)[idx]
+        if envs is None:  # every env: compiled
+            events = np.empty((6, *self.active.shape), dtype=bool)
+            _service(self.x0, self.x, self.xhat, self.x_goal, self.active, self.t,
+                     self.lockout_until, self.last_service, self.service_count, self.n_max,
+                     s.eta, s.R, s.Rg, events)
+            self._memo = {"in_feedback": events[2]}
+            serviced = events[0]
+            if serviced.any():
+                self._start_lockouts(*np.nonzero(serviced))
+            return SampleEvents(*events)
+        idx = rows = np.asarray(envs)  # a partial reset: numpy, on copies of the rows
         x, xhat = self.x[idx], self.xhat[idx]
         y0 = self.x0[idx, None, :3]
         near = (vectors.norm(y0 - xhat) <= s.eta) & self.active[idx]  # an empty slot is never met
@@ -445,18 +495,14 @@ class Simulation:
         lockout = serviced & ~region & (t <= self.lockout_until[idx])
         reset = serviced | region
         np.copyto(xhat, x, where=reset[..., None])  # the estimate resets to the state
-        if envs is not None:  # xhat is a copy of the rows
-            self.xhat[idx] = xhat
-        self._memo = {"in_feedback": region} if envs is None else {}
+        self.xhat[idx] = xhat
+        self._memo = {}
         last = np.where(reset, t, self.last_service[idx])
         self.last_service[idx] = last
         self.service_count[idx] += serviced
-        if serviced.any():  # m_i from ||e2|| after the reset, at each leader service
+        if serviced.any():
             r, i = np.nonzero(serviced)
-            e = rows[r]
-            e2 = vectors.norm(self.x_goal - self.xhat[e, i])
-            self.m[e, i] = min_dwell_samples_batch(e2, s.V_T, self.k[e, i], s.Ts)
-            self.lockout_until[e, i] = self.t[e] + self.m[e, i]
+            self._start_lockouts(rows[r], i)
         gap = t - last
         n_max = self.n_max[idx]
         overdue = (gap > n_max) & ~region
