@@ -30,10 +30,10 @@ it is in the feedback region (1), samples since its last service / n_i (1).
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from gymnasium import spaces
 
-from ..mtl.predicates import box_margins
 from ..scenarios import MAX_FOLLOWERS, Scenario
 from ..simulation import Simulation
 from ..state_layout import (
@@ -126,6 +126,75 @@ def follower_observation_space() -> spaces.Box:
     return spaces.Box(-OBS_BOUND, OBS_BOUND, (FOLLOWER_OBS_SIZE,), np.float32)
 
 
+# the layout's slices as the compiled code takes them: where each run of entries starts
+_F_OFFSET, _R_OFFSET = F_OFFSET.start, R_OFFSET.start
+_FOLLOWERS, _REGIONS, _PLAN_TARGET = OBS_FOLLOWERS.start, OBS_REGIONS.start, OBS_PLAN_TARGET.start
+# the leader's state is observed in place: its translation (scaled), then its attitude
+assert OBS_TRANSLATION == TRANSLATION and OBS_ATTITUDE == ATTITUDE
+_TRANSLATION, _ATTITUDE = TRANSLATION.stop, ATTITUDE.stop
+_BOUND32 = np.float32(OBS_BOUND)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _min(a: float, b: float) -> float:
+    """``np.minimum(a, b)``: ``a`` if smaller or NaN, else ``b`` (so the same zero's sign)."""
+    return a if a < b or a != a else b
+
+
+@numba.njit(cache=True, nogil=True)
+def _leader_observations(x0, xhat, t, last_service, n_max, lockout_left, in_feedback, e2,
+                         since_recharge, recharge_period, episode_steps, lo, hi, centers,
+                         is_station, present, empty_followers, empty_regions, arrival,
+                         plan_target, out):
+    """:meth:`LeaderObserver.__call__` in one pass, into ``out`` ``(E, LEADER_OBS_SIZE)``
+    float32: every entry the numpy expressions' value, rounded to float32 then clipped.
+    Region tables with one row serve every env; empty masks and the plan arrays with no
+    rows are absent."""
+    L, E, Q, k = LENGTH_SCALE, x0.shape[0], xhat.shape[1], lo.shape[1]
+    row = np.zeros(LEADER_OBS_SIZE)
+    for e in range(E):
+        row[:] = 0.0
+        for j in range(_TRANSLATION):
+            row[j] = x0[e, j] / L
+        for j in range(_TRANSLATION, _ATTITUDE):
+            row[j] = x0[e, j]
+        for i in range(Q):
+            f = _FOLLOWERS + i * FOLLOWER_FEATURES
+            row[f + F_PRESENT] = 1.0
+            for j in range(3):
+                row[f + _F_OFFSET + j] = (xhat[e, i, j] - x0[e, j]) / L
+            row[f + F_SINCE_SERVICE] = (t[e] - last_service[e, i]) / n_max[e, i]
+            row[f + F_LOCKOUT] = lockout_left[e, i] / n_max[e, i]
+            row[f + F_IN_FEEDBACK] = in_feedback[e, i]
+            row[f + F_E2] = e2[e, i] / L
+        row[OBS_SINCE_RECHARGE] = since_recharge[e] / recharge_period
+        b = e if lo.shape[0] > 1 else 0
+        for r in range(k):
+            g = _REGIONS + r * REGION_FEATURES
+            row[g + R_PRESENT], row[g + R_STATION] = present[b, r], is_station[b, r]
+            margin = _min(x0[e, 0] - lo[b, r, 0], hi[b, r, 0] - x0[e, 0])
+            for j in range(1, 3):
+                margin = _min(margin, _min(x0[e, j] - lo[b, r, j], hi[b, r, j] - x0[e, j]))
+            row[g + R_MARGIN] = margin / L
+            for j in range(3):
+                row[g + _R_OFFSET + j] = (centers[b, r, j] - x0[e, j]) / L
+        if empty_followers.shape[0]:
+            for j in range(empty_followers.shape[1]):
+                if empty_followers[e, j]:
+                    row[_FOLLOWERS + j] = 0.0
+            for j in range(empty_regions.shape[1]):
+                if empty_regions[e, j]:
+                    row[_REGIONS + j] = 0.0
+        row[OBS_ELAPSED] = t[e] / episode_steps
+        if arrival.shape[0]:
+            row[PLAN] = arrival[e] / PLAN_SCALE
+            if arrival[e] > 0:
+                row[_PLAN_TARGET + plan_target[e]] = 1.0
+        for j in range(LEADER_OBS_SIZE):
+            v = np.float32(row[j])
+            out[e, j] = v if v != v else min(max(v, -_BOUND32), _BOUND32)
+
+
 class LeaderObserver:
     """Builds the leader's observation for a batch, ``(E, LEADER_OBS_SIZE)``.
 
@@ -138,7 +207,6 @@ class LeaderObserver:
         self.lo, self.hi, self.centers, self.is_station, self.present = (
             a[:k] for a in _region_slots(scenario))
         self._varied = False
-        self._buffer = np.zeros((0, LEADER_OBS_SIZE))
 
     def configure(self, n_envs: int, rows: np.ndarray, scenarios: list[Scenario]) -> None:
         """Env ``rows[j]`` of a batch of ``n_envs`` observes ``scenarios[j]``'s regions."""
@@ -166,43 +234,22 @@ class LeaderObserver:
     def __call__(self, sim: Simulation, since_recharge: np.ndarray,
                  samples_to_arrival: np.ndarray | None = None,
                  plan_target: np.ndarray | None = None) -> np.ndarray:
-        E, Q, L = sim.n_envs, sim.Q, LENGTH_SCALE
-        if self._buffer.shape[0] != E:
-            self._buffer = np.zeros((E, LEADER_OBS_SIZE))
-        obs = self._buffer
-        obs[:, PLAN:] = 0.0
-        x0, y0 = sim.x0, sim.leader_pos
-        obs[:, OBS_TRANSLATION] = x0[:, TRANSLATION] / L
-        obs[:, OBS_ATTITUDE] = x0[:, ATTITUDE]
-        f = obs[:, OBS_FOLLOWERS].reshape(E, MAX_FOLLOWERS, FOLLOWER_FEATURES)[:, :Q]  # a view
-        f[..., F_PRESENT] = 1.0
-        f[..., F_OFFSET] = (sim.follower_est - y0[:, None, :]) / L
-        f[..., F_SINCE_SERVICE] = (sim.t[:, None] - sim.last_service) / sim.n_max
-        f[..., F_LOCKOUT] = sim.lockout_left / sim.n_max
-        f[..., F_IN_FEEDBACK] = sim.in_feedback
-        f[..., F_E2] = sim.e2 / L
-        if self._varied:  # empty follower slots are zeros
-            np.copyto(obs[:, OBS_FOLLOWERS], 0.0, where=self._empty_followers)
-        obs[:, OBS_SINCE_RECHARGE] = since_recharge / self.scenario.recharge_period
-        k = MAX_REGIONS if self._varied else self.lo.shape[0]
-        r = obs[:, OBS_REGIONS].reshape(E, MAX_REGIONS, REGION_FEATURES)[:, :k]  # a view
-        r[..., R_PRESENT] = self.present
-        r[..., R_STATION] = self.is_station
-        p = y0[:, None, :]
-        r[..., R_MARGIN] = box_margins(p, self.lo, self.hi) / L
-        r[..., R_OFFSET] = (self.centers - p) / L
-        if self._varied:  # empty region slots are zeros
-            np.copyto(obs[:, OBS_REGIONS], 0.0, where=self._empty_regions)
-        obs[:, OBS_ELAPSED] = sim.t / self.scenario.episode_steps
-        if samples_to_arrival is not None and plan_target is not None:
-            flying = samples_to_arrival > 0
-            obs[:, PLAN] = samples_to_arrival / PLAN_SCALE
-            obs[np.flatnonzero(flying), OBS_PLAN_TARGET.start + plan_target[flying]] = 1.0
-        # rounded to float32, then clipped: the same values as clipping first (rounding is
-        # monotone and the bound a float32; what overflows to +-inf is clipped), half the bytes
-        with np.errstate(over="ignore"):
-            out = obs.astype(np.float32)
-        return np.clip(out, -OBS_BOUND, OBS_BOUND, out=out)
+        E = sim.n_envs
+        tables = (self.lo, self.hi, self.centers, self.is_station, self.present)
+        if not self._varied:  # one row of region tables for every env
+            tables = tuple(a[None] for a in tables)
+            empty_followers = empty_regions = np.zeros((0, 0), dtype=bool)
+        else:
+            empty_followers, empty_regions = self._empty_followers, self._empty_regions
+        if samples_to_arrival is None or plan_target is None:
+            samples_to_arrival = plan_target = np.zeros(0, dtype=np.int64)
+        out = np.empty((E, LEADER_OBS_SIZE), dtype=np.float32)
+        _leader_observations(sim.x0, sim.follower_est, sim.t, sim.last_service, sim.n_max,
+                             sim.lockout_left, sim.in_feedback, sim.e2, since_recharge,
+                             self.scenario.recharge_period, self.scenario.episode_steps,
+                             *tables, empty_followers, empty_regions, samples_to_arrival,
+                             plan_target, out)
+        return out
 
 
 def region_order(scenario: Scenario) -> list[str]:
