@@ -237,14 +237,14 @@ def _dot4(m: np.ndarray, z0: float, z1: float, z2: float, z3: float) -> float:
 def _first_plans(x0: np.ndarray, first: np.ndarray, then: np.ndarray, lo: np.ndarray,
                  hi: np.ndarray, keep_in: bool, rate_maps: np.ndarray,
                  position_maps: np.ndarray, speed_maps: np.ndarray, legs: np.ndarray,
-                 rate_bound: np.ndarray, max_speed: float, rates_of: np.ndarray,
-                 altitudes: np.ndarray, chosen: np.ndarray) -> None:
+                 rate_bound: np.ndarray, max_speed: float, dt: float, inputs: np.ndarray,
+                 chosen: np.ndarray) -> None:
     """:meth:`Interceptor.plan`'s search, env by env: the first leg pair ``legs[l] = (h1,
     h2)`` whose rates (``rate_maps[l] @ z`` per axis) are within ``rate_bound``, whose speed at
     ``b`` is at most ``max_speed`` and (``keep_in``) whose positions and ``a``'s altitude lie
-    in ``[lo, hi]``. Writes its per-axis rates (roll's negated) into ``rates_of``, ``a``'s and
-    ``b``'s altitudes into ``altitudes`` and ``(h1, h2)`` into ``chosen`` (left as given where
-    no pair passes)."""
+    in ``[lo, hi]``. Writes its inputs into the zeroed ``inputs`` ``(E, N, 4)`` (the pitch and
+    roll rates, the climb to ``a`` in the first sample and to ``b`` in sample ``h1``, the yaw
+    to 0) and ``(h1, h2)`` into ``chosen`` (both left as given where no pair passes)."""
     for e in range(x0.shape[0]):
         tilt = (x0[e, 6], -x0[e, 5])
         for l in range(legs.shape[0]):
@@ -276,13 +276,15 @@ def _first_plans(x0: np.ndarray, first: np.ndarray, then: np.ndarray, lo: np.nda
                         ok = ok and lo[e, axis] <= p <= hi[e, axis]
                 if not ok:
                     continue
-            for axis in range(2):
+            for axis in range(2):  # pitch rate (input 2) on axis 1, roll rate (1) negated
                 z0, z1 = x0[e, axis] - a[axis], x0[e, 3 + axis]
                 z2, z3 = tilt[axis], b[axis] - a[axis]
-                sign = 1.0 if axis == 0 else -1.0
                 for j in range(n):
-                    rates_of[e, axis, j] = sign * _dot4(rate_maps[l, j], z0, z1, z2, z3)
-            altitudes[e, 0], altitudes[e, 1] = a[2], b[2]
+                    rate = _dot4(rate_maps[l, j], z0, z1, z2, z3)
+                    inputs[e, j, 2 - axis] = rate if axis == 0 else -rate
+            inputs[e, 0, 0] = (a[2] - x0[e, 2]) / dt  # the altitude of a in one sample
+            inputs[e, 0, 3] = -x0[e, 7] / dt  # yaw to 0
+            inputs[e, h1, 0] = (b[2] - a[2]) / dt  # the altitude of b
             chosen[e, 0], chosen[e, 1] = h1, h2
             break
 
@@ -402,24 +404,15 @@ class Interceptor:
             inside = ((x0[:, :3] >= keep_in[0]) & (x0[:, :3] <= keep_in[1])).all(axis=1)
             lo = np.where(inside[:, None], keep_in[0], -np.inf)
             hi = np.where(inside[:, None], keep_in[1], np.inf)
-        # the plans found: per-axis rates as the inputs take them (roll's negated), zero past
-        # the plan's end, the altitudes of a and b, and (h1, h2); (1, 0) where none is found
-        rates_of, altitudes = np.zeros((E, 2, N)), np.zeros((E, 2))
-        chosen = np.zeros((E, 2), dtype=np.int64)
+        # the plans' inputs (zero past a plan's end) and (h1, h2); (1, 0) where none is found
+        inputs, chosen = np.zeros((E, N, 4)), np.zeros((E, 2), dtype=np.int64)
         _first_plans(np.ascontiguousarray(x0, dtype=float), first, then, lo, hi,
                      keep_in is not None, self._rate_maps, self._position_maps,
                      self._speed_maps, self._legs, self._rate_bound[:, 0], self.max_speed,
-                     rates_of, altitudes, chosen)
+                     self.dt, inputs, chosen)
         found = chosen[:, 0] > 0
         first_leg, second_leg = np.where(found, chosen[:, 0], 1), chosen[:, 1]
-        a_z, b_z = altitudes[:, 0], altitudes[:, 1]
-        inputs = np.zeros((E, N, 4))
-        inputs[:, :, 2], inputs[:, :, 1] = rates_of[:, 0], rates_of[:, 1]  # pitch, roll rates
-        inputs[:, 0, 0] = (a_z - x0[:, 2]) / self.dt  # altitude of a in one sample
-        inputs[:, 0, 3] = -x0[:, 7] / self.dt  # yaw to 0
-        inputs[np.arange(E), first_leg, 0] = (b_z - a_z) / self.dt  # altitude of b
         if not found.all():  # no plan: one sample of a deadbeat stop
             lost = ~found
-            inputs[lost] = 0.0
             inputs[lost, 0] = self.stop(x0[lost])
         return inputs, first_leg, second_leg, found
