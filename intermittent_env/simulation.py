@@ -66,6 +66,16 @@ def _map3(M: np.ndarray, v0: float, v1: float, v2: float, i: int) -> float:
     return (M[i, 0] * v0 + M[i, 1] * v1) + M[i, 2] * v2
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def pull3(y0: float, y1: float, y2: float, g: float, P: np.ndarray, x_goal: np.ndarray
+          ) -> tuple[float, float, float]:
+    """One estimate moved by :meth:`Simulation._pull` with gain ``g``, compiled: ``y + g P
+    (x_g - y)``, the numpy expressions' operations in their order."""
+    v0, v1, v2 = x_goal[0] - y0, x_goal[1] - y1, x_goal[2] - y2
+    return (y0 + g * _map3(P, v0, v1, v2, 0), y1 + g * _map3(P, v0, v1, v2, 1),
+            y2 + g * _map3(P, v0, v1, v2, 2))
+
+
 @numba.njit(cache=True, nogil=True)
 def _pull_forecast(xhat: np.ndarray, gain: np.ndarray, P: np.ndarray, x_goal: np.ndarray,
                    out: np.ndarray) -> None:
@@ -77,9 +87,7 @@ def _pull_forecast(xhat: np.ndarray, gain: np.ndarray, P: np.ndarray, x_goal: np
             g = gain[e, q]
             y0, y1, y2 = xhat[e, q, 0], xhat[e, q, 1], xhat[e, q, 2]
             for h in range(out.shape[0]):
-                v0, v1, v2 = x_goal[0] - y0, x_goal[1] - y1, x_goal[2] - y2
-                y0, y1, y2 = (y0 + g * _map3(P, v0, v1, v2, 0), y1 + g * _map3(P, v0, v1, v2, 1),
-                              y2 + g * _map3(P, v0, v1, v2, 2))
+                y0, y1, y2 = pull3(y0, y1, y2, g, P, x_goal)
                 out[h, e, q, 0], out[h, e, q, 1], out[h, e, q, 2] = y0, y1, y2
 
 
@@ -94,9 +102,7 @@ def _law_step(x: np.ndarray, xhat: np.ndarray, gain: np.ndarray, P: np.ndarray,
             g = gain[e, q]
             y0, y1, y2 = xhat[e, q, 0], xhat[e, q, 1], xhat[e, q, 2]
             d0, d1, d2 = y0 - x[e, q, 0], y1 - x[e, q, 1], y2 - x[e, q, 2]  # e1
-            v0, v1, v2 = x_goal[0] - y0, x_goal[1] - y1, x_goal[2] - y2
-            y0, y1, y2 = (y0 + g * _map3(P, v0, v1, v2, 0), y1 + g * _map3(P, v0, v1, v2, 1),
-                          y2 + g * _map3(P, v0, v1, v2, 2))
+            y0, y1, y2 = pull3(y0, y1, y2, g, P, x_goal)
             xhat[e, q, 0], xhat[e, q, 1], xhat[e, q, 2] = y0, y1, y2
             x[e, q, 0] = y0 - _map3(phi, d0, d1, d2, 0)
             x[e, q, 1] = y1 - _map3(phi, d0, d1, d2, 1)

@@ -155,6 +155,36 @@ def test_forecast_is_the_one_sample_prediction_repeated():
     np.testing.assert_array_equal(sim.forecast_estimates(rows, 4), np.stack(expected))
 
 
+def test_target_points_follow_the_forecast_stations_and_the_leader():
+    """Every target choice of a batch of random scenarios: a follower's forecast estimate
+    (bit for bit) at the service altitude, a station's centre, or, for an empty slot, the
+    leader's position."""
+    from intermittent_env.envs.actions import LeaderActions
+    from intermittent_env.envs.observations import region_order
+
+    scenarios = [random_scenario(seed) for seed in range(6)]
+    sim = Simulation(scenarios[0], n_envs=6, width=6)
+    sim.reset(list(range(6)), scenarios=scenarios)
+    actions = LeaderActions(scenarios[0], "target")
+    actions.configure(6, np.arange(6), scenarios)
+    forecast = sim.forecast_estimates(np.arange(6), 3)
+    kinds = set()
+    for c in range(12):
+        points = actions.target_points(sim, np.full(6, c), horizon=3)
+        for e, s in enumerate(scenarios):
+            stations = [name for name in region_order(s) if name in s.stations]
+            kinds.add(0 if c < s.n_followers else 1 if 6 <= c < 6 + len(stations) else 2)
+            if c < s.n_followers:
+                np.testing.assert_array_equal(points[:, e, :2], forecast[:, e, c, :2])
+                assert np.all(points[:, e, 2] == s.service_altitude)
+            elif 6 <= c < 6 + len(stations):
+                box = s.regions[stations[c - 6]]
+                np.testing.assert_allclose(points[:, e], np.tile(box.center, (3, 1)))
+            else:
+                np.testing.assert_array_equal(points[:, e], np.tile(sim.leader_pos[e], (3, 1)))
+    assert kinds == {0, 1, 2}
+
+
 @pytest.mark.parametrize("preset", [1, 2])
 def test_closed_form_law_is_the_matrix_exponential(preset):
     """The engine's closed form of law (6) over a sample equals e^{M Ts} of the full

@@ -31,12 +31,13 @@ from __future__ import annotations
 
 from typing import Literal
 
+import numba
 import numpy as np
 from gymnasium import spaces
 
 from ..dynamics import Autopilot, Interceptor
 from ..scenarios import MAX_FOLLOWERS, Scenario
-from ..simulation import Simulation
+from ..simulation import Simulation, pull3
 from .observations import N_TARGETS
 
 __all__ = ["ActionType", "ACTION_TYPES", "MAX_STATIONS", "LeaderActions", "real_array"]
@@ -191,9 +192,9 @@ class LeaderActions:
         new = np.flatnonzero(self._step >= self._length)  # a plan in flight runs on
         if len(new):  # plan only where a choice is made
             H = self.interceptor.horizon
-            estimates = sim.forecast_estimates(new, 2 * H)
-            first = self._points(sim, new, choice[new, 0], estimates[:H])
-            then = self._points(sim, new, choice[new, 1], estimates)
+            first, then = np.empty((H, len(new), 3)), np.empty((2 * H, len(new), 3))
+            for points, chosen in ((first, choice[new, 0]), (then, choice[new, 1])):
+                self._forecast_points(sim, new, chosen, points)
             keep_in = self.keep_in
             if keep_in is not None and keep_in[0].ndim == 2:  # per env
                 keep_in = (keep_in[0][new], keep_in[1][new])
@@ -210,24 +211,45 @@ class LeaderActions:
         centre, or the leader's own position for an empty slot."""
         rows = np.arange(sim.n_envs)
         choice = np.asarray(choice, dtype=np.int64).reshape(sim.n_envs)
-        return self._points(sim, rows, choice, sim.forecast_estimates(rows, horizon))
+        out = np.empty((horizon, sim.n_envs, 3))
+        self._forecast_points(sim, rows, choice, out)
+        return out
 
-    def _points(self, sim: Simulation, rows: np.ndarray, choice: np.ndarray,
-                estimates: np.ndarray) -> np.ndarray:
-        """:meth:`target_points` of envs ``rows`` choosing ``choice``, from their predicted
-        ``estimates``."""
-        points = np.repeat(sim.leader_pos[rows][None], len(estimates), axis=0)
-        follower = np.flatnonzero(choice < sim.n_followers[rows])
-        n_stations = self.n_stations if isinstance(self.n_stations, int) else self.n_stations[rows]
-        station = np.flatnonzero((choice >= MAX_FOLLOWERS) & (choice < MAX_FOLLOWERS + n_stations))
-        slot = choice[station] - MAX_FOLLOWERS
-        if isinstance(self.n_stations, int):
-            points[:, station] = self.stations[slot]
+    def _forecast_points(self, sim: Simulation, rows: np.ndarray, choice: np.ndarray,
+                         out: np.ndarray) -> None:
+        """:meth:`target_points` of envs ``rows`` choosing ``choice``, ``1..len(out)``
+        samples on, into ``out`` (compiled: only each chosen follower's estimate is
+        forecast; the followers' forecasts are independent)."""
+        stations = self.stations if self.stations.ndim == 3 else self.stations[None]
+        n_stations = np.broadcast_to(self.n_stations, (sim.n_envs,))
+        _target_points(sim.xhat, sim._gain_T, sim._P, sim.x_goal, rows, choice,
+                       sim.n_followers, stations, n_stations, sim.x0,
+                       self.scenario.service_altitude, out)
+
+
+@numba.njit(cache=True, nogil=True)
+def _target_points(xhat: np.ndarray, gain: np.ndarray, P: np.ndarray, x_goal: np.ndarray,
+                   rows: np.ndarray, choice: np.ndarray, n_followers: np.ndarray,
+                   stations: np.ndarray, n_stations: np.ndarray, x0: np.ndarray,
+                   altitude: float, out: np.ndarray) -> None:
+    """For env ``rows[k]`` choosing ``choice[k]``: where the target point is ``1..len(out)``
+    samples on, into ``out[:, k]`` (m): the follower's estimate as law (6) moves it
+    (:func:`..simulation.pull3`, before any reset) at ``altitude``, a station's centre
+    (``stations`` one row for every env, or one per env), or the leader's position."""
+    for k in range(rows.shape[0]):
+        e, c = rows[k], choice[k]
+        if c < n_followers[e]:
+            y0, y1, y2, g = xhat[e, c, 0], xhat[e, c, 1], xhat[e, c, 2], gain[e, c]
+            for h in range(out.shape[0]):
+                y0, y1, y2 = pull3(y0, y1, y2, g, P, x_goal)
+                out[h, k, 0], out[h, k, 1], out[h, k, 2] = y0, y1, altitude
+        elif MAX_FOLLOWERS <= c < MAX_FOLLOWERS + n_stations[e]:
+            table = e if stations.shape[0] > 1 else 0
+            for h in range(out.shape[0]):
+                out[h, k, :] = stations[table, c - MAX_FOLLOWERS]
         else:
-            points[:, station] = self.stations[rows[station], slot]
-        points[:, follower, :2] = estimates[:, follower, choice[follower], :2]
-        points[:, follower, 2] = self.scenario.service_altitude
-        return points
+            for h in range(out.shape[0]):
+                out[h, k, :] = x0[e, :3]
 
 
 def _targets(scenario: Scenario, padded: bool = False
