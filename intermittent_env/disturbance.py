@@ -40,6 +40,7 @@ _BLOCK_VALUES = 8_000_000
 _MAX_BLOCK = 128
 # batches at least this wide fill each env's next block in a background thread
 PREFETCH_MIN_ENVS = 64
+_FIRST_ROWS = 16  # with prefetch, the block filled at once after a re-seed (samples)
 
 _prefetcher: ThreadPoolExecutor | None = None
 
@@ -61,6 +62,35 @@ def _forget_prefetch_thread() -> None:
 os.register_at_fork(after_in_child=_forget_prefetch_thread)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _fill_env_rows(words: np.ndarray, e: int, block: np.ndarray, width: int, start: int,
+                   kd: int) -> None:
+    """:func:`_fill_rows` for one env, into its block ``(rows, >= width)``; inlined with
+    ``kd`` a constant, so the compiler drops the branches on it."""
+    high, low, inc_high, inc_low = words[e, 0], words[e, 1], words[e, 2], words[e, 3]
+    row, col = divmod(start, width)
+    while row < block.shape[0]:
+        # the coordinates a point lacks are 0: |v|^2 sums the same (+0 changes nothing)
+        high, low, u = next_double(high, low, inc_high, inc_low)
+        a, b, c = u - 0.5, 0.0, 0.0
+        if kd > 1:
+            high, low, u = next_double(high, low, inc_high, inc_low)
+            b = u - 0.5
+        if kd > 2:
+            high, low, u = next_double(high, low, inc_high, inc_low)
+            c = u - 0.5
+        # each point is written, then kept by moving on (no branch to mispredict)
+        block[row, col] = a * 2.0
+        if kd > 1:
+            block[row, col + 1] = b * 2.0
+        if kd > 2:
+            block[row, col + 2] = c * 2.0
+        col += kd * ((a * a + b * b) + c * c <= 0.25)
+        if col == width:
+            row, col = row + 1, 0
+    words[e, 0], words[e, 1] = high, low
+
+
 @numba.njit(cache=True, nogil=True)
 def _fill_rows(words: np.ndarray, envs: np.ndarray, blocks: np.ndarray, dest: np.ndarray,
                need: np.ndarray, starts: np.ndarray, kd: int) -> None:
@@ -69,34 +99,14 @@ def _fill_rows(words: np.ndarray, envs: np.ndarray, blocks: np.ndarray, dest: np
     flat position ``starts[k]`` on. A point is ``kd`` uniforms ``u`` taken as ``2 u - 1``
     and kept when inside the unit ball: ``v = u - 1/2`` and ``2 v`` are exact, the test is
     ``|v|^2 <= 1/4`` summed in coordinate order."""
-    rows = blocks.shape[1]
     for k in range(envs.shape[0]):
-        e, d, width = envs[k], dest[k], need[k]
-        high, low, inc_high, inc_low = words[e, 0], words[e, 1], words[e, 2], words[e, 3]
-        row, col = divmod(starts[k], width)
-        while row < rows:
-            high, low, u = next_double(high, low, inc_high, inc_low)
-            a = u - 0.5
-            r2 = a * a
-            b = c = 0.0
-            if kd > 1:
-                high, low, u = next_double(high, low, inc_high, inc_low)
-                b = u - 0.5
-                r2 += b * b
-            if kd > 2:
-                high, low, u = next_double(high, low, inc_high, inc_low)
-                c = u - 0.5
-                r2 += c * c
-            if r2 <= 0.25:
-                blocks[d, row, col] = a * 2.0
-                if kd > 1:
-                    blocks[d, row, col + 1] = b * 2.0
-                if kd > 2:
-                    blocks[d, row, col + 2] = c * 2.0
-                col += kd
-                if col == width:
-                    row, col = row + 1, 0
-        words[e, 0], words[e, 1] = high, low
+        e, block, width, start = envs[k], blocks[dest[k]], need[k], starts[k]
+        if kd == 1:
+            _fill_env_rows(words, e, block, width, start, 1)
+        elif kd == 2:
+            _fill_env_rows(words, e, block, width, start, 2)
+        else:
+            _fill_env_rows(words, e, block, width, start, 3)
 
 
 def _block_size(values_per_sample: int, horizon: int | None) -> int:
@@ -147,8 +157,10 @@ class DisturbanceStream:
         self._words = np.stack([state_words(np.random.PCG64()) for _ in range(n_envs)])
         # blocks[b * E + e], b = 0, 1: env e's two blocks, row j holding a sample's
         # coordinates (the first counts[e] slots' worth); reading blocks[current[e] * E + e]
-        self._blocks = np.zeros((2 * n_envs if self.prefetch else n_envs, self.block,
+        # written now, not on first use: the page faults would stall a fill under way
+        self._blocks = np.empty((2 * n_envs if self.prefetch else n_envs, self.block,
                                  per_sample))
+        self._blocks.fill(0.0)
         self._current = np.zeros(n_envs, dtype=np.int64)
         self._ahead = np.zeros(n_envs, dtype=bool)  # the other block holds the next rows
         self._next = np.full(n_envs, self.block)  # next unused row of the current block
@@ -200,33 +212,39 @@ class DisturbanceStream:
                 self._next[e], self._ahead[e] = self.block, False
                 self.counts[e] = counts[j]
 
-    def _fill_blocks(self, envs: np.ndarray, which: np.ndarray) -> None:
-        """Each env of ``envs``'s next ``block`` samples into its block ``which`` (0 or 1),
-        one sample per row: the pool's points first, then its generator's."""
+    def _fill_blocks(self, envs: np.ndarray, which: np.ndarray, first: int = 0) -> None:
+        """Each env of ``envs``'s next samples into rows ``first, ..., block - 1`` of its
+        block ``which`` (0 or 1), one sample per row: the pool's points first, then its
+        generator's."""
         E = self.n_envs
         dest, need = which * E + envs, self.counts[envs] * self._per_follower
-        starts = np.zeros(len(envs), dtype=np.int64)
+        starts = first * need
         for k in [k for k, e in enumerate(envs.tolist()) if e in self._pool]:
-            pool, total = self._pool.pop(int(envs[k])), self.block * int(need[k])
-            taken = min(len(pool), total)
-            flat = np.arange(taken)
+            pool = self._pool.pop(int(envs[k]))
+            taken = min(len(pool), (self.block - first) * int(need[k]))
+            flat = starts[k] + np.arange(taken)
             self._blocks[dest[k], flat // need[k], flat % need[k]] = pool[:taken]
             if len(pool) > taken:
                 self._pool[int(envs[k])] = pool[taken:]
-            starts[k] = taken
+            starts[k] += taken
         _fill_rows(self._words, envs, self._blocks, dest, need, starts, self.kd)
 
     def _advance(self, envs: np.ndarray) -> None:
         """Give ``envs`` (their current blocks read to the end) their next blocks: the
-        block filled ahead if there is one, else filled now; then fill the one after."""
+        block filled ahead if there is one, else filled now; then fill the one after. With
+        prefetch, a block filled now (a stream just re-seeded or re-laid out) is a short one,
+        its last :data:`_FIRST_ROWS` rows, so the wait is short and the background fill
+        comes sooner."""
         listed = envs.tolist()
         self._settle(listed)
         ahead = self._ahead[envs]
         self._current[envs[ahead]] ^= 1
+        self._next[envs] = 0
         if not ahead.all():
             late = envs[~ahead]
-            self._fill_blocks(late, self._current[late])
-        self._next[envs] = 0
+            first = self.block - min(_FIRST_ROWS, self.block) if self.prefetch else 0
+            self._fill_blocks(late, self._current[late], first)
+            self._next[late] = first
         self._row_offsets[envs] = (self._current[envs] * self.n_envs + envs) * self.block
         self._ahead[envs] = self.prefetch  # settled before it is read
         if self.prefetch:
