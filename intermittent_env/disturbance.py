@@ -126,8 +126,8 @@ class DisturbanceStream:
     values, for followers that do not exist).
 
     Batches of at least :data:`PREFETCH_MIN_ENVS` envs keep two blocks per env: the one
-    being read, and the next, filled by a background thread while the batch steps (numpy's
-    generator and the rejection pass run without the GIL, so the fill takes the second core).
+    being read, and the next, filled by a background thread while the batch steps (the
+    compiled fill runs without the GIL, so it takes the second core).
     Each env's stream is filled in order by one thread at a time, so the values do not depend
     on the timing; an env's pending fill is waited for before its stream is read, re-seeded or
     re-laid out.
