@@ -419,3 +419,35 @@ def test_region_slots_by_role_are_the_same_in_every_scenario():
         obs, _ = gym.make("IntermittentMAS-v0", scenario=s).reset(seed=seed)
         r = decode_leader_observation(obs)["regions"]
         assert list(r[:, R_STATION]) == [1.0] * n + [0.0] * (6 - n)
+
+
+def test_leader_observation_of_extreme_states_is_rounded_then_clipped():
+    """The compiled observation against the layout's formulas computed here: huge, tiny
+    and signed-zero entries rounded to float32, then clipped to +-1000 (overflow included)."""
+    from intermittent_env.envs.observations import decode_leader_observation, region_order
+
+    env = gym.make("IntermittentMAS-v0").unwrapped
+    env.reset(seed=0)
+    sim, s = env.mission.sim, env.mission.scenario
+    x0 = sim.x0[0].copy()
+    x0[:5] = [1e300, -1e-300, 30.0, -0.0, 1e40]
+    xhat = sim.xhat[0].copy()
+    xhat[0] = [1e45, -2e4, -0.0]
+    sim.set_state(0, x0, sim.x[0], xhat)
+    parts = decode_leader_observation(env.mission.leader_observation()[0])
+
+    def observed(values):
+        with np.errstate(over="ignore"):
+            return np.clip(np.asarray(values, float).astype(np.float32), -1000, 1000)
+
+    np.testing.assert_array_equal(parts["translation"], observed(x0[:5] / 50))
+    assert np.signbit(parts["translation"][3]) and parts["translation"][1] == 0
+    followers = parts["followers"]
+    np.testing.assert_array_equal(followers[0, 1:4], observed((xhat[0] - x0[:3]) / 50))
+    np.testing.assert_array_equal(followers[:3, 7], observed(sim.e2[0] / 50))
+    assert not followers[3:].any()  # paper-1's three followers: the other slots are zeros
+    for r, name in enumerate(region_order(s)):
+        box = s.regions[name]
+        margin = np.minimum(x0[:3] - box.lo, np.asarray(box.hi) - x0[:3]).min()
+        np.testing.assert_array_equal(parts["regions"][r, 2], observed(margin / 50))
+        np.testing.assert_array_equal(parts["regions"][r, 3:], observed((box.center - x0[:3]) / 50))
