@@ -59,7 +59,8 @@ def _forget_prefetch_thread() -> None:
     _prefetcher = None
 
 
-os.register_at_fork(after_in_child=_forget_prefetch_thread)
+if hasattr(os, "register_at_fork"):  # POSIX
+    os.register_at_fork(after_in_child=_forget_prefetch_thread)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
