@@ -292,6 +292,23 @@ def test_disturbance_prefetch_gives_the_same_streams():
             assert np.array_equal(a[e, :q], b[e, :q]), (k, e)
 
 
+def _streamed_sum(seed: int) -> float:
+    stream = DisturbanceStream(64, (3, 5), 2, horizon=20, prefetch=True)
+    stream.seed(range(64), range(seed, seed + 64))
+    return float(sum(stream.draw().sum() for _ in range(60)))
+
+
+def test_disturbance_prefetch_works_in_a_forked_child():
+    """A child forked after the parent's background fill thread started gets its own
+    (the parent's is not copied by fork), so its streams neither hang nor differ."""
+    import multiprocessing
+
+    expected = _streamed_sum(3)  # starts the parent's fill thread
+    with multiprocessing.get_context("fork").Pool(1) as pool:
+        got = pool.apply_async(_streamed_sum, (3,)).get(timeout=60)
+    assert got == expected
+
+
 @pytest.mark.parametrize("n_envs", [1, 1024, 3000, 10**6])
 def test_disturbance_blocks_tile_an_episode(n_envs):
     """With the episode's length known, its 201 draws (200 samples and the autoreset
