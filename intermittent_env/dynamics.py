@@ -226,11 +226,20 @@ class Autopilot:
 
 
 @numba.njit(inline="always")
-def _dot4(m: np.ndarray, z0: float, z1: float, z2: float, z3: float) -> float:
+def _dot4(m: np.ndarray, z: tuple[float, float, float, float]) -> float:
     """``m . z`` over 4 terms, summed as numpy's einsum sums them on this machine's SIMD
     (even and odd terms apart, then together, into a zeroed output: so a zero is +0): the
     values of the einsums it replaced, bit for bit."""
-    return 0.0 + ((m[0] * z0 + m[2] * z2) + (m[1] * z1 + m[3] * z3))
+    return 0.0 + ((m[0] * z[0] + m[2] * z[2]) + (m[1] * z[1] + m[3] * z[3]))
+
+
+@numba.njit(inline="always")
+def _axis_state(x0: np.ndarray, a: np.ndarray, b: np.ndarray, axis: int
+                ) -> tuple[float, float, float, float]:
+    """One horizontal axis's ``z = (p - a, v, tilt, b - a)`` of leader state ``x0`` (8,),
+    with ``v' = g tilt`` (the tilt is pitch on axis 0, minus roll on axis 1)."""
+    tilt = x0[6] if axis == 0 else -x0[5]
+    return (x0[axis] - a[axis], x0[3 + axis], tilt, b[axis] - a[axis])
 
 
 @numba.njit(cache=True, nogil=True)
@@ -246,41 +255,33 @@ def _first_plans(x0: np.ndarray, first: np.ndarray, then: np.ndarray, lo: np.nda
     roll rates, the climb to ``a`` in the first sample and to ``b`` in sample ``h1``, the yaw
     to 0) and ``(h1, h2)`` into ``chosen`` (both left as given where no pair passes)."""
     for e in range(x0.shape[0]):
-        tilt = (x0[e, 6], -x0[e, 5])
         for l in range(legs.shape[0]):
             h1, h2 = legs[l, 0], legs[l, 1]
             n = h1 + h2 + 3
             a, b = first[h1 - 1, e], then[h1 + h2 - 1, e]
+            z = (_axis_state(x0[e], a, b, 0), _axis_state(x0[e], a, b, 1))
             ok = True
-            speed = (0.0, 0.0)
             for axis in range(2):
-                z0, z1 = x0[e, axis] - a[axis], x0[e, 3 + axis]
-                z2, z3 = tilt[axis], b[axis] - a[axis]
                 for j in range(n):
-                    if not abs(_dot4(rate_maps[l, j], z0, z1, z2, z3)) <= rate_bound[axis]:
+                    if not abs(_dot4(rate_maps[l, j], z[axis])) <= rate_bound[axis]:
                         ok = False
                         break
                 if not ok:
                     break
-                v = _dot4(speed_maps[l], z0, z1, z2, z3)
-                speed = (v, speed[1]) if axis == 0 else (speed[0], v)
-            if not ok or not math.hypot(speed[0], speed[1]) <= max_speed:
+            if not ok or not math.hypot(_dot4(speed_maps[l], z[0]),
+                                        _dot4(speed_maps[l], z[1])) <= max_speed:
                 continue
             if keep_in:
                 ok = lo[e, 2] <= a[2] <= hi[e, 2]
                 for axis in range(2):
-                    z0, z1 = x0[e, axis] - a[axis], x0[e, 3 + axis]
-                    z2, z3 = tilt[axis], b[axis] - a[axis]
                     for j in range(n):
-                        p = _dot4(position_maps[l, j], z0, z1, z2, z3) + a[axis]
+                        p = _dot4(position_maps[l, j], z[axis]) + a[axis]
                         ok = ok and lo[e, axis] <= p <= hi[e, axis]
                 if not ok:
                     continue
             for axis in range(2):  # pitch rate (input 2) on axis 1, roll rate (1) negated
-                z0, z1 = x0[e, axis] - a[axis], x0[e, 3 + axis]
-                z2, z3 = tilt[axis], b[axis] - a[axis]
                 for j in range(n):
-                    rate = _dot4(rate_maps[l, j], z0, z1, z2, z3)
+                    rate = _dot4(rate_maps[l, j], z[axis])
                     inputs[e, j, 2 - axis] = rate if axis == 0 else -rate
             inputs[e, 0, 0] = (a[2] - x0[e, 2]) / dt  # the altitude of a in one sample
             inputs[e, 0, 3] = -x0[e, 7] / dt  # yaw to 0
@@ -362,12 +363,6 @@ class Interceptor:
         self.horizon, self.max_speed = horizon, float(max_speed)
         self.input_bound = np.asarray(input_bound, float)
         self._rate_bound = self.input_bound[[2, 1], None]  # pitch (axis 1), roll (axis 2)
-
-    @staticmethod
-    def _axes(x0: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Per-axis ``z = (p - a, v, tilt, b - a)``, ``(E, 2, 4)``, with ``v' = g tilt``."""
-        return np.stack([x0[:, 0:2] - a[:, :2], x0[:, 3:5], Autopilot._tilts(x0),
-                         b[:, :2] - a[:, :2]], axis=2)
 
     def _inputs(self, x0: np.ndarray, rates: np.ndarray, z: np.ndarray) -> np.ndarray:
         """Input sequences ``(E, len, 4)`` from per-axis rates ``(E, 2, len)``."""
