@@ -255,11 +255,15 @@ class DisturbanceStream:
     def draw(self) -> np.ndarray:
         """The next sample of every env: points in the unit ball, ``(E, W, S, kd)``."""
         E, (width, substeps), kd = self.n_envs, self.shape, self.kd
+        table, rows = self.draw_rows()
+        return table.take(rows, axis=0).reshape(E, width, substeps, kd)
+
+    def draw_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`draw` without the gather: a table ``(rows, W S kd)`` and the row of it
+        that holds each env's next sample, ``(E,)`` (read it before the next draw)."""
         ended = np.flatnonzero(self._next == self.block)
         if len(ended):
             self._advance(ended)
-        # one row per env: a gather of whole rows of the (blocks * block, per sample) table
-        rows = self._blocks.reshape(-1, self._blocks.shape[2]).take(
-            self._row_offsets + self._next, axis=0)
+        rows = self._row_offsets + self._next
         self._next += 1
-        return rows.reshape(E, width, substeps, kd)
+        return self._blocks.reshape(-1, self._blocks.shape[2]), rows

@@ -142,6 +142,50 @@ def _service(x0: np.ndarray, x: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray
             events[4, e, i], events[5, e, i] = overdue, overdue and gap == n_max[e, i] + 1
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _row_times_H(table: np.ndarray, r: int, base: int, H: np.ndarray
+                 ) -> tuple[float, float, float]:
+    """``u H`` for ``u = table[r, base:base + len(H)]`` and ``H`` ``(n, 3)``, each sum taken
+    as numpy's ``u @ H`` takes it here (OpenBLAS's ``dgemv_n`` kernel for a three-row
+    matrix): pairs of products, two pairs per group of four terms, then the terms left
+    over one by one, into a zeroed output. The three sums run side by side (independent
+    chains: twice as fast as one after the other)."""
+    n = H.shape[0]
+    t0 = t1 = t2 = 0.0
+    i = 0
+    while i + 4 <= n:
+        a, b = table[r, base + i], table[r, base + i + 1]
+        c, d = table[r, base + i + 2], table[r, base + i + 3]
+        t0 += a * H[i, 0] + b * H[i + 1, 0]
+        t1 += a * H[i, 1] + b * H[i + 1, 1]
+        t2 += a * H[i, 2] + b * H[i + 1, 2]
+        t0 += c * H[i + 2, 0] + d * H[i + 3, 0]
+        t1 += c * H[i + 2, 1] + d * H[i + 3, 1]
+        t2 += c * H[i + 2, 2] + d * H[i + 3, 2]
+        i += 4
+    while i < n:
+        a = table[r, base + i]
+        t0, t1, t2 = t0 + a * H[i, 0], t1 + a * H[i, 1], t2 + a * H[i, 2]
+        i += 1
+    return 0.0 + t0, 0.0 + t1, 0.0 + t2
+
+
+@numba.njit(cache=True, nogil=True)
+def _add_disturbance(x: np.ndarray, table: np.ndarray, rows: np.ndarray, H: np.ndarray,
+                     dbar: np.ndarray) -> None:
+    """``x[e, q] += dbar[e, q] (u H)`` in place, ``u`` follower ``q``'s points of env ``e``'s
+    sample (row ``rows[e]`` of ``table``, ``Q`` runs of ``len(H)``; :func:`_row_times_H`)."""
+    n = H.shape[0]
+    for e in range(x.shape[0]):
+        r = rows[e]
+        for q in range(x.shape[1]):
+            s0, s1, s2 = _row_times_H(table, r, q * n, H)
+            g = dbar[e, q]
+            x[e, q, 0] += s0 * g
+            x[e, q, 1] += s1 * g
+            x[e, q, 2] += s2 * g
+
+
 @dataclass(frozen=True)
 class SampleEvents:
     """What happened at one sample, per environment and follower (arrays ``(E, Q)``)."""
@@ -428,7 +472,7 @@ class Simulation:
             self.x, self.xhat = self.x.copy(), self.xhat.copy()  # new arrays, as before
             _law_step(self.x, self.xhat, self._gain_T, self._P, self._phi_T, self.x_goal)
             if self.disturbance == "uniform":
-                self.x += self._uniform_sum()
+                self._add_uniform(self.x)
 
     def _step_held(self, u: np.ndarray) -> None:
         """Followers holding inputs ``u`` over the sample (ZOH), integrated exactly."""
@@ -444,17 +488,16 @@ class Simulation:
         else:
             x = vectors.apply(self._phi_T, self.x) + vectors.apply(self._gamma_T, Bu)
             if self.disturbance == "uniform":
-                x += self._uniform_sum()
+                self._add_uniform(x)
             self.x = x
         self.xhat = xhat_next
 
-    def _uniform_sum(self) -> np.ndarray:
-        """``sum_s G_s d_s`` over the sample's sub-steps, ``(E, Q, m)``: each ``d_s``
-        uniform in the ball of radius ``dbar_i`` of the disturbance subspace."""
-        u = self._stream.draw()  # (E, Q, S, kd)
-        # one small product per env and follower: the same sums in any batch
-        summed = (u.reshape(*u.shape[:2], 1, -1) @ self._H)[..., 0, :]
-        return summed * self.dbar[..., None]
+    def _add_uniform(self, x: np.ndarray) -> None:
+        """``x += sum_s G_s d_s`` over the sample's sub-steps, in place, ``(E, Q, m)``: each
+        ``d_s`` uniform in the ball of radius ``dbar_i`` of the disturbance subspace
+        (compiled, one sum per env and follower: the same values in any batch)."""
+        table, rows = self._stream.draw_rows()
+        _add_disturbance(x, table, rows, self._H, self.dbar)
 
     def _worst_case(self, e1: np.ndarray) -> np.ndarray:
         """``d = -dbar e1 / ||e1||`` in the disturbance subspace (so ``e1' = A e1 - d`` grows

@@ -210,7 +210,44 @@ def test_disturbance_samples_lie_in_the_ball_and_plane():
     u = sim._stream.draw()
     assert u.shape == (2, 3, 10, 2)
     assert np.all(np.linalg.norm(u, axis=-1) <= 1.0)
-    assert np.all(sim._uniform_sum()[..., 2] == 0)  # the paper's d_i = [d1, d2, 0]
+    x = np.zeros_like(sim.x)
+    sim._add_uniform(x)
+    assert np.all(x[..., 2] == 0) and np.all(x[..., :2] != 0)  # the paper's d_i = [d1, d2, 0]
+
+
+def _pairwise_dot(u, h):
+    """The documented order of the disturbance sums, in plain Python floats."""
+    t, i = 0.0, 0
+    while i + 4 <= len(u):
+        t += u[i] * h[i] + u[i + 1] * h[i + 1]
+        t += u[i + 2] * h[i + 2] + u[i + 3] * h[i + 3]
+        i += 4
+    for k in range(i, len(u)):
+        t += u[k] * h[k]
+    return 0.0 + t
+
+
+@pytest.mark.parametrize("n", [1, 3, 4, 7, 20, 30])
+def test_disturbance_kernel_sums_in_its_documented_order(n):
+    """``x += dbar (u H)`` per env and follower: the sums in the kernel's order exactly,
+    and numpy's ``u @ H`` to rounding (bit for bit where numpy's BLAS sums in that order,
+    as OpenBLAS's dgemv does on this project's machines: the trajectory hashes)."""
+    from intermittent_env.simulation import _add_disturbance
+    rng = np.random.default_rng(n)
+    E, Q = 3, 4
+    H = rng.normal(size=(n, 3)) * 10.0 ** rng.integers(-3, 4, size=(n, 1))
+    table = rng.uniform(-1, 1, size=(7, Q * n))
+    rows = rng.integers(0, 7, size=E)
+    dbar = rng.uniform(0, 2, size=(E, Q))
+    x0 = rng.normal(size=(E, Q, 3))
+    x = x0.copy()
+    _add_disturbance(x, table, rows, H, dbar)
+    u = table[rows].reshape(E, Q, n)
+    expected = np.array([[[x0[e, q, j] + _pairwise_dot(u[e, q], H[:, j]) * dbar[e, q]
+                           for j in range(3)] for q in range(Q)] for e in range(E)])
+    assert np.array_equal(x, expected)
+    np.testing.assert_allclose(x, x0 + (u[..., None, :] @ H)[..., 0, :] * dbar[..., None],
+                               rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("kd", [1, 2, 3])
