@@ -117,12 +117,23 @@ def _distance3(a: np.ndarray, b: np.ndarray) -> float:
 
 
 @numba.njit(cache=True, nogil=True)
+def min_dwell_samples_compiled(e2_norm: float, v_t: float, k: float, ts: float) -> int:
+    """:func:`.dwell.min_dwell_samples` compiled, the same operations (``math.log`` is the
+    C library's ``log`` in both), so the same integers (tested)."""
+    if e2_norm <= v_t:
+        return 0
+    return int(math.floor(math.log(e2_norm / (e2_norm - v_t)) / k / ts)) + 1
+
+
+@numba.njit(cache=True, nogil=True)
 def _service(x0: np.ndarray, x: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray,
              active: np.ndarray, t: np.ndarray, lockout_until: np.ndarray,
              last_service: np.ndarray, service_count: np.ndarray, n_max: np.ndarray,
-             eta: float, R: float, Rg: float, events: np.ndarray) -> None:
+             m: np.ndarray, k: np.ndarray, eta: float, R: float, Rg: float, v_t: float,
+             ts: float, events: np.ndarray) -> None:
     """Step 3 and 4 of the sample (the module docstring) for every env and follower: the
-    estimate resets (``xhat``), ``last_service`` and ``service_count`` updated in place, and
+    estimate resets (``xhat``), ``last_service``, ``service_count`` and, at a leader service,
+    the new ``m`` and lockout (:meth:`Simulation._start_lockouts`) updated in place, and
     ``events[k]`` ``(E, Q)`` = serviced, missed, in the feedback region, lockout violation,
     overdue, newly overdue. The norms are summed as :func:`.utils.vectors.norm` sums them."""
     for e in range(x.shape[0]):
@@ -140,6 +151,10 @@ def _service(x0: np.ndarray, x: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray
             events[0, e, i], events[1, e, i], events[2, e, i] = serviced, near and not reach, region
             events[3, e, i] = serviced and not region and t[e] <= lockout_until[e, i]
             events[4, e, i], events[5, e, i] = overdue, overdue and gap == n_max[e, i] + 1
+            if serviced:  # Theorem 2's m_i from ||e2|| after the reset, and its lockout
+                m[e, i] = min_dwell_samples_compiled(_distance3(x_goal, xhat[e, i]), v_t,
+                                                     k[e, i], ts)
+                lockout_until[e, i] = t[e] + m[e, i]
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -527,11 +542,8 @@ class Simulation:
             events = np.empty((6, *self.active.shape), dtype=bool)
             _service(self.x0, self.x, self.xhat, self.x_goal, self.active, self.t,
                      self.lockout_until, self.last_service, self.service_count, self.n_max,
-                     s.eta, s.R, s.Rg, events)
+                     self.m, self.k, s.eta, s.R, s.Rg, s.V_T, s.Ts, events)
             self._memo = {"in_feedback": events[2]}
-            serviced = events[0]
-            if serviced.any():
-                self._start_lockouts(*np.nonzero(serviced))
             return SampleEvents(*events)
         idx = rows = np.asarray(envs)  # a partial reset: numpy, on copies of the rows
         x, xhat = self.x[idx], self.xhat[idx]

@@ -28,7 +28,7 @@ from intermittent_env.dynamics import (
     zoh,
 )
 from intermittent_env.scenarios import paper_scenario, random_scenario
-from intermittent_env.simulation import Simulation
+from intermittent_env.simulation import Simulation, min_dwell_samples_compiled
 
 
 @pytest.mark.parametrize("system", [quadrotor_hover(), planar_follower()])
@@ -123,7 +123,7 @@ def test_uniform_disturbance_respects_bound_and_e2_decays_as_in_theorem_2():
         e2, xhat = sim.e2.copy(), sim.follower_est.copy()
 
 
-def test_batched_min_dwell_is_the_scalar_one_even_at_integer_boundaries():
+def test_batched_and_compiled_min_dwell_are_the_scalar_one_even_at_integer_boundaries():
     """Random ``||e2||`` and gains, and ``||e2||`` a few ulps around each value where
     ``T_min / Ts`` is an integer (where numpy's log and math.log could floor apart)."""
     rng = np.random.default_rng(0)
@@ -142,6 +142,10 @@ def test_batched_min_dwell_is_the_scalar_one_even_at_integer_boundaries():
     got = min_dwell_samples_batch(e2, v_t, k, ts)
     assert got.dtype == np.int64 and got.tolist() == expected
     assert len(set(expected)) > 30
+    # and the servicing kernel's compiled copy
+    compiled = [min_dwell_samples_compiled(d, v_t, ki, ts)
+                for d, ki in zip(e2.tolist(), k.tolist(), strict=True)]
+    assert compiled == expected
 
 
 def test_forecast_is_the_one_sample_prediction_repeated():
