@@ -66,8 +66,8 @@ if hasattr(os, "register_at_fork"):  # POSIX
 @numba.njit(cache=True, nogil=True, inline="always")
 def _fill_env_rows(words: np.ndarray, e: int, block: np.ndarray, width: int, start: int,
                    kd: int) -> None:
-    """:func:`_fill_rows` for one env, into its block ``(rows, >= width)``; inlined with
-    ``kd`` a constant, so the compiler drops the branches on it."""
+    """:func:`_fill_rows` for one stream (state ``words[e]``), into its block ``(rows,
+    >= width)``; inlined with ``kd`` a constant, so the compiler drops the branches on it."""
     high, low, inc_high, inc_low = words[e, 0], words[e, 1], words[e, 2], words[e, 3]
     row, col = divmod(start, width)
     while row < block.shape[0]:
@@ -93,21 +93,21 @@ def _fill_env_rows(words: np.ndarray, e: int, block: np.ndarray, width: int, sta
 
 
 @numba.njit(cache=True, nogil=True)
-def _fill_rows(words: np.ndarray, envs: np.ndarray, blocks: np.ndarray, dest: np.ndarray,
-               need: np.ndarray, starts: np.ndarray, kd: int) -> None:
-    """For each ``k``: the next points of env ``envs[k]``'s stream (generator state
-    ``words[envs[k]]``, advanced) into ``blocks[dest[k], :, :need[k]]`` row by row, from
-    flat position ``starts[k]`` on. A point is ``kd`` uniforms ``u`` taken as ``2 u - 1``
-    and kept when inside the unit ball: ``v = u - 1/2`` and ``2 v`` are exact, the test is
-    ``|v|^2 <= 1/4`` summed in coordinate order."""
-    for k in range(envs.shape[0]):
-        e, block, width, start = envs[k], blocks[dest[k]], need[k], starts[k]
+def _fill_rows(words: np.ndarray, blocks: np.ndarray, dest: np.ndarray, need: np.ndarray,
+               starts: np.ndarray, kd: int) -> None:
+    """For each ``k``: the next points of a stream (generator state ``words[k]``, advanced)
+    into ``blocks[dest[k], :, :need[k]]`` row by row, from flat position ``starts[k]`` on.
+    A point is ``kd`` uniforms ``u`` taken as ``2 u - 1`` and kept when inside the unit
+    ball: ``v = u - 1/2`` and ``2 v`` are exact, the test is ``|v|^2 <= 1/4`` summed in
+    coordinate order."""
+    for k in range(dest.shape[0]):
+        block, width, start = blocks[dest[k]], need[k], starts[k]
         if kd == 1:
-            _fill_env_rows(words, e, block, width, start, 1)
+            _fill_env_rows(words, k, block, width, start, 1)
         elif kd == 2:
-            _fill_env_rows(words, e, block, width, start, 2)
+            _fill_env_rows(words, k, block, width, start, 2)
         else:
-            _fill_env_rows(words, e, block, width, start, 3)
+            _fill_env_rows(words, k, block, width, start, 3)
 
 
 def _block_size(values_per_sample: int, horizon: int | None) -> int:
@@ -130,8 +130,10 @@ class DisturbanceStream:
     being read, and the next, filled by a background thread while the batch steps (the
     compiled fill runs without the GIL, so it takes the second core).
     Each env's stream is filled in order by one thread at a time, so the values do not depend
-    on the timing; an env's pending fill is waited for before its stream is read, re-seeded or
-    re-laid out.
+    on the timing; an env's pending fill is waited for before its stream is read or re-laid
+    out. A re-seed does not wait: the fill works on its own copy of the generator state, and
+    its results are dropped (the block it writes is read only after the next fill, which the
+    one worker runs after it).
 
     Args:
         n_envs: batch size ``E``.
@@ -168,32 +170,53 @@ class DisturbanceStream:
         self._row_offsets = np.arange(n_envs) * self.block
         # points drawn and not yet laid out in a block, flat, in stream order
         self._pool: dict[int, np.ndarray] = {}
-        self._jobs: dict[int, Future] = {}  # env -> the background fill of its next block
+        # env -> (the background fill of its next block, the env's place in it)
+        self._jobs: dict[int, tuple[Future, int]] = {}
+        self._dropped: list[Future] = []  # fills of re-seeded streams, still writing blocks
         self._pid = os.getpid()
 
     def __getstate__(self) -> dict:
         self._settle(list(self._jobs))
-        return {k: v for k, v in self.__dict__.items() if k != "_jobs"}
+        for job in self._dropped:  # they write blocks the copy would take
+            job.result()
+        return {k: v for k, v in self.__dict__.items() if k not in ("_jobs", "_dropped")}
 
     def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state, _jobs={}, _pid=os.getpid())
+        self.__dict__.update(state, _jobs={}, _dropped=[], _pid=os.getpid())
 
     def _settle(self, envs: Sequence[int]) -> None:
-        """Wait for the background fills of ``envs``' next blocks (re-raising their errors)."""
+        """Wait for the background fills of ``envs``' next blocks (re-raising their errors)
+        and take on what they leave: each env's generator state and unused pool."""
         if not self._jobs:
             return
-        jobs = {id(job): job for e in envs if (job := self._jobs.pop(e, None)) is not None}
-        if self._pid != os.getpid() and not all(job.done() for job in jobs.values()):
+        pending = [(e, entry) for e in envs if (entry := self._jobs.pop(e, None)) is not None]
+        if self._pid != os.getpid() and not all(job.done() for _, (job, _) in pending):
             raise RuntimeError("this process was forked while a disturbance stream filled "
                                "blocks in the background: create the env in the child")
-        for job in jobs.values():
-            job.result()
+        jobs = {id(job): job for _, (job, _) in pending}
+        results = {key: job.result() for key, job in jobs.items()}
+        for e, (job, k) in pending:
+            words, pools = results[id(job)]
+            self._words[e] = words[k]
+            if e in pools:
+                self._pool[e] = pools[e]
+
+    def _drop(self, envs: Sequence[int]) -> None:
+        """Forget the background fills of ``envs`` (streams about to be re-seeded) without
+        waiting: their results are not taken, and the block they write is read only after
+        the env's next fill, which the one worker runs after them."""
+        self._dropped = [job for job in self._dropped if not job.done()]
+        for e in envs:
+            entry = self._jobs.pop(e, None)
+            if entry is not None:
+                self._dropped.append(entry[0])
 
     def seed(self, envs: Sequence[int], seeds: Sequence[int | None],
              counts: Sequence[int] | None = None) -> None:
         """Restart the stream of each env of ``envs`` from its seed (``None``: go on), and
         set how many followers it draws for (``counts``; default: unchanged)."""
-        self._settle(envs)
+        self._drop([e for e, seed in zip(envs, seeds, strict=True) if seed is not None])
+        self._settle(envs)  # the streams that go on
         E = self.n_envs
         for j, (e, seed) in enumerate(zip(envs, seeds, strict=True)):
             if seed is not None:
@@ -213,22 +236,33 @@ class DisturbanceStream:
                 self._next[e], self._ahead[e] = self.block, False
                 self.counts[e] = counts[j]
 
-    def _fill_blocks(self, envs: np.ndarray, which: np.ndarray, first: int = 0) -> None:
-        """Each env of ``envs``'s next samples into rows ``first, ..., block - 1`` of its
-        block ``which`` (0 or 1), one sample per row: the pool's points first, then its
-        generator's."""
-        E = self.n_envs
-        dest, need = which * E + envs, self.counts[envs] * self._per_follower
+    def _fill_blocks(self, envs: np.ndarray, which: np.ndarray, need: np.ndarray,
+                     words: np.ndarray, pools: dict[int, np.ndarray], first: int = 0
+                     ) -> tuple[np.ndarray, dict[int, np.ndarray]]:
+        """Each env of ``envs``'s next samples (``need`` coordinates each) into rows ``first,
+        ..., block - 1`` of its block ``which`` (0 or 1), one sample per row: its pool's
+        points (``pools``) first, then its generator's (state ``words[k]``, advanced in
+        place). Returns ``words`` and the pools' points left over. It touches no other
+        attribute, so it may run in the background while the stream is re-seeded."""
+        dest = which * self.n_envs + envs
         starts = first * need
-        for k in [k for k, e in enumerate(envs.tolist()) if e in self._pool]:
-            pool = self._pool.pop(int(envs[k]))
+        left = {}
+        for k in [k for k, e in enumerate(envs.tolist()) if e in pools]:
+            pool = pools[int(envs[k])]
             taken = min(len(pool), (self.block - first) * int(need[k]))
             flat = starts[k] + np.arange(taken)
             self._blocks[dest[k], flat // need[k], flat % need[k]] = pool[:taken]
             if len(pool) > taken:
-                self._pool[int(envs[k])] = pool[taken:]
+                left[int(envs[k])] = pool[taken:]
             starts[k] += taken
-        _fill_rows(self._words, envs, self._blocks, dest, need, starts, self.kd)
+        _fill_rows(words, self._blocks, dest, need, starts, self.kd)
+        return words, left
+
+    def _fill_args(self, envs: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
+        """What :meth:`_fill_blocks` needs of ``envs``' streams, taken from the stream (their
+        pools handed over)."""
+        pools = {e: self._pool.pop(e) for e in envs.tolist() if e in self._pool}
+        return self.counts[envs] * self._per_follower, self._words[envs], pools
 
     def _advance(self, envs: np.ndarray) -> None:
         """Give ``envs`` (their current blocks read to the end) their next blocks: the
@@ -244,13 +278,17 @@ class DisturbanceStream:
         if not ahead.all():
             late = envs[~ahead]
             first = self.block - min(_FIRST_ROWS, self.block) if self.prefetch else 0
-            self._fill_blocks(late, self._current[late], first)
+            words, pools = self._fill_blocks(late, self._current[late], *self._fill_args(late),
+                                             first=first)
+            self._words[late] = words
+            self._pool.update(pools)
             self._next[late] = first
         self._row_offsets[envs] = (self._current[envs] * self.n_envs + envs) * self.block
         self._ahead[envs] = self.prefetch  # settled before it is read
         if self.prefetch:
-            job = _prefetch_thread().submit(self._fill_blocks, envs, 1 - self._current[envs])
-            self._jobs.update(dict.fromkeys(listed, job))
+            job = _prefetch_thread().submit(self._fill_blocks, envs, 1 - self._current[envs],
+                                            *self._fill_args(envs))
+            self._jobs.update({e: (job, k) for k, e in enumerate(listed)})
 
     def draw(self) -> np.ndarray:
         """The next sample of every env: points in the unit ball, ``(E, W, S, kd)``."""

@@ -338,14 +338,15 @@ class Simulation:
         its generator running); ``scenarios[k]``, if given, is its new mission."""
         E, Q = self.n_envs, self.Q
         idx = np.arange(E) if envs is None else np.asarray(envs, dtype=np.int64).reshape(-1)
-        if scenarios is not None:
-            if len(scenarios) != len(idx):
-                raise ValueError(f"need {len(idx)} scenarios, got {len(scenarios)}")
-            self._configure(idx, scenarios)
+        if scenarios is not None and len(scenarios) != len(idx):
+            raise ValueError(f"need {len(idx)} scenarios, got {len(scenarios)}")
         if seeds is not None:
             if len(seeds) != len(idx):
                 raise ValueError(f"need {len(idx)} seeds, got {len(seeds)}")
+            # before the new layout: a re-seeded stream need not wait for its old fill
             self._stream.seed(idx.tolist(), seeds)
+        if scenarios is not None:
+            self._configure(idx, scenarios)
         if envs is None or not hasattr(self, "t"):
             self.t = np.zeros(E, dtype=np.int64)
             self.x0 = np.zeros((E, 8))
