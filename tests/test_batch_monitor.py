@@ -20,16 +20,27 @@ def _assert_same(batch, monitors):
     assert batch.weak_robustness.tolist() == [m.weak_robustness for m in monitors]
 
 
+def _batch_monitor(phi, regions, n, compiled):
+    """A batch monitor stepped by its compiled tables, or by the numpy path (the one of
+    atom tables too wide for the tables)."""
+    batch = BatchMonitor(phi, regions, n)
+    assert batch._tables is not None  # these tables are narrow enough
+    if not compiled:
+        batch._tables = None
+    return batch
+
+
+@pytest.mark.parametrize("compiled", [True, False])
 @settings(max_examples=120, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(1, 14))
-def test_batch_monitor_equals_single_monitors(seed, length):
+def test_batch_monitor_equals_single_monitors(compiled, seed, length):
     """Five traces of a random formula, fed together (all, or some skipped at some samples),
     some restarted: every verdict and robustness equals a single monitor's, exactly."""
     rng = np.random.default_rng(seed)
     phi = random_formula(rng)
     n = 5
     traces = [random_trace(rng, length) for _ in range(n)]
-    batch = BatchMonitor(phi, REGIONS, n)
+    batch = _batch_monitor(phi, REGIONS, n, compiled)
     monitors = [Monitor(phi, REGIONS) for _ in range(n)]
     _assert_same(batch, monitors)
     pos = [0] * n
@@ -49,11 +60,12 @@ def test_batch_monitor_equals_single_monitors(seed, length):
         _assert_same(batch, monitors)
 
 
-def test_batch_monitor_on_the_mission_specs():
+@pytest.mark.parametrize("compiled", [True, False])
+def test_batch_monitor_on_the_mission_specs(compiled):
     rng = np.random.default_rng(0)
     for scenario in [get_scenario("paper-1"), get_scenario("paper-2"), random_scenario(3)]:
         regions = dict(scenario.regions)
-        batch = BatchMonitor(scenario.phi_p, regions, 64)
+        batch = _batch_monitor(scenario.phi_p, regions, 64, compiled)
         monitors = [Monitor(scenario.phi_p, regions) for _ in range(64)]
         y = np.cumsum(rng.normal(0, 5, (100, 64, 3)), axis=0) * [1, 1, 0.2] + [0, 0, 6]
         for sample in y:
@@ -82,3 +94,22 @@ def test_box_margins_equal_the_reduction_they_replace(points, boxes):
     np.testing.assert_array_equal(got, expected)
     if np.size(got) > 100:  # inside and outside both occur
         assert (got > 0).any() and (got < 0).any()
+
+
+def test_batch_monitor_of_a_wide_atom_table_takes_the_numpy_path():
+    """More atoms than the compiled Boolean table's columns allow: the numpy path, the same
+    values as single monitors."""
+    from intermittent_env.mtl import parse
+    from intermittent_env.mtl.compiled_monitor import MAX_DENSE_ATOMS
+
+    phi = parse(" & ".join(f"F[0,2] x <= {i / 10}" for i in range(MAX_DENSE_ATOMS + 1)))
+    batch = BatchMonitor(phi, None, 3)
+    assert batch._tables is None
+    monitors = [Monitor(phi) for _ in range(3)]
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        x = rng.uniform(-0.5, 1.5, 3)
+        batch.update({"x": x})
+        for m, v in zip(monitors, x.tolist(), strict=True):
+            m.update({"x": v})
+        _assert_same(batch, monitors)

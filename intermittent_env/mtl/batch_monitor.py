@@ -16,6 +16,7 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
+from .compiled_monitor import MAX_DENSE_ATOMS, TransitionTables
 from .monitor import Monitor, _compile, _number_slots
 from .predicates import Box, atom_margin, box_margins, check_depth
 from .progression import Rho, step, tail_value
@@ -109,6 +110,9 @@ class BatchMonitor:
         # skeleton -> (next skeleton, batched programs, the single monitor's programs)
         self._quantitative: dict[int, tuple[int, tuple, tuple]] = {}
         self._starts: dict[int, tuple[bool, bool, float, float]] = {}
+        # tables of at most MAX_DENSE_ATOMS atoms: every trace stepped in one compiled call
+        self._tables = (TransitionTables(self.atoms.strict)
+                        if len(self.atoms.atoms) <= MAX_DENSE_ATOMS else None)
         root = self._root(phi)
         self.t = np.zeros(n, dtype=np.int64)
         self._roots = np.full(n, root, dtype=np.int64)
@@ -172,11 +176,59 @@ class BatchMonitor:
         # every trace: slices (views), not a gather of all rows
         rows = slice(None) if envs is None else np.asarray(envs, dtype=np.int64)
         values = self.atoms(sample) if margins is None else margins
-        strict = self.atoms.strict
-        truth = np.where(strict, values > 0, values >= 0) if strict.any() else values >= 0
-        self._step_boolean(rows, truth)
-        self._step_quantitative(rows, values)
+        if self._tables is not None:
+            self._step_compiled(np.arange(self.n) if envs is None else rows,
+                                np.ascontiguousarray(values, dtype=float))
+        else:
+            strict = self.atoms.strict
+            truth = np.where(strict, values > 0, values >= 0) if strict.any() else values >= 0
+            self._step_boolean(rows, truth)
+            self._step_quantitative(rows, values)
         self.t[rows] += 1
+
+    def _step_compiled(self, rows: np.ndarray, margins: np.ndarray) -> None:
+        """Both residuals of the traces ``rows`` by the compiled tables; the transitions
+        they lack are computed (once each), added, and their traces stepped again."""
+        tables, n_atoms = self._tables, margins.shape[1]
+        assert tables is not None
+        missed = tables.step_boolean(rows, margins, self._residual, self.strong, self.weak)
+        if missed is not None:
+            k, bits = missed
+            keys = (self._residual[rows[k]] << n_atoms) | bits
+            for key in np.unique(keys).tolist():
+                state, truth = key >> n_atoms, key & ((1 << n_atoms) - 1)
+                tables.add_boolean(state, truth, *self._boolean_transition(
+                    state, tuple(bool(truth >> b & 1) for b in range(n_atoms))))
+            tables.step_boolean(rows[k], margins[k], self._residual, self.strong, self.weak)
+        missed_q = tables.step_quantitative(rows, margins, self._skeleton, self._slots,
+                                            self.strong_robustness, self.weak_robustness)
+        if missed_q is not None:
+            for skeleton in np.unique(self._skeleton[rows[missed_q]]).tolist():
+                nxt, exprs, tails = self._symbolic_transition(skeleton)
+                tables.add_quantitative(skeleton, nxt, [*exprs, *tails])
+                self._grow_slots(len(exprs))
+            tables.step_quantitative(rows[missed_q], margins[missed_q], self._skeleton,
+                                     self._slots, self.strong_robustness,
+                                     self.weak_robustness)
+
+    def _grow_slots(self, width: int) -> None:
+        if width > self._slots.shape[1]:
+            grown = np.zeros((self.n, width))
+            grown[:, :self._slots.shape[1]] = self._slots
+            self._slots = grown
+
+    def _boolean_transition(self, state: int, bits: tuple[bool, ...]) -> tuple[int, bool, bool]:
+        """Residual ``state`` on a sample of these atom truth values: the next residual and
+        its strong and weak verdicts (cached)."""
+        hit = self._boolean.get((state, bits))
+        if hit is None:
+            index = self.atoms.index
+            residual = step(self._formulas[state],
+                            lambda a: TRUE if bits[index[a]] else FALSE)
+            hit = (self._intern(residual), tail_value(residual, "strong") > 0,
+                   tail_value(residual, "weak") > 0)
+            self._cache(self._boolean, (state, bits), hit)
+        return hit
 
     def _step_boolean(self, rows: np.ndarray | slice, truth: np.ndarray) -> None:
         n_atoms = truth.shape[1]
@@ -196,33 +248,29 @@ class BatchMonitor:
         nxt = np.empty(len(pairs), dtype=np.int64)
         strong = np.empty(len(pairs), dtype=bool)
         weak = np.empty(len(pairs), dtype=bool)
-        index = self.atoms.index
         for u, (state, bits) in enumerate(pairs):
-            hit = self._boolean.get((state, bits))
-            if hit is None:
-                residual = step(self._formulas[state],
-                                lambda a, bits=bits: TRUE if bits[index[a]] else FALSE)
-                hit = (self._intern(residual), tail_value(residual, "strong") > 0,
-                       tail_value(residual, "weak") > 0)
-                self._cache(self._boolean, (state, bits), hit)
-            nxt[u], strong[u], weak[u] = hit
+            nxt[u], strong[u], weak[u] = self._boolean_transition(state, bits)
         inverse = inverse.reshape(-1)
         self._residual[rows] = nxt[inverse]
         self.strong[rows], self.weak[rows] = strong[inverse], weak[inverse]
 
+    def _symbolic_transition(self, skeleton: int) -> tuple[int, list[Rho], tuple[Rho, Rho]]:
+        """Skeleton ``skeleton`` on a symbolic sample: the next skeleton's id, the
+        expressions of its slots (in slot order) and of its strong and weak tails."""
+        index = self.atoms.index
+        symbolic = step(self._formulas[skeleton],
+                        lambda a: Value(("atom", index[a])))  # type: ignore[arg-type]
+        exprs: dict[Rho, int] = {}
+        nxt = _number_slots(symbolic, exprs)
+        tails = (tail_value(nxt, "strong", boolean=False),
+                 tail_value(nxt, "weak", boolean=False))
+        return self._intern(nxt), sorted(exprs, key=exprs.__getitem__), tails
+
     def _transition(self, skeleton: int):
         hit = self._quantitative.get(skeleton)
         if hit is None:
-            index = self.atoms.index
-            symbolic = step(self._formulas[skeleton],
-                            lambda a: Value(("atom", index[a])))  # type: ignore[arg-type]
-            exprs: dict[Rho, int] = {}
-            nxt = _number_slots(symbolic, exprs)
-            order = sorted(exprs, key=exprs.__getitem__)
-            tails = (tail_value(nxt, "strong", boolean=False),
-                     tail_value(nxt, "weak", boolean=False))
-            hit = (self._intern(nxt),
-                   ([_compile_batch(e) for e in order], *map(_compile_batch, tails)),
+            nxt, order, tails = self._symbolic_transition(skeleton)
+            hit = (nxt, ([_compile_batch(e) for e in order], *map(_compile_batch, tails)),
                    ([_compile(e) for e in order], *map(_compile, tails)))
             self._cache(self._quantitative, skeleton, hit)
         return hit
@@ -236,11 +284,8 @@ class BatchMonitor:
             groups = [(s, np.flatnonzero(skeletons == s))
                       for s in np.unique(skeletons).tolist()]
         hits = [self._transition(s) for s, _ in groups]
-        width = max([len(h[1][0]) for h in hits] + [self._slots.shape[1]])
-        if width > self._slots.shape[1]:
-            grown = np.zeros((self.n, width))
-            grown[:, :self._slots.shape[1]] = self._slots
-            self._slots = grown
+        self._grow_slots(max(len(h[1][0]) for h in hits))
+        width = self._slots.shape[1]
         new = np.zeros((k, width))
         old = self._slots[rows]
         for (_, members), (nxt, batch, scalar) in zip(groups, hits, strict=True):
