@@ -36,7 +36,7 @@ import numpy as np
 
 from .disturbance import DisturbanceStream
 from .dwell import min_dwell_samples_batch
-from .dynamics import LinearSystem, follower_law, quadrotor_hover, zoh
+from .dynamics import LinearSystem, _dot4, follower_law, quadrotor_hover, zoh
 from .scenarios import Scenario
 from .utils import vectors
 
@@ -155,6 +155,37 @@ def _service(x0: np.ndarray, x: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray
                 m[e, i] = min_dwell_samples_compiled(_distance3(x_goal, xhat[e, i]), v_t,
                                                      k[e, i], ts)
                 lockout_until[e, i] = t[e] + m[e, i]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _dot8(m: np.ndarray, x: np.ndarray) -> float:
+    """``m . x`` over 8 terms, summed as numpy's einsum sums them on this machine (two SIMD
+    lanes, even and odd terms, each accumulated last term first onto a zero, then added
+    together into a zeroed output): the values of the einsum it replaced, bit for bit."""
+    even = m[0] * x[0] + (m[2] * x[2] + (m[4] * x[4] + (m[6] * x[6] + 0.0)))
+    odd = m[1] * x[1] + (m[3] * x[3] + (m[5] * x[5] + (m[7] * x[7] + 0.0)))
+    return 0.0 + (even + odd)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _clip(v: float, bound: float) -> float:
+    """numpy's ``minimum(maximum(v, -bound), bound)`` of one value (a NaN stays NaN)."""
+    v = v if (v > -bound or v != v) else -bound
+    return v if (v < bound or v != v) else bound
+
+
+@numba.njit(cache=True, nogil=True)
+def _leader_step(x0: np.ndarray, Ad: np.ndarray, Bd: np.ndarray, u: np.ndarray,
+                 bound: np.ndarray) -> np.ndarray:
+    """Step 1 of the sample for every env: ``Ad x0 + Bd clip(u, -bound, bound)`` (``(E, 8)``,
+    a new array), the clip as numpy's ``minimum(maximum(u, -bound), bound)``."""
+    out = np.empty_like(x0)
+    for e in range(x0.shape[0]):
+        z = (_clip(u[e, 0], bound[0]), _clip(u[e, 1], bound[1]), _clip(u[e, 2], bound[2]),
+             _clip(u[e, 3], bound[3]))
+        for i in range(8):
+            out[e, i] = _dot8(Ad[i], x0[e]) + _dot4(Bd[i], z)
+    return out
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -456,11 +487,9 @@ class Simulation:
                 law (6) in continuous time (the paper's model).
         """
         E, Q = self.n_envs, self.Q
-        bound = self.input_bound
-        leader_u = np.minimum(np.maximum(np.asarray(leader_u, float).reshape(E, 4), -bound),
-                              bound)
         ld = self.leader_discrete
-        self.x0 = vectors.apply(ld.Ad, self.x0) + vectors.apply(ld.Bd, leader_u)
+        self.x0 = _leader_step(self.x0, ld.Ad, ld.Bd,
+                               np.asarray(leader_u, float).reshape(E, 4), self.input_bound)
         if follower_u is None:
             self._step_law()
         else:

@@ -550,3 +550,24 @@ def test_interceptor_takes_the_first_leg_that_meets_every_limit(keep):
     np.testing.assert_array_equal(h1, ref_h1)
     np.testing.assert_array_equal(h2, ref_h2)
     np.testing.assert_allclose(inputs, ref_inputs, rtol=1e-12, atol=1e-9)
+
+
+def test_leader_step_sums_in_its_documented_order():
+    """The leader's ``Ad x0 + Bd clip(u)`` of every env: the kernel's sums in their stated
+    order exactly (8 terms: even and odd lanes, each from its last term onto a zero; 4
+    terms: :func:`_dot4`'s), and numpy's einsums to rounding."""
+    from intermittent_env.simulation import _leader_step
+    rng = np.random.default_rng(4)
+    Ad, Bd = rng.normal(size=(8, 8)), rng.normal(size=(8, 4))
+    x0 = rng.normal(size=(6, 8)) * 10.0 ** rng.integers(-3, 4, size=(6, 8))
+    u, bound = rng.normal(size=(6, 4)) * 3, np.array([1.0, 2.0, 0.5, 4.0])
+    got = _leader_step(x0, Ad, Bd, u, bound)
+    z = np.minimum(np.maximum(u, -bound), bound)
+    for e in range(6):
+        for i in range(8):
+            t = [Ad[i, j] * x0[e, j] for j in range(8)]
+            even = t[0] + (t[2] + (t[4] + (t[6] + 0.0)))
+            odd = t[1] + (t[3] + (t[5] + (t[7] + 0.0)))
+            b = [Bd[i, j] * z[e, j] for j in range(4)]
+            assert got[e, i] == (0.0 + (even + odd)) + (0.0 + ((b[0] + b[2]) + (b[1] + b[3])))
+    np.testing.assert_allclose(got, x0 @ Ad.T + z @ Bd.T, rtol=1e-12, atol=1e-12)
