@@ -96,6 +96,28 @@ def test_box_margins_equal_the_reduction_they_replace(points, boxes):
         assert (got > 0).any() and (got < 0).any()
 
 
+@pytest.mark.parametrize("per_env", [False, True])
+def test_compiled_box_margins_equal_box_margins(per_env):
+    """Points ``(n, 3)`` against shared boxes or each row its env's (some rows picked
+    twice, some boxes empty: margin -inf), with points on faces and corners."""
+    from intermittent_env.mtl.predicates import box_margins_of_rows
+    rng = np.random.default_rng(5)
+    tables, A, n = (7 if per_env else 1), 4, 300
+    lo = rng.normal(-15, 5, (tables, A, 3))
+    hi = lo + rng.uniform(20, 40, (tables, A, 3))
+    lo[:, -1], hi[:, -1] = np.inf, -np.inf  # an absent region: the empty box
+    rows = rng.integers(0, tables, n) if per_env else np.zeros(0, dtype=np.int64)
+    p = rng.normal(0, 10, (n, 3))
+    t = rows if per_env else np.zeros(n, dtype=np.int64)
+    p[:20] = lo[t[:20], 0]  # on a corner
+    p[20:40, 1] = hi[t[20:40], 1, 1]  # on a face
+    got = np.empty((n, A))
+    box_margins_of_rows(p, lo, hi, rows, got)
+    expected = box_margins(p[:, None, :], lo[t], hi[t])
+    np.testing.assert_array_equal(got, expected)
+    assert (got[:, 0] > 0).any() and (got[:, 0] < 0).any() and (got[:40] == 0).any()
+
+
 def test_batch_monitor_of_a_wide_atom_table_takes_the_numpy_path():
     """More atoms than the compiled Boolean table's columns allow: the numpy path, the same
     values as single monitors."""

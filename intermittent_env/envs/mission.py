@@ -13,7 +13,7 @@ import numpy as np
 
 from ..mtl import Formula, InRegion
 from ..mtl.batch_monitor import AtomTable, BatchMonitor
-from ..mtl.predicates import box_margins
+from ..mtl.predicates import box_margins, box_margins_of_rows
 from ..scenarios import MAX_FOLLOWERS, Scenario
 from ..simulation import Disturbance, SampleEvents, Simulation
 from ..utils import vectors
@@ -39,6 +39,9 @@ class StepResult:
     cost: np.ndarray  # (E,)
     success: np.ndarray  # (E,) every follower in the feedback region
     events: SampleEvents
+
+
+_NO_ROWS = np.zeros(0, dtype=np.int64)
 
 
 def _batch_major(shape: tuple[int, ...]) -> np.ndarray:
@@ -100,6 +103,12 @@ class Mission:
             boxes = [scenario.regions[s] for s in scenario.stations]
             self._station_boxes = np.array([[b.lo for b in boxes], [b.hi for b in boxes]]
                                            ).reshape(2, -1, 3)
+        # the atoms' boxes when every atom is in(y0, box) (2, K, 3), or per env (2, E, K, 3)
+        self._atom_table: np.ndarray | None = self._atom_boxes if self.varied else None
+        shared = self.monitor.atoms._boxes
+        if (not self.varied and shared is not None and shared[0] == "y0"
+                and shared[1].shape[1:] == (3,)):
+            self._atom_table = np.stack([shared[1], shared[2]]).astype(float)
         self.shield = TargetShield(self) if shield else None
 
     @property
@@ -186,10 +195,26 @@ class Mission:
             self._update_masks(np.arange(E)[idx])
         return events
 
+    def _boxes_of(self, table: np.ndarray, envs: np.ndarray | None, n: int
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``lo``, ``hi`` ``(tables, K, 3)`` and the table of each of ``n`` rows (empty: one
+        table for all) for :func:`box_margins_of_rows`, from boxes ``(2, E, K, 3)`` per env
+        or ``(2, K, 3)`` shared."""
+        if table.ndim == 3:
+            return table[0][None], table[1][None], _NO_ROWS
+        return table[0], table[1], np.arange(n) if envs is None else np.asarray(envs)
+
     def atom_margins(self, envs: np.ndarray | None, y0: np.ndarray) -> np.ndarray:
         """Every monitored atom's robustness at leader positions ``y0`` ``(n, ..., 3)``,
         env ``envs[r]``'s regions for row ``r`` (``None``: row ``r`` is env ``r``, all of
         them), ``(n, ..., n_atoms)``."""
+        if y0.ndim == 2 and self._atom_table is not None:  # one position per env: compiled
+            if not np.all(np.isfinite(y0)):  # as the atom table checks
+                raise ValueError("sample values of 'y0' must be finite")
+            lo, hi, rows = self._boxes_of(self._atom_table, envs, len(y0))
+            out = np.empty((len(y0), lo.shape[1]))
+            box_margins_of_rows(y0, lo, hi, rows, out)
+            return out
         if self.varied:  # every atom is in(y0, box), each env its own boxes
             if not np.all(np.isfinite(y0)):  # as the atom table checks (the other branch)
                 raise ValueError("sample values of 'y0' must be finite")
@@ -265,12 +290,11 @@ class Mission:
     def at_station(self, envs: np.ndarray | None, y0: np.ndarray) -> np.ndarray:
         """Whether leader position ``y0[r]`` ``(n, 3)`` is inside one of env ``envs[r]``'s
         station boxes (a recharge; ``envs`` ``None``: row ``r`` is env ``r``), ``(n,)``."""
-        if not self.varied:
-            lo, hi = self._station_boxes[:, None]
-        else:
-            lo, hi = self._station_boxes if envs is None else self._station_boxes[:, envs]
+        lo, hi, rows = self._boxes_of(self._station_boxes, envs, len(y0))
+        margins = np.empty((len(y0), lo.shape[1]))
+        box_margins_of_rows(y0, lo, hi, rows, margins)
         # inside the closed box exactly when the margin is >= 0 (p - lo >= 0 iff p >= lo)
-        return vectors.fold(np.logical_or, box_margins(y0[:, None, :], lo, hi) >= 0)
+        return vectors.fold(np.logical_or, margins >= 0)
 
     def step(self, leader_actions: np.ndarray, follower_u: np.ndarray | None = None) -> StepResult:
         """Advance by one sample. ``leader_actions`` are validated actions, one per env."""

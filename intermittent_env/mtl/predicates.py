@@ -11,12 +11,13 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from .syntax import MAX_DEPTH, Distance, Formula, InRegion, Linear, formula_depth
 
-__all__ = ["Box", "box_margins", "MTLEvaluationError", "as_trace", "atom_margin", "atom_holds",
-           "is_atom", "check_depth"]
+__all__ = ["Box", "box_margins", "box_margins_of_rows", "MTLEvaluationError", "as_trace",
+           "atom_margin", "atom_holds", "is_atom", "check_depth"]
 
 Trace = Mapping[str, np.ndarray]
 
@@ -91,6 +92,28 @@ def box_margins(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarra
     for j in range(1, len(p)):
         out = np.minimum(out, np.minimum(p[j] - lo[j], hi[j] - p[j]))
     return out.T
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _minimum(a: float, b: float) -> float:
+    """numpy's ``minimum``: a NaN propagates; of two equal values, the second."""
+    return a if (a < b or a != a) else b
+
+
+@numba.njit(cache=True, nogil=True)
+def box_margins_of_rows(points: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                        rows: np.ndarray, out: np.ndarray) -> None:
+    """:func:`box_margins` of points ``(n, 3)`` to table ``rows[k]`` of boxes ``lo``, ``hi``
+    ``(tables, A, 3)`` (``rows`` empty: table 0 for every point), into ``out`` ``(n, A)``,
+    compiled, with its batch path's operations in their order (coordinate by coordinate,
+    ``minimum(m, minimum(p - lo, hi - p))``), so the same values."""
+    for k in range(points.shape[0]):
+        t = rows[k] if rows.shape[0] else 0
+        p0, p1, p2 = points[k, 0], points[k, 1], points[k, 2]
+        for a in range(lo.shape[1]):
+            m = _minimum(p0 - lo[t, a, 0], hi[t, a, 0] - p0)
+            m = _minimum(m, _minimum(p1 - lo[t, a, 1], hi[t, a, 1] - p1))
+            out[k, a] = _minimum(m, _minimum(p2 - lo[t, a, 2], hi[t, a, 2] - p2))
 
 
 def as_trace(trace: Mapping[str, object]) -> tuple[dict[str, np.ndarray], int]:
