@@ -25,12 +25,14 @@ NESTED = ("G F[0,4] G[1,2] (in(y0, G1) | in(y0, E)) & G (in(y0, D) | F[1,3] in(y
 UNTIL = "G (in(y0, D) U[0,3] in(y0, G1)) & G in(y0, D)"
 
 
+@pytest.mark.parametrize("compiled", [True, False])
 @pytest.mark.parametrize("scenario,spec", [("paper-1", None), ("paper-2", None),
                                            ("paper-2", NESTED), ("paper-1", UNTIL)])
-def test_windows_count_every_violated_window_of_the_offline_signal(scenario, spec):
+def test_windows_count_every_violated_window_of_the_offline_signal(scenario, spec, compiled):
     """Over a random walk, the windows reported violated at sample t are exactly the bodies
     whose offline (strong) robustness at t - L is negative; none is missed or repeated
-    (also for nested windows)."""
+    (also for nested windows), by the compiled code of the bodies and by the numpy signals
+    (the only path of a body with ``U``)."""
     s = get_scenario(scenario)
     if spec is not None:
         from dataclasses import replace
@@ -41,6 +43,11 @@ def test_windows_count_every_violated_window_of_the_offline_signal(scenario, spe
     T = 120
     y = np.cumsum(rng.normal(0, 6, (T, 3)), axis=0) * [1, 1, 0.2] + [0, 0, 5]
     windows = SpecWindows(s.phi_p, regions, n_envs=2)
+    assert (windows._pack() is not None) == (spec != UNTIL)
+    if not compiled:
+        windows._codes.append(None)  # a body without code: the numpy signals decide
+        windows._packed = None
+        assert windows._pack() is None
     counts = np.array([windows.update(np.stack([p, p]))[0] for p in y])
     expected = np.zeros(T)
     for body, length in windows.bodies:

@@ -31,6 +31,7 @@ from ..mtl import (
 from ..mtl.batch_monitor import AtomTable
 from ..mtl.predicates import is_atom
 from ..utils import vectors
+from .window_code import Code, closing_violations, window_code
 
 __all__ = ["invariants", "SpecWindows"]
 
@@ -148,6 +149,10 @@ class SpecWindows:
         self._bodies: dict[tuple[Formula, int], int] = {}
         self._signals: list[Signal] = []
         self._lengths: list[int] = []
+        # every body's postfix code (window_code), packed for the compiled loop; None while
+        # a body has none (the numpy signals decide then)
+        self._codes: list[Code | None] = []
+        self._packed: tuple | None = None
         self._uses = np.zeros((0, 0), dtype=bool)  # [formula, body]: the formula holds it
         self._positions_read = False  # whether a body's signal reads the leader positions
         self._has_rest = np.zeros(0, dtype=bool)  # per watched formula
@@ -189,6 +194,8 @@ class SpecWindows:
                                                 fallbacks))
             self._positions_read |= bool(fallbacks)
             self._lengths.append(length)
+            self._codes.append(window_code(body, self.atoms.index))
+            self._packed = None
             b = self._bodies[(body, length)] = len(self._lengths) - 1
         return b
 
@@ -230,6 +237,13 @@ class SpecWindows:
         self._count[idx] = count
         violated = np.zeros(len(count))
         specs = self._spec[idx]
+        packed = self._pack()
+        if packed is not None:  # every body compiled: one call for all envs
+            envs_fed = np.arange(self.n_envs) if envs is None else np.asarray(envs)
+            lengths, starts, ends, ops, a, b, values, depth = packed
+            closing_violations(self._margins, envs_fed, count, specs, self._uses, lengths,
+                               starts, ends, ops, a, b, values, depth, violated)
+            return violated
         several = len(self._has_rest) > 1
         for b, (signal, length) in enumerate(zip(self._signals, self._lengths, strict=True)):
             closing = count > length
@@ -245,6 +259,21 @@ class SpecWindows:
             value = signal(recent_margins[rows, first:], positions, 1)
             violated[rows] += value[:, 0] < 0
         return violated
+
+    def _pack(self) -> tuple | None:
+        """The bodies' code as :func:`.window_code.closing_violations` takes it (lengths,
+        starts, ends, ops, a, b, constants, depth), or ``None`` if a body has none."""
+        if self._packed is None and all(code is not None for code in self._codes):
+            codes: list[Code] = self._codes  # type: ignore[assignment]
+            sizes = np.array([len(code) for code in codes], dtype=np.int64)
+            ends = np.cumsum(sizes, dtype=np.int64)
+            flat = [op for code in codes for op in code]
+            columns = list(zip(*flat, strict=True)) if flat else [(), (), (), ()]
+            ops, a, b = (np.array(column, dtype=np.int64) for column in columns[:3])
+            self._packed = (np.array(self._lengths, dtype=np.int64), ends - sizes, ends,
+                            ops, a, b, np.array(columns[3], dtype=float),
+                            int(sizes.max(initial=0)))
+        return self._packed
 
     def violations_ahead(self, envs: np.ndarray, margins: np.ndarray, positions: np.ndarray,
                          length: np.ndarray, skip: np.ndarray | None = None) -> np.ndarray:

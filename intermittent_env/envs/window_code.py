@@ -1,0 +1,111 @@
+"""Invariant bodies as postfix code over windows of atom truth values, and the compiled loop
+that decides, for every env at once, which windows closing at a sample are violated.
+
+:class:`~.spec_windows.SpecWindows` keeps each env's last samples as atom truth values
+(``+1`` true, ``-1`` false). A body ``psi`` of horizon ``L`` is decided on the window of
+the last ``L + 1`` samples, at its first sample. Here every node of ``psi`` is a row of
+values over the window's samples: an atom its column, ``!`` the negation, ``&`` / ``|`` the
+elementwise min / max, ``G[a,b]`` / ``F[a,b]`` the min / max over samples ``t + a .. t + b``
+(those past the window's end left out, as the numpy signals fill them with the empty
+min / max). The values are ``+-1`` and ``+-inf``, so min and max are exact in any order.
+Bodies with ``U`` (or unbounded windows) have no code: those windows keep the numpy path.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numba
+import numpy as np
+
+from ..mtl import Always, And, Const, Eventually, Formula, Not, Or
+from ..mtl.predicates import is_atom
+
+__all__ = ["window_code", "closing_violations"]
+
+_ATOM, _CONST, _NEG, _AND, _OR, _ALWAYS, _EVENTUALLY = range(7)
+
+Code = list[tuple[int, int, int, float]]  # (op, a, b, constant)
+
+
+def window_code(phi: Formula, index: Mapping[Formula, int]) -> Code | None:
+    """Postfix code of body ``phi`` (atoms by their column in ``index``), or ``None`` where
+    a node has none (``U``, an unbounded window)."""
+    if is_atom(phi):
+        return [(_ATOM, index[phi], 0, 0.0)]
+    if isinstance(phi, Const):
+        return [(_CONST, 0, 0, np.inf if phi.value else -np.inf)]
+    if isinstance(phi, Not):
+        inner = window_code(phi.child, index)
+        return None if inner is None else [*inner, (_NEG, 0, 0, 0.0)]
+    if isinstance(phi, (And, Or)):
+        parts = [window_code(a, index) for a in phi.args]
+        if any(p is None for p in parts):
+            return None
+        op = _AND if isinstance(phi, And) else _OR
+        return [op_ for p in parts for op_ in p] + [(op, len(parts), 0, 0.0)]  # type: ignore[union-attr]
+    if isinstance(phi, (Always, Eventually)) and np.isfinite(phi.hi):
+        inner = window_code(phi.child, index)
+        op = _ALWAYS if isinstance(phi, Always) else _EVENTUALLY
+        return None if inner is None else [*inner, (op, int(phi.lo), int(phi.hi), 0.0)]
+    return None
+
+
+@numba.njit(cache=True, nogil=True)
+def _body_value(ops: np.ndarray, a: np.ndarray, b: np.ndarray, values: np.ndarray,
+                start: int, end: int, window: np.ndarray, stack: np.ndarray,
+                scratch: np.ndarray) -> float:
+    """Body ``ops[start:end]`` at the first sample of ``window`` ``(n, n_atoms)``."""
+    n, top = window.shape[0], 0
+    for c in range(start, end):
+        op = ops[c]
+        if op == _ATOM:
+            for t in range(n):
+                stack[top, t] = window[t, a[c]]
+            top += 1
+        elif op == _CONST:
+            for t in range(n):
+                stack[top, t] = values[c]
+            top += 1
+        elif op == _NEG:
+            for t in range(n):
+                stack[top - 1, t] = -stack[top - 1, t]
+        elif op <= _OR:  # & or |
+            base = top - a[c]
+            for t in range(n):
+                acc = stack[base, t]
+                for d in range(base + 1, top):
+                    acc = min(acc, stack[d, t]) if op == _AND else max(acc, stack[d, t])
+                stack[base, t] = acc
+            top = base + 1
+        else:  # G[a,b] / F[a,b] over the samples inside the window
+            for t in range(n):
+                acc = np.inf if op == _ALWAYS else -np.inf
+                for u in range(t + a[c], min(t + b[c], n - 1) + 1):
+                    v = stack[top - 1, u]
+                    acc = min(acc, v) if op == _ALWAYS else max(acc, v)
+                scratch[t] = acc
+            stack[top - 1, :n] = scratch[:n]
+    return stack[0, 0]
+
+
+@numba.njit(cache=True, nogil=True)
+def closing_violations(history: np.ndarray, envs: np.ndarray, count: np.ndarray,
+                       specs: np.ndarray, uses: np.ndarray, lengths: np.ndarray,
+                       starts: np.ndarray, ends: np.ndarray, ops: np.ndarray, a: np.ndarray,
+                       b: np.ndarray, values: np.ndarray, depth: int, out: np.ndarray) -> None:
+    """For each env ``envs[k]`` (truth windows ``history[envs[k]]`` ``(span, n_atoms)``,
+    newest last; ``count[k]`` samples fed; formula ``specs[k]``): ``out[k] +=`` the bodies
+    ``j`` its formula holds (``uses``) whose window of ``lengths[j] + 1`` samples closes
+    now (``count[k] > lengths[j]``) violated (a value ``< 0``)."""
+    span = history.shape[1]
+    stack = np.empty((depth + 1, span))
+    scratch = np.empty(span)
+    for k in range(envs.shape[0]):
+        e = envs[k]
+        for j in range(lengths.shape[0]):
+            if count[k] <= lengths[j] or not uses[specs[k], j]:
+                continue
+            window = history[e, span - lengths[j] - 1:]
+            if _body_value(ops, a, b, values, starts[j], ends[j], window, stack, scratch) < 0:
+                out[k] += 1.0
