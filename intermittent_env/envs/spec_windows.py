@@ -240,9 +240,9 @@ class SpecWindows:
         packed = self._pack()
         if packed is not None:  # every body compiled: one call for all envs
             envs_fed = np.arange(self.n_envs) if envs is None else np.asarray(envs)
-            lengths, starts, ends, ops, a, b, values, depth = packed
+            lengths, starts, ends, ops, a, b, values, need, depth = packed
             closing_violations(self._margins, envs_fed, count, specs, self._uses, lengths,
-                               starts, ends, ops, a, b, values, depth, violated)
+                               starts, ends, ops, a, b, values, need, depth, violated)
             return violated
         several = len(self._has_rest) > 1
         for b, (signal, length) in enumerate(zip(self._signals, self._lengths, strict=True)):
@@ -262,17 +262,18 @@ class SpecWindows:
 
     def _pack(self) -> tuple | None:
         """The bodies' code as :func:`.window_code.closing_violations` takes it (lengths,
-        starts, ends, ops, a, b, constants, depth), or ``None`` if a body has none."""
+        starts, ends, ops, a, b, constants, samples needed, depth), or ``None`` if a body
+        has none."""
         if self._packed is None and all(code is not None for code in self._codes):
             codes: list[Code] = self._codes  # type: ignore[assignment]
             sizes = np.array([len(code) for code in codes], dtype=np.int64)
             ends = np.cumsum(sizes, dtype=np.int64)
             flat = [op for code in codes for op in code]
-            columns = list(zip(*flat, strict=True)) if flat else [(), (), (), ()]
+            columns = list(zip(*flat, strict=True)) if flat else [()] * 5
             ops, a, b = (np.array(column, dtype=np.int64) for column in columns[:3])
             self._packed = (np.array(self._lengths, dtype=np.int64), ends - sizes, ends,
                             ops, a, b, np.array(columns[3], dtype=float),
-                            int(sizes.max(initial=0)))
+                            np.array(columns[4], dtype=np.int64), int(sizes.max(initial=0)))
         return self._packed
 
     def violations_ahead(self, envs: np.ndarray, margins: np.ndarray, positions: np.ndarray,

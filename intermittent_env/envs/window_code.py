@@ -25,67 +25,76 @@ __all__ = ["window_code", "closing_violations"]
 
 _ATOM, _CONST, _NEG, _AND, _OR, _ALWAYS, _EVENTUALLY = range(7)
 
-Code = list[tuple[int, int, int, float]]  # (op, a, b, constant)
+Code = list[tuple[int, int, int, float, int]]  # (op, a, b, constant, samples needed)
 
 
-def window_code(phi: Formula, index: Mapping[Formula, int]) -> Code | None:
-    """Postfix code of body ``phi`` (atoms by their column in ``index``), or ``None`` where
-    a node has none (``U``, an unbounded window)."""
+def window_code(phi: Formula, index: Mapping[Formula, int], need: int = 1) -> Code | None:
+    """Postfix code of body ``phi`` (atoms by their column in ``index``), each node's values
+    at its first ``need`` samples only (the root's at the first; a window ``[a, b]`` needs
+    ``b`` more of its child's), or ``None`` where a node has none (``U``, an unbounded
+    window)."""
     if is_atom(phi):
-        return [(_ATOM, index[phi], 0, 0.0)]
+        return [(_ATOM, index[phi], 0, 0.0, need)]
     if isinstance(phi, Const):
-        return [(_CONST, 0, 0, np.inf if phi.value else -np.inf)]
+        return [(_CONST, 0, 0, np.inf if phi.value else -np.inf, need)]
     if isinstance(phi, Not):
-        inner = window_code(phi.child, index)
-        return None if inner is None else [*inner, (_NEG, 0, 0, 0.0)]
+        inner = window_code(phi.child, index, need)
+        return None if inner is None else [*inner, (_NEG, 0, 0, 0.0, need)]
     if isinstance(phi, (And, Or)):
-        parts = [window_code(a, index) for a in phi.args]
+        parts = [window_code(a, index, need) for a in phi.args]
         if any(p is None for p in parts):
             return None
         op = _AND if isinstance(phi, And) else _OR
-        return [op_ for p in parts for op_ in p] + [(op, len(parts), 0, 0.0)]  # type: ignore[union-attr]
+        return [*(node for p in parts for node in p),  # type: ignore[union-attr]
+                (op, len(parts), 0, 0.0, need)]
     if isinstance(phi, (Always, Eventually)) and np.isfinite(phi.hi):
-        inner = window_code(phi.child, index)
+        inner = window_code(phi.child, index, need + int(phi.hi))
         op = _ALWAYS if isinstance(phi, Always) else _EVENTUALLY
-        return None if inner is None else [*inner, (op, int(phi.lo), int(phi.hi), 0.0)]
+        return None if inner is None else [*inner, (op, int(phi.lo), int(phi.hi), 0.0, need)]
     return None
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def _body_value(ops: np.ndarray, a: np.ndarray, b: np.ndarray, values: np.ndarray,
-                start: int, end: int, window: np.ndarray, stack: np.ndarray,
-                scratch: np.ndarray) -> float:
+                need: np.ndarray, start: int, end: int, window: np.ndarray,
+                stack: np.ndarray) -> float:
     """Body ``ops[start:end]`` at the first sample of ``window`` ``(n, n_atoms)``."""
     n, top = window.shape[0], 0
     for c in range(start, end):
-        op = ops[c]
+        op, m = ops[c], min(need[c], n)
         if op == _ATOM:
-            for t in range(n):
+            for t in range(m):
                 stack[top, t] = window[t, a[c]]
             top += 1
         elif op == _CONST:
-            for t in range(n):
+            for t in range(m):
                 stack[top, t] = values[c]
             top += 1
         elif op == _NEG:
-            for t in range(n):
+            for t in range(m):
                 stack[top - 1, t] = -stack[top - 1, t]
         elif op <= _OR:  # & or |
             base = top - a[c]
-            for t in range(n):
-                acc = stack[base, t]
-                for d in range(base + 1, top):
-                    acc = min(acc, stack[d, t]) if op == _AND else max(acc, stack[d, t])
-                stack[base, t] = acc
+            for d in range(base + 1, top):
+                if op == _AND:
+                    for t in range(m):
+                        stack[base, t] = min(stack[base, t], stack[d, t])
+                else:
+                    for t in range(m):
+                        stack[base, t] = max(stack[base, t], stack[d, t])
             top = base + 1
-        else:  # G[a,b] / F[a,b] over the samples inside the window
-            for t in range(n):
+        else:  # G[a,b] / F[a,b] over the samples inside the window, in place (t ascending)
+            child = stack[top - 1]
+            for t in range(m):
+                last = min(t + b[c], n - 1)
                 acc = np.inf if op == _ALWAYS else -np.inf
-                for u in range(t + a[c], min(t + b[c], n - 1) + 1):
-                    v = stack[top - 1, u]
-                    acc = min(acc, v) if op == _ALWAYS else max(acc, v)
-                scratch[t] = acc
-            stack[top - 1, :n] = scratch[:n]
+                if op == _ALWAYS:
+                    for u in range(t + a[c], last + 1):
+                        acc = min(acc, child[u])
+                else:
+                    for u in range(t + a[c], last + 1):
+                        acc = max(acc, child[u])
+                child[t] = acc  # sample t is not read again (u >= t + a >= t)
     return stack[0, 0]
 
 
@@ -93,19 +102,19 @@ def _body_value(ops: np.ndarray, a: np.ndarray, b: np.ndarray, values: np.ndarra
 def closing_violations(history: np.ndarray, envs: np.ndarray, count: np.ndarray,
                        specs: np.ndarray, uses: np.ndarray, lengths: np.ndarray,
                        starts: np.ndarray, ends: np.ndarray, ops: np.ndarray, a: np.ndarray,
-                       b: np.ndarray, values: np.ndarray, depth: int, out: np.ndarray) -> None:
+                       b: np.ndarray, values: np.ndarray, need: np.ndarray, depth: int,
+                       out: np.ndarray) -> None:
     """For each env ``envs[k]`` (truth windows ``history[envs[k]]`` ``(span, n_atoms)``,
     newest last; ``count[k]`` samples fed; formula ``specs[k]``): ``out[k] +=`` the bodies
     ``j`` its formula holds (``uses``) whose window of ``lengths[j] + 1`` samples closes
     now (``count[k] > lengths[j]``) violated (a value ``< 0``)."""
     span = history.shape[1]
     stack = np.empty((depth + 1, span))
-    scratch = np.empty(span)
     for k in range(envs.shape[0]):
         e = envs[k]
         for j in range(lengths.shape[0]):
             if count[k] <= lengths[j] or not uses[specs[k], j]:
                 continue
             window = history[e, span - lengths[j] - 1:]
-            if _body_value(ops, a, b, values, starts[j], ends[j], window, stack, scratch) < 0:
+            if _body_value(ops, a, b, values, need, starts[j], ends[j], window, stack) < 0:
                 out[k] += 1.0
