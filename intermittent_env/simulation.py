@@ -130,12 +130,13 @@ def _service(x0: np.ndarray, x: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray
              active: np.ndarray, t: np.ndarray, lockout_until: np.ndarray,
              last_service: np.ndarray, service_count: np.ndarray, n_max: np.ndarray,
              m: np.ndarray, k: np.ndarray, eta: float, R: float, Rg: float, v_t: float,
-             ts: float, events: np.ndarray) -> None:
+             ts: float, events: np.ndarray, e1: np.ndarray, e2: np.ndarray) -> None:
     """Step 3 and 4 of the sample (the module docstring) for every env and follower: the
     estimate resets (``xhat``), ``last_service``, ``service_count`` and, at a leader service,
     the new ``m`` and lockout (:meth:`Simulation._start_lockouts`) updated in place, and
     ``events[k]`` ``(E, Q)`` = serviced, missed, in the feedback region, lockout violation,
-    overdue, newly overdue. The norms are summed as :func:`.utils.vectors.norm` sums them."""
+    overdue, newly overdue; then ``e1`` and ``e2`` (:attr:`Simulation.e1`, ``e2``) of the
+    new sample. The norms are summed as :func:`.utils.vectors.norm` sums them."""
     for e in range(x.shape[0]):
         for i in range(x.shape[1]):
             near = _distance3(x0[e], xhat[e, i]) <= eta and active[e, i]
@@ -155,6 +156,8 @@ def _service(x0: np.ndarray, x: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray
                 m[e, i] = min_dwell_samples_compiled(_distance3(x_goal, xhat[e, i]), v_t,
                                                      k[e, i], ts)
                 lockout_until[e, i] = t[e] + m[e, i]
+            e1[e, i] = _distance3(xhat[e, i], x[e, i])
+            e2[e, i] = _distance3(x_goal, xhat[e, i])
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -446,12 +449,14 @@ class Simulation:
     @property
     def dwell_slack(self) -> np.ndarray:
         """Samples left before follower ``i`` is overdue (``n_i - gap``), ``(E, Q)``."""
-        return np.where(self.active, self.n_max - (self.t[:, None] - self.last_service), 0)
+        return self._derived("dwell_slack", lambda: np.where(
+            self.active, self.n_max - (self.t[:, None] - self.last_service), 0))
 
     @property
     def lockout_left(self) -> np.ndarray:
         """Samples during which a new service would break the ``m_i`` lockout, ``(E, Q)``."""
-        return np.maximum(self.lockout_until - self.t[:, None], 0)
+        return self._derived("lockout_left",
+                             lambda: np.maximum(self.lockout_until - self.t[:, None], 0))
 
     def predict_estimates(self, xhat: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
         """Estimates one sample on from ``xhat`` ``(E, Q, m)`` (or of envs ``rows`` only)
@@ -570,10 +575,11 @@ class Simulation:
         s = self.scenario
         if envs is None:  # every env: compiled
             events = np.empty((6, *self.active.shape), dtype=bool)
+            e1, e2 = np.empty(self.active.shape), np.empty(self.active.shape)
             _service(self.x0, self.x, self.xhat, self.x_goal, self.active, self.t,
                      self.lockout_until, self.last_service, self.service_count, self.n_max,
-                     self.m, self.k, s.eta, s.R, s.Rg, s.V_T, s.Ts, events)
-            self._memo = {"in_feedback": events[2]}
+                     self.m, self.k, s.eta, s.R, s.Rg, s.V_T, s.Ts, events, e1, e2)
+            self._memo = {"in_feedback": events[2], "e1": e1, "e2": e2}
             return SampleEvents(*events)
         idx = rows = np.asarray(envs)  # a partial reset: numpy, on copies of the rows
         x, xhat = self.x[idx], self.xhat[idx]

@@ -3,6 +3,7 @@
 import subprocess
 import sys
 import warnings
+from dataclasses import fields
 
 import gymnasium as gym
 import numpy as np
@@ -451,3 +452,39 @@ def test_leader_observation_of_extreme_states_is_rounded_then_clipped():
         margin = np.minimum(x0[:3] - box.lo, np.asarray(box.hi) - x0[:3]).min()
         np.testing.assert_array_equal(parts["regions"][r, 2], observed(margin / 50))
         np.testing.assert_array_equal(parts["regions"][r, 3:], observed((box.center - x0[:3]) / 50))
+
+
+def test_compiled_leader_terms_are_the_numpy_expressions():
+    """``rewards.leader_terms`` against the numpy expressions it replaced, bit for bit:
+    random events, spec changes and inputs, weights with an integer among them."""
+    from intermittent_env.envs.rewards import TERMS, RewardWeights, leader_terms
+    from intermittent_env.utils import vectors
+    rng = np.random.default_rng(7)
+    E, Q = 50, 6
+    ev = {k: rng.random((E, Q)) < p for k, p in
+          (("overdue", 0.2), ("lockout", 0.1), ("serviced", 0.2), ("newly", 0.1),
+           ("feedback", 0.9))}
+    spec_change = np.where(rng.random(E) < 0.3, rng.normal(size=E), 0.0)
+    violations = rng.integers(0, 3, E).astype(float)
+    u, bound = rng.normal(size=(E, 4)) * 2, np.array([1.0, 0.5, 0.5, 2.0])
+    w = RewardWeights(spec=2, effort=0.03, consensus=7.5)
+    assert tuple(f.name for f in fields(RewardWeights)) == TERMS
+    terms, reward, cost = np.empty((6, E)), np.empty(E), np.empty(E)
+    success = np.empty(E, dtype=bool)
+    leader_terms(spec_change, violations, ev["overdue"], ev["lockout"], ev["serviced"],
+                 ev["newly"], ev["feedback"], u, bound, w.vector(), terms, reward, cost,
+                 success)
+    ok = vectors.fold(np.logical_and, ev["feedback"])
+    raw = {"spec": spec_change - violations,
+           "overdue": -vectors.count(ev["overdue"]).astype(float),
+           "lockout": -vectors.count(ev["lockout"]).astype(float),
+           "service": vectors.count(ev["serviced"]).astype(float),
+           "effort": -(vectors.fold(np.add, np.abs(u / bound)) / 4),
+           "consensus": ok.astype(float)}
+    expected = {k: getattr(w, k) * v for k, v in raw.items()}
+    for row, k in zip(terms, TERMS, strict=True):
+        assert row.tobytes() == expected[k].tobytes(), k
+    assert reward.tobytes() == sum(expected.values()).tobytes()
+    assert cost.tobytes() == (vectors.count(ev["newly"]) + vectors.count(ev["lockout"])
+                              + violations + (spec_change < 0)).astype(float).tobytes()
+    assert np.array_equal(success, ok) and 0 < ok.sum() < E

@@ -19,7 +19,7 @@ from ..simulation import Disturbance, SampleEvents, Simulation
 from ..utils import vectors
 from .actions import MAX_STATIONS, ActionType, LeaderActions
 from .observations import N_TARGETS, LeaderObserver, follower_observations
-from .rewards import TERMS, RewardWeights
+from .rewards import TERMS, RewardWeights, leader_terms
 from .shield import TargetShield, component_masks
 from .spec_windows import SpecWindows
 
@@ -89,6 +89,7 @@ class Mission:
         self.actions = LeaderActions(scenario, action_type)
         self.observe_leader = LeaderObserver(scenario)
         self.weights = RewardWeights.coerce(reward_weights)
+        self._weights = self.weights.vector()
         if self.varied:
             atoms = AtomTable([scenario.phi_p, *specs], None)
             self.monitor = BatchMonitor(scenario.phi_p, None, n_envs, atoms)
@@ -298,7 +299,7 @@ class Mission:
 
     def step(self, leader_actions: np.ndarray, follower_u: np.ndarray | None = None) -> StepResult:
         """Advance by one sample. ``leader_actions`` are validated actions, one per env."""
-        sim, w = self.sim, self.weights
+        sim = self.sim
         if self.shield is not None:
             leader_actions = self._shielded(leader_actions)
         u = self.actions.inputs(sim, leader_actions)
@@ -306,25 +307,19 @@ class Mission:
         e2_before = sim.e2
         events = sim.step(u, follower_u)
         violations, spec_change = self._observe_spec()
-        success = vectors.fold(np.logical_and, events.in_feedback)
-        effort = vectors.fold(np.add, np.abs(u / self.actions.bound)) / u.shape[1]  # the mean
-        lockouts = vectors.count(events.lockout_violation)
-        raw = {
-            "spec": spec_change - violations,
-            "overdue": -vectors.count(events.overdue).astype(float),
-            "lockout": -lockouts.astype(float),
-            "service": vectors.count(events.serviced).astype(float),
-            "effort": -effort,
-            "consensus": success.astype(float),
-        }
-        terms = {k: getattr(w, k) * v for k, v in raw.items()}
-        cost = (vectors.count(events.newly_overdue) + lockouts + violations
-                + (spec_change < 0)).astype(float)
+        # the terms (rewards.py's table), their sum and the cost, in one compiled pass
+        E = self.n_envs
+        table, reward, cost = np.empty((len(TERMS), E)), np.empty(E), np.empty(E)
+        success = np.empty(E, dtype=bool)
+        leader_terms(spec_change, violations, events.overdue, events.lockout_violation,
+                     events.serviced, events.newly_overdue, events.in_feedback, u,
+                     self.actions.bound, self._weights, table, reward, cost, success)
+        terms = dict(zip(TERMS, table, strict=True))
         self.last_events, self.last_terms, self.last_cost = events, terms, cost
         if self.shield is not None:
             self._update_masks(np.arange(self.n_envs))
         return StepResult(
-            leader_reward=sum(terms.values()), follower_rewards=e2_before - sim.e2,
+            leader_reward=reward, follower_rewards=e2_before - sim.e2,
             terms=terms, cost=cost, success=success, events=events)
 
     def diverged(self) -> np.ndarray:

@@ -25,9 +25,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, astuple, dataclass
 
-__all__ = ["RewardWeights", "TERMS"]
+import numba
+import numpy as np
+
+__all__ = ["RewardWeights", "TERMS", "leader_terms"]
 
 TERMS = ("spec", "overdue", "lockout", "service", "effort", "consensus")
 
@@ -64,3 +67,43 @@ class RewardWeights:
                     or not math.isfinite(value) or abs(value) > 1e6):
                 raise ValueError(f"reward weight {name!r} must be a finite number within "
                                  f"+-1e6, got {value!r}")
+
+    def vector(self) -> np.ndarray:
+        """The weights in :data:`TERMS`' order."""
+        return np.array(astuple(self), dtype=float)
+
+
+@numba.njit(cache=True, nogil=True)
+def leader_terms(spec_change: np.ndarray, violations: np.ndarray, overdue: np.ndarray,
+                 lockout: np.ndarray, serviced: np.ndarray, newly_overdue: np.ndarray,
+                 in_feedback: np.ndarray, u: np.ndarray, bound: np.ndarray,
+                 weights: np.ndarray, terms: np.ndarray, reward: np.ndarray,
+                 cost: np.ndarray, success: np.ndarray) -> None:
+    """Every env's weighted terms ``terms`` ``(6, E)`` (:data:`TERMS`' order; the table
+    above), their sum ``reward``, ``cost`` and ``success`` (every follower in the feedback
+    region), from the sample's events ``(E, Q)``, the spec's ``spec_change`` and
+    ``violations`` ``(E,)`` and the inputs ``u`` ``(E, 4)`` against ``bound``: the numpy
+    expressions' operations in their order (counts as integers, the effort summed in input
+    order, the sum from 0 in term order)."""
+    E, Q = overdue.shape
+    for e in range(E):
+        n_overdue = n_lockout = n_serviced = n_new = 0
+        ok = True
+        for q in range(Q):
+            n_overdue += overdue[e, q]
+            n_lockout += lockout[e, q]
+            n_serviced += serviced[e, q]
+            n_new += newly_overdue[e, q]
+            ok = ok and in_feedback[e, q]
+        effort = abs(u[e, 0] / bound[0])
+        for j in range(1, u.shape[1]):
+            effort = effort + abs(u[e, j] / bound[j])
+        raw = (spec_change[e] - violations[e], -float(n_overdue), -float(n_lockout),
+               float(n_serviced), -(effort / u.shape[1]), 1.0 if ok else 0.0)
+        total = 0.0
+        for k in range(6):
+            terms[k, e] = weights[k] * raw[k]
+            total = total + terms[k, e]
+        reward[e] = total
+        cost[e] = float(n_new + n_lockout) + violations[e] + (1.0 if spec_change[e] < 0 else 0.0)
+        success[e] = ok
