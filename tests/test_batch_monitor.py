@@ -100,7 +100,7 @@ def test_box_margins_equal_the_reduction_they_replace(points, boxes):
 def test_compiled_box_margins_equal_box_margins(per_env):
     """Points ``(n, 3)`` against shared boxes or each row its env's (some rows picked
     twice, some boxes empty: margin -inf), with points on faces and corners."""
-    from intermittent_env.mtl.predicates import box_margins_of_rows
+    from intermittent_env.mtl.predicates import box_margins_of_rows, inside_any_box
     rng = np.random.default_rng(5)
     tables, A, n = (7 if per_env else 1), 4, 300
     lo = rng.normal(-15, 5, (tables, A, 3))
@@ -116,6 +116,9 @@ def test_compiled_box_margins_equal_box_margins(per_env):
     expected = box_margins(p[:, None, :], lo[t], hi[t])
     np.testing.assert_array_equal(got, expected)
     assert (got[:, 0] > 0).any() and (got[:, 0] < 0).any() and (got[:40] == 0).any()
+    inside = np.empty(n, dtype=bool)
+    inside_any_box(p, lo, hi, rows, inside)
+    assert np.array_equal(inside, (expected >= 0).any(axis=1)) and 0 < inside.sum() < n
 
 
 def test_batch_monitor_of_a_wide_atom_table_takes_the_numpy_path():

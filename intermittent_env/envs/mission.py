@@ -9,11 +9,12 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 
+import numba
 import numpy as np
 
 from ..mtl import Formula, InRegion
 from ..mtl.batch_monitor import AtomTable, BatchMonitor
-from ..mtl.predicates import box_margins, box_margins_of_rows
+from ..mtl.predicates import box_margins, box_margins_of_rows, inside_any_box
 from ..scenarios import MAX_FOLLOWERS, Scenario
 from ..simulation import Disturbance, SampleEvents, Simulation
 from ..utils import vectors
@@ -42,6 +43,16 @@ class StepResult:
 
 
 _NO_ROWS = np.zeros(0, dtype=np.int64)
+
+
+@numba.njit(cache=True, nogil=True)
+def _any_above(a: np.ndarray, b: np.ndarray, bound: float, out: np.ndarray) -> None:
+    """``out[e]``: some entry of row ``e`` of ``a`` or ``b`` ``(E, Q)`` is above ``bound``."""
+    for e in range(a.shape[0]):
+        above = False
+        for q in range(a.shape[1]):
+            above = above or a[e, q] > bound or b[e, q] > bound
+        out[e] = above
 
 
 def _batch_major(shape: tuple[int, ...]) -> np.ndarray:
@@ -186,12 +197,15 @@ class Mission:
             self.shield_empty = np.zeros(E, dtype=bool)
             self.shield_replaced = np.zeros(E, dtype=bool)
             self.last_events = events
+            self.last_success = vectors.fold(np.logical_and, events.in_feedback)
         else:
             self.shield_replaced[idx] = False
             self.last_events = SampleEvents(**{
                 f.name: _replace_rows(getattr(self.last_events, f.name), envs,
                                       getattr(events, f.name))
                 for f in fields(SampleEvents)})
+            self.last_success = _replace_rows(self.last_success, envs, vectors.fold(
+                np.logical_and, events.in_feedback))
         if self.shield is not None:
             self._update_masks(np.arange(E)[idx])
         return events
@@ -292,10 +306,10 @@ class Mission:
         """Whether leader position ``y0[r]`` ``(n, 3)`` is inside one of env ``envs[r]``'s
         station boxes (a recharge; ``envs`` ``None``: row ``r`` is env ``r``), ``(n,)``."""
         lo, hi, rows = self._boxes_of(self._station_boxes, envs, len(y0))
-        margins = np.empty((len(y0), lo.shape[1]))
-        box_margins_of_rows(y0, lo, hi, rows, margins)
+        inside = np.empty(len(y0), dtype=bool)
         # inside the closed box exactly when the margin is >= 0 (p - lo >= 0 iff p >= lo)
-        return vectors.fold(np.logical_or, margins >= 0)
+        inside_any_box(y0, lo, hi, rows, inside)
+        return inside
 
     def step(self, leader_actions: np.ndarray, follower_u: np.ndarray | None = None) -> StepResult:
         """Advance by one sample. ``leader_actions`` are validated actions, one per env."""
@@ -316,6 +330,7 @@ class Mission:
                      self.actions.bound, self._weights, table, reward, cost, success)
         terms = dict(zip(TERMS, table, strict=True))
         self.last_events, self.last_terms, self.last_cost = events, terms, cost
+        self.last_success = success
         if self.shield is not None:
             self._update_masks(np.arange(self.n_envs))
         return StepResult(
@@ -326,8 +341,9 @@ class Mission:
         """Envs whose states left :data:`DIVERGENCE_BOUND`, ``(E,)``."""
         # the true state drifts (e1), the estimates follow the stabilising law (e2 bounds
         # them); the leader's bounded inputs cannot take it that far
-        bound = DIVERGENCE_BOUND
-        return vectors.fold(np.logical_or, (self.sim.e1 > bound) | (self.sim.e2 > bound))
+        out = np.empty(self.n_envs, dtype=bool)
+        _any_above(self.sim.e1, self.sim.e2, DIVERGENCE_BOUND, out)
+        return out
 
     def truncated(self) -> np.ndarray:
         """Envs at the end of their episode without success: the scenario's
@@ -376,7 +392,7 @@ class Mission:
             "since_recharge": self.since_recharge,
             "reward_terms": self.last_terms,
             "cost": self.last_cost,
-            "is_success": vectors.fold(np.logical_and, ev.in_feedback),
+            "is_success": self.last_success,
         } | ({} if self.shield is None else {
             "action_mask": self.action_masks(),
             "shield_empty": self.shield_empty,

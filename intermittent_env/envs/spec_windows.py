@@ -31,7 +31,7 @@ from ..mtl import (
 from ..mtl.batch_monitor import AtomTable
 from ..mtl.predicates import is_atom
 from ..utils import vectors
-from .window_code import Code, closing_violations, window_code
+from .window_code import Code, feed_windows, window_code
 
 __all__ = ["invariants", "SpecWindows"]
 
@@ -229,21 +229,22 @@ class SpecWindows:
         idx = slice(None) if envs is None else envs
         if margins is None:
             margins = self.atoms({"y0": y0})
-        margins = self._truth(margins)
-        recent_margins = _push(self._margins, idx, margins)
+        packed = self._pack()
+        if packed is not None:  # every body compiled: one call feeds and decides all envs
+            violated = np.zeros(len(y0))
+            fed = np.arange(self.n_envs) if envs is None else np.asarray(envs, dtype=np.int64)
+            lengths, starts, ends, ops, a, b, values, need, depth = packed
+            feed_windows(self._margins, fed, np.ascontiguousarray(margins, dtype=float),
+                         self.atoms.strict, self._count, self._spec, self._uses, lengths,
+                         starts, ends, ops, a, b, values, need, depth, violated)
+            return violated
+        recent_margins = _push(self._margins, idx, self._truth(margins))
         # the positions are kept only for the library's fallback (never read otherwise)
         recent_positions = _push(self._positions, idx, y0) if self._positions_read else None
         count = self._count[idx] + 1
         self._count[idx] = count
         violated = np.zeros(len(count))
         specs = self._spec[idx]
-        packed = self._pack()
-        if packed is not None:  # every body compiled: one call for all envs
-            envs_fed = np.arange(self.n_envs) if envs is None else np.asarray(envs)
-            lengths, starts, ends, ops, a, b, values, need, depth = packed
-            closing_violations(self._margins, envs_fed, count, specs, self._uses, lengths,
-                               starts, ends, ops, a, b, values, need, depth, violated)
-            return violated
         several = len(self._has_rest) > 1
         for b, (signal, length) in enumerate(zip(self._signals, self._lengths, strict=True)):
             closing = count > length
@@ -261,7 +262,7 @@ class SpecWindows:
         return violated
 
     def _pack(self) -> tuple | None:
-        """The bodies' code as :func:`.window_code.closing_violations` takes it (lengths,
+        """The bodies' code as :func:`.window_code.feed_windows` takes it (lengths,
         starts, ends, ops, a, b, constants, samples needed, depth), or ``None`` if a body
         has none."""
         if self._packed is None and all(code is not None for code in self._codes):

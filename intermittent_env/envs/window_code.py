@@ -21,7 +21,7 @@ import numpy as np
 from ..mtl import Always, And, Const, Eventually, Formula, Not, Or
 from ..mtl.predicates import is_atom
 
-__all__ = ["window_code", "closing_violations"]
+__all__ = ["window_code", "feed_windows"]
 
 _ATOM, _CONST, _NEG, _AND, _OR, _ALWAYS, _EVENTUALLY = range(7)
 
@@ -99,21 +99,29 @@ def _body_value(ops: np.ndarray, a: np.ndarray, b: np.ndarray, values: np.ndarra
 
 
 @numba.njit(cache=True, nogil=True)
-def closing_violations(history: np.ndarray, envs: np.ndarray, count: np.ndarray,
-                       specs: np.ndarray, uses: np.ndarray, lengths: np.ndarray,
-                       starts: np.ndarray, ends: np.ndarray, ops: np.ndarray, a: np.ndarray,
-                       b: np.ndarray, values: np.ndarray, need: np.ndarray, depth: int,
-                       out: np.ndarray) -> None:
-    """For each env ``envs[k]`` (truth windows ``history[envs[k]]`` ``(span, n_atoms)``,
-    newest last; ``count[k]`` samples fed; formula ``specs[k]``): ``out[k] +=`` the bodies
-    ``j`` its formula holds (``uses``) whose window of ``lengths[j] + 1`` samples closes
-    now (``count[k] > lengths[j]``) violated (a value ``< 0``)."""
+def feed_windows(history: np.ndarray, envs: np.ndarray, margins: np.ndarray,
+                 strict: np.ndarray, count: np.ndarray, spec: np.ndarray, uses: np.ndarray,
+                 lengths: np.ndarray, starts: np.ndarray, ends: np.ndarray, ops: np.ndarray,
+                 a: np.ndarray, b: np.ndarray, values: np.ndarray, need: np.ndarray,
+                 depth: int, out: np.ndarray) -> None:
+    """For each env ``e = envs[k]``: its truth windows ``history[e]`` ``(span, n_atoms)``
+    shifted one sample on, the new sample's truth values last (``+1`` where ``margins[k]``
+    is ``> 0``, ``>= 0`` for atoms not ``strict``, else ``-1``), ``count[e] += 1``; then
+    ``out[k] +=`` the bodies ``j`` its formula ``spec[e]`` holds (``uses``) whose window of
+    ``lengths[j] + 1`` samples closes now (``count[e] > lengths[j]``) violated (a value
+    ``< 0``)."""
     span = history.shape[1]
     stack = np.empty((depth + 1, span))
     for k in range(envs.shape[0]):
         e = envs[k]
+        for t in range(span - 1):
+            history[e, t] = history[e, t + 1]
+        for j in range(margins.shape[1]):
+            v = margins[k, j]
+            history[e, span - 1, j] = 1.0 if ((v > 0.0) if strict[j] else (v >= 0.0)) else -1.0
+        count[e] += 1
         for j in range(lengths.shape[0]):
-            if count[k] <= lengths[j] or not uses[specs[k], j]:
+            if count[e] <= lengths[j] or not uses[spec[e], j]:
                 continue
             window = history[e, span - lengths[j] - 1:]
             if _body_value(ops, a, b, values, need, starts[j], ends[j], window, stack) < 0:

@@ -16,8 +16,8 @@ import numpy as np
 
 from .syntax import MAX_DEPTH, Distance, Formula, InRegion, Linear, formula_depth
 
-__all__ = ["Box", "box_margins", "box_margins_of_rows", "MTLEvaluationError", "as_trace",
-           "atom_margin", "atom_holds", "is_atom", "check_depth"]
+__all__ = ["Box", "box_margins", "box_margins_of_rows", "inside_any_box", "MTLEvaluationError",
+           "as_trace", "atom_margin", "atom_holds", "is_atom", "check_depth"]
 
 Trace = Mapping[str, np.ndarray]
 
@@ -100,20 +100,41 @@ def _minimum(a: float, b: float) -> float:
     return a if (a < b or a != a) else b
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _margin3(p0: float, p1: float, p2: float, lo: np.ndarray, hi: np.ndarray) -> float:
+    """One point's margin to one box ``lo``, ``hi`` ``(3,)``, as :func:`box_margins`'
+    batch path computes it (coordinate by coordinate, ``minimum(m, minimum(p - lo,
+    hi - p))``)."""
+    m = _minimum(p0 - lo[0], hi[0] - p0)
+    m = _minimum(m, _minimum(p1 - lo[1], hi[1] - p1))
+    return _minimum(m, _minimum(p2 - lo[2], hi[2] - p2))
+
+
 @numba.njit(cache=True, nogil=True)
 def box_margins_of_rows(points: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                         rows: np.ndarray, out: np.ndarray) -> None:
     """:func:`box_margins` of points ``(n, 3)`` to table ``rows[k]`` of boxes ``lo``, ``hi``
     ``(tables, A, 3)`` (``rows`` empty: table 0 for every point), into ``out`` ``(n, A)``,
-    compiled, with its batch path's operations in their order (coordinate by coordinate,
-    ``minimum(m, minimum(p - lo, hi - p))``), so the same values."""
+    compiled, with its batch path's operations in their order, so the same values."""
     for k in range(points.shape[0]):
         t = rows[k] if rows.shape[0] else 0
         p0, p1, p2 = points[k, 0], points[k, 1], points[k, 2]
         for a in range(lo.shape[1]):
-            m = _minimum(p0 - lo[t, a, 0], hi[t, a, 0] - p0)
-            m = _minimum(m, _minimum(p1 - lo[t, a, 1], hi[t, a, 1] - p1))
-            out[k, a] = _minimum(m, _minimum(p2 - lo[t, a, 2], hi[t, a, 2] - p2))
+            out[k, a] = _margin3(p0, p1, p2, lo[t, a], hi[t, a])
+
+
+@numba.njit(cache=True, nogil=True)
+def inside_any_box(points: np.ndarray, lo: np.ndarray, hi: np.ndarray, rows: np.ndarray,
+                   out: np.ndarray) -> None:
+    """Whether each point is inside one of its boxes (:func:`box_margins_of_rows`'
+    arguments; a margin ``>= 0``: the closed box), into ``out`` ``(n,)``."""
+    for k in range(points.shape[0]):
+        t = rows[k] if rows.shape[0] else 0
+        p0, p1, p2 = points[k, 0], points[k, 1], points[k, 2]
+        inside = False
+        for a in range(lo.shape[1]):
+            inside = inside or _margin3(p0, p1, p2, lo[t, a], hi[t, a]) >= 0
+        out[k] = inside
 
 
 def as_trace(trace: Mapping[str, object]) -> tuple[dict[str, np.ndarray], int]:
