@@ -110,6 +110,19 @@ def _fill_rows(words: np.ndarray, blocks: np.ndarray, dest: np.ndarray, need: np
             _fill_env_rows(words, k, block, width, start, 3)
 
 
+@numba.njit(cache=True, nogil=True)
+def _next_rows(next_row: np.ndarray, block: int, offsets: np.ndarray, rows: np.ndarray) -> bool:
+    """Every env's next row of the block table (``rows = offsets + next_row``, then
+    ``next_row += 1``), or ``False`` with nothing done if a block is read to the end."""
+    for e in range(next_row.shape[0]):
+        if next_row[e] == block:
+            return False
+    for e in range(next_row.shape[0]):
+        rows[e] = offsets[e] + next_row[e]
+        next_row[e] += 1
+    return True
+
+
 def _block_size(values_per_sample: int, horizon: int | None) -> int:
     """Samples a block holds: as many as the size cap allows (``values_per_sample`` for the
     whole batch), evened out over an episode's draws if its length ``horizon`` is known."""
@@ -299,9 +312,8 @@ class DisturbanceStream:
     def draw_rows(self) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`draw` without the gather: a table ``(rows, W S kd)`` and the row of it
         that holds each env's next sample, ``(E,)`` (read it before the next draw)."""
-        ended = np.flatnonzero(self._next == self.block)
-        if len(ended):
-            self._advance(ended)
-        rows = self._row_offsets + self._next
-        self._next += 1
+        rows = np.empty(self.n_envs, dtype=np.int64)
+        if not _next_rows(self._next, self.block, self._row_offsets, rows):
+            self._advance(np.flatnonzero(self._next == self.block))
+            _next_rows(self._next, self.block, self._row_offsets, rows)
         return self._blocks.reshape(-1, self._blocks.shape[2]), rows

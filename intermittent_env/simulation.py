@@ -130,13 +130,15 @@ def _service(x0: np.ndarray, x: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray
              active: np.ndarray, t: np.ndarray, lockout_until: np.ndarray,
              last_service: np.ndarray, service_count: np.ndarray, n_max: np.ndarray,
              m: np.ndarray, k: np.ndarray, eta: float, R: float, Rg: float, v_t: float,
-             ts: float, events: np.ndarray, e1: np.ndarray, e2: np.ndarray) -> None:
+             ts: float, events: np.ndarray, e1: np.ndarray, e2: np.ndarray,
+             dwell_slack: np.ndarray, lockout_left: np.ndarray) -> None:
     """Step 3 and 4 of the sample (the module docstring) for every env and follower: the
     estimate resets (``xhat``), ``last_service``, ``service_count`` and, at a leader service,
     the new ``m`` and lockout (:meth:`Simulation._start_lockouts`) updated in place, and
     ``events[k]`` ``(E, Q)`` = serviced, missed, in the feedback region, lockout violation,
-    overdue, newly overdue; then ``e1`` and ``e2`` (:attr:`Simulation.e1`, ``e2``) of the
-    new sample. The norms are summed as :func:`.utils.vectors.norm` sums them."""
+    overdue, newly overdue; then ``e1``, ``e2``, ``dwell_slack`` and ``lockout_left`` (the
+    :class:`Simulation` properties) of the new sample. The norms are summed as
+    :func:`.utils.vectors.norm` sums them."""
     for e in range(x.shape[0]):
         for i in range(x.shape[1]):
             near = _distance3(x0[e], xhat[e, i]) <= eta and active[e, i]
@@ -158,6 +160,8 @@ def _service(x0: np.ndarray, x: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray
                 lockout_until[e, i] = t[e] + m[e, i]
             e1[e, i] = _distance3(xhat[e, i], x[e, i])
             e2[e, i] = _distance3(x_goal, xhat[e, i])
+            dwell_slack[e, i] = n_max[e, i] - (t[e] - last_service[e, i]) if active[e, i] else 0
+            lockout_left[e, i] = max(lockout_until[e, i] - t[e], 0)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -576,10 +580,14 @@ class Simulation:
         if envs is None:  # every env: compiled
             events = np.empty((6, *self.active.shape), dtype=bool)
             e1, e2 = np.empty(self.active.shape), np.empty(self.active.shape)
+            slack = np.empty(self.active.shape, dtype=np.int64)
+            left = np.empty(self.active.shape, dtype=np.int64)
             _service(self.x0, self.x, self.xhat, self.x_goal, self.active, self.t,
                      self.lockout_until, self.last_service, self.service_count, self.n_max,
-                     self.m, self.k, s.eta, s.R, s.Rg, s.V_T, s.Ts, events, e1, e2)
-            self._memo = {"in_feedback": events[2], "e1": e1, "e2": e2}
+                     self.m, self.k, s.eta, s.R, s.Rg, s.V_T, s.Ts, events, e1, e2, slack,
+                     left)
+            self._memo = {"in_feedback": events[2], "e1": e1, "e2": e2, "dwell_slack": slack,
+                          "lockout_left": left}
             return SampleEvents(*events)
         idx = rows = np.asarray(envs)  # a partial reset: numpy, on copies of the rows
         x, xhat = self.x[idx], self.xhat[idx]
