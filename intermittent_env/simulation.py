@@ -110,6 +110,35 @@ def _law_step(x: np.ndarray, xhat: np.ndarray, gain: np.ndarray, P: np.ndarray,
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
+def _row_map(M: np.ndarray, v: np.ndarray, i: int) -> float:
+    """Row ``i`` of ``M v`` summed as :func:`.utils.vectors.apply` sums it, in column order
+    (its elementwise path: up to 3 columns)."""
+    total = M[i, 0] * v[0]
+    for j in range(1, M.shape[1]):
+        total = total + M[i, j] * v[j]
+    return total
+
+
+@numba.njit(cache=True, nogil=True)
+def _held_step(x: np.ndarray, xhat: np.ndarray, u: np.ndarray, B: np.ndarray, Ad: np.ndarray,
+               Bd: np.ndarray, phi: np.ndarray, gamma: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`Simulation._step_held` without the disturbance, compiled (new arrays): the
+    estimate ``Ad xhat + Bd u``, the state ``Phi x + Gamma (B u)``, as
+    :func:`.utils.vectors.apply` sums them."""
+    x_next, xhat_next = np.empty_like(x), np.empty_like(xhat)
+    Bu = np.empty(x.shape[2])
+    for e in range(x.shape[0]):
+        for q in range(x.shape[1]):
+            for i in range(x.shape[2]):
+                Bu[i] = _row_map(B, u[e, q], i)
+            for i in range(x.shape[2]):
+                xhat_next[e, q, i] = _row_map(Ad, xhat[e, q], i) + _row_map(Bd, u[e, q], i)
+                x_next[e, q, i] = _row_map(phi, x[e, q], i) + _row_map(gamma, Bu, i)
+    return x_next, xhat_next
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def _distance3(a: np.ndarray, b: np.ndarray) -> float:
     """``||a - b||`` of two 3-vectors, summed as :func:`.utils.vectors.norm` sums it."""
     d0, d1, d2 = a[0] - b[0], a[1] - b[1], a[2] - b[2]
@@ -531,6 +560,12 @@ class Simulation:
     def _step_held(self, u: np.ndarray) -> None:
         """Followers holding inputs ``u`` over the sample (ZOH), integrated exactly."""
         fd = self.follower_discrete
+        if self.disturbance != "worst-case" and u.shape[-1] <= 3:  # compiled
+            self.x, self.xhat = _held_step(self.x, self.xhat, u, self.follower_model.B, fd.Ad,
+                                           fd.Bd, self._phi_T, self._gamma_T)
+            if self.disturbance == "uniform":
+                self._add_uniform(self.x)
+            return
         Bu = vectors.apply(self.follower_model.B, u)
         xhat_next = vectors.apply(fd.Ad, self.xhat) + vectors.apply(fd.Bd, u)
         if self.disturbance == "worst-case":

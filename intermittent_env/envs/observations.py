@@ -283,15 +283,46 @@ def _region_slots(scenario: Scenario) -> tuple[np.ndarray, ...]:
 
 
 def follower_observations(sim: Simulation) -> np.ndarray:
-    """Every follower's observation, ``(E, Q, FOLLOWER_OBS_SIZE)``."""
-    L, s = LENGTH_SCALE, sim.scenario
-    obs = np.empty((sim.n_envs, sim.Q, FOLLOWER_OBS_SIZE))
-    obs[..., FOBS_ESTIMATE] = sim.follower_est / L
-    obs[..., FOBS_TO_GOAL] = (sim.x_goal - sim.follower_est) / L
-    rel = sim.leader_pos[:, None, :] - sim.follower_pos  # relative sensing, no absolute fix
-    seen = np.einsum("...i,...i->...", rel, rel) <= s.R**2
-    obs[..., FOBS_LEADER] = rel * (seen[..., None] / L)
-    obs[..., FOBS_SEEN] = seen
-    obs[..., FOBS_IN_FEEDBACK] = sim.in_feedback
-    obs[..., FOBS_SINCE_SERVICE] = (sim.t[:, None] - sim.last_service) / sim.n_max
-    return np.minimum(np.maximum(obs, -OBS_BOUND), OBS_BOUND).astype(np.float32)
+    """Every follower's observation, ``(E, Q, FOLLOWER_OBS_SIZE)`` (compiled,
+    :func:`_follower_observations`)."""
+    out = np.empty((sim.n_envs, sim.Q, FOLLOWER_OBS_SIZE), dtype=np.float32)
+    _follower_observations(sim.x0, sim.x, sim.xhat, sim.x_goal, sim.t, sim.last_service,
+                           sim.n_max, sim.in_feedback, sim.scenario.R**2, out)
+    return out
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _clipped32(v: float) -> np.float32:
+    """numpy's ``minimum(maximum(v, -OBS_BOUND), OBS_BOUND)``, then as ``float32``."""
+    v = v if (v > -OBS_BOUND or v != v) else -OBS_BOUND
+    return np.float32(v if (v < OBS_BOUND or v != v) else OBS_BOUND)
+
+
+@numba.njit(cache=True, nogil=True)
+def _follower_observations(x0: np.ndarray, x: np.ndarray, xhat: np.ndarray,
+                           x_goal: np.ndarray, t: np.ndarray, last_service: np.ndarray,
+                           n_max: np.ndarray, in_feedback: np.ndarray, R2: float,
+                           out: np.ndarray) -> None:
+    """The follower observations into ``out``, the operations of the numpy expressions they
+    replaced in their order: the estimate and the way to the goal over ``LENGTH_SCALE``;
+    the leader relative to the robot (relative sensing, no absolute fix) where it is seen,
+    ``|rel|^2 <= R^2`` summed as numpy's einsum sums 3 terms here (``(r2^2 + r0^2) +
+    r1^2``); seen; in the feedback region; samples since the last service over ``n_i``;
+    each clipped to ``OBS_BOUND``."""
+    L = LENGTH_SCALE
+    for e in range(x.shape[0]):
+        for q in range(x.shape[1]):
+            r0, r1, r2 = x0[e, 0] - x[e, q, 0], x0[e, 1] - x[e, q, 1], x0[e, 2] - x[e, q, 2]
+            seen = (r2 * r2 + r0 * r0) + r1 * r1 <= R2
+            scale = (1.0 if seen else 0.0) / L
+            row = out[e, q]
+            for j in range(3):
+                row[FOBS_ESTIMATE.start + j] = _clipped32(xhat[e, q, j] / L)
+                row[FOBS_TO_GOAL.start + j] = _clipped32((x_goal[j] - xhat[e, q, j]) / L)
+            row[FOBS_LEADER.start] = _clipped32(r0 * scale)
+            row[FOBS_LEADER.start + 1] = _clipped32(r1 * scale)
+            row[FOBS_LEADER.start + 2] = _clipped32(r2 * scale)
+            row[FOBS_SEEN] = 1.0 if seen else 0.0
+            row[FOBS_IN_FEEDBACK] = 1.0 if in_feedback[e, q] else 0.0
+            row[FOBS_SINCE_SERVICE] = _clipped32(float(t[e] - last_service[e, q])
+                                                 / float(n_max[e, q]))
