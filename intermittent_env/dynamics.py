@@ -242,19 +242,58 @@ def _axis_state(x0: np.ndarray, a: np.ndarray, b: np.ndarray, axis: int
     return (x0[axis] - a[axis], x0[3 + axis], tilt, b[axis] - a[axis])
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def clip(v: float, bound: float) -> float:
+    """numpy's ``minimum(maximum(v, -bound), bound)`` (and ``np.clip``'s) of one value (a
+    NaN stays NaN)."""
+    v = v if (v > -bound or v != v) else -bound
+    return v if (v < bound or v != v) else bound
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _stop_input(x0: np.ndarray, stop_gain: np.ndarray, dt: float, bound: np.ndarray,
+                out: np.ndarray) -> None:
+    """:meth:`Interceptor.stop` of one leader state ``x0`` (8,) into ``out`` (4,), its
+    operations in order: per axis the rate ``-(g . (0, v, tilt))`` summed as numpy's einsum
+    sums 3 terms here (two lanes: the third term onto the first, then the second), the
+    altitude held, the yaw to 0, clipped."""
+    for axis in range(2):
+        tilt = x0[6] if axis == 0 else -x0[5]
+        t0, t1, t2 = stop_gain[0] * 0.0, stop_gain[1] * x0[3 + axis], stop_gain[2] * tilt
+        rate = -(0.0 + ((t2 + (t0 + 0.0)) + (0.0 + (t1 + 0.0))))
+        out[2 - axis] = rate if axis == 0 else -rate
+    out[0] = (x0[2] - x0[2]) / dt
+    out[3] = -x0[7] / dt
+    for j in range(4):
+        out[j] = clip(out[j], bound[j])
+
+
 @numba.njit(cache=True, nogil=True)
-def _first_plans(x0: np.ndarray, first: np.ndarray, then: np.ndarray, lo: np.ndarray,
-                 hi: np.ndarray, keep_in: bool, rate_maps: np.ndarray,
+def _first_plans(x0: np.ndarray, first: np.ndarray, then: np.ndarray, keep_lo: np.ndarray,
+                 keep_hi: np.ndarray, keep_in: bool, rate_maps: np.ndarray,
                  position_maps: np.ndarray, speed_maps: np.ndarray, legs: np.ndarray,
-                 rate_bound: np.ndarray, max_speed: float, dt: float, inputs: np.ndarray,
-                 chosen: np.ndarray) -> None:
+                 rate_bound: np.ndarray, max_speed: float, dt: float, stop_gain: np.ndarray,
+                 input_bound: np.ndarray, inputs: np.ndarray, chosen: np.ndarray,
+                 found: np.ndarray) -> None:
     """:meth:`Interceptor.plan`'s search, env by env: the first leg pair ``legs[l] = (h1,
     h2)`` whose rates (``rate_maps[l] @ z`` per axis) are within ``rate_bound``, whose speed at
-    ``b`` is at most ``max_speed`` and (``keep_in``) whose positions and ``a``'s altitude lie
-    in ``[lo, hi]``. Writes its inputs into the zeroed ``inputs`` ``(E, N, 4)`` (the pitch and
-    roll rates, the climb to ``a`` in the first sample and to ``b`` in sample ``h1``, the yaw
-    to 0) and ``(h1, h2)`` into ``chosen`` (both left as given where no pair passes)."""
+    ``b`` is at most ``max_speed`` and (``keep_in``, for a leader inside ``[keep_lo,
+    keep_hi]``, one row or one per env) whose positions and ``a``'s altitude lie in it.
+    Writes its inputs into the zeroed ``inputs`` ``(E, N, 4)`` (the pitch and roll rates,
+    the climb to ``a`` in the first sample and to ``b`` in sample ``h1``, the yaw to 0),
+    ``(h1, h2)`` into ``chosen`` and ``found``; where no pair passes, one sample of the
+    deadbeat stop (:func:`_stop_input`) and ``(1, 0)``."""
+    lo, hi = np.empty(3), np.empty(3)
     for e in range(x0.shape[0]):
+        found[e] = False
+        if keep_in:  # a leader already outside D is not held to it
+            row = e if keep_lo.shape[0] > 1 else 0
+            inside = True
+            for axis in range(3):
+                inside = inside and keep_lo[row, axis] <= x0[e, axis] <= keep_hi[row, axis]
+            for axis in range(3):
+                lo[axis] = keep_lo[row, axis] if inside else -np.inf
+                hi[axis] = keep_hi[row, axis] if inside else np.inf
         for l in range(legs.shape[0]):
             h1, h2 = legs[l, 0], legs[l, 1]
             n = h1 + h2 + 3
@@ -272,11 +311,11 @@ def _first_plans(x0: np.ndarray, first: np.ndarray, then: np.ndarray, lo: np.nda
                                         _dot4(speed_maps[l], z[1])) <= max_speed:
                 continue
             if keep_in:
-                ok = lo[e, 2] <= a[2] <= hi[e, 2]
+                ok = lo[2] <= a[2] <= hi[2]
                 for axis in range(2):
                     for j in range(n):
                         p = _dot4(position_maps[l, j], z[axis]) + a[axis]
-                        ok = ok and lo[e, axis] <= p <= hi[e, axis]
+                        ok = ok and lo[axis] <= p <= hi[axis]
                 if not ok:
                     continue
             for axis in range(2):  # pitch rate (input 2) on axis 1, roll rate (1) negated
@@ -287,7 +326,14 @@ def _first_plans(x0: np.ndarray, first: np.ndarray, then: np.ndarray, lo: np.nda
             inputs[e, 0, 3] = -x0[e, 7] / dt  # yaw to 0
             inputs[e, h1, 0] = (b[2] - a[2]) / dt  # the altitude of b
             chosen[e, 0], chosen[e, 1] = h1, h2
+            found[e] = True
             break
+        if not found[e]:  # no plan: one sample of a deadbeat stop
+            _stop_input(x0[e], stop_gain, dt, input_bound, inputs[e, 0])
+            chosen[e, 0], chosen[e, 1] = 1, 0
+
+
+_NO_BOX = np.zeros((1, 3))
 
 
 class Interceptor:
@@ -394,20 +440,13 @@ class Interceptor:
         """
         E, H = x0.shape[0], self.horizon
         N = 2 * H + self.STOP_SAMPLES
-        lo = hi = np.zeros((E, 3))
-        if keep_in is not None:  # a leader already outside D is not held to it
-            inside = ((x0[:, :3] >= keep_in[0]) & (x0[:, :3] <= keep_in[1])).all(axis=1)
-            lo = np.where(inside[:, None], keep_in[0], -np.inf)
-            hi = np.where(inside[:, None], keep_in[1], np.inf)
+        keep_lo, keep_hi = ((_NO_BOX, _NO_BOX) if keep_in is None else
+                            (np.atleast_2d(keep_in[0]), np.atleast_2d(keep_in[1])))
         # the plans' inputs (zero past a plan's end) and (h1, h2); (1, 0) where none is found
-        inputs, chosen = np.zeros((E, N, 4)), np.zeros((E, 2), dtype=np.int64)
-        _first_plans(np.ascontiguousarray(x0, dtype=float), first, then, lo, hi,
-                     keep_in is not None, self._rate_maps, self._position_maps,
-                     self._speed_maps, self._legs, self._rate_bound[:, 0], self.max_speed,
-                     self.dt, inputs, chosen)
-        found = chosen[:, 0] > 0
-        first_leg, second_leg = np.where(found, chosen[:, 0], 1), chosen[:, 1]
-        if not found.all():  # no plan: one sample of a deadbeat stop
-            lost = ~found
-            inputs[lost, 0] = self.stop(x0[lost])
-        return inputs, first_leg, second_leg, found
+        inputs, chosen = np.zeros((E, N, 4)), np.empty((E, 2), dtype=np.int64)
+        found = np.empty(E, dtype=bool)
+        _first_plans(x0, first, then, keep_lo, keep_hi, keep_in is not None,
+                     self._rate_maps, self._position_maps, self._speed_maps, self._legs,
+                     self._rate_bound[:, 0], self.max_speed, self.dt, self.stop_gain,
+                     self.input_bound, inputs, chosen, found)
+        return inputs, chosen[:, 0], chosen[:, 1], found

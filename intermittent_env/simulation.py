@@ -36,7 +36,7 @@ import numpy as np
 
 from .disturbance import DisturbanceStream
 from .dwell import min_dwell_samples_batch
-from .dynamics import LinearSystem, _dot4, follower_law, quadrotor_hover, zoh
+from .dynamics import LinearSystem, _dot4, clip, follower_law, quadrotor_hover, zoh
 from .scenarios import Scenario
 from .utils import vectors
 
@@ -203,13 +203,6 @@ def _dot8(m: np.ndarray, x: np.ndarray) -> float:
     return 0.0 + (even + odd)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _clip(v: float, bound: float) -> float:
-    """numpy's ``minimum(maximum(v, -bound), bound)`` of one value (a NaN stays NaN)."""
-    v = v if (v > -bound or v != v) else -bound
-    return v if (v < bound or v != v) else bound
-
-
 @numba.njit(cache=True, nogil=True)
 def _leader_step(x0: np.ndarray, Ad: np.ndarray, Bd: np.ndarray, u: np.ndarray,
                  bound: np.ndarray) -> np.ndarray:
@@ -217,8 +210,8 @@ def _leader_step(x0: np.ndarray, Ad: np.ndarray, Bd: np.ndarray, u: np.ndarray,
     a new array), the clip as numpy's ``minimum(maximum(u, -bound), bound)``."""
     out = np.empty_like(x0)
     for e in range(x0.shape[0]):
-        z = (_clip(u[e, 0], bound[0]), _clip(u[e, 1], bound[1]), _clip(u[e, 2], bound[2]),
-             _clip(u[e, 3], bound[3]))
+        z = (clip(u[e, 0], bound[0]), clip(u[e, 1], bound[1]), clip(u[e, 2], bound[2]),
+             clip(u[e, 3], bound[3]))
         for i in range(8):
             out[e, i] = _dot8(Ad[i], x0[e]) + _dot4(Bd[i], z)
     return out

@@ -571,3 +571,31 @@ def test_leader_step_sums_in_its_documented_order():
             b = [Bd[i, j] * z[e, j] for j in range(4)]
             assert got[e, i] == (0.0 + (even + odd)) + (0.0 + ((b[0] + b[2]) + (b[1] + b[3])))
     np.testing.assert_allclose(got, x0 @ Ad.T + z @ Bd.T, rtol=1e-12, atol=1e-12)
+
+
+def test_plan_without_a_pair_is_one_sample_of_the_deadbeat_stop():
+    """Targets out of reach: no leg pair passes, and the compiled search's fallback is
+    :meth:`Interceptor.stop`'s input bit for bit (its 3-term einsum and clip), ``(1, 0)``,
+    nothing after; reachable targets in the same batch still get their plans."""
+    s = paper_scenario(1)
+    pilot = _interceptor(s)
+    rng = np.random.default_rng(8)
+    E, H = 40, pilot.horizon
+    x0 = np.zeros((E, 8))
+    x0[:, :3] = rng.uniform(-20, 20, (E, 3)) + [0, 0, 25]
+    x0[:, 3:] = rng.normal(0, 3, (E, 5))
+    far = x0[:, :3] + rng.choice([-1, 1], (E, 3)) * [5000.0, 5000.0, 0.0]
+    near = x0[:, :3] + [1.0, 0.5, 0.0]
+    reach = np.arange(E) % 4 == 0
+    a = np.where(reach[:, None], near, far)
+    inputs, h1, h2, found = pilot.plan(x0, _still_rows(a, H), _still_rows(a, 2 * H))
+    assert found.tolist() == reach.tolist()
+    lost = ~found
+    assert inputs[lost, 0].tobytes() == pilot.stop(x0[lost]).tobytes()
+    assert not inputs[lost, 1:].any()
+    assert (h1[lost] == 1).all() and (h2[lost] == 0).all() and (h1[found] > 0).all()
+
+
+def _still_rows(points, n):
+    """Each env's point, still over ``n`` samples, ``(n, E, 3)``."""
+    return np.repeat(points[None], n, axis=0)

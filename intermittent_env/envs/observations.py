@@ -34,6 +34,7 @@ import numba
 import numpy as np
 from gymnasium import spaces
 
+from ..dynamics import clip
 from ..scenarios import MAX_FOLLOWERS, Scenario
 from ..simulation import Simulation
 from ..state_layout import (
@@ -294,8 +295,7 @@ def follower_observations(sim: Simulation) -> np.ndarray:
 @numba.njit(cache=True, nogil=True, inline="always")
 def _clipped32(v: float) -> np.float32:
     """numpy's ``minimum(maximum(v, -OBS_BOUND), OBS_BOUND)``, then as ``float32``."""
-    v = v if (v > -OBS_BOUND or v != v) else -OBS_BOUND
-    return np.float32(v if (v < OBS_BOUND or v != v) else OBS_BOUND)
+    return np.float32(clip(v, OBS_BOUND))
 
 
 @numba.njit(cache=True, nogil=True)
