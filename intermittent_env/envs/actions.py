@@ -221,7 +221,7 @@ class LeaderActions:
         samples on, into ``out`` (compiled: only each chosen follower's estimate is
         forecast; the followers' forecasts are independent)."""
         stations = self.stations if self.stations.ndim == 3 else self.stations[None]
-        n_stations = np.broadcast_to(self.n_stations, (sim.n_envs,))
+        n_stations = np.atleast_1d(self.n_stations)
         _target_points(sim.xhat, sim._gain_T, sim._P, sim.x_goal, rows, choice,
                        sim.n_followers, stations, n_stations, sim.x0,
                        self.scenario.service_altitude, out)
@@ -235,16 +235,17 @@ def _target_points(xhat: np.ndarray, gain: np.ndarray, P: np.ndarray, x_goal: np
     """For env ``rows[k]`` choosing ``choice[k]``: where the target point is ``1..len(out)``
     samples on, into ``out[:, k]`` (m): the follower's estimate as law (6) moves it
     (:func:`..simulation.pull3`, before any reset) at ``altitude``, a station's centre
-    (``stations`` one row for every env, or one per env), or the leader's position."""
+    (``stations`` and ``n_stations`` one row for every env, or one per env), or the
+    leader's position."""
     for k in range(rows.shape[0]):
         e, c = rows[k], choice[k]
+        table = e if stations.shape[0] > 1 else 0
         if c < n_followers[e]:
             y0, y1, y2, g = xhat[e, c, 0], xhat[e, c, 1], xhat[e, c, 2], gain[e, c]
             for h in range(out.shape[0]):
                 y0, y1, y2 = pull3(y0, y1, y2, g, P, x_goal)
                 out[h, k, 0], out[h, k, 1], out[h, k, 2] = y0, y1, altitude
-        elif MAX_FOLLOWERS <= c < MAX_FOLLOWERS + n_stations[e]:
-            table = e if stations.shape[0] > 1 else 0
+        elif MAX_FOLLOWERS <= c < MAX_FOLLOWERS + n_stations[table]:
             for h in range(out.shape[0]):
                 out[h, k, :] = stations[table, c - MAX_FOLLOWERS]
         else:
