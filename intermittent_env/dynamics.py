@@ -269,12 +269,12 @@ def _stop_input(x0: np.ndarray, stop_gain: np.ndarray, dt: float, bound: np.ndar
 
 
 @numba.njit(cache=True, nogil=True)
-def _first_plans(x0: np.ndarray, first: np.ndarray, then: np.ndarray, keep_lo: np.ndarray,
-                 keep_hi: np.ndarray, keep_in: bool, rate_maps: np.ndarray,
-                 position_maps: np.ndarray, speed_maps: np.ndarray, legs: np.ndarray,
-                 rate_bound: np.ndarray, max_speed: float, dt: float, stop_gain: np.ndarray,
-                 input_bound: np.ndarray, inputs: np.ndarray, chosen: np.ndarray,
-                 found: np.ndarray) -> None:
+def first_plans(x0: np.ndarray, first: np.ndarray, then: np.ndarray, keep_lo: np.ndarray,
+                keep_hi: np.ndarray, keep_in: bool, rate_maps: np.ndarray,
+                position_maps: np.ndarray, speed_maps: np.ndarray, legs: np.ndarray,
+                rate_bound: np.ndarray, max_speed: float, dt: float, stop_gain: np.ndarray,
+                input_bound: np.ndarray, inputs: np.ndarray, chosen: np.ndarray,
+                found: np.ndarray) -> None:
     """:meth:`Interceptor.plan`'s search, env by env: the first leg pair ``legs[l] = (h1,
     h2)`` whose rates (``rate_maps[l] @ z`` per axis) are within ``rate_bound``, whose speed at
     ``b`` is at most ``max_speed`` and (``keep_in``, for a leader inside ``[keep_lo,
@@ -445,7 +445,7 @@ class Interceptor:
         # the plans' inputs (zero past a plan's end) and (h1, h2); (1, 0) where none is found
         inputs, chosen = np.zeros((E, N, 4)), np.empty((E, 2), dtype=np.int64)
         found = np.empty(E, dtype=bool)
-        _first_plans(x0, first, then, keep_lo, keep_hi, keep_in is not None,
+        first_plans(x0, first, then, keep_lo, keep_hi, keep_in is not None,
                      self._rate_maps, self._position_maps, self._speed_maps, self._legs,
                      self._rate_bound[:, 0], self.max_speed, self.dt, self.stop_gain,
                      self.input_bound, inputs, chosen, found)

@@ -35,7 +35,7 @@ import numba
 import numpy as np
 from gymnasium import spaces
 
-from ..dynamics import Autopilot, Interceptor
+from ..dynamics import Autopilot, Interceptor, first_plans
 from ..scenarios import MAX_FOLLOWERS, Scenario
 from ..simulation import Simulation, pull3
 from .observations import N_TARGETS
@@ -187,22 +187,22 @@ class LeaderActions:
         return self._target_inputs(sim, np.asarray(actions, dtype=np.int64).reshape(sim.n_envs, 2))
 
     def _target_inputs(self, sim: Simulation, choice: np.ndarray) -> np.ndarray:
+        """The current sample's inputs of the envs' target plans: a plan in flight runs on,
+        the others plan for their choice (:meth:`Interceptor.plan`'s search, compiled with
+        the target points in one call: :func:`_fly_targets`)."""
         if self._choice.shape[0] != sim.n_envs:
             self.reset(sim.n_envs)
-        new = np.flatnonzero(self._step >= self._length)  # a plan in flight runs on
-        if len(new):  # plan only where a choice is made
-            H = self.interceptor.horizon
-            first, then = np.empty((H, len(new), 3)), np.empty((2 * H, len(new), 3))
-            for points, chosen in ((first, choice[new, 0]), (then, choice[new, 1])):
-                self._forecast_points(sim, new, chosen, points)
-            keep_in = self.keep_in
-            if keep_in is not None and keep_in[0].ndim == 2:  # per env
-                keep_in = (keep_in[0][new], keep_in[1][new])
-            plan, length, _, _ = self.interceptor.plan(sim.x0[new], first, then, keep_in)
-            self._plan[new], self._choice[new], self._step[new] = plan, choice[new, 0], 0
-            self._length[new] = length  # an infeasible plan is 1 sample of a stop
-        u = self._plan[np.arange(sim.n_envs), self._step]
-        self._step += 1
+        it = self.interceptor
+        keep_lo, keep_hi = ((_NO_BOX, _NO_BOX) if self.keep_in is None else
+                            (np.atleast_2d(self.keep_in[0]), np.atleast_2d(self.keep_in[1])))
+        stations = self.stations if self.stations.ndim == 3 else self.stations[None]
+        u = np.empty((sim.n_envs, 4))
+        _fly_targets(choice, self._plan, self._step, self._length, self._choice, sim.xhat,
+                     sim._gain_T, sim._P, sim.x_goal, sim.n_followers, stations,
+                     np.atleast_1d(self.n_stations), sim.x0, self.scenario.service_altitude,
+                     keep_lo, keep_hi, self.keep_in is not None, it._rate_maps,
+                     it._position_maps, it._speed_maps, it._legs, it._rate_bound[:, 0],
+                     it.max_speed, it.dt, it.stop_gain, it.input_bound, it.horizon, u)
         return u
 
     def target_points(self, sim: Simulation, choice: np.ndarray, horizon: int = 1) -> np.ndarray:
@@ -251,6 +251,51 @@ def _target_points(xhat: np.ndarray, gain: np.ndarray, P: np.ndarray, x_goal: np
         else:
             for h in range(out.shape[0]):
                 out[h, k, :] = x0[e, :3]
+
+
+_NO_BOX = np.zeros((1, 3))
+
+
+@numba.njit(cache=True, nogil=True)
+def _fly_targets(choice: np.ndarray, plan: np.ndarray, step: np.ndarray, length: np.ndarray,
+                 target: np.ndarray, xhat: np.ndarray, gain: np.ndarray, P: np.ndarray,
+                 x_goal: np.ndarray, n_followers: np.ndarray, stations: np.ndarray,
+                 n_stations: np.ndarray, x0: np.ndarray, altitude: float,
+                 keep_lo: np.ndarray, keep_hi: np.ndarray, keep_in: bool,
+                 rate_maps: np.ndarray, position_maps: np.ndarray, speed_maps: np.ndarray,
+                 legs: np.ndarray, rate_bound: np.ndarray, max_speed: float, dt: float,
+                 stop_gain: np.ndarray, input_bound: np.ndarray, horizon: int,
+                 u: np.ndarray) -> None:
+    """Every env whose plan has flown (``step >= length``) plans for its choice ``(a,
+    b)``: the target points (:func:`_target_points`, ``horizon`` and ``2 horizon`` samples
+    on) and the search (:func:`..dynamics.first_plans`; the region to keep to one row, or
+    one per env), its inputs into ``plan[e]``, ``length[e] = h1`` (1 for a stop),
+    ``target[e] = a``, ``step[e] = 0``. Then every env's input of the sample into ``u``,
+    and ``step += 1``."""
+    new = np.flatnonzero(step >= length)
+    n = new.shape[0]
+    if n:
+        a, b = choice[new, 0], choice[new, 1]
+        first, then = np.empty((horizon, n, 3)), np.empty((2 * horizon, n, 3))
+        _target_points(xhat, gain, P, x_goal, new, a, n_followers, stations, n_stations, x0,
+                       altitude, first)
+        _target_points(xhat, gain, P, x_goal, new, b, n_followers, stations, n_stations, x0,
+                       altitude, then)
+        per_env = keep_lo.shape[0] > 1
+        lo = keep_lo[new] if per_env else keep_lo
+        hi = keep_hi[new] if per_env else keep_hi
+        inputs = np.zeros((n, plan.shape[1], 4))
+        chosen, found = np.empty((n, 2), dtype=np.int64), np.empty(n, dtype=np.bool_)
+        first_plans(x0[new], first, then, lo, hi, keep_in, rate_maps, position_maps,
+                    speed_maps, legs, rate_bound, max_speed, dt, stop_gain, input_bound,
+                    inputs, chosen, found)
+        for k in range(n):
+            e = new[k]
+            plan[e] = inputs[k]
+            length[e], target[e], step[e] = chosen[k, 0], a[k], 0
+    for e in range(step.shape[0]):
+        u[e] = plan[e, step[e]]
+        step[e] += 1
 
 
 def _targets(scenario: Scenario, padded: bool = False
