@@ -161,7 +161,7 @@ class LeaderActions:
                 raise ValueError(f"a target action is two integers (a, b) in [0, {N_TARGETS})"
                                  f"{what}, got {got!r}")
             value = a.astype(np.int64)
-            if not np.all((value >= 0) & (value < N_TARGETS)):
+            if not ((value >= 0) & (value < N_TARGETS)).all():
                 bad = value[0] if single else value
                 raise ValueError(f"target action {bad.tolist()} is outside [0, {N_TARGETS})")
             return value
@@ -172,7 +172,7 @@ class LeaderActions:
             got = a.shape[1:] if single else a.shape
             want = shape if single else (n_envs, *shape)
             raise ValueError(f"leader action must have shape {want}, got {got}")
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             bad = a[0] if single else a
             raise ValueError(f"leader action must be finite, got {bad.tolist()}")
         return np.minimum(np.maximum(a, -1.0), 1.0)

@@ -224,7 +224,7 @@ class Mission:
         env ``envs[r]``'s regions for row ``r`` (``None``: row ``r`` is env ``r``, all of
         them), ``(n, ..., n_atoms)``."""
         if y0.ndim == 2 and self._atom_table is not None:  # one position per env: compiled
-            if not np.all(np.isfinite(y0)):  # as the atom table checks
+            if not np.isfinite(y0).all():  # as the atom table checks
                 raise ValueError("sample values of 'y0' must be finite")
             lo, hi, rows = self._boxes_of(self._atom_table, envs, len(y0))
             out = np.empty((len(y0), lo.shape[1]))
@@ -294,7 +294,7 @@ class Mission:
         violations = self.windows.update(y0, envs, margins)
         self.monitor.update(None, envs, margins)
         change = np.zeros(len(y0))
-        if np.any(rest):
+        if rest.any() if isinstance(rest, np.ndarray) else rest:
             penalty = np.minimum(self.monitor.weak_robustness[idx], 0.0)
             change = np.where(rest, penalty - self._spec_penalty[idx], 0.0)
             self._spec_penalty[idx] = np.where(rest, penalty, self._spec_penalty[idx])
@@ -406,10 +406,6 @@ def _copy(infos: dict) -> dict:
 
 def _row(infos: dict, e: int) -> dict:
     """Environment ``e``'s entries of batched infos."""
-    out = {}
-    for key, value in infos.items():
-        if isinstance(value, dict):
-            out[key] = _row(value, e)
-        else:
-            out[key] = value.item(e) if value.ndim == 1 else value[e].copy()
-    return out
+    return {key: _row(value, e) if isinstance(value, dict)
+            else value.item(e) if value.ndim == 1 else value[e].copy()
+            for key, value in infos.items()}
