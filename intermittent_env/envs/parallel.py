@@ -130,13 +130,7 @@ class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
             raise ValueError(f"actions needed for {self.agents}; missing {missing}, "
                              f"unknown {unknown}")
         leader = self.mission.actions.validate(actions["leader"])
-        rows = []
-        for a in self.possible_agents[1:]:
-            value = real_array(actions[a], f"{a}'s action")
-            if value.shape != (3,) or not np.all(np.isfinite(value)):
-                raise ValueError(f"{a}'s action must be 3 finite numbers, got {value.tolist()}")
-            rows.append(value)
-        u = np.array(rows)
+        u = self._follower_actions(actions)
         u = np.minimum(np.maximum(u, -1.0), 1.0)[None] * self.scenario.follower_input_bound
         result = self.mission.step(leader[None], u)
         self._record()
@@ -152,6 +146,17 @@ class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
+
+    def _follower_actions(self, actions: Mapping[str, Any]) -> np.ndarray:
+        """The followers' actions ``(Q, 3)`` as floats, or a ``ValueError`` naming the first
+        follower whose action is not 3 finite real numbers."""
+        rows = []
+        for a in self.possible_agents[1:]:
+            value = real_array(actions[a], f"{a}'s action")
+            if value.shape != (3,) or not np.isfinite(value).all():
+                raise ValueError(f"{a}'s action must be 3 finite numbers, got {value.tolist()}")
+            rows.append(value)
+        return np.array(rows)
 
     def _observations(self) -> dict[str, np.ndarray]:
         return dict(zip(self.possible_agents, [self.mission.leader_observation()[0],
