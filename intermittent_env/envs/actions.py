@@ -83,6 +83,7 @@ class LeaderActions:
                                        scenario.max_speed)
         self.keep_in, self.stations = _targets(scenario)
         self.n_stations: int | np.ndarray = len(self.stations)
+        self._views()
         self._choice = np.empty(0, dtype=np.int64)
         self.reset(1)
         if action_type == "input":
@@ -113,11 +114,20 @@ class LeaderActions:
             self.keep_in = (np.tile(keep_in[0], (n_envs, 1)), np.tile(keep_in[1], (n_envs, 1)))
             self.stations = np.repeat(stations[None], n_envs, axis=0)
             self.n_stations = np.full(n_envs, self.n_stations, dtype=np.int64)
+            self._views()
         for r, scenario in zip(rows.tolist(), scenarios, strict=True):
             keep_in, stations = _targets(scenario, padded=True)
             self.keep_in[0][r], self.keep_in[1][r] = keep_in
             self.stations[r] = stations
             self.n_stations[r] = len(scenario.stations)
+
+    def _views(self) -> None:
+        """The region to keep to, the stations and their counts as the compiled target
+        loop takes them: one row for every env, or one per env (views, updated in place)."""
+        self._keep_rows = ((_NO_BOX, _NO_BOX) if self.keep_in is None else
+                           (np.atleast_2d(self.keep_in[0]), np.atleast_2d(self.keep_in[1])))
+        self._station_rows = self.stations if self.stations.ndim == 3 else self.stations[None]
+        self._station_counts = np.atleast_1d(self.n_stations)
 
     def samples_to_arrival(self) -> np.ndarray:
         """Samples until the current target plan arrives, ``(E,)`` (0: no plan)."""
@@ -193,13 +203,11 @@ class LeaderActions:
         if self._choice.shape[0] != sim.n_envs:
             self.reset(sim.n_envs)
         it = self.interceptor
-        keep_lo, keep_hi = ((_NO_BOX, _NO_BOX) if self.keep_in is None else
-                            (np.atleast_2d(self.keep_in[0]), np.atleast_2d(self.keep_in[1])))
-        stations = self.stations if self.stations.ndim == 3 else self.stations[None]
+        keep_lo, keep_hi = self._keep_rows
         u = np.empty((sim.n_envs, 4))
         _fly_targets(choice, self._plan, self._step, self._length, self._choice, sim.xhat,
-                     sim._gain_T, sim._P, sim.x_goal, sim.n_followers, stations,
-                     np.atleast_1d(self.n_stations), sim.x0, self.scenario.service_altitude,
+                     sim._gain_T, sim._P, sim.x_goal, sim.n_followers, self._station_rows,
+                     self._station_counts, sim.x0, self.scenario.service_altitude,
                      keep_lo, keep_hi, self.keep_in is not None, it._rate_maps,
                      it._position_maps, it._speed_maps, it._legs, it._rate_bound[:, 0],
                      it.max_speed, it.dt, it.stop_gain, it.input_bound, it.horizon, u)
@@ -220,10 +228,8 @@ class LeaderActions:
         """:meth:`target_points` of envs ``rows`` choosing ``choice``, ``1..len(out)``
         samples on, into ``out`` (compiled: only each chosen follower's estimate is
         forecast; the followers' forecasts are independent)."""
-        stations = self.stations if self.stations.ndim == 3 else self.stations[None]
-        n_stations = np.atleast_1d(self.n_stations)
         _target_points(sim.xhat, sim._gain_T, sim._P, sim.x_goal, rows, choice,
-                       sim.n_followers, stations, n_stations, sim.x0,
+                       sim.n_followers, self._station_rows, self._station_counts, sim.x0,
                        self.scenario.service_altitude, out)
 
 
