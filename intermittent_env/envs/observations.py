@@ -196,6 +196,9 @@ def _leader_observations(x0, xhat, t, last_service, n_max, lockout_left, in_feed
             out[e, j] = v if v != v else min(max(v, -_BOUND32), _BOUND32)
 
 
+_NO_SLOTS = np.zeros((0, 0), dtype=bool)
+
+
 class LeaderObserver:
     """Builds the leader's observation for a batch, ``(E, LEADER_OBS_SIZE)``.
 
@@ -208,6 +211,9 @@ class LeaderObserver:
         self.lo, self.hi, self.centers, self.is_station, self.present = (
             a[:k] for a in _region_slots(scenario))
         self._varied = False
+        # the compiled observation's tables: one row of region tables for every env
+        self._tables = (self.lo[None], self.hi[None], self.centers[None],
+                        self.is_station[None], self.present[None])
 
     def configure(self, n_envs: int, rows: np.ndarray, scenarios: list[Scenario]) -> None:
         """Env ``rows[j]`` of a batch of ``n_envs`` observes ``scenarios[j]``'s regions."""
@@ -236,11 +242,10 @@ class LeaderObserver:
                  samples_to_arrival: np.ndarray | None = None,
                  plan_target: np.ndarray | None = None) -> np.ndarray:
         E = sim.n_envs
-        tables = (self.lo, self.hi, self.centers, self.is_station, self.present)
-        if not self._varied:  # one row of region tables for every env
-            tables = tuple(a[None] for a in tables)
-            empty_followers = empty_regions = np.zeros((0, 0), dtype=bool)
+        if not self._varied:
+            tables, empty_followers, empty_regions = self._tables, _NO_SLOTS, _NO_SLOTS
         else:
+            tables = (self.lo, self.hi, self.centers, self.is_station, self.present)
             empty_followers, empty_regions = self._empty_followers, self._empty_regions
         if samples_to_arrival is None or plan_target is None:
             samples_to_arrival = plan_target = np.zeros(0, dtype=np.int64)
