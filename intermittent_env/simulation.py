@@ -28,8 +28,7 @@ import dataclasses
 import math
 import operator
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numba
 import numpy as np
@@ -261,9 +260,9 @@ def _add_disturbance(x: np.ndarray, table: np.ndarray, rows: np.ndarray, H: np.n
             x[e, q, 2] += s2 * g
 
 
-@dataclass(frozen=True)
-class SampleEvents:
-    """What happened at one sample, per environment and follower (arrays ``(E, Q)``)."""
+class SampleEvents(NamedTuple):
+    """What happened at one sample, per environment and follower (arrays ``(E, Q)``; an
+    immutable record, a named tuple: made at every sample, so it must be cheap)."""
 
     serviced: np.ndarray  # the leader serviced the follower (estimate reset)
     missed: np.ndarray  # within eta of the estimate but farther than R from the robot

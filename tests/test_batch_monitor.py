@@ -14,6 +14,7 @@ from .mtl_random import REGIONS, random_formula, random_trace
 
 
 def _assert_same(batch, monitors):
+    assert batch.t.tolist() == [m.t for m in monitors]
     assert batch.strong.tolist() == [m.strong for m in monitors]
     assert batch.weak.tolist() == [m.weak for m in monitors]
     assert batch.strong_robustness.tolist() == [m.strong_robustness for m in monitors]

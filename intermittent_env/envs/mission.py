@@ -7,7 +7,7 @@ same trajectories, rewards and infos for the same seed and actions.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -32,8 +32,9 @@ __all__ = ["Mission", "StepResult", "DIVERGENCE_BOUND"]
 DIVERGENCE_BOUND = 1e100
 
 
-@dataclass(frozen=True)
-class StepResult:
+class StepResult(NamedTuple):
+    """What :meth:`Mission.step` returns (a named tuple: made at every step)."""
+
     leader_reward: np.ndarray  # (E,)
     follower_rewards: np.ndarray  # (E, Q)
     terms: dict[str, np.ndarray]  # weighted leader terms, each (E,)
@@ -200,10 +201,9 @@ class Mission:
             self.last_success = vectors.fold(np.logical_and, events.in_feedback)
         else:
             self.shield_replaced[idx] = False
-            self.last_events = SampleEvents(**{
-                f.name: _replace_rows(getattr(self.last_events, f.name), envs,
-                                      getattr(events, f.name))
-                for f in fields(SampleEvents)})
+            self.last_events = SampleEvents(*(
+                _replace_rows(old, envs, new)
+                for old, new in zip(self.last_events, events, strict=True)))
             self.last_success = _replace_rows(self.last_success, envs, vectors.fold(
                 np.logical_and, events.in_feedback))
         if self.shield is not None:

@@ -176,14 +176,14 @@ class BatchMonitor:
         # every trace: slices (views), not a gather of all rows
         rows = slice(None) if envs is None else np.asarray(envs, dtype=np.int64)
         values = self.atoms(sample) if margins is None else margins
-        if self._tables is not None:
+        if self._tables is not None:  # t counted by the compiled step
             self._step_compiled(np.arange(self.n) if envs is None else rows,
                                 np.ascontiguousarray(values, dtype=float))
-        else:
-            strict = self.atoms.strict
-            truth = np.where(strict, values > 0, values >= 0) if strict.any() else values >= 0
-            self._step_boolean(rows, truth)
-            self._step_quantitative(rows, values)
+            return
+        strict = self.atoms.strict
+        truth = np.where(strict, values > 0, values >= 0) if strict.any() else values >= 0
+        self._step_boolean(rows, truth)
+        self._step_quantitative(rows, values)
         self.t[rows] += 1
 
     def _step_compiled(self, rows: np.ndarray, margins: np.ndarray) -> None:
@@ -191,7 +191,8 @@ class BatchMonitor:
         they lack are computed (once each), added, and their traces stepped again."""
         tables, n_atoms = self._tables, margins.shape[1]
         assert tables is not None
-        missed = tables.step_boolean(rows, margins, self._residual, self.strong, self.weak)
+        missed = tables.step_boolean(rows, margins, self._residual, self.strong, self.weak,
+                                     self.t)
         if missed is not None:
             k, bits = missed
             keys = (self._residual[rows[k]] << n_atoms) | bits
@@ -199,7 +200,8 @@ class BatchMonitor:
                 state, truth = key >> n_atoms, key & ((1 << n_atoms) - 1)
                 tables.add_boolean(state, truth, *self._boolean_transition(
                     state, tuple(bool(truth >> b & 1) for b in range(n_atoms))))
-            tables.step_boolean(rows[k], margins[k], self._residual, self.strong, self.weak)
+            tables.step_boolean(rows[k], margins[k], self._residual, self.strong, self.weak,
+                                self.t)
         missed_q = tables.step_quantitative(rows, margins, self._skeleton, self._slots,
                                             self.strong_robustness, self.weak_robustness)
         if missed_q is not None:

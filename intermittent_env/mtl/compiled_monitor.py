@@ -100,12 +100,12 @@ def _run(ops: np.ndarray, args: np.ndarray, values: np.ndarray, start: int, end:
 
 @numba.njit(cache=True, nogil=True)
 def _step_boolean(rows: np.ndarray, margins: np.ndarray, strict: np.ndarray,
-                  residual: np.ndarray, strong: np.ndarray, weak: np.ndarray,
+                  residual: np.ndarray, strong: np.ndarray, weak: np.ndarray, t: np.ndarray,
                   table: np.ndarray, table_strong: np.ndarray, table_weak: np.ndarray,
                   keys: np.ndarray, missed: np.ndarray) -> int:
-    """Each trace ``rows[k]``'s Boolean residual on the sample ``margins[k]``, in place;
-    ``keys[k]`` its atoms' truth bits; the traces whose transition is not in the table are
-    left as they are (``missed``). Returns how many."""
+    """Each trace ``rows[k]``'s Boolean residual on the sample ``margins[k]``, and its
+    sample count ``t``, in place; ``keys[k]`` its atoms' truth bits; the traces whose
+    transition is not in the table are left as they are (``missed``). Returns how many."""
     n_missed = 0
     for k in range(rows.shape[0]):
         r, bits = rows[k], 0
@@ -122,6 +122,7 @@ def _step_boolean(rows: np.ndarray, margins: np.ndarray, strict: np.ndarray,
             continue
         residual[r] = nxt
         strong[r], weak[r] = table_strong[s, bits], table_weak[s, bits]
+        t[r] += 1
     return n_missed
 
 
@@ -239,14 +240,15 @@ class TransitionTables:
         self.depth = max(self.depth, *(e - b for b, e in zip(starts, ends, strict=True)))
 
     def step_boolean(self, rows: np.ndarray, margins: np.ndarray, residual: np.ndarray,
-                     strong: np.ndarray, weak: np.ndarray
+                     strong: np.ndarray, weak: np.ndarray, t: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray] | None:
-        """Step the traces ``rows`` whose transitions are known; the others as ``(k, bits)``
-        (their places in ``rows`` and truth bits), or ``None`` if there are none."""
+        """Step the traces ``rows`` whose transitions are known (and count their sample in
+        ``t``); the others as ``(k, bits)`` (their places in ``rows`` and truth bits), or
+        ``None`` if there are none."""
         keys = np.empty(len(rows), dtype=np.int64)
         missed = np.empty(len(rows), dtype=bool)
-        if not _step_boolean(rows, margins, self.strict, residual, strong, weak, self.table,
-                             self.table_strong, self.table_weak, keys, missed):
+        if not _step_boolean(rows, margins, self.strict, residual, strong, weak, t,
+                             self.table, self.table_strong, self.table_weak, keys, missed):
             return None
         k = np.flatnonzero(missed)
         return k, keys[k]
