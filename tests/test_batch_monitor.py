@@ -113,7 +113,10 @@ def test_compiled_box_margins_equal_box_margins(per_env):
     p[:20] = lo[t[:20], 0]  # on a corner
     p[20:40, 1] = hi[t[20:40], 1, 1]  # on a face
     got = np.empty((n, A))
-    box_margins_of_rows(p, lo, hi, rows, got)
+    assert box_margins_of_rows(p, lo, hi, rows, got)
+    bad = p.copy()
+    bad[7, 2] = np.nan
+    assert not box_margins_of_rows(bad, lo, hi, rows, np.empty((n, A)))
     expected = box_margins(p[:, None, :], lo[t], hi[t])
     np.testing.assert_array_equal(got, expected)
     assert (got[:, 0] > 0).any() and (got[:, 0] < 0).any() and (got[:40] == 0).any()

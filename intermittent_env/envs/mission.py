@@ -224,11 +224,10 @@ class Mission:
         env ``envs[r]``'s regions for row ``r`` (``None``: row ``r`` is env ``r``, all of
         them), ``(n, ..., n_atoms)``."""
         if y0.ndim == 2 and self._atom_table is not None:  # one position per env: compiled
-            if not np.isfinite(y0).all():  # as the atom table checks
-                raise ValueError("sample values of 'y0' must be finite")
             lo, hi, rows = self._boxes_of(self._atom_table, envs, len(y0))
             out = np.empty((len(y0), lo.shape[1]))
-            box_margins_of_rows(y0, lo, hi, rows, out)
+            if not box_margins_of_rows(y0, lo, hi, rows, out):  # as the atom table checks
+                raise ValueError("sample values of 'y0' must be finite")
             return out
         if self.varied:  # every atom is in(y0, box), each env its own boxes
             if not np.all(np.isfinite(y0)):  # as the atom table checks (the other branch)

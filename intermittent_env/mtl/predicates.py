@@ -112,15 +112,19 @@ def _margin3(p0: float, p1: float, p2: float, lo: np.ndarray, hi: np.ndarray) ->
 
 @numba.njit(cache=True, nogil=True)
 def box_margins_of_rows(points: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                        rows: np.ndarray, out: np.ndarray) -> None:
+                        rows: np.ndarray, out: np.ndarray) -> bool:
     """:func:`box_margins` of points ``(n, 3)`` to table ``rows[k]`` of boxes ``lo``, ``hi``
     ``(tables, A, 3)`` (``rows`` empty: table 0 for every point), into ``out`` ``(n, A)``,
-    compiled, with its batch path's operations in their order, so the same values."""
+    compiled, with its batch path's operations in their order, so the same values. Returns
+    whether every point is finite (a sample a monitor takes must be)."""
+    finite = True
     for k in range(points.shape[0]):
         t = rows[k] if rows.shape[0] else 0
         p0, p1, p2 = points[k, 0], points[k, 1], points[k, 2]
+        finite = finite and math.isfinite(p0) and math.isfinite(p1) and math.isfinite(p2)
         for a in range(lo.shape[1]):
             out[k, a] = _margin3(p0, p1, p2, lo[t, a], hi[t, a])
+    return finite
 
 
 @numba.njit(cache=True, nogil=True)
