@@ -29,6 +29,7 @@ and the target ``a`` are part of the leader's observation.
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 import numba
@@ -67,6 +68,14 @@ def real_array(value: object, what: str) -> np.ndarray:
         raise ValueError(f"{what} must be an array of real numbers, got dtype {a.dtype} "
                          f"({value!r:.80})")
     return a.astype(float, copy=False)
+
+
+def all_finite(a: np.ndarray) -> bool:
+    """Whether every entry of ``a`` is finite (a few entries: in Python, cheaper than a
+    numpy reduction)."""
+    if a.size <= 16:
+        return all(map(math.isfinite, a.ravel().tolist()))
+    return bool(np.isfinite(a).all())
 
 
 class LeaderActions:
@@ -182,7 +191,7 @@ class LeaderActions:
             got = a.shape[1:] if single else a.shape
             want = shape if single else (n_envs, *shape)
             raise ValueError(f"leader action must have shape {want}, got {got}")
-        if not np.isfinite(a).all():
+        if not all_finite(a):
             bad = a[0] if single else a
             raise ValueError(f"leader action must be finite, got {bad.tolist()}")
         return np.minimum(np.maximum(a, -1.0), 1.0)

@@ -12,7 +12,7 @@ from pettingzoo import ParallelEnv
 
 from ..scenarios import Scenario, get_scenario
 from ..simulation import Disturbance
-from .actions import ActionType, real_array
+from .actions import ActionType, all_finite, real_array
 from .mission import Mission
 from .observations import follower_observation_space, leader_observation_space
 from .rendering import RenderMixin
@@ -153,7 +153,7 @@ class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
         rows = []
         for a in self.possible_agents[1:]:
             value = real_array(actions[a], f"{a}'s action")
-            if value.shape != (3,) or not np.isfinite(value).all():
+            if value.shape != (3,) or not all_finite(value):
                 raise ValueError(f"{a}'s action must be 3 finite numbers, got {value.tolist()}")
             rows.append(value)
         return np.array(rows)
