@@ -41,7 +41,8 @@ from ..scenarios import MAX_FOLLOWERS, Scenario
 from ..simulation import Simulation, pull3
 from .observations import N_TARGETS
 
-__all__ = ["ActionType", "ACTION_TYPES", "MAX_STATIONS", "LeaderActions", "all_finite", "real_array"]
+__all__ = ["ActionType", "ACTION_TYPES", "MAX_STATIONS", "LeaderActions", "all_finite",
+           "real_array"]
 
 ActionType = Literal["input", "velocity", "target"]
 ACTION_TYPES: tuple[str, ...] = ("input", "velocity", "target")
