@@ -9,7 +9,7 @@ import intermittent_env  # noqa: F401  (registers the ids)
 @pytest.fixture(scope="session", autouse=True)
 def compiled_kernels():
     """Compile the env's numba kernels once, before any test runs: on a fresh clone the
-    first use compiles them (a few seconds), which would count against the deadlines of the
+    first use compiles them (15 to 30 s), which would count against the deadlines of the
     hypothesis suites (tests/test_bad_input.py)."""
     for env_id in ("IntermittentMAS-v0", "IntermittentMAS-Random-v0"):
         for action_type in ("input", "target"):
@@ -21,3 +21,6 @@ def compiled_kernels():
             vec.reset(seed=0)
             for _ in range(3):
                 vec.step(vec.action_space.sample())
+    parallel = intermittent_env.parallel_env()  # the held follower inputs, their observations
+    parallel.reset(seed=0)
+    parallel.step({a: parallel.action_space(a).sample() for a in parallel.agents})
