@@ -226,7 +226,7 @@ class Autopilot:
 
 
 @numba.njit(inline="always")
-def _dot4(m: np.ndarray, z: tuple[float, float, float, float]) -> float:
+def dot4(m: np.ndarray, z: tuple[float, float, float, float]) -> float:
     """``m . z`` over 4 terms, summed as numpy's einsum sums them on this machine's SIMD
     (even and odd terms apart, then together, into a zeroed output: so a zero is +0): the
     values of the einsums it replaced, bit for bit."""
@@ -302,25 +302,25 @@ def first_plans(x0: np.ndarray, first: np.ndarray, then: np.ndarray, keep_lo: np
             ok = True
             for axis in range(2):
                 for j in range(n):
-                    if not abs(_dot4(rate_maps[l, j], z[axis])) <= rate_bound[axis]:
+                    if not abs(dot4(rate_maps[l, j], z[axis])) <= rate_bound[axis]:
                         ok = False
                         break
                 if not ok:
                     break
-            if not ok or not math.hypot(_dot4(speed_maps[l], z[0]),
-                                        _dot4(speed_maps[l], z[1])) <= max_speed:
+            if not ok or not math.hypot(dot4(speed_maps[l], z[0]),
+                                        dot4(speed_maps[l], z[1])) <= max_speed:
                 continue
             if keep_in:
                 ok = lo[2] <= a[2] <= hi[2]
                 for axis in range(2):
                     for j in range(n):
-                        p = _dot4(position_maps[l, j], z[axis]) + a[axis]
+                        p = dot4(position_maps[l, j], z[axis]) + a[axis]
                         ok = ok and lo[axis] <= p <= hi[axis]
                 if not ok:
                     continue
             for axis in range(2):  # pitch rate (input 2) on axis 1, roll rate (1) negated
                 for j in range(n):
-                    rate = _dot4(rate_maps[l, j], z[axis])
+                    rate = dot4(rate_maps[l, j], z[axis])
                     inputs[e, j, 2 - axis] = rate if axis == 0 else -rate
             inputs[e, 0, 0] = (a[2] - x0[e, 2]) / dt  # the altitude of a in one sample
             inputs[e, 0, 3] = -x0[e, 7] / dt  # yaw to 0
@@ -333,7 +333,7 @@ def first_plans(x0: np.ndarray, first: np.ndarray, then: np.ndarray, keep_lo: np
             chosen[e, 0], chosen[e, 1] = 1, 0
 
 
-_NO_BOX = np.zeros((1, 3))
+NO_REGION = np.zeros((1, 3))  # the keep-in bounds of no region (read only with keep_in)
 
 
 class Interceptor:
@@ -440,13 +440,13 @@ class Interceptor:
         """
         E, H = x0.shape[0], self.horizon
         N = 2 * H + self.STOP_SAMPLES
-        keep_lo, keep_hi = ((_NO_BOX, _NO_BOX) if keep_in is None else
+        keep_lo, keep_hi = ((NO_REGION, NO_REGION) if keep_in is None else
                             (np.atleast_2d(keep_in[0]), np.atleast_2d(keep_in[1])))
         # the plans' inputs (zero past a plan's end) and (h1, h2); (1, 0) where none is found
         inputs, chosen = np.zeros((E, N, 4)), np.empty((E, 2), dtype=np.int64)
         found = np.empty(E, dtype=bool)
-        first_plans(x0, first, then, keep_lo, keep_hi, keep_in is not None,
-                     self._rate_maps, self._position_maps, self._speed_maps, self._legs,
-                     self._rate_bound[:, 0], self.max_speed, self.dt, self.stop_gain,
-                     self.input_bound, inputs, chosen, found)
+        first_plans(np.ascontiguousarray(x0, dtype=float), first, then, keep_lo, keep_hi,
+                    keep_in is not None, self._rate_maps, self._position_maps,
+                    self._speed_maps, self._legs, self._rate_bound[:, 0], self.max_speed,
+                    self.dt, self.stop_gain, self.input_bound, inputs, chosen, found)
         return inputs, chosen[:, 0], chosen[:, 1], found

@@ -35,7 +35,7 @@ import numpy as np
 
 from .disturbance import DisturbanceStream
 from .dwell import min_dwell_samples_batch
-from .dynamics import LinearSystem, _dot4, clip, follower_law, quadrotor_hover, zoh
+from .dynamics import LinearSystem, clip, dot4, follower_law, quadrotor_hover, zoh
 from .scenarios import Scenario
 from .utils import vectors
 
@@ -212,7 +212,7 @@ def _leader_step(x0: np.ndarray, Ad: np.ndarray, Bd: np.ndarray, u: np.ndarray,
         z = (clip(u[e, 0], bound[0]), clip(u[e, 1], bound[1]), clip(u[e, 2], bound[2]),
              clip(u[e, 3], bound[3]))
         for i in range(8):
-            out[e, i] = _dot8(Ad[i], x0[e]) + _dot4(Bd[i], z)
+            out[e, i] = _dot8(Ad[i], x0[e]) + dot4(Bd[i], z)
     return out
 
 

@@ -36,7 +36,7 @@ import numba
 import numpy as np
 from gymnasium import spaces
 
-from ..dynamics import Autopilot, Interceptor, first_plans
+from ..dynamics import NO_REGION, Autopilot, Interceptor, first_plans
 from ..scenarios import MAX_FOLLOWERS, Scenario
 from ..simulation import Simulation, pull3
 from .observations import N_TARGETS
@@ -134,7 +134,7 @@ class LeaderActions:
     def _views(self) -> None:
         """The region to keep to, the stations and their counts as the compiled target
         loop takes them: one row for every env, or one per env (views, updated in place)."""
-        self._keep_rows = ((_NO_BOX, _NO_BOX) if self.keep_in is None else
+        self._keep_rows = ((NO_REGION, NO_REGION) if self.keep_in is None else
                            (np.atleast_2d(self.keep_in[0]), np.atleast_2d(self.keep_in[1])))
         self._station_rows = self.stations if self.stations.ndim == 3 else self.stations[None]
         self._station_counts = np.atleast_1d(self.n_stations)
@@ -267,9 +267,6 @@ def _target_points(xhat: np.ndarray, gain: np.ndarray, P: np.ndarray, x_goal: np
         else:
             for h in range(out.shape[0]):
                 out[h, k, :] = x0[e, :3]
-
-
-_NO_BOX = np.zeros((1, 3))
 
 
 @numba.njit(cache=True, nogil=True)
