@@ -118,7 +118,7 @@ class Mission:
                                            ).reshape(2, -1, 3)
         # the atoms' boxes when every atom is in(y0, box) (2, K, 3), or per env (2, E, K, 3)
         self._atom_table: np.ndarray | None = self._atom_boxes if self.varied else None
-        shared = self.monitor.atoms._boxes
+        shared = self.monitor.atoms.boxes
         if (not self.varied and shared is not None and shared[0] == "y0"
                 and shared[1].shape[1:] == (3,)):
             self._atom_table = np.stack([shared[1], shared[2]]).astype(float)

@@ -74,6 +74,12 @@ class AtomTable:
         self.strict = np.array([getattr(a, "op", "<=") in ("<", ">") for a in self.atoms],
                                dtype=bool)
 
+    @property
+    def boxes(self) -> tuple[str, np.ndarray, np.ndarray] | None:
+        """When every atom is ``in(signal, box)`` over one signal: the signal and the boxes'
+        lower and upper corners ``(n_atoms, d)`` (else ``None``)."""
+        return self._boxes
+
     def __call__(self, sample: Mapping[str, np.ndarray]) -> np.ndarray:
         """Signal -> ``(k, ...)`` values; returns ``(k, n_atoms)``."""
         arrays = {}
