@@ -204,13 +204,15 @@ def _dot8(m: np.ndarray, x: np.ndarray) -> float:
 
 @numba.njit(cache=True, nogil=True)
 def _leader_step(x0: np.ndarray, Ad: np.ndarray, Bd: np.ndarray, u: np.ndarray,
-                 bound: np.ndarray) -> np.ndarray:
+                 bound: np.ndarray, clipped: np.ndarray) -> np.ndarray:
     """Step 1 of the sample for every env: ``Ad x0 + Bd clip(u, -bound, bound)`` (``(E, 8)``,
-    a new array), the clip as numpy's ``minimum(maximum(u, -bound), bound)``."""
+    a new array), the clip as numpy's ``minimum(maximum(u, -bound), bound)``, into
+    ``clipped``."""
     out = np.empty_like(x0)
     for e in range(x0.shape[0]):
-        z = (clip(u[e, 0], bound[0]), clip(u[e, 1], bound[1]), clip(u[e, 2], bound[2]),
-             clip(u[e, 3], bound[3]))
+        for j in range(4):
+            clipped[e, j] = clip(u[e, j], bound[j])
+        z = (clipped[e, 0], clipped[e, 1], clipped[e, 2], clipped[e, 3])
         for i in range(8):
             out[e, i] = _dot8(Ad[i], x0[e]) + dot4(Bd[i], z)
     return out
@@ -415,6 +417,7 @@ class Simulation:
             self.m = np.zeros((E, Q), dtype=np.int64)
             self.lockout_until = np.zeros((E, Q), dtype=np.int64)
             self.service_count = np.zeros((E, Q), dtype=np.int64)
+            self.leader_input = np.zeros((E, 4))  # the last step's, clipped (none yet)
         self.t[idx] = 0
         self.x0[idx] = self._leader_start[idx]
         self.x[idx] = self._start[idx]
@@ -512,14 +515,16 @@ class Simulation:
         """Advance every environment by one sample ``Ts``.
 
         Args:
-            leader_u: ``(E, 4)`` leader inputs in the model's units, clipped to the bounds.
+            leader_u: ``(E, 4)`` leader inputs in the model's units, clipped to the bounds
+                (the clipped inputs: :attr:`leader_input`).
             follower_u: ``(E, Q, n_u)`` follower inputs held over the sample; ``None`` runs
                 law (6) in continuous time (the paper's model).
         """
         E, Q = self.n_envs, self.Q
         ld = self.leader_discrete
-        self.x0 = _leader_step(self.x0, ld.Ad, ld.Bd,
-                               np.asarray(leader_u, float).reshape(E, 4), self.input_bound)
+        self.leader_input = np.empty((E, 4))
+        self.x0 = _leader_step(self.x0, ld.Ad, ld.Bd, np.asarray(leader_u, float).reshape(E, 4),
+                               self.input_bound, self.leader_input)
         if follower_u is None:
             self._step_law()
         else:

@@ -316,9 +316,9 @@ class Mission:
         if self.shield is not None:
             leader_actions = self._shielded(leader_actions)
         u = self.actions.inputs(sim, leader_actions)
-        self.last_input = np.minimum(np.maximum(u, -self.actions.bound), self.actions.bound)
         e2_before = sim.e2
         events = sim.step(u, follower_u)
+        self.last_input = sim.leader_input  # u clipped to the bounds
         violations, spec_change = self._observe_spec()
         # the terms (rewards.py's table), their sum and the cost, in one compiled pass
         E = self.n_envs

@@ -150,6 +150,12 @@ class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
     def _follower_actions(self, actions: Mapping[str, Any]) -> np.ndarray:
         """The followers' actions ``(Q, 3)`` as floats, or a ``ValueError`` naming the first
         follower whose action is not 3 finite real numbers."""
+        given = [actions[a] for a in self.possible_agents[1:]]
+        if all(type(v) is np.ndarray and v.dtype.kind == "f" and v.shape == (3,)
+               for v in given):  # the common case (a policy's or a space's samples)
+            u = np.array(given, dtype=float)
+            if all_finite(u):
+                return u
         rows = []
         for a in self.possible_agents[1:]:
             value = real_array(actions[a], f"{a}'s action")
