@@ -160,6 +160,7 @@ class SpecWindows:
         self._margins = np.zeros((n_envs, 1, len(self.atoms.atoms)))
         self._positions = np.zeros((n_envs, 1, 3))
         self._count = np.zeros(n_envs, dtype=np.int64)
+        self._every = np.arange(n_envs)  # every env's row
         self.bodies, self.rest = invariants(phi)
         self._spec = np.full(n_envs, self._watch(phi), dtype=np.int64)
 
@@ -232,7 +233,7 @@ class SpecWindows:
         packed = self._pack()
         if packed is not None:  # every body compiled: one call feeds and decides all envs
             violated = np.zeros(len(y0))
-            fed = np.arange(self.n_envs) if envs is None else np.asarray(envs, dtype=np.int64)
+            fed = self._every if envs is None else np.asarray(envs, dtype=np.int64)
             lengths, starts, ends, ops, a, b, values, need, depth = packed
             feed_windows(self._margins, fed, np.ascontiguousarray(margins, dtype=float),
                          self.atoms.strict, self._count, self._spec, self._uses, lengths,

@@ -120,6 +120,7 @@ class BatchMonitor:
         self._tables = (TransitionTables(self.atoms.strict)
                         if len(self.atoms.atoms) <= MAX_DENSE_ATOMS else None)
         root = self._root(phi)
+        self._every = np.arange(n)  # every trace's row
         self.t = np.zeros(n, dtype=np.int64)
         self._roots = np.full(n, root, dtype=np.int64)
         self._residual = np.full(n, root, dtype=np.int64)
@@ -183,7 +184,7 @@ class BatchMonitor:
         rows = slice(None) if envs is None else np.asarray(envs, dtype=np.int64)
         values = self.atoms(sample) if margins is None else margins
         if self._tables is not None:  # t counted by the compiled step
-            self._step_compiled(np.arange(self.n) if envs is None else rows,
+            self._step_compiled(self._every if envs is None else rows,
                                 np.ascontiguousarray(values, dtype=float))
             return
         strict = self.atoms.strict
@@ -197,8 +198,9 @@ class BatchMonitor:
         they lack are computed (once each), added, and their traces stepped again."""
         tables, n_atoms = self._tables, margins.shape[1]
         assert tables is not None
-        missed = tables.step_boolean(rows, margins, self._residual, self.strong, self.weak,
-                                     self.t)
+        missed, missed_q = tables.step(rows, margins, self._residual, self.strong, self.weak,
+                                       self.t, self._skeleton, self._slots,
+                                       self.strong_robustness, self.weak_robustness)
         if missed is not None:
             k, bits = missed
             keys = (self._residual[rows[k]] << n_atoms) | bits
@@ -208,8 +210,6 @@ class BatchMonitor:
                     state, tuple(bool(truth >> b & 1) for b in range(n_atoms))))
             tables.step_boolean(rows[k], margins[k], self._residual, self.strong, self.weak,
                                 self.t)
-        missed_q = tables.step_quantitative(rows, margins, self._skeleton, self._slots,
-                                            self.strong_robustness, self.weak_robustness)
         if missed_q is not None:
             for skeleton in np.unique(self._skeleton[rows[missed_q]]).tolist():
                 nxt, exprs, tails = self._symbolic_transition(skeleton)

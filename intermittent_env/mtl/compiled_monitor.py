@@ -175,6 +175,24 @@ def _step_quantitative(rows: np.ndarray, margins: np.ndarray, skeleton: np.ndarr
     return n_missed
 
 
+@numba.njit(cache=True, nogil=True)
+def _step_both(rows: np.ndarray, margins: np.ndarray, strict: np.ndarray,
+               residual: np.ndarray, strong: np.ndarray, weak: np.ndarray, t: np.ndarray,
+               table: np.ndarray, table_strong: np.ndarray, table_weak: np.ndarray,
+               keys: np.ndarray, missed: np.ndarray, skeleton: np.ndarray, slots: np.ndarray,
+               strong_rho: np.ndarray, weak_rho: np.ndarray, next_skeleton: np.ndarray,
+               first: np.ndarray, n_out: np.ndarray, starts: np.ndarray, ends: np.ndarray,
+               ops: np.ndarray, args: np.ndarray, values: np.ndarray, depth: int,
+               missed_q: np.ndarray) -> tuple[int, int]:
+    """:func:`_step_boolean` and :func:`_step_quantitative` in one call (independent
+    residuals); their counts of traces missed."""
+    return (_step_boolean(rows, margins, strict, residual, strong, weak, t, table,
+                          table_strong, table_weak, keys, missed),
+            _step_quantitative(rows, margins, skeleton, slots, strong_rho, weak_rho,
+                               next_skeleton, first, n_out, starts, ends, ops, args, values,
+                               depth, missed_q))
+
+
 def _grown(table: np.ndarray, rows: int, fill) -> np.ndarray:
     """``table`` with at least ``rows`` rows (doubling), new rows ``fill``."""
     if rows <= len(table):
@@ -238,6 +256,24 @@ class TransitionTables:
         self.args = np.concatenate([self.args, args]).astype(np.int64)
         self.values = np.concatenate([self.values, np.array(values, dtype=float)])
         self.depth = max(self.depth, *(e - b for b, e in zip(starts, ends, strict=True)))
+
+    def step(self, rows: np.ndarray, margins: np.ndarray, residual: np.ndarray,
+             strong: np.ndarray, weak: np.ndarray, t: np.ndarray, skeleton: np.ndarray,
+             slots: np.ndarray, strong_rho: np.ndarray, weak_rho: np.ndarray
+             ) -> tuple[tuple[np.ndarray, np.ndarray] | None, np.ndarray | None]:
+        """:meth:`step_boolean` and :meth:`step_quantitative` in one compiled call: what
+        each of them returns."""
+        n = len(rows)
+        keys, missed = np.empty(n, dtype=np.int64), np.empty(n, dtype=bool)
+        missed_q = np.empty(n, dtype=bool)
+        n_missed, n_missed_q = _step_both(
+            rows, margins, self.strict, residual, strong, weak, t, self.table,
+            self.table_strong, self.table_weak, keys, missed, skeleton, slots, strong_rho,
+            weak_rho, self.next_skeleton, self.first, self.n_out, self.starts, self.ends,
+            self.ops, self.args, self.values, self.depth, missed_q)
+        k = np.flatnonzero(missed) if n_missed else None
+        return (None if k is None else (k, keys[k]),
+                np.flatnonzero(missed_q) if n_missed_q else None)
 
     def step_boolean(self, rows: np.ndarray, margins: np.ndarray, residual: np.ndarray,
                      strong: np.ndarray, weak: np.ndarray, t: np.ndarray
