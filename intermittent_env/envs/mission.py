@@ -404,7 +404,13 @@ def _copy(infos: dict) -> dict:
 
 
 def _row(infos: dict, e: int) -> dict:
-    """Environment ``e``'s entries of batched infos."""
-    return {key: _row(value, e) if isinstance(value, dict)
-            else value.item(e) if value.ndim == 1 else value[e].copy()
-            for key, value in infos.items()}
+    """Environment ``e``'s entries of batched infos (a nested dict holds ``(E,)`` arrays)."""
+    out = {}
+    for key, value in infos.items():
+        if type(value) is dict:
+            out[key] = {k: v.item(e) for k, v in value.items()}
+        elif value.ndim == 1:
+            out[key] = value.item(e)
+        else:
+            out[key] = value[e].copy()
+    return out
