@@ -298,6 +298,18 @@ ENVS = {t: gym.make("IntermittentMAS-v0", action_type=t) for t in ("input", "vel
                                                                     "target")}
 
 
+@pytest.mark.parametrize("action", [[1e20, 0.0], [3.0, -1e300], [12, 0], [-1, 2]])
+def test_target_action_out_of_range_names_its_values(action):
+    """Whole numbers outside [0, 12), huge floats included: a ValueError quoting the action
+    as given (no integer overflow on the way: RuntimeWarnings are errors here)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        ENVS["target"].reset(seed=0)
+        with pytest.raises(ValueError, match=r"target action \[.*\] is outside \[0, 12\)") as err:
+            ENVS["target"].step(action)
+    assert str([float(v) if isinstance(v, float) else v for v in action]) in str(err.value)
+
+
 @_limits(300, 2000)
 @given(st.sampled_from(sorted(ENVS)), st.lists(ACTIONS, min_size=1, max_size=4),
        st.integers(0, 2**32 - 1))

@@ -180,11 +180,10 @@ class LeaderActions:
                 got = actions[0] if single else actions
                 raise ValueError(f"a target action is two integers (a, b) in [0, {N_TARGETS})"
                                  f"{what}, got {got!r}")
-            value = a.astype(np.int64)
-            if not ((value >= 0) & (value < N_TARGETS)).all():
-                bad = value[0] if single else value
+            if not ((a >= 0) & (a < N_TARGETS)).all():  # before the cast: no overflow
+                bad = a[0] if single else a
                 raise ValueError(f"target action {bad.tolist()} is outside [0, {N_TARGETS})")
-            return value
+            return a.astype(np.int64)
         a = real_array(actions[0] if single else actions, "leader action" + what)
         if single:
             a = a[None]
