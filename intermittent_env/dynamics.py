@@ -21,6 +21,8 @@ import numba
 import numpy as np
 from scipy.linalg import expm
 
+from .utils.numpy_order import clip, dot4, sum3
+
 __all__ = [
     "LinearSystem", "DiscreteSystem", "zoh", "quadrotor_hover", "planar_follower",
     "follower_law", "closed_loop_propagator", "deadbeat_gain", "Autopilot", "Interceptor",
@@ -226,28 +228,12 @@ class Autopilot:
 
 
 @numba.njit(inline="always")
-def dot4(m: np.ndarray, z: tuple[float, float, float, float]) -> float:
-    """``m . z`` over 4 terms, summed as numpy's einsum sums them on this machine's SIMD
-    (even and odd terms apart, then together, into a zeroed output: so a zero is +0): the
-    values of the einsums it replaced, bit for bit."""
-    return 0.0 + ((m[0] * z[0] + m[2] * z[2]) + (m[1] * z[1] + m[3] * z[3]))
-
-
-@numba.njit(inline="always")
 def _axis_state(x0: np.ndarray, a: np.ndarray, b: np.ndarray, axis: int
                 ) -> tuple[float, float, float, float]:
     """One horizontal axis's ``z = (p - a, v, tilt, b - a)`` of leader state ``x0`` (8,),
     with ``v' = g tilt`` (the tilt is pitch on axis 0, minus roll on axis 1)."""
     tilt = x0[6] if axis == 0 else -x0[5]
     return (x0[axis] - a[axis], x0[3 + axis], tilt, b[axis] - a[axis])
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def clip(v: float, bound: float) -> float:
-    """numpy's ``minimum(maximum(v, -bound), bound)`` (and ``np.clip``'s) of one value (a
-    NaN stays NaN)."""
-    v = v if (v > -bound or v != v) else -bound
-    return v if (v < bound or v != v) else bound
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -260,7 +246,7 @@ def _stop_input(x0: np.ndarray, stop_gain: np.ndarray, dt: float, bound: np.ndar
     for axis in range(2):
         tilt = x0[6] if axis == 0 else -x0[5]
         t0, t1, t2 = stop_gain[0] * 0.0, stop_gain[1] * x0[3 + axis], stop_gain[2] * tilt
-        rate = -(0.0 + ((t2 + (t0 + 0.0)) + (0.0 + (t1 + 0.0))))
+        rate = -sum3(t0, t1, t2)
         out[2 - axis] = rate if axis == 0 else -rate
     out[0] = (x0[2] - x0[2]) / dt
     out[3] = -x0[7] / dt

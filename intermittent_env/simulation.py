@@ -35,9 +35,10 @@ import numpy as np
 
 from .disturbance import DisturbanceStream
 from .dwell import min_dwell_samples_batch
-from .dynamics import LinearSystem, clip, dot4, follower_law, quadrotor_hover, zoh
+from .dynamics import LinearSystem, follower_law, quadrotor_hover, zoh
 from .scenarios import Scenario
 from .utils import vectors
+from .utils.numpy_order import clip, dot4, dot8
 
 __all__ = ["Simulation", "SampleEvents", "DISTURBANCES", "PER_ENV_FIELDS", "shared_fields"]
 
@@ -192,16 +193,6 @@ def _service(x0: np.ndarray, x: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray
             lockout_left[e, i] = max(lockout_until[e, i] - t[e], 0)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _dot8(m: np.ndarray, x: np.ndarray) -> float:
-    """``m . x`` over 8 terms, summed as numpy's einsum sums them on this machine (two SIMD
-    lanes, even and odd terms, each accumulated last term first onto a zero, then added
-    together into a zeroed output): the values of the einsum it replaced, bit for bit."""
-    even = m[0] * x[0] + (m[2] * x[2] + (m[4] * x[4] + (m[6] * x[6] + 0.0)))
-    odd = m[1] * x[1] + (m[3] * x[3] + (m[5] * x[5] + (m[7] * x[7] + 0.0)))
-    return 0.0 + (even + odd)
-
-
 @numba.njit(cache=True, nogil=True)
 def _leader_step(x0: np.ndarray, Ad: np.ndarray, Bd: np.ndarray, u: np.ndarray,
                  bound: np.ndarray, clipped: np.ndarray) -> np.ndarray:
@@ -214,7 +205,7 @@ def _leader_step(x0: np.ndarray, Ad: np.ndarray, Bd: np.ndarray, u: np.ndarray,
             clipped[e, j] = clip(u[e, j], bound[j])
         z = (clipped[e, 0], clipped[e, 1], clipped[e, 2], clipped[e, 3])
         for i in range(8):
-            out[e, i] = _dot8(Ad[i], x0[e]) + dot4(Bd[i], z)
+            out[e, i] = dot8(Ad[i], x0[e]) + dot4(Bd[i], z)
     return out
 
 

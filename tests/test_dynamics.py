@@ -555,7 +555,7 @@ def test_interceptor_takes_the_first_leg_that_meets_every_limit(keep):
 def test_leader_step_sums_in_its_documented_order():
     """The leader's ``Ad x0 + Bd clip(u)`` of every env: the kernel's sums in their stated
     order exactly (8 terms: even and odd lanes, each from its last term onto a zero; 4
-    terms: :func:`dynamics.dot4`'s), and numpy's einsums to rounding."""
+    terms: :func:`utils.numpy_order.dot4`'s), and numpy's einsums to rounding."""
     from intermittent_env.simulation import _leader_step
     rng = np.random.default_rng(4)
     Ad, Bd = rng.normal(size=(8, 8)), rng.normal(size=(8, 4))

@@ -34,7 +34,7 @@ import numba
 import numpy as np
 from gymnasium import spaces
 
-from ..dynamics import clip
+from ..mtl.predicates import point_box_margin
 from ..scenarios import MAX_FOLLOWERS, Scenario
 from ..simulation import Simulation
 from ..state_layout import (
@@ -67,6 +67,7 @@ from ..state_layout import (
     REGION_FEATURES,
     TRANSLATION,
 )
+from ..utils.numpy_order import clip, sum3
 
 __all__ = [
     "LENGTH_SCALE", "MAX_REGIONS", "LEADER_OBS_SIZE", "FOLLOWER_OBS_SIZE",
@@ -136,12 +137,6 @@ _TRANSLATION, _ATTITUDE = TRANSLATION.stop, ATTITUDE.stop
 _BOUND32 = np.float32(OBS_BOUND)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _min(a: float, b: float) -> float:
-    """``np.minimum(a, b)``: ``a`` if smaller or NaN, else ``b`` (so the same zero's sign)."""
-    return a if a < b or a != a else b
-
-
 @numba.njit(cache=True, nogil=True)
 def _leader_observations(x0, xhat, t, last_service, n_max, lockout_left, in_feedback, e2,
                          since_recharge, recharge_period, episode_steps, lo, hi, centers,
@@ -173,10 +168,8 @@ def _leader_observations(x0, xhat, t, last_service, n_max, lockout_left, in_feed
         for r in range(k):
             g = _REGIONS + r * REGION_FEATURES
             row[g + R_PRESENT], row[g + R_STATION] = present[b, r], is_station[b, r]
-            margin = _min(x0[e, 0] - lo[b, r, 0], hi[b, r, 0] - x0[e, 0])
-            for j in range(1, 3):
-                margin = _min(margin, _min(x0[e, j] - lo[b, r, j], hi[b, r, j] - x0[e, j]))
-            row[g + R_MARGIN] = margin / L
+            row[g + R_MARGIN] = point_box_margin(x0[e, 0], x0[e, 1], x0[e, 2], lo[b, r],
+                                                 hi[b, r]) / L
             for j in range(3):
                 row[g + _R_OFFSET + j] = (centers[b, r, j] - x0[e, j]) / L
         if empty_followers.shape[0]:
@@ -192,8 +185,7 @@ def _leader_observations(x0, xhat, t, last_service, n_max, lockout_left, in_feed
             if arrival[e] > 0:
                 row[_PLAN_TARGET + plan_target[e]] = 1.0
         for j in range(LEADER_OBS_SIZE):
-            v = np.float32(row[j])
-            out[e, j] = v if v != v else min(max(v, -_BOUND32), _BOUND32)
+            out[e, j] = clip(np.float32(row[j]), _BOUND32)
 
 
 _NO_SLOTS = np.zeros((0, 0), dtype=bool)
@@ -311,14 +303,14 @@ def _follower_observations(x0: np.ndarray, x: np.ndarray, xhat: np.ndarray,
     """The follower observations into ``out``, the operations of the numpy expressions they
     replaced in their order: the estimate and the way to the goal over ``LENGTH_SCALE``;
     the leader relative to the robot (relative sensing, no absolute fix) where it is seen,
-    ``|rel|^2 <= R^2`` summed as numpy's einsum sums 3 terms here (``(r2^2 + r0^2) +
-    r1^2``); seen; in the feedback region; samples since the last service over ``n_i``;
-    each clipped to ``OBS_BOUND``."""
+    ``|rel|^2 <= R^2`` summed as numpy's einsum sums 3 terms (:func:`sum3`); seen; in the
+    feedback region; samples since the last service over ``n_i``; each clipped to
+    ``OBS_BOUND``."""
     L = LENGTH_SCALE
     for e in range(x.shape[0]):
         for q in range(x.shape[1]):
             r0, r1, r2 = x0[e, 0] - x[e, q, 0], x0[e, 1] - x[e, q, 1], x0[e, 2] - x[e, q, 2]
-            seen = (r2 * r2 + r0 * r0) + r1 * r1 <= R2
+            seen = sum3(r0 * r0, r1 * r1, r2 * r2) <= R2
             scale = (1.0 if seen else 0.0) / L
             row = out[e, q]
             for j in range(3):

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from ..utils.numpy_order import maximum, minimum
 from .progression import Rho
 
 __all__ = ["MAX_DENSE_ATOMS", "TransitionTables"]
@@ -90,10 +91,7 @@ def _run(ops: np.ndarray, args: np.ndarray, values: np.ndarray, start: int, end:
                 acc = stack[base, i]
                 for d in range(base + 1, top):
                     b = stack[d, i]
-                    if op == _MIN:
-                        acc = acc if (acc < b or acc != acc) else b
-                    else:
-                        acc = acc if (acc > b or acc != acc) else b
+                    acc = minimum(acc, b) if op == _MIN else maximum(acc, b)
                 stack[base, i] = acc
             top = base + 1
 

@@ -14,10 +14,12 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from ..utils.numpy_order import minimum
 from .syntax import MAX_DEPTH, Distance, Formula, InRegion, Linear, formula_depth
 
-__all__ = ["Box", "box_margins", "box_margins_of_rows", "inside_any_box", "MTLEvaluationError",
-           "as_trace", "atom_margin", "atom_holds", "is_atom", "check_depth"]
+__all__ = ["Box", "box_margins", "box_margins_of_rows", "inside_any_box", "point_box_margin",
+           "MTLEvaluationError", "as_trace", "atom_margin", "atom_holds", "is_atom",
+           "check_depth"]
 
 Trace = Mapping[str, np.ndarray]
 
@@ -95,19 +97,13 @@ def box_margins(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarra
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _minimum(a: float, b: float) -> float:
-    """numpy's ``minimum``: a NaN propagates; of two equal values, the second."""
-    return a if (a < b or a != a) else b
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _margin3(p0: float, p1: float, p2: float, lo: np.ndarray, hi: np.ndarray) -> float:
+def point_box_margin(p0: float, p1: float, p2: float, lo: np.ndarray, hi: np.ndarray) -> float:
     """One point's margin to one box ``lo``, ``hi`` ``(3,)``, as :func:`box_margins`'
     batch path computes it (coordinate by coordinate, ``minimum(m, minimum(p - lo,
     hi - p))``)."""
-    m = _minimum(p0 - lo[0], hi[0] - p0)
-    m = _minimum(m, _minimum(p1 - lo[1], hi[1] - p1))
-    return _minimum(m, _minimum(p2 - lo[2], hi[2] - p2))
+    m = minimum(p0 - lo[0], hi[0] - p0)
+    m = minimum(m, minimum(p1 - lo[1], hi[1] - p1))
+    return minimum(m, minimum(p2 - lo[2], hi[2] - p2))
 
 
 @numba.njit(cache=True, nogil=True)
@@ -123,7 +119,7 @@ def box_margins_of_rows(points: np.ndarray, lo: np.ndarray, hi: np.ndarray,
         p0, p1, p2 = points[k, 0], points[k, 1], points[k, 2]
         finite = finite and math.isfinite(p0) and math.isfinite(p1) and math.isfinite(p2)
         for a in range(lo.shape[1]):
-            out[k, a] = _margin3(p0, p1, p2, lo[t, a], hi[t, a])
+            out[k, a] = point_box_margin(p0, p1, p2, lo[t, a], hi[t, a])
     return finite
 
 
@@ -137,7 +133,7 @@ def inside_any_box(points: np.ndarray, lo: np.ndarray, hi: np.ndarray, rows: np.
         p0, p1, p2 = points[k, 0], points[k, 1], points[k, 2]
         inside = False
         for a in range(lo.shape[1]):
-            inside = inside or _margin3(p0, p1, p2, lo[t, a], hi[t, a]) >= 0
+            inside = inside or point_box_margin(p0, p1, p2, lo[t, a], hi[t, a]) >= 0
         out[k] = inside
 
 
