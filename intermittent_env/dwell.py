@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 __all__ = [
     "lambda_max", "max_dwell_time", "max_dwell_samples", "min_dwell_time",
-    "min_dwell_samples", "min_dwell_samples_batch", "vt_upper_bound", "e1_bound",
+    "min_dwell_samples", "min_dwell_samples_batch", "min_dwell_samples_compiled",
+    "vt_upper_bound", "e1_bound",
 ]
 
 
@@ -55,6 +57,15 @@ def min_dwell_samples(e2_norm: float, v_t: float, k: float, ts: float) -> int:
     if e2_norm <= v_t:
         return 0
     return int(math.floor(min_dwell_time(e2_norm, v_t, k) / ts)) + 1
+
+
+@numba.njit(cache=True, nogil=True)
+def min_dwell_samples_compiled(e2_norm: float, v_t: float, k: float, ts: float) -> int:
+    """:func:`min_dwell_samples` compiled for the kernels, the same operations (``math.log``
+    is the C library's ``log`` in both), so the same integers (tested)."""
+    if e2_norm <= v_t:
+        return 0
+    return int(math.floor(math.log(e2_norm / (e2_norm - v_t)) / k / ts)) + 1
 
 
 def min_dwell_samples_batch(e2_norm: np.ndarray, v_t: float, k: np.ndarray,

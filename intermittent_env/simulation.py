@@ -34,7 +34,7 @@ import numba
 import numpy as np
 
 from .disturbance import DisturbanceStream
-from .dwell import min_dwell_samples_batch
+from .dwell import min_dwell_samples_batch, min_dwell_samples_compiled
 from .dynamics import LinearSystem, follower_law, quadrotor_hover, zoh
 from .scenarios import Scenario
 from .utils import vectors
@@ -146,15 +146,6 @@ def _distance3(a: np.ndarray, b: np.ndarray) -> float:
 
 
 @numba.njit(cache=True, nogil=True)
-def min_dwell_samples_compiled(e2_norm: float, v_t: float, k: float, ts: float) -> int:
-    """:func:`.dwell.min_dwell_samples` compiled, the same operations (``math.log`` is the
-    C library's ``log`` in both), so the same integers (tested)."""
-    if e2_norm <= v_t:
-        return 0
-    return int(math.floor(math.log(e2_norm / (e2_norm - v_t)) / k / ts)) + 1
-
-
-@numba.njit(cache=True, nogil=True)
 def _service(x0: np.ndarray, x: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray,
              active: np.ndarray, t: np.ndarray, lockout_until: np.ndarray,
              last_service: np.ndarray, service_count: np.ndarray, n_max: np.ndarray,
@@ -183,12 +174,11 @@ def _service(x0: np.ndarray, x: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray
             events[0, e, i], events[1, e, i], events[2, e, i] = serviced, near and not reach, region
             events[3, e, i] = serviced and not region and t[e] <= lockout_until[e, i]
             events[4, e, i], events[5, e, i] = overdue, overdue and gap == n_max[e, i] + 1
-            if serviced:  # Theorem 2's m_i from ||e2|| after the reset, and its lockout
-                m[e, i] = min_dwell_samples_compiled(_distance3(x_goal, xhat[e, i]), v_t,
-                                                     k[e, i], ts)
-                lockout_until[e, i] = t[e] + m[e, i]
             e1[e, i] = _distance3(xhat[e, i], x[e, i])
             e2[e, i] = _distance3(x_goal, xhat[e, i])
+            if serviced:  # Theorem 2's m_i from ||e2|| after the reset, and its lockout
+                m[e, i] = min_dwell_samples_compiled(e2[e, i], v_t, k[e, i], ts)
+                lockout_until[e, i] = t[e] + m[e, i]
             dwell_slack[e, i] = n_max[e, i] - (t[e] - last_service[e, i]) if active[e, i] else 0
             lockout_left[e, i] = max(lockout_until[e, i] - t[e], 0)
 

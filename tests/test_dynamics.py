@@ -16,6 +16,7 @@ from intermittent_env.dwell import (
     max_dwell_time,
     min_dwell_samples,
     min_dwell_samples_batch,
+    min_dwell_samples_compiled,
     vt_upper_bound,
 )
 from intermittent_env.dynamics import (
@@ -28,7 +29,7 @@ from intermittent_env.dynamics import (
     zoh,
 )
 from intermittent_env.scenarios import paper_scenario, random_scenario
-from intermittent_env.simulation import Simulation, min_dwell_samples_compiled
+from intermittent_env.simulation import Simulation
 
 
 @pytest.mark.parametrize("system", [quadrotor_hover(), planar_follower()])
