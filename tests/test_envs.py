@@ -488,3 +488,27 @@ def test_compiled_leader_terms_are_the_numpy_expressions():
     assert cost.tobytes() == (vectors.count(ev["newly"]) + vectors.count(ev["lockout"])
                               + violations + (spec_change < 0)).astype(float).tobytes()
     assert np.array_equal(success, ok) and 0 < ok.sum() < E
+
+
+@pytest.mark.parametrize("scenario", ["paper-1", "random"])
+def test_recharge_clock_is_its_numpy_form(scenario):
+    """The compiled clock of every env (``mission._tick_recharge``) against
+    ``where(at_station, 0, since + 1)`` with each env's own stations: leaders put inside one
+    of their stations or anywhere, at random."""
+    from intermittent_env import IntermittentMASVectorEnv
+
+    vec = IntermittentMASVectorEnv(32, scenario=scenario)
+    vec.reset(seed=0)
+    mission, rng, envs = vec._mission, np.random.default_rng(3), np.arange(32)
+    for _ in range(20):
+        pos = rng.uniform(-20, 20, (32, 3))
+        for e in np.flatnonzero(rng.random(32) < 0.5).tolist():
+            s = mission.scenario_of(e)
+            box = s.regions[sorted(s.stations)[rng.integers(len(s.stations))]]
+            pos[e] = rng.uniform(box.lo, box.hi)
+        mission.sim.x0[:, :3] = pos
+        before = mission.since_recharge.copy()
+        mission._observe_spec()
+        charged = mission.at_station(envs, pos)
+        assert 0 < charged.sum() < 32
+        np.testing.assert_array_equal(mission.since_recharge, np.where(charged, 0, before + 1))

@@ -4,6 +4,7 @@ argument, the value and the rule (or works, where it should)."""
 from __future__ import annotations
 
 import copy
+import re
 import subprocess
 import sys
 
@@ -13,6 +14,7 @@ import pytest
 import yaml
 
 import intermittent_env
+from intermittent_env.envs.actions import LeaderActions
 from intermittent_env.scenarios import (
     LIMITS,
     ScenarioError,
@@ -106,6 +108,51 @@ def test_out_of_range_box_actions_are_clipped():
     env.reset(seed=0)
     env.step(np.array([1.0, -1.0, 0.0, 0.0]))
     np.testing.assert_array_equal(clipped, env.mission.last_input)
+
+
+SPECIAL = [0.0, -0.0, 1.0, -1.0, 1.5, -1e300, 1e-320, np.nan, np.inf, -np.inf, 0.3]
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("action_type", ["input", "velocity"])
+def test_box_action_fast_path_is_the_checked_path(dtype, action_type):
+    """A float array of the space's shape takes a compiled path: the same bits (signed zeros
+    included) as the checked path, and the same error for a value that is not finite."""
+    actions = LeaderActions(get_scenario("paper-1"), action_type)
+    rng = np.random.default_rng(0)
+    size = actions.space.shape[0]
+    for _ in range(300):
+        with np.errstate(over="ignore"):  # -1e300 is -inf as float32
+            a = rng.choice(SPECIAL, size).astype(dtype)
+        try:
+            checked = actions.validate_batch(a[None], 1, single=True)[0]
+        except ValueError as err:
+            with pytest.raises(ValueError, match=re.escape(str(err))):
+                actions.validate(a)
+            continue
+        fast = actions.validate(a)
+        assert fast.dtype == np.float64
+        np.testing.assert_array_equal(fast.view(np.int64), checked.view(np.int64))
+
+
+def test_parallel_env_follower_inputs_are_clipped_and_scaled_as_numpy_does():
+    """Float arrays (the compiled path) and lists (the checked path) of the followers give
+    numpy's ``clip(u, -1, 1) * follower_input_bound``, bit for bit."""
+    par = intermittent_env.parallel_env()
+    par.reset(seed=0)
+    bound = par.scenario.follower_input_bound
+    rng = np.random.default_rng(1)
+    finite = [v for v in SPECIAL if abs(v) < 1e30]  # finite as float32 too
+    for _ in range(200):
+        for dtype, as_list in ((np.float64, False), (np.float32, False), (np.float64, True)):
+            given = rng.choice(finite, (3, 3)).astype(dtype)
+            expected = np.minimum(np.maximum(given.astype(float), -1.0), 1.0)[None] * bound
+            u = par._follower_inputs({f"follower_{i + 1}": given[i].tolist() if as_list
+                                      else given[i] for i in range(3)})
+            np.testing.assert_array_equal(u.view(np.int64), expected.view(np.int64))
+    bad = {f"follower_{i + 1}": np.zeros(3) for i in range(3)} | {"follower_2": np.full(3, np.inf)}
+    with pytest.raises(ValueError, match="follower_2's action must be 3 finite numbers"):
+        par._follower_inputs(bad)
 
 
 def test_parallel_env_actions_seeds_and_call_order():

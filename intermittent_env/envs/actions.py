@@ -39,10 +39,11 @@ from gymnasium import spaces
 from ..dynamics import NO_REGION, Autopilot, Interceptor, first_plans
 from ..scenarios import MAX_FOLLOWERS, Scenario
 from ..simulation import Simulation, pull3
+from ..utils.numpy_order import clip
 from .observations import N_TARGETS
 
 __all__ = ["ActionType", "ACTION_TYPES", "MAX_STATIONS", "LeaderActions", "all_finite",
-           "real_array"]
+           "clipped_scaled", "real_array"]
 
 ActionType = Literal["input", "velocity", "target"]
 ACTION_TYPES: tuple[str, ...] = ("input", "velocity", "target")
@@ -77,6 +78,18 @@ def all_finite(a: np.ndarray) -> bool:
     if a.size <= 16:
         return all(map(math.isfinite, a.ravel().tolist()))
     return bool(np.isfinite(a).all())
+
+
+@numba.njit(cache=True, nogil=True)
+def clipped_scaled(a: np.ndarray, scale: float, out: np.ndarray) -> bool:
+    """``np.minimum(np.maximum(a, -1.0), 1.0) * scale`` of a flat array, as ``float64``,
+    into ``out``; ``False`` (and ``out`` unfinished) if an entry of ``a`` is not finite."""
+    for k in range(a.shape[0]):
+        v = np.float64(a[k])
+        if not np.isfinite(v):
+            return False
+        out[k] = clip(v, 1.0) * scale
+    return True
 
 
 class LeaderActions:
@@ -155,6 +168,11 @@ class LeaderActions:
         the space's shape; values outside ``[-1, 1]`` are **clipped** to it (the convention
         of Gymnasium's ``ClipAction`` and SB3: a policy's Gaussian samples overshoot), not
         rejected."""
+        if (type(action) is np.ndarray and action.dtype.char in "fd"
+                and action.shape == self.space.shape and self.action_type != "target"):
+            out = np.empty(action.shape)  # the common case (a policy's or a space's sample)
+            if clipped_scaled(action.reshape(-1), 1.0, out.reshape(-1)):
+                return out
         try:
             a = np.asarray(action)
         except ValueError:  # ragged nested lists

@@ -46,14 +46,30 @@ class StepResult(NamedTuple):
 _NO_ROWS = np.zeros(0, dtype=np.int64)
 
 
+_NEVER = np.iinfo(np.int64).max  # an episode length no clock reaches
+
+
 @numba.njit(cache=True, nogil=True)
-def _any_above(a: np.ndarray, b: np.ndarray, bound: float, out: np.ndarray) -> None:
-    """``out[e]``: some entry of row ``e`` of ``a`` or ``b`` ``(E, Q)`` is above ``bound``."""
+def _ended(t: np.ndarray, steps: int, a: np.ndarray, b: np.ndarray, bound: float,
+           out: np.ndarray) -> None:
+    """``out[e]``: ``t[e] >= steps`` or some entry of row ``e`` of ``a`` or ``b`` ``(E, Q)``
+    is above ``bound``."""
     for e in range(a.shape[0]):
-        above = False
+        above = t[e] >= steps
         for q in range(a.shape[1]):
             above = above or a[e, q] > bound or b[e, q] > bound
         out[e] = above
+
+
+@numba.njit(cache=True, nogil=True)
+def _tick_recharge(points: np.ndarray, lo: np.ndarray, hi: np.ndarray, rows: np.ndarray,
+                   since: np.ndarray) -> None:
+    """The samples since a recharge, in place: ``since[k]`` back to 0 where point ``k`` is
+    inside one of its station boxes (:func:`inside_any_box`' arguments), else one more."""
+    inside = np.empty(points.shape[0], dtype=np.bool_)
+    inside_any_box(points, lo, hi, rows, inside)
+    for k in range(points.shape[0]):
+        since[k] = 0 if inside[k] else since[k] + 1
 
 
 def _batch_major(shape: tuple[int, ...]) -> np.ndarray:
@@ -122,6 +138,10 @@ class Mission:
         if (not self.varied and shared is not None and shared[0] == "y0"
                 and shared[1].shape[1:] == (3,)):
             self._atom_table = np.stack([shared[1], shared[2]]).astype(float)
+        # the compiled margins' box arguments for every env at once (views of the tables)
+        self._every_atom = (None if self._atom_table is None
+                            else self._boxes_of(self._atom_table, None, n_envs))
+        self._every_station = self._boxes_of(self._station_boxes, None, n_envs)
         self.shield = TargetShield(self) if shield else None
 
     @property
@@ -224,7 +244,8 @@ class Mission:
         env ``envs[r]``'s regions for row ``r`` (``None``: row ``r`` is env ``r``, all of
         them), ``(n, ..., n_atoms)``."""
         if y0.ndim == 2 and self._atom_table is not None:  # one position per env: compiled
-            lo, hi, rows = self._boxes_of(self._atom_table, envs, len(y0))
+            lo, hi, rows = (self._every_atom if envs is None and self._every_atom is not None
+                            else self._boxes_of(self._atom_table, envs, len(y0)))
             out = np.empty((len(y0), lo.shape[1]))
             if not box_margins_of_rows(y0, lo, hi, rows, out):  # as the atom table checks
                 raise ValueError("sample values of 'y0' must be finite")
@@ -297,8 +318,11 @@ class Mission:
             penalty = np.minimum(self.monitor.weak_robustness[idx], 0.0)
             change = np.where(rest, penalty - self._spec_penalty[idx], 0.0)
             self._spec_penalty[idx] = np.where(rest, penalty, self._spec_penalty[idx])
-        charged = self.at_station(envs, y0)
-        self.since_recharge[idx] = np.where(charged, 0, self.since_recharge[idx] + 1)
+        if envs is None:  # every env: compiled
+            _tick_recharge(y0, *self._every_station, self.since_recharge)
+        else:
+            charged = self.at_station(envs, y0)
+            self.since_recharge[idx] = np.where(charged, 0, self.since_recharge[idx] + 1)
         return violations, change
 
     def at_station(self, envs: np.ndarray | None, y0: np.ndarray) -> np.ndarray:
@@ -340,14 +364,18 @@ class Mission:
         """Envs whose states left :data:`DIVERGENCE_BOUND`, ``(E,)``."""
         # the true state drifts (e1), the estimates follow the stabilising law (e2 bounds
         # them); the leader's bounded inputs cannot take it that far
-        out = np.empty(self.n_envs, dtype=bool)
-        _any_above(self.sim.e1, self.sim.e2, DIVERGENCE_BOUND, out)
-        return out
+        return self._ended(_NEVER)
 
     def truncated(self) -> np.ndarray:
         """Envs at the end of their episode without success: the scenario's
         ``episode_steps`` reached, or diverged, ``(E,)``."""
-        return (self.sim.t >= self.scenario.episode_steps) | self.diverged()
+        return self._ended(self.scenario.episode_steps)
+
+    def _ended(self, steps: int) -> np.ndarray:
+        """Envs ``steps`` samples into their episode or diverged, ``(E,)``."""
+        out = np.empty(self.n_envs, dtype=bool)
+        _ended(self.sim.t, steps, self.sim.e1, self.sim.e2, DIVERGENCE_BOUND, out)
+        return out
 
     # ------------------------------------------------------------------ views
     def leader_observation(self) -> np.ndarray:

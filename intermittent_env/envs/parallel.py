@@ -12,7 +12,7 @@ from pettingzoo import ParallelEnv
 
 from ..scenarios import Scenario, get_scenario
 from ..simulation import Disturbance
-from .actions import ActionType, all_finite, real_array
+from .actions import ActionType, all_finite, clipped_scaled, real_array
 from .mission import Mission
 from .observations import follower_observation_space, leader_observation_space
 from .rendering import RenderMixin
@@ -76,6 +76,7 @@ class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
         self.mission = Mission(self.scenario, 1, action_type, disturbance, reward_weights)
         q = self.scenario.n_followers
         self.possible_agents = ["leader"] + [f"follower_{i + 1}" for i in range(q)]
+        self._agent_names = frozenset(self.possible_agents)
         self.agents: list[str] = []
         self.render_mode = render_mode
         self._rng = np.random.default_rng()
@@ -121,48 +122,47 @@ class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
             raise RuntimeError("call reset() before step()")
         if not self.agents:
             raise RuntimeError("the episode is over: call reset()")
-        if not isinstance(actions, Mapping):
+        if type(actions) is not dict and not isinstance(actions, Mapping):
             raise ValueError(f"actions must be a dict from agent name to action (agents: "
                              f"{self.agents}), got {type(actions).__name__}: {actions!r:.80}")
-        missing = [a for a in self.agents if a not in actions]
-        unknown = [a for a in actions if a not in self.possible_agents]
-        if missing or unknown:
+        if actions.keys() != self._agent_names:  # (every agent acts until the episode ends)
+            missing = [a for a in self.agents if a not in actions]
+            unknown = [a for a in actions if a not in self.possible_agents]
             raise ValueError(f"actions needed for {self.agents}; missing {missing}, "
                              f"unknown {unknown}")
         leader = self.mission.actions.validate(actions["leader"])
-        u = self._follower_actions(actions)
-        u = np.minimum(np.maximum(u, -1.0), 1.0)[None] * self.scenario.follower_input_bound
-        result = self.mission.step(leader[None], u)
+        result = self.mission.step(leader[None], self._follower_inputs(actions))
         self._record()
         done = bool(result.success[0])
         truncated = not done and bool(self.mission.truncated()[0])  # Python bools (AEC API)
         rewards = dict(zip(self.possible_agents, [float(result.leader_reward[0])]
                            + result.follower_rewards[0].tolist(), strict=True))
         observations, infos = self._observations(), self._infos()
-        terminations = {a: done for a in self.agents}
-        truncations = {a: truncated for a in self.agents}
+        terminations = dict.fromkeys(self.agents, done)
+        truncations = dict.fromkeys(self.agents, truncated)
         if done or truncated:
             self.agents = []
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
 
-    def _follower_actions(self, actions: Mapping[str, Any]) -> np.ndarray:
-        """The followers' actions ``(Q, 3)`` as floats, or a ``ValueError`` naming the first
+    def _follower_inputs(self, actions: Mapping[str, Any]) -> np.ndarray:
+        """The followers' inputs ``(1, Q, 3)`` (m/s): their actions clipped to ``[-1, 1]``
+        and scaled to ``follower_input_bound``, or a ``ValueError`` naming the first
         follower whose action is not 3 finite real numbers."""
+        bound = self.scenario.follower_input_bound
         given = [actions[a] for a in self.possible_agents[1:]]
+        u = np.empty((1, len(given), 3))
         if all(type(v) is np.ndarray and v.dtype.kind == "f" and v.shape == (3,)
-               for v in given):  # the common case (a policy's or a space's samples)
-            u = np.array(given, dtype=float)
-            if all_finite(u):
-                return u
-        rows = []
-        for a in self.possible_agents[1:]:
+               for v in given) and clipped_scaled(  # the common case (a policy's samples)
+                   np.array(given, dtype=float).reshape(-1), bound, u.reshape(-1)):
+            return u
+        for i, a in enumerate(self.possible_agents[1:]):
             value = real_array(actions[a], f"{a}'s action")
             if value.shape != (3,) or not all_finite(value):
                 raise ValueError(f"{a}'s action must be 3 finite numbers, got {value.tolist()}")
-            rows.append(value)
-        return np.array(rows)
+            clipped_scaled(value, bound, u[0, i])
+        return u
 
     def _observations(self) -> dict[str, np.ndarray]:
         return dict(zip(self.possible_agents, [self.mission.leader_observation()[0],
