@@ -150,9 +150,10 @@ def _service(x0: np.ndarray, x: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray
              active: np.ndarray, t: np.ndarray, lockout_until: np.ndarray,
              last_service: np.ndarray, service_count: np.ndarray, n_max: np.ndarray,
              m: np.ndarray, k: np.ndarray, eta: float, R: float, Rg: float, v_t: float,
-             ts: float, events: np.ndarray, e1: np.ndarray, e2: np.ndarray,
+             ts: float, advance: bool, events: np.ndarray, e1: np.ndarray, e2: np.ndarray,
              dwell_slack: np.ndarray, lockout_left: np.ndarray) -> None:
-    """Step 3 and 4 of the sample (the module docstring) for every env and follower: the
+    """Step 3 and 4 of the sample (the module docstring) for every env and follower, after
+    ``t += 1`` if ``advance`` (a step, not a reset): the
     estimate resets (``xhat``), ``last_service``, ``service_count`` and, at a leader service,
     the new ``m`` and lockout (:meth:`Simulation._start_lockouts`) updated in place, and
     ``events[k]`` ``(E, Q)`` = serviced, missed, in the feedback region, lockout violation,
@@ -160,6 +161,8 @@ def _service(x0: np.ndarray, x: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray
     :class:`Simulation` properties) of the new sample. The norms are summed as
     :func:`.utils.vectors.norm` sums them."""
     for e in range(x.shape[0]):
+        if advance:
+            t[e] += 1
         for i in range(x.shape[1]):
             near = _distance3(x0[e], xhat[e, i]) <= eta and active[e, i]
             reach = _distance3(x0[e], x[e, i]) <= R
@@ -513,9 +516,7 @@ class Simulation:
             if u.shape != (E, Q, self.follower_model.n_inputs):
                 raise ValueError(f"follower inputs must have shape {(E, Q, 3)}, got {u.shape}")
             self._step_held(u)
-        self.t += 1
-        self._memo = {}
-        return self._sample_events()
+        return self._sample_events(advance=True)  # t += 1 first
 
     def _step_law(self) -> None:
         """Followers on law (6) in continuous time, integrated exactly (disturbance held on
@@ -586,9 +587,11 @@ class Simulation:
         self.m[e, i] = min_dwell_samples_batch(e2, s.V_T, self.k[e, i], s.Ts)
         self.lockout_until[e, i] = self.t[e] + self.m[e, i]
 
-    def _sample_events(self, envs: np.ndarray | None = None) -> SampleEvents:
+    def _sample_events(self, envs: np.ndarray | None = None,
+                       advance: bool = False) -> SampleEvents:
         """Servicing and dwell bookkeeping at the current sample, for every environment or
-        only ``envs`` (a partial reset); the events have one row per environment handled."""
+        only ``envs`` (a partial reset), after the clock's tick ``t += 1`` if ``advance``
+        (every env only); the events have one row per environment handled."""
         s = self.scenario
         if envs is None:  # every env: compiled
             events = np.empty((6, *self.active.shape), dtype=bool)
@@ -597,8 +600,8 @@ class Simulation:
             left = np.empty(self.active.shape, dtype=np.int64)
             _service(self.x0, self.x, self.xhat, self.x_goal, self.active, self.t,
                      self.lockout_until, self.last_service, self.service_count, self.n_max,
-                     self.m, self.k, s.eta, s.R, s.Rg, s.V_T, s.Ts, events, e1, e2, slack,
-                     left)
+                     self.m, self.k, s.eta, s.R, s.Rg, s.V_T, s.Ts, advance, events, e1, e2,
+                     slack, left)
             self._memo = {"in_feedback": events[2], "e1": e1, "e2": e2, "dwell_slack": slack,
                           "lockout_left": left}
             return SampleEvents(*events)
