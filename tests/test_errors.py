@@ -113,17 +113,21 @@ def test_out_of_range_box_actions_are_clipped():
 SPECIAL = [0.0, -0.0, 1.0, -1.0, 1.5, -1e300, 1e-320, np.nan, np.inf, -np.inf, 0.3]
 
 
-@pytest.mark.parametrize("dtype", [np.float32, np.float64])
-@pytest.mark.parametrize("action_type", ["input", "velocity"])
-def test_box_action_fast_path_is_the_checked_path(dtype, action_type):
-    """A float array of the space's shape takes a compiled path: the same bits (signed zeros
-    included) as the checked path, and the same error for a value that is not finite."""
+@pytest.mark.parametrize(("action_type", "dtype"), [
+    ("input", np.float32), ("input", np.float64), ("velocity", np.float32),
+    ("velocity", np.float64), ("target", np.int64), ("target", np.int8),
+    ("target", np.uint8), ("target", np.int32)])
+def test_action_fast_paths_are_the_checked_path(action_type, dtype):
+    """A numpy action of the space's shape and kind takes a fast path: the same bits
+    (signed zeros included) and dtype as the checked path, and the same error for a value
+    that is not finite or out of range."""
     actions = LeaderActions(get_scenario("paper-1"), action_type)
     rng = np.random.default_rng(0)
-    size = actions.space.shape[0]
+    size = 2 if action_type == "target" else actions.space.shape[0]
     for _ in range(300):
         with np.errstate(over="ignore"):  # -1e300 is -inf as float32
-            a = rng.choice(SPECIAL, size).astype(dtype)
+            a = (rng.integers(-3, 15, size) if action_type == "target"
+                 else rng.choice(SPECIAL, size)).astype(dtype)
         try:
             checked = actions.validate_batch(a[None], 1, single=True)[0]
         except ValueError as err:
@@ -131,8 +135,8 @@ def test_box_action_fast_path_is_the_checked_path(dtype, action_type):
                 actions.validate(a)
             continue
         fast = actions.validate(a)
-        assert fast.dtype == np.float64
-        np.testing.assert_array_equal(fast.view(np.int64), checked.view(np.int64))
+        assert fast.dtype == checked.dtype and fast.shape == checked.shape
+        assert fast.tobytes() == checked.tobytes()
 
 
 def test_parallel_env_follower_inputs_are_clipped_and_scaled_as_numpy_does():

@@ -168,11 +168,16 @@ class LeaderActions:
         the space's shape; values outside ``[-1, 1]`` are **clipped** to it (the convention
         of Gymnasium's ``ClipAction`` and SB3: a policy's Gaussian samples overshoot), not
         rejected."""
-        if (type(action) is np.ndarray and action.dtype.char in "fd"
-                and action.shape == self.space.shape and self.action_type != "target"):
-            out = np.empty(action.shape)  # the common case (a policy's or a space's sample)
-            if clipped_scaled(action.reshape(-1), 1.0, out.reshape(-1)):
-                return out
+        if type(action) is np.ndarray:  # the common case (a policy's or a space's sample)
+            if self.action_type == "target":
+                if action.dtype.kind in "iu" and action.shape == (2,):
+                    a, b = action.tolist()
+                    if 0 <= a < N_TARGETS and 0 <= b < N_TARGETS:
+                        return np.array((a, b), dtype=np.int64)
+            elif action.dtype.char in "fd" and action.shape == self.space.shape:
+                out = np.empty(action.shape)
+                if clipped_scaled(action.reshape(-1), 1.0, out.reshape(-1)):
+                    return out
         try:
             a = np.asarray(action)
         except ValueError:  # ragged nested lists
