@@ -153,9 +153,9 @@ def _service(x0: np.ndarray, x: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray
              ts: float, advance: bool, events: np.ndarray, e1: np.ndarray, e2: np.ndarray,
              dwell_slack: np.ndarray, lockout_left: np.ndarray) -> None:
     """Step 3 and 4 of the sample (the module docstring) for every env and follower, after
-    ``t += 1`` if ``advance`` (a step, not a reset): the
-    estimate resets (``xhat``), ``last_service``, ``service_count`` and, at a leader service,
-    the new ``m`` and lockout (:meth:`Simulation._start_lockouts`) updated in place, and
+    the clock's tick ``t += 1`` if ``advance`` (a step, not a reset): the estimate resets
+    (``xhat``), ``last_service``, ``service_count`` and, at a leader service, the new ``m``
+    and lockout (:meth:`Simulation._start_lockouts`) updated in place, and
     ``events[k]`` ``(E, Q)`` = serviced, missed, in the feedback region, lockout violation,
     overdue, newly overdue; then ``e1``, ``e2``, ``dwell_slack`` and ``lockout_left`` (the
     :class:`Simulation` properties) of the new sample. The norms are summed as
