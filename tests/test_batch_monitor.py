@@ -1,5 +1,7 @@
 """The batched online monitor gives exactly the single monitors' verdicts and robustness."""
 
+import logging
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -142,3 +144,28 @@ def test_batch_monitor_of_a_wide_atom_table_takes_the_numpy_path():
         for m, v in zip(monitors, x.tolist(), strict=True):
             m.update({"x": v})
         _assert_same(batch, monitors)
+
+
+def test_batch_monitor_outgrowing_its_compiled_table_goes_on_in_numpy(monkeypatch, caplog):
+    """Past ``TransitionTables.max_cells`` the monitor drops its dense table mid-run, says
+    so, and goes on by the numpy path with the same state: still exactly the single
+    monitors' values."""
+    from intermittent_env.mtl import parse
+    from intermittent_env.mtl.compiled_monitor import TransitionTables
+
+    monkeypatch.setattr(TransitionTables, "max_cells", 16)
+    phi = parse("G[0,30] (x <= 0.5 -> F[0,6] x >= 0.7)")
+    batch = BatchMonitor(phi, None, 4)
+    monitors = [Monitor(phi) for _ in range(4)]
+    rng = np.random.default_rng(2)
+    compiled_samples = 0
+    with caplog.at_level(logging.WARNING, logger="intermittent_env.mtl.batch_monitor"):
+        for _ in range(40):
+            compiled_samples += batch._tables is not None
+            x = rng.uniform(0, 1, 4)
+            batch.update({"x": x})
+            for m, v in zip(monitors, x.tolist(), strict=True):
+                m.update({"x": v})
+            _assert_same(batch, monitors)
+    assert batch._tables is None and 2 <= compiled_samples < 40
+    assert "numpy path from now on" in caplog.text

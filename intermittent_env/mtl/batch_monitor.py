@@ -12,6 +12,7 @@ not per trace (min, max and negation are exact, so numpy and Python give the sam
 from __future__ import annotations
 
 import functools
+import logging
 from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
@@ -23,6 +24,8 @@ from .progression import Rho, step, tail_value
 from .syntax import FALSE, TRUE, Formula, Value
 
 __all__ = ["AtomTable", "BatchMonitor"]
+
+logger = logging.getLogger(__name__)
 
 BatchProgram = Callable[[np.ndarray, np.ndarray], np.ndarray]  # (slots, margins) -> (k,)
 
@@ -210,6 +213,11 @@ class BatchMonitor:
                     state, tuple(bool(truth >> b & 1) for b in range(n_atoms))))
             tables.step_boolean(rows[k], margins[k], self._residual, self.strong, self.weak,
                                 self.t)
+            if tables.full:  # the state arrays are shared: the next sample goes on in numpy
+                logger.warning("the monitor of %.120s has %d residuals, too many for its "
+                               "compiled table: it runs on the numpy path from now on "
+                               "(slower)", self.phi, tables.table.shape[0])
+                self._tables = None
         if missed_q is not None:
             for skeleton in np.unique(self._skeleton[rows[missed_q]]).tolist():
                 nxt, exprs, tails = self._symbolic_transition(skeleton)

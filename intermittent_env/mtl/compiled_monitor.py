@@ -206,7 +206,13 @@ class TransitionTables:
     Args:
         strict: per atom, whether it is strict (``<``, ``>``: true when its robustness is
             ``> 0``; the others ``>= 0``), at most :data:`MAX_DENSE_ATOMS` atoms.
+
+    The Boolean table has a row per residual id up to the largest seen, ``2^n_atoms``
+    columns each (10 bytes a cell): past :attr:`max_cells` cells it is :attr:`full`, and
+    the batch monitor drops it for its numpy path (bounded by its dict caches).
     """
+
+    max_cells = 1 << 22  # about 42 MB
 
     def __init__(self, strict: np.ndarray):
         if len(strict) > MAX_DENSE_ATOMS:
@@ -224,6 +230,11 @@ class TransitionTables:
         self.ops, self.args = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
         self.values = np.zeros(0)
         self.depth = 0  # the longest program (a bound on its stack)
+
+    @property
+    def full(self) -> bool:
+        """Whether the Boolean table holds more than :attr:`max_cells` cells."""
+        return self.table.size > self.max_cells
 
     def add_boolean(self, state: int, bits: int, nxt: int, strong: bool, weak: bool) -> None:
         self.table = _grown(self.table, state + 1, -1)
