@@ -41,9 +41,14 @@ def test_batch_monitor_equals_single_monitors(compiled, seed, length):
     some restarted: every verdict and robustness equals a single monitor's, exactly."""
     rng = np.random.default_rng(seed)
     phi = random_formula(rng)
-    n = 5
+    _feed_against_single_monitors(_batch_monitor(phi, REGIONS, 5, compiled), phi, rng, length)
+
+
+def _feed_against_single_monitors(batch, phi, rng, length):
+    """Feed ``batch`` and single monitors random traces (all, or some skipped at some
+    samples, some restarted), checking after every sample that they agree."""
+    n = batch.n
     traces = [random_trace(rng, length) for _ in range(n)]
-    batch = _batch_monitor(phi, REGIONS, n, compiled)
     monitors = [Monitor(phi, REGIONS) for _ in range(n)]
     _assert_same(batch, monitors)
     pos = [0] * n
@@ -61,6 +66,35 @@ def test_batch_monitor_equals_single_monitors(compiled, seed, length):
                 monitors[e].update({k: v[pos[e] % length] for k, v in traces[e].items()})
                 pos[e] += 1
         _assert_same(batch, monitors)
+
+
+class _CompactingMonitor(BatchMonitor):
+    """Interns its residuals again past 2 ids, counting how often."""
+
+    max_residuals = 2
+    compactions = 0
+
+    def _compact(self):
+        on_tables = self._tables is not None
+        super()._compact()
+        type(self).compactions += 1
+        assert len(self._formulas) <= 3 * self.n  # the roots, residuals and skeletons held
+        assert (self._tables is not None) == on_tables
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_batch_monitor_compacting_its_residual_ids_keeps_the_values(compiled):
+    """With ``max_residuals`` tiny the monitor interns its residuals again at almost every
+    sample, restarts included: still exactly the single monitors' values."""
+    _CompactingMonitor.compactions = 0
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        phi = random_formula(rng)
+        batch = _CompactingMonitor(phi, REGIONS, 5)
+        if not compiled:
+            batch._tables = None
+        _feed_against_single_monitors(batch, phi, rng, 12)
+    assert _CompactingMonitor.compactions > 100
 
 
 @pytest.mark.parametrize("compiled", [True, False])
@@ -147,9 +181,10 @@ def test_batch_monitor_of_a_wide_atom_table_takes_the_numpy_path():
 
 
 def test_batch_monitor_outgrowing_its_compiled_table_goes_on_in_numpy(monkeypatch, caplog):
-    """Past ``TransitionTables.max_cells`` the monitor drops its dense table mid-run, says
-    so, and goes on by the numpy path with the same state: still exactly the single
-    monitors' values."""
+    """Past ``TransitionTables.max_cells`` the monitor compacts its residual ids; when the
+    residuals its traces hold still do not fit, it drops its dense table mid-run, says so,
+    and goes on by the numpy path with the same state: still exactly the single monitors'
+    values."""
     from intermittent_env.mtl import parse
     from intermittent_env.mtl.compiled_monitor import TransitionTables
 

@@ -106,7 +106,15 @@ class BatchMonitor:
 
     Traces may monitor different formulas (:meth:`reset` with ``phis``) over one table of
     atoms (``atoms``, default ``phi``'s): each then gives exactly its own formula's monitor.
+
+    Residuals are interned as ids, which grow with every residual met. Past
+    :attr:`max_residuals` ids, or once the compiled table outgrows
+    :attr:`TransitionTables.max_cells`, the monitor interns again only the residuals its
+    traces hold (:meth:`_compact`), so memory stays bounded for any formula; if those still
+    do not fit the table, it goes on by the numpy path (logged).
     """
+
+    max_residuals = 100_000
 
     def __init__(self, phi: Formula, regions: Mapping[str, Box] | None, n: int,
                  atoms: AtomTable | None = None):
@@ -122,6 +130,7 @@ class BatchMonitor:
         # tables of at most MAX_DENSE_ATOMS atoms: every trace stepped in one compiled call
         self._tables = (TransitionTables(self.atoms.strict)
                         if len(self.atoms.atoms) <= MAX_DENSE_ATOMS else None)
+        self._outgrown = False  # the tables hold more than max_cells
         root = self._root(phi)
         self._every = np.arange(n)  # every trace's row
         self.t = np.zeros(n, dtype=np.int64)
@@ -146,6 +155,30 @@ class BatchMonitor:
                                float(tail_value(phi, "strong", boolean=False)),
                                float(tail_value(phi, "weak", boolean=False)))
         return i
+
+    def _compact(self) -> None:
+        """Intern again only the residuals and skeletons the traces hold and the formulas
+        they restart from, as ids from 0 in their order; the caches and tables keyed by the
+        old ids start empty. The tables are kept only if the residuals kept fill at most
+        half of :attr:`TransitionTables.max_cells` (else the numpy path from now on)."""
+        live = np.unique(np.concatenate([self._roots, self._residual, self._skeleton]))
+        remap = np.full(len(self._formulas), -1, dtype=np.int64)
+        remap[live] = np.arange(len(live))
+        self._formulas = [self._formulas[i] for i in live.tolist()]
+        self._ids = {phi: i for i, phi in enumerate(self._formulas)}
+        self._starts = {int(remap[i]): v for i, v in self._starts.items() if remap[i] >= 0}
+        for ids in (self._roots, self._residual, self._skeleton):
+            ids[:] = remap[ids]
+        self._boolean.clear()
+        self._quantitative.clear()
+        self._outgrown = False
+        if self._tables is not None:
+            fits = len(live) << len(self.atoms.atoms) <= TransitionTables.max_cells // 2
+            self._tables = TransitionTables(self.atoms.strict) if fits else None
+            if not fits:
+                logger.warning("the monitor of %.120s holds %d residuals, too many for its "
+                               "compiled table: it runs on the numpy path from now on "
+                               "(slower)", self.phi, len(live))
 
     def _intern(self, phi: Formula) -> int:
         i = self._ids.get(phi)
@@ -186,6 +219,8 @@ class BatchMonitor:
         # every trace: slices (views), not a gather of all rows
         rows = slice(None) if envs is None else np.asarray(envs, dtype=np.int64)
         values = self.atoms(sample) if margins is None else margins
+        if self._outgrown or len(self._formulas) > self.max_residuals:
+            self._compact()
         if self._tables is not None:  # t counted by the compiled step
             self._step_compiled(self._every if envs is None else rows,
                                 np.ascontiguousarray(values, dtype=float))
@@ -213,11 +248,7 @@ class BatchMonitor:
                     state, tuple(bool(truth >> b & 1) for b in range(n_atoms))))
             tables.step_boolean(rows[k], margins[k], self._residual, self.strong, self.weak,
                                 self.t)
-            if tables.full:  # the state arrays are shared: the next sample goes on in numpy
-                logger.warning("the monitor of %.120s has %d residuals, too many for its "
-                               "compiled table: it runs on the numpy path from now on "
-                               "(slower)", self.phi, tables.table.shape[0])
-                self._tables = None
+            self._outgrown = tables.full  # compacted before the next sample
         if missed_q is not None:
             for skeleton in np.unique(self._skeleton[rows[missed_q]]).tolist():
                 nxt, exprs, tails = self._symbolic_transition(skeleton)
