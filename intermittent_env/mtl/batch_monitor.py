@@ -173,7 +173,7 @@ class BatchMonitor:
         self._quantitative.clear()
         self._outgrown = False
         if self._tables is not None:
-            fits = len(live) << len(self.atoms.atoms) <= TransitionTables.max_cells // 2
+            fits = len(live) << len(self.atoms.atoms) <= self._tables.max_cells // 2
             self._tables = TransitionTables(self.atoms.strict) if fits else None
             if not fits:
                 logger.warning("the monitor of %.120s holds %d residuals, too many for its "

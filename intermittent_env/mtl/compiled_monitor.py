@@ -209,7 +209,7 @@ class TransitionTables:
 
     The Boolean table has a row per residual id up to the largest seen, ``2^n_atoms``
     columns each (10 bytes a cell): past :attr:`max_cells` cells it is :attr:`full`, and
-    the batch monitor drops it for its numpy path (bounded by its dict caches).
+    the batch monitor interns its residuals again (``BatchMonitor._compact``).
     """
 
     max_cells = 1 << 22  # about 42 MB
