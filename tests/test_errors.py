@@ -119,8 +119,8 @@ SPECIAL = [0.0, -0.0, 1.0, -1.0, 1.5, -1e300, 1e-320, np.nan, np.inf, -np.inf, 0
     ("target", np.uint8), ("target", np.int32)])
 def test_action_fast_paths_are_the_checked_path(action_type, dtype):
     """A numpy action of the space's shape and kind takes a fast path: the same bits
-    (signed zeros included) and dtype as the checked path, and the same error for a value
-    that is not finite or out of range."""
+    (signed zeros included) and dtype as the checked path and as numpy's clip, and the
+    same error for a value that is not finite or out of range."""
     actions = LeaderActions(get_scenario("paper-1"), action_type)
     rng = np.random.default_rng(0)
     size = 2 if action_type == "target" else actions.space.shape[0]
@@ -137,6 +137,8 @@ def test_action_fast_paths_are_the_checked_path(action_type, dtype):
         fast = actions.validate(a)
         assert fast.dtype == checked.dtype and fast.shape == checked.shape
         assert fast.tobytes() == checked.tobytes()
+        if action_type != "target":  # both compiled: numpy's clip is the reference
+            assert fast.tobytes() == np.minimum(np.maximum(a.astype(float), -1.0), 1.0).tobytes()
 
 
 def test_parallel_env_follower_inputs_are_clipped_and_scaled_as_numpy_does():

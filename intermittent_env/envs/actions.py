@@ -29,7 +29,6 @@ and the target ``a`` are part of the leader's observation.
 
 from __future__ import annotations
 
-import math
 from typing import Literal
 
 import numba
@@ -42,8 +41,8 @@ from ..simulation import Simulation, pull3
 from ..utils.numpy_order import clip
 from .observations import N_TARGETS
 
-__all__ = ["ActionType", "ACTION_TYPES", "MAX_STATIONS", "LeaderActions", "all_finite",
-           "clipped_scaled", "real_array"]
+__all__ = ["ActionType", "ACTION_TYPES", "MAX_STATIONS", "LeaderActions", "clipped_scaled",
+           "real_array"]
 
 ActionType = Literal["input", "velocity", "target"]
 ACTION_TYPES: tuple[str, ...] = ("input", "velocity", "target")
@@ -70,14 +69,6 @@ def real_array(value: object, what: str) -> np.ndarray:
         raise ValueError(f"{what} must be an array of real numbers, got dtype {a.dtype} "
                          f"({value!r:.80})")
     return a.astype(float, copy=False)
-
-
-def all_finite(a: np.ndarray) -> bool:
-    """Whether every entry of ``a`` is finite (a few entries: in Python, cheaper than a
-    numpy reduction)."""
-    if a.size <= 16:
-        return all(map(math.isfinite, a.ravel().tolist()))
-    return bool(np.isfinite(a).all())
 
 
 @numba.njit(cache=True, nogil=True)
@@ -214,10 +205,11 @@ class LeaderActions:
             got = a.shape[1:] if single else a.shape
             want = shape if single else (n_envs, *shape)
             raise ValueError(f"leader action must have shape {want}, got {got}")
-        if not all_finite(a):
+        clipped = np.empty(a.shape)
+        if not clipped_scaled(a.reshape(-1), 1.0, clipped.reshape(-1)):
             bad = a[0] if single else a
             raise ValueError(f"leader action must be finite, got {bad.tolist()}")
-        return np.minimum(np.maximum(a, -1.0), 1.0)
+        return clipped
 
     def inputs(self, sim: Simulation, actions: np.ndarray) -> np.ndarray:
         """Quadrotor inputs for a batch of validated actions."""

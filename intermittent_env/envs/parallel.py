@@ -12,7 +12,7 @@ from pettingzoo import ParallelEnv
 
 from ..scenarios import Scenario, get_scenario
 from ..simulation import Disturbance
-from .actions import ActionType, all_finite, clipped_scaled, real_array
+from .actions import ActionType, clipped_scaled, real_array
 from .mission import Mission
 from .observations import follower_observation_space, leader_observation_space
 from .rendering import RenderMixin
@@ -159,9 +159,8 @@ class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
             return u
         for i, a in enumerate(self.possible_agents[1:]):
             value = real_array(actions[a], f"{a}'s action")
-            if value.shape != (3,) or not all_finite(value):
+            if value.shape != (3,) or not clipped_scaled(value, bound, u[0, i]):
                 raise ValueError(f"{a}'s action must be 3 finite numbers, got {value.tolist()}")
-            clipped_scaled(value, bound, u[0, i])
         return u
 
     def _observations(self) -> dict[str, np.ndarray]:
