@@ -492,9 +492,9 @@ def test_compiled_leader_terms_are_the_numpy_expressions():
 
 @pytest.mark.parametrize("scenario", ["paper-1", "random"])
 def test_recharge_clock_is_its_numpy_form(scenario):
-    """The compiled clock of every env (``mission._tick_recharge``) against
-    ``where(at_station, 0, since + 1)`` with each env's own stations: leaders put inside one
-    of their stations or anywhere, at random."""
+    """The compiled clock (``mission._tick_recharge``), of every env and of some only,
+    against ``where(at_station, 0, since + 1)`` with each env's own stations: leaders put
+    inside one of their stations or anywhere, at random."""
     from intermittent_env import IntermittentMASVectorEnv
 
     vec = IntermittentMASVectorEnv(32, scenario=scenario)
@@ -507,8 +507,14 @@ def test_recharge_clock_is_its_numpy_form(scenario):
             box = s.regions[sorted(s.stations)[rng.integers(len(s.stations))]]
             pos[e] = rng.uniform(box.lo, box.hi)
         mission.sim.x0[:, :3] = pos
-        before = mission.since_recharge.copy()
-        mission._observe_spec()
         charged = mission.at_station(envs, pos)
         assert 0 < charged.sum() < 32
+        before = mission.since_recharge.copy()
+        mission._observe_spec()
         np.testing.assert_array_equal(mission.since_recharge, np.where(charged, 0, before + 1))
+        part = np.flatnonzero(rng.random(32) < 0.5)  # some envs only (as a partial reset)
+        before = mission.since_recharge.copy()
+        mission._observe_spec(part)
+        expected = before.copy()
+        expected[part] = np.where(charged[part], 0, before[part] + 1)
+        np.testing.assert_array_equal(mission.since_recharge, expected)

@@ -44,8 +44,6 @@ class StepResult(NamedTuple):
 
 
 _NO_ROWS = np.zeros(0, dtype=np.int64)
-
-
 _NEVER = np.iinfo(np.int64).max  # an episode length no clock reaches
 
 
@@ -318,11 +316,12 @@ class Mission:
             penalty = np.minimum(self.monitor.weak_robustness[idx], 0.0)
             change = np.where(rest, penalty - self._spec_penalty[idx], 0.0)
             self._spec_penalty[idx] = np.where(rest, penalty, self._spec_penalty[idx])
-        if envs is None:  # every env: compiled
+        if envs is None:  # every env: in place
             _tick_recharge(y0, *self._every_station, self.since_recharge)
         else:
-            charged = self.at_station(envs, y0)
-            self.since_recharge[idx] = np.where(charged, 0, self.since_recharge[idx] + 1)
+            since = self.since_recharge[envs]
+            _tick_recharge(y0, *self._boxes_of(self._station_boxes, envs, len(y0)), since)
+            self.since_recharge[envs] = since
         return violations, change
 
     def at_station(self, envs: np.ndarray | None, y0: np.ndarray) -> np.ndarray:
