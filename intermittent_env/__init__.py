@@ -5,20 +5,29 @@ Importing the package registers the Gymnasium ids ``IntermittentMAS-v0`` (paper 
 the PettingZoo parallel env.
 """
 
-from .envs import (
+from importlib.metadata import PackageNotFoundError, version
+
+from ._numba_cache import configure_numba_cache
+
+configure_numba_cache()  # before the first compiled kernel is defined
+
+from .envs import (  # noqa: E402
     IntermittentMASEnv,
     IntermittentMASParallelEnv,
     IntermittentMASVectorEnv,
     RewardWeights,
     parallel_env,
 )
-from .registration import ENV_IDS, register_envs
-from .scenarios import Scenario, get_scenario, paper_scenario, random_scenario
-from .simulation import Simulation
+from .registration import ENV_IDS, register_envs  # noqa: E402
+from .scenarios import Scenario, get_scenario, paper_scenario, random_scenario  # noqa: E402
+from .simulation import Simulation  # noqa: E402
 
 register_envs()
 
-__version__ = "0.1.0"
+try:
+    __version__ = version("intermittent-mas")
+except PackageNotFoundError:  # a source tree on sys.path, not installed
+    __version__ = "0+unknown"
 __all__ = [
     "ENV_IDS", "IntermittentMASEnv", "IntermittentMASParallelEnv", "IntermittentMASVectorEnv",
     "RewardWeights", "Scenario",

@@ -19,7 +19,7 @@ from importlib import resources
 from pathlib import Path
 from typing import NoReturn
 
-from .policy_registry import BASELINES, LEARNED, SPEC_HELP, split_spec
+from .policy_registry import LEARNED, SPEC_HELP, split_spec
 
 __all__ = ["main", "build_parser", "default_config", "model_algo", "UsageError"]
 
@@ -165,6 +165,15 @@ def _check(args: argparse.Namespace) -> None:
     if args.command == "evaluate":
         for spec in args.policy or []:
             _check_policy(spec)
+    if args.command == "rollout":
+        _check_policy(args.policy)
+        if args.video is not None:
+            from .video import check_video_path
+
+            try:
+                check_video_path(args.video)
+            except ValueError as err:
+                raise UsageError("--video", str(err)) from None
     if args.command == "train":
         config = Path(args.config) if args.config else default_config(args.algo)
         if not config.is_file():
@@ -178,7 +187,9 @@ def _check(args: argparse.Namespace) -> None:
 def _rollout(args: argparse.Namespace) -> int:
     from .rollout import rollout
 
-    result = rollout(args.env, args.policy, args.seed, Path(args.out), args.disturbance)
+    result = rollout(args.env, args.policy, args.seed, Path(args.out), args.disturbance,
+                     video=None if args.video is None else Path(args.video),
+                     max_steps=args.max_steps)
     print(json.dumps(result.__dict__, indent=2))
     return 0
 
@@ -270,11 +281,16 @@ def build_parser() -> argparse.ArgumentParser:
         description="Multi-agent control with intermittent communication (Xu et al.).")
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress")
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("rollout", help="run one episode of a baseline leader, save a figure")
+    p = sub.add_parser("rollout", help="run one episode of a leader, save a figure (and a "
+                                       "video with --video)")
     p.add_argument("--env", default="IntermittentMAS-v0", help="a registered Gymnasium id")
-    p.add_argument("--policy", default="heuristic", choices=list(BASELINES))
+    p.add_argument("--policy", default="heuristic", help=SPEC_HELP)
     p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--disturbance", default="uniform", choices=["uniform", "worst-case", "zero"])
+    p.add_argument("--max-steps", type=positive_int, default=None,
+                   help="stop after this many samples (default: the episode's end)")
+    p.add_argument("--video", default=None, metavar="PATH",
+                   help="also write the episode as a .gif or .mp4 (imageio)")
     p.add_argument("--out", default="out/rollout", help="folder for rollout.png/.json")
     p.set_defaults(func=_rollout)
 

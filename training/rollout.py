@@ -1,4 +1,5 @@
-"""Run one episode of a leader policy and save its figure and summary."""
+"""Run one episode of a leader policy and save its figure, its summary and, if asked, a
+video of it."""
 
 from __future__ import annotations
 
@@ -8,18 +9,19 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import gymnasium as gym
+from gymnasium.wrappers import RenderCollection
 
 import intermittent_env  # noqa: F401  (registers the ids)
 from intermittent_env.envs.rendering import draw_top_view
 from intermittent_env.utils import atomic_write
 
 from .episodes import run_episode
-from .policy_registry import BASELINES, make_policy
+from .policy_registry import BASELINES, make_policy, split_spec
+from .video import check_video_path, write_video
 
 log = logging.getLogger(__name__)
 
 __all__ = ["RolloutResult", "rollout", "BASELINES"]
-
 
 
 @dataclass(frozen=True)
@@ -36,15 +38,34 @@ class RolloutResult:
 
 
 def rollout(env_id: str, policy_name: str, seed: int, out: Path,
-            disturbance: str = "uniform") -> RolloutResult:
-    """One episode of a baseline policy on ``env_id``; writes ``rollout.png`` and
-    ``rollout.json`` into ``out``."""
-    if policy_name not in BASELINES:
-        raise ValueError(f"unknown policy {policy_name!r}; choose from {sorted(BASELINES)}")
-    policy = make_policy(policy_name, seed=seed)
+            disturbance: str = "uniform", video: Path | None = None,
+            max_steps: int | None = None) -> RolloutResult:
+    """One episode of a policy on ``env_id``; writes ``rollout.png`` and ``rollout.json``
+    into ``out`` and, with ``video``, the episode's frames (the env's ``rgb_array`` render
+    after the reset and every step) as a GIF or MP4 (:func:`training.video.write_video`).
+
+    ``policy_name`` is any policy the command line names (``milp``, a baseline,
+    ``ALGO:PATH``); the expert plans for the id's scenario (or the episode's, on random
+    scenarios). ``max_steps``: stop after that many samples."""
+    from intermittent_env.registration import ENV_IDS
+
+    split_spec(policy_name)  # a ValueError naming the accepted forms
+    if video is not None:
+        check_video_path(video)
+    scenario = ENV_IDS.get(env_id.removeprefix("intermittent_env:"), {}).get("scenario",
+                                                                            "paper-1")
+    policy = make_policy(policy_name, scenario="paper-1" if scenario == "random" else scenario,
+                         seed=seed)
     env = gym.make(env_id, action_type=policy.action_type, disturbance=disturbance,
-                   shield=policy.shield)
-    ep = run_episode(policy, env, seed)
+                   shield=getattr(policy, "shield", False),
+                   render_mode=None if video is None else "rgb_array")
+    if video is not None:
+        env = RenderCollection(env)
+    ep = run_episode(policy, env, seed, max_steps=max_steps)
+    if video is not None:
+        write_video(env.render(), video, fps=env.metadata.get("render_fps", 4))
+        log.info("wrote %s", video)
+    env.close()
     steps = ep.steps
     result = RolloutResult(
         env_id=env_id, seed=seed, steps=steps, success=ep.success,

@@ -1,0 +1,1 @@
+"""The documentation's own Sphinx hooks (not part of the package)."""
