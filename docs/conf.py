@@ -18,6 +18,8 @@ DOCS = Path(__file__).resolve().parent
 ROOT = DOCS.parent
 sys.path.insert(0, str(DOCS))  # _ext: the docs' own Sphinx hooks
 
+from _ext import api_names  # noqa: E402
+
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 project = "intermittent-mas"
@@ -35,6 +37,7 @@ extensions = [
     "sphinx.ext.mathjax",
     "sphinx_gallery.gen_gallery",
     "_ext.env_pages",
+    "_ext.api_names",
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
@@ -44,6 +47,7 @@ exclude_patterns = [
     # data the pages link to, not pages: benchmark logs, evaluation folders, shipped models
     "bench-*", "eval-*", "models", "gallery/*.ipynb", "gallery/*.py", "gallery/*.md5",
     "gallery/*.zip", "gallery/*.json",
+    "environments/_generated",  # included by the environment pages, not pages of their own
 ]
 
 # -- MyST ------------------------------------------------------------------------------
@@ -53,7 +57,12 @@ myst_heading_anchors = 4
 # -- autodoc ---------------------------------------------------------------------------
 autosummary_generate = True
 autosummary_imported_members = False
-autodoc_default_options = {"members": True, "show-inheritance": True}
+# each module's constants and type aliases, for the module template (docs/_ext/api_names.py)
+autosummary_context = {"public_data": api_names.all_public_data(
+    ("intermittent_env", "policies", "training"))}
+autodoc_inherit_docstrings = False  # Gymnasium's own docstrings are theirs to render
+autodoc_default_options: dict[str, object] = {}  # the module template says what to document
+templates_path = ["_templates"]
 autodoc_member_order = "bysource"
 autodoc_typehints = "description"
 autodoc_typehints_format = "short"
@@ -61,6 +70,7 @@ autodoc_preserve_defaults = True
 autodoc_mock_imports: list[str] = []
 napoleon_google_docstring = True
 napoleon_numpy_docstring = True
+napoleon_use_ivar = True  # a dataclass's "Attributes:" section, not a second description
 
 # -- nitpicky cross-references ------------------------------------------------------------
 # The build machines reach only package registries, so intersphinx cannot fetch other
@@ -76,8 +86,10 @@ _EXTERNAL = (
 )
 nitpick_ignore_regex = [
     (r"py:.*", _EXTERNAL),
-    # builtins and typing names as they appear in signatures
-    (r"py:.*", r"(NDArray|ArrayLike|Path|Any|Callable|Iterator|Iterable|Sequence|Mapping|"
+    (r"py:.*", r"(.*\.)?_[A-Za-z]\w*"),  # private names in signatures stay unlinked
+    # other libraries' and typing's names as they appear in signatures and numpy docstrings
+    (r"py:.*", r"(nn\..*|spaces\..*|ObsType|ActType|AutoresetMode|optional.*|NDArray|"
+               r"ArrayLike|Path|Any|Callable|Iterator|Iterable|Sequence|Mapping|"
                r"Literal|Protocol|TypeAlias|Self|Generator|ModuleType|Namespace|"
                r"ParallelEnv|AECEnv|VecEnv|VecEnvWrapper|BaseCallback|Env|VectorEnv|"
                r"Space|Box|MultiDiscrete|Discrete|Axes|Figure|ndarray|float64|"

@@ -268,7 +268,7 @@ def first_plans(x0: np.ndarray, first: np.ndarray, then: np.ndarray, keep_lo: np
     Writes its inputs into the zeroed ``inputs`` ``(E, N, 4)`` (the pitch and roll rates,
     the climb to ``a`` in the first sample and to ``b`` in sample ``h1``, the yaw to 0),
     ``(h1, h2)`` into ``chosen`` and ``found``; where no pair passes, one sample of the
-    deadbeat stop (:func:`_stop_input`) and ``(1, 0)``."""
+    deadbeat stop (``_stop_input``) and ``(1, 0)``."""
     lo, hi = np.empty(3), np.empty(3)
     for e in range(x0.shape[0]):
         found[e] = False
@@ -319,7 +319,8 @@ def first_plans(x0: np.ndarray, first: np.ndarray, then: np.ndarray, keep_lo: np
             chosen[e, 0], chosen[e, 1] = 1, 0
 
 
-NO_REGION = np.zeros((1, 3))  # the keep-in bounds of no region (read only with keep_in)
+#: The keep-in bounds of no region (read only with ``keep_in``).
+NO_REGION = np.zeros((1, 3))
 
 
 class Interceptor:

@@ -69,7 +69,7 @@ def _map3(M: np.ndarray, v0: float, v1: float, v2: float, i: int) -> float:
 @numba.njit(cache=True, nogil=True, inline="always")
 def pull3(y0: float, y1: float, y2: float, g: float, P: np.ndarray, x_goal: np.ndarray
           ) -> tuple[float, float, float]:
-    """One estimate moved by :meth:`Simulation._pull` with gain ``g``, compiled: ``y + g P
+    """One estimate moved by ``Simulation._pull`` with gain ``g``, compiled: ``y + g P
     (x_g - y)``, the numpy expressions' operations in their order."""
     v0, v1, v2 = x_goal[0] - y0, x_goal[1] - y1, x_goal[2] - y2
     return (y0 + g * _map3(P, v0, v1, v2, 0), y1 + g * _map3(P, v0, v1, v2, 1),
@@ -79,7 +79,7 @@ def pull3(y0: float, y1: float, y2: float, g: float, P: np.ndarray, x_goal: np.n
 @numba.njit(cache=True, nogil=True)
 def _pull_forecast(xhat: np.ndarray, gain: np.ndarray, P: np.ndarray, x_goal: np.ndarray,
                    out: np.ndarray) -> None:
-    """:meth:`Simulation._pull` applied ``len(out)`` times to ``xhat`` ``(n, Q, 3)``, the
+    """``Simulation._pull`` applied ``len(out)`` times to ``xhat`` ``(n, Q, 3)``, the
     ``h``-th result into ``out[h]``: ``xhat' = xhat + gain P (x_g - xhat)`` per follower,
     with the same operations in the same order (so the same values)."""
     for e in range(xhat.shape[0]):
@@ -95,7 +95,7 @@ def _pull_forecast(xhat: np.ndarray, gain: np.ndarray, P: np.ndarray, x_goal: np
 def _law_step(x: np.ndarray, xhat: np.ndarray, gain: np.ndarray, P: np.ndarray,
               phi: np.ndarray, x_goal: np.ndarray) -> None:
     """One sample of law (6) without the disturbance, in place: ``xhat`` by
-    :meth:`Simulation._pull`, then ``x = xhat' - Phi (xhat - x)`` (docs/design.md 3.11), the
+    ``Simulation._pull``, then ``x = xhat' - Phi (xhat - x)`` (docs/design.md 3.11), the
     operations of the numpy expressions in their order."""
     for e in range(x.shape[0]):
         for q in range(x.shape[1]):

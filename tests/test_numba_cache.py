@@ -22,7 +22,7 @@ def test_writable_package_keeps_numba_default(tmp_path: Path, restore_cache_dir,
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     before = numba.config.CACHE_DIR
     assert configure_numba_cache(tmp_path / "pkg") is None
-    assert numba.config.CACHE_DIR == before
+    assert before == numba.config.CACHE_DIR
 
 
 def test_read_only_package_caches_in_the_user_cache(tmp_path: Path, restore_cache_dir,
@@ -33,7 +33,7 @@ def test_read_only_package_caches_in_the_user_cache(tmp_path: Path, restore_cach
     blocker.write_text("")  # a package "folder" under a file can never be written
     folder = configure_numba_cache(blocker / "pkg")
     assert folder == tmp_path / "cache" / "intermittent-mas" / "numba"
-    assert numba.config.CACHE_DIR == str(folder)
+    assert str(folder) == numba.config.CACHE_DIR
 
 
 def test_user_setting_wins(tmp_path: Path, restore_cache_dir, monkeypatch) -> None:

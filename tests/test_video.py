@@ -34,7 +34,7 @@ def test_gif_and_mp4_hold_every_frame(tmp_path) -> None:
     gif = iio.imread(write_video(frames, tmp_path / "e.gif"), index=None)
     assert gif.shape[:3] == (4, 480, 480)
     # a palette of 256 colours: close to the frames, each frame its own
-    for got, want in zip(gif[..., :3], frames):
+    for got, want in zip(gif[..., :3], frames, strict=True):
         assert np.abs(got.astype(int) - want).mean() < 3.0
     mp4 = iio.imread(write_video(frames, tmp_path / "e.mp4", fps=4), index=None,
                      plugin="FFMPEG")
@@ -73,7 +73,8 @@ def test_rollout_video_writes_one_frame_per_sample(tmp_path, capsys) -> None:
 def test_record_video_wrapper_records_an_episode(tmp_path) -> None:
     env = gym.make("IntermittentMAS-v0", action_type="target", render_mode="rgb_array",
                    max_episode_steps=6)
-    env = RecordVideo(env, str(tmp_path / "videos"), episode_trigger=lambda k: True, disable_logger=True)
+    env = RecordVideo(env, str(tmp_path / "videos"), episode_trigger=lambda k: True,
+                      disable_logger=True)
     env.reset(seed=0)
     env.action_space.seed(0)
     done = False

@@ -30,10 +30,17 @@ def _resolve(path: str) -> Any:
     return getattr(importlib.import_module(module), name)
 
 
-def to_myst(docstring: str) -> str:
-    """A docstring in Markdown with reStructuredText roles, as MyST Markdown."""
-    text = inspect.cleandoc(docstring)
-    return _ROLE.sub(lambda m: f"{{py:{m.group(1)}}}`{m.group(2)}`", text) + "\n"
+def to_myst(docstring: str, owner: str) -> str:
+    """A docstring in Markdown with reStructuredText roles, as MyST Markdown; a bare
+    method or attribute name is one of ``owner``'s (the class's full path)."""
+
+    def role(m: re.Match) -> str:
+        kind, target = m.group(1), m.group(2)
+        if kind in ("meth", "attr") and "." not in target:
+            target = f"{owner}.{target}"
+        return f"{{py:{kind}}}`{target}`"
+
+    return _ROLE.sub(role, inspect.cleandoc(docstring)) + "\n"
 
 
 def write_pages(app: Any) -> None:
@@ -42,7 +49,7 @@ def write_pages(app: Any) -> None:
     for path in ENV_CLASSES:
         cls = _resolve(path)
         target = out / f"{cls.__name__}.md"
-        text = to_myst(cls.__doc__ or "")
+        text = to_myst(cls.__doc__ or "", path)
         if not target.exists() or target.read_text() != text:  # no rebuild when unchanged
             target.write_text(text)
 

@@ -282,7 +282,7 @@ def _region_slots(scenario: Scenario) -> tuple[np.ndarray, ...]:
 
 def follower_observations(sim: Simulation) -> np.ndarray:
     """Every follower's observation, ``(E, Q, FOLLOWER_OBS_SIZE)`` (compiled,
-    :func:`_follower_observations`)."""
+    ``_follower_observations``)."""
     out = np.empty((sim.n_envs, sim.Q, FOLLOWER_OBS_SIZE), dtype=np.float32)
     _follower_observations(sim.x0, sim.x, sim.xhat, sim.x_goal, sim.t, sim.last_service,
                            sim.n_max, sim.in_feedback, sim.scenario.R**2, out)

@@ -76,7 +76,7 @@ class TargetShield:
 
     def breaks(self, envs: np.ndarray) -> np.ndarray:
         """``(len(envs), 12, 12)``: the guarantees pair ``(a, b)`` breaks in each env, its
-        own leg and the fewest over the best :attr:`depth` ``- 1`` legs after it (samples
+        own leg and the fewest over the best ``depth`` ``- 1`` legs after it (samples
         overdue, services inside a lockout, invariant windows closing violated)."""
         n, T = len(envs), N_TARGETS
         if n == 0:

@@ -225,7 +225,7 @@ class SpecWindows:
     def update(self, y0: np.ndarray, envs: np.ndarray | None = None,
                margins: np.ndarray | None = None) -> np.ndarray:
         """Feed the leader positions ``(E, 3)`` (or ``(len(envs), 3)`` for ``envs`` only)
-        and, if known, the atoms' margins there (:attr:`atoms`); returns the number of
+        and, if known, the atoms' margins there (``atoms``); returns the number of
         invariants violated by a window that closes at this sample, one per env fed."""
         idx = slice(None) if envs is None else envs
         if margins is None:
@@ -281,7 +281,7 @@ class SpecWindows:
     def violations_ahead(self, envs: np.ndarray, margins: np.ndarray, positions: np.ndarray,
                          length: np.ndarray, skip: np.ndarray | None = None) -> np.ndarray:
         """What-if: how many invariant windows env ``envs[r]``, continuing with the samples
-        ``margins[r]`` ``(n, h, n_atoms)`` (each atom's robustness, :attr:`atoms`' order) at
+        ``margins[r]`` ``(n, h, n_atoms)`` (each atom's robustness, ``atoms``' order) at
         leader ``positions[r]`` ``(n, h, 3)``, would close violated at its future samples
         ``skip[r] + 1 .. length[r]`` (``skip``: default 0), ``(n,)``.
         Nothing is fed: the windows stay as they are (the spec shield's look-ahead)."""

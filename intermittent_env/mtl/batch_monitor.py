@@ -110,7 +110,7 @@ class BatchMonitor:
     Residuals are interned as ids, which grow with every residual met. Past
     :attr:`max_residuals` ids, or once the compiled table outgrows
     :attr:`TransitionTables.max_cells`, the monitor interns again only the residuals its
-    traces hold (:meth:`_compact`), so memory stays bounded for any formula; if those still
+    traces hold (``_compact``), so memory stays bounded for any formula; if those still
     do not fit the table, it goes on by the numpy path (logged).
     """
 
@@ -215,7 +215,7 @@ class BatchMonitor:
     def update(self, sample: Mapping[str, np.ndarray] | None, envs: np.ndarray | None = None,
                margins: np.ndarray | None = None) -> None:
         """Consume one sample of every trace (signal -> ``(n, ...)``), or of ``envs`` only
-        (signal -> ``(len(envs), ...)``); ``margins`` (of :attr:`atoms`) if already known."""
+        (signal -> ``(len(envs), ...)``); ``margins`` (of ``atoms``) if already known."""
         # every trace: slices (views), not a gather of all rows
         rows = slice(None) if envs is None else np.asarray(envs, dtype=np.int64)
         values = self.atoms(sample) if margins is None else margins

@@ -8,7 +8,7 @@ one dense over the truth values (``2^n_atoms`` columns, for tables of at most
 every trace, in place; the transitions it does not know yet are reported back, computed
 once by progression in Python, added, and their traces stepped again.
 
-The programs do what :func:`~.batch_monitor._compile_batch` does in numpy, operation for
+The programs do what ``batch_monitor._compile_batch`` does in numpy, operation for
 operation: ``min`` and ``max`` folded left to right over the same parts in the same order
 (sub-expressions, then slots, then atoms) with numpy's ``minimum`` / ``maximum`` semantics (a
 NaN propagates; of two equal values, the second), so the values are the same.

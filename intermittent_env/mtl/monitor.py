@@ -239,7 +239,7 @@ class Monitor:
 
     @property
     def size(self) -> int:
-        """Nodes and values held: bounded by the windows, not by the samples seen."""
+        """The nodes and values held, bounded by the windows, not by the samples seen."""
         return formula_size(self.boolean_residual) + formula_size(self._skeleton) + len(
             self._slots)
 

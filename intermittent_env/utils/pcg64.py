@@ -7,7 +7,7 @@ refill and stall the thread that steps the batch. These functions step the same 
 (``PCG64``'s 128-bit LCG with the XSL-RR output, numpy's ``random_standard_uniform``
 conversion) from a state held as four ``uint64`` words, so one compiled call can draw for
 every env. The values are numpy's bit for bit (tested against ``Generator(PCG64(seed))``).
-The 64 x 64 -> 128-bit product is one LLVM ``i128`` multiply (:func:`_mul_high`).
+The 64 x 64 -> 128-bit product is one LLVM ``i128`` multiply (``_mul_high``).
 """
 
 from __future__ import annotations
