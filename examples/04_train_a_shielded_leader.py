@@ -4,8 +4,9 @@ Train a shielded leader for a minute
 
 MaskablePPO (sb3-contrib) on the spec shield's masks, with the shipped config of
 ``intermittent-mas train --algo maskable-ppo`` (16 native envs of the paper's scenario 1,
-``target`` actions, ``shield: true``), for a few thousand steps. The command line does the
-same with ``intermittent-mas train --algo maskable-ppo --timesteps 4096 --out runs/m``.
+``target`` actions, ``shield: true``), for 16,384 steps (about half a minute here). The
+command line does the same with ``intermittent-mas train --algo maskable-ppo --timesteps
+16384 --out runs/m``.
 """
 
 import json
@@ -19,6 +20,6 @@ config = load_config(default_config("maskable-ppo"), "maskable-ppo", "Intermitte
 print("algorithm", config.algo, "envs", config.n_envs, "env kwargs", config.env_kwargs)
 
 out = Path(tempfile.mkdtemp()) / "maskable"
-evaluation = train(config, timesteps=4096, seed=0, out=out, progress_bar=False)
+evaluation = train(config, timesteps=16_384, seed=0, out=out, progress_bar=False)
 print(json.dumps(evaluation, indent=1))
 print(sorted(p.name for p in out.iterdir()))

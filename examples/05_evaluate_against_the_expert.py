@@ -13,9 +13,12 @@ from pathlib import Path
 import matplotlib.image as mpimg
 import matplotlib.pyplot as plt
 
+import intermittent_env
 from training.evaluate import evaluate
 
-model = Path(__file__).resolve().parents[1] / "docs/models/maskable-ppo-random/model.zip"
+# the shipped models live in the source tree, beside the package
+source_tree = Path(intermittent_env.__file__).resolve().parents[1]
+model = source_tree / "docs/models/maskable-ppo-random/model.zip"
 out = Path(tempfile.mkdtemp()) / "evaluate"
 rows = evaluate(["milp", "heuristic+shield", f"maskable-ppo:{model}"],
                 env_id="IntermittentMAS-v0", scenario="paper-1", episodes=2, seed=1000,

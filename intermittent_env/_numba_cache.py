@@ -45,7 +45,7 @@ def configure_numba_cache(package: Path | None = None) -> Path | None:
         pass
     for folder in candidates:
         if _writable(folder):
-            numba.config.CACHE_DIR = str(folder)
+            numba.config.CACHE_DIR = str(folder)  # type: ignore[attr-defined]
             log.debug("the package folder is read-only: numba caches in %s", folder)
             return folder
     log.warning("no writable folder for numba's cache (tried %s): numba cannot define the "
