@@ -83,3 +83,36 @@ def test_work_limited_search_is_deterministic():
     b = search.solve(x0, past, future, now, max_lps=150)
     assert a.lps == b.lps == 150 and a.events == b.events
     assert np.array_equal(a.inputs, b.inputs)
+
+
+def test_search_runs_after_a_highs_solve_with_another_thread_count():
+    """A HiGHS solve with another thread count earlier in the thread (cvxpy's
+    ``solver=cp.HIGHS`` with its default, say) made HiGHS refuse every LP of the search
+    (model status Not Set): the nodes were dropped and nothing was proved."""
+    import threading
+
+    import highspy
+
+    expert, _, (x0, past, future, now) = _problems("paper-1", horizon=8, steps=0)
+    reference = expert.problem.search.solve(x0, past, future, now, max_lps=10**6)
+    out = {}
+
+    def after_another_solver() -> None:
+        getattr(highspy.Highs, "resetThreadScheduler", highspy.Highs.resetGlobalScheduler)(True)
+        other = highspy.Highs()
+        other.setOptionValue("output_flag", False)
+        other.setOptionValue("threads", 2)
+        other.addVars(1, np.array([0.0]), np.array([1.0]))
+        other.run()
+        out["threads"] = highspy.Highs.getThreadSchedulerNumThreads()
+        search = expert.problem.search
+        before = search.failures
+        out["found"] = search.solve(x0, past, future, now, max_lps=10**6)
+        out["failures"] = search.failures - before
+
+    worker = threading.Thread(target=after_another_solver)
+    worker.start()
+    worker.join()
+    assert out["threads"] == 2  # the conflict the test is about did arise
+    assert out["failures"] == 0 and out["found"].proved
+    assert out["found"].objective == reference.objective

@@ -32,7 +32,7 @@ from intermittent_env.scenarios import Scenario
 from intermittent_env.state_layout import POSITION
 
 from .encoding import HorizonEncoder, to_nnf
-from .highs import quiet_highs
+from .highs import quiet_highs, run_highs
 from .search import ScheduleSearch, SearchRun, mission_class
 from .spec import MissionSpec, mission_spec
 
@@ -518,7 +518,7 @@ class LeaderProblem:
                 h.setOptionValue("time_limit", budget)
             else:  # work, not time: reproducible
                 h.setOptionValue("mip_max_nodes", REPAIR_NODES)
-            h.run()
+            run_highs(h)
             ok = h.getInfo().primal_solution_status == 2
             x = np.array(h.getSolution().col_value) if ok else None
             h.changeColsBounds(len(idx), idx.astype(np.int32), lower[idx], upper[idx])
@@ -554,9 +554,9 @@ class LeaderProblem:
             if start_point is not None:
                 solver.setSolution(_highs_solution(start_point))
         if len(solvers) == 1:
-            h.run()
+            run_highs(h)
         else:
-            threads = [threading.Thread(target=solver.run) for solver in solvers]
+            threads = [threading.Thread(target=run_highs, args=(solver,)) for solver in solvers]
             for th in threads:
                 th.start()
             for th in threads:

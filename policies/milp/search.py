@@ -53,7 +53,7 @@ from intermittent_env.mtl.predicates import Box
 
 from .encoding import to_nnf
 from .geometry import circumscribed, inscribed
-from .highs import quiet_highs
+from .highs import quiet_highs, run_highs
 
 log = logging.getLogger(__name__)
 
@@ -340,7 +340,7 @@ class ScheduleSearch:
         h.changeRowsBounds(len(b), self.dyn_rows, b, b)
         h.changeColsBounds(3 * N, self.pos_cols.ravel(), col_lo.ravel(), col_hi.ravel())
         h.changeRowsBounds(N * F, self.face_rows, row_lo.ravel(), row_hi.ravel())
-        h.run()
+        run_highs(h)
         status = h.getModelStatus()
         if status not in (self._optimal, self._infeasible):
             # the dual simplex gave up (rare; seen on infeasible nodes, where it can stall on
@@ -349,7 +349,7 @@ class ScheduleSearch:
                       h.modelStatusToString(status))
             h.clearSolver()
             h.setOptionValue("simplex_strategy", 4)
-            h.run()
+            run_highs(h)
             h.setOptionValue("simplex_strategy", 1)
             status = h.getModelStatus()
             self.restarts += 1
