@@ -65,3 +65,29 @@ def test_evaluate_names_the_setting_it_ran(tmp_path):
     results = json.loads((tmp_path / "results.json").read_text())
     assert results["scenario"] is None and results["env"] == "IntermittentMAS-Random-v0"
     assert results["env_kwargs"] == {"start_shift": 15.0, "disturbance_scale": 1.0}
+
+
+def test_evaluate_takes_the_disturbance_horizon_and_max_steps(tmp_path, capsys):
+    out = tmp_path / "eval"
+    assert main(["evaluate", "--policy", "milp", "--policy", "heuristic", "--episodes", "1",
+                 "--disturbance", "worst-case", "--horizon", "8", "--max-steps", "3",
+                 "--out", str(out)]) == 0
+    results = json.loads((out / "results.json").read_text())
+    assert results["env_kwargs"]["disturbance"] == "worst-case"
+    assert (out / "results.md").read_text().startswith(
+        "IntermittentMAS-v0 (paper-1, disturbance worst-case), 1 episodes")
+    assert [e["steps"] for p in ("milp", "heuristic") for e in results["per_episode"][p]] \
+        == [3, 3]
+    expert = json.loads((out / "episodes" / "milp" / "seed_1000.json").read_text())
+    assert expert["task"]["horizon"] == 8 and expert["task"]["max_steps"] == 3
+    heuristic = json.loads((out / "episodes" / "heuristic" / "seed_1000.json").read_text())
+    assert heuristic["task"]["horizon"] is None  # not the heuristic's setting
+    for bad in (["--horizon", "0"], ["--horizon", "101"], ["--max-steps", "0"],
+                ["--disturbance", "storm"]):
+        try:
+            code = main(["evaluate", *bad, "--out", str(tmp_path / "bad")])
+        except SystemExit as exit:  # argparse's own type and choice errors
+            code = exit.code
+        assert code == 2, bad
+        assert bad[0] in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()

@@ -157,7 +157,7 @@ def _check(args: argparse.Namespace) -> None:
     if args.command in ("evaluate", "imitate") or (args.command == "reproduce"
                                                    and not args.all):
         _check_scenario(args.scenario)
-    if args.command == "reproduce":
+    if args.command in ("reproduce", "evaluate"):
         from intermittent_env.scenarios import LIMITS
 
         if args.horizon > LIMITS["N"]:
@@ -234,10 +234,11 @@ def _train(args: argparse.Namespace) -> int:
 def _evaluate(args: argparse.Namespace) -> int:
     from .evaluate import evaluate
 
-    env_kwargs = {"start_shift": args.start_shift, "disturbance_scale": args.disturbance_scale}
+    env_kwargs = {"start_shift": args.start_shift, "disturbance_scale": args.disturbance_scale,
+                  "disturbance": args.disturbance}
     rows = evaluate(args.policy or ["heuristic"], args.env, args.scenario, args.episodes,
                     args.seed, Path(args.out), env_kwargs, real_time=args.real_time,
-                    ray_address=args.ray)
+                    ray_address=args.ray, max_steps=args.max_steps, horizon=args.horizon)
     print((Path(args.out) / "results.md").read_text())
     return 0 if rows else 1
 
@@ -343,6 +344,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--start-shift", type=non_negative_float, default=0.0,
                    help="perturbed starts (m)")
     p.add_argument("--disturbance-scale", type=positive_float, default=1.0)
+    p.add_argument("--disturbance", default="uniform", choices=["uniform", "worst-case", "zero"])
+    p.add_argument("--horizon", type=positive_int, default=20,
+                   help="the expert's horizon N in samples (the paper's 20)")
+    p.add_argument("--max-steps", type=positive_int, default=None,
+                   help="stop each episode after this many samples (default: its end)")
     _expert_options(p)
     p.add_argument("--out", default="out/evaluate")
     _ray_option(p)

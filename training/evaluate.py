@@ -56,10 +56,10 @@ class EpisodeMetrics:
     latency_ms: list[float]
 
 
-def load_policy(spec: str, scenario: str, real_time: bool = False):
+def load_policy(spec: str, scenario: str, real_time: bool = False, horizon: int = 20):
     """A policy from its command-line name (:mod:`training.policy_registry`); ``real_time``
-    gives the MILP expert wall-clock limits instead of work limits."""
-    return make_policy(spec, scenario, 0, real_time)
+    gives the MILP expert wall-clock limits instead of work limits, ``horizon`` its N."""
+    return make_policy(spec, scenario, 0, real_time, horizon)
 
 
 def _aggregate(name: str, episodes: list[EpisodeMetrics]) -> dict:
@@ -83,7 +83,7 @@ class EpisodeTask:
     """One evaluation episode: everything its result depends on (a pure function of this,
     so it runs alike in this process, another process or a Ray worker). ``model_sha``: the
     SHA-256 of an SB3 policy's model file (a changed model is not taken for a finished
-    episode)."""
+    episode); ``horizon``: the expert's N (``None`` for the other policies)."""
 
     policy: str
     env_id: str
@@ -93,6 +93,7 @@ class EpisodeTask:
     real_time: bool = False
     max_steps: int | None = None
     model_sha: str | None = None
+    horizon: int | None = None
 
     def identity(self) -> dict:
         """The task as JSON data (as stored beside its result)."""
@@ -106,7 +107,10 @@ def _policy_for(task: EpisodeTask):
     """A policy that starts ``task``'s episode fresh: the expert is built anew (its search
     keeps state across samples), the random leader draws from the episode's seed, the
     stateless ones (heuristic, SB3 models) are loaded once per process."""
-    if task.policy in ("random", "random+shield", EXPERT):
+    if task.policy == EXPERT:
+        return make_policy(EXPERT, task.scenario, task.seed, task.real_time,
+                           task.horizon or 20)
+    if task.policy in ("random", "random+shield"):
         return make_policy(task.policy, task.scenario, task.seed, task.real_time)
     key = (task.policy, task.model_sha)
     if key not in _CACHE:
@@ -162,9 +166,11 @@ def _model_sha(spec: str) -> str | None:
 
 def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, seed: int,
              out: Path, env_kwargs: dict | None = None, real_time: bool = False,
-             ray_address: str | None = None, max_steps: int | None = None) -> list[dict]:
+             ray_address: str | None = None, max_steps: int | None = None,
+             horizon: int = 20) -> list[dict]:
     """Every policy on seeds ``seed .. seed + episodes - 1``; writes the results to ``out``
-    (``real_time``: see :func:`load_policy`). Each episode is a task (see
+    (``real_time``, ``horizon``: the expert's, see :func:`load_policy`; ``max_steps``: stop
+    each episode after that many samples). Each episode is a task (see
     :mod:`training.tasks`): in this process, or on Ray with ``ray_address`` (``"local"``
     or a cluster address). Each episode's record is written to
     ``out/episodes/<policy>/seed_<seed>.json`` as it finishes; a record already there from
@@ -180,7 +186,8 @@ def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, see
             _CACHE[(spec, shas[spec])] = load_policy(spec, scenario, real_time)
     kwargs = tuple(sorted((env_kwargs or {}).items()))
     tasks = [EpisodeTask(spec, env_id, scenario, kwargs, seed + k, real_time, max_steps,
-                         shas[spec]) for spec in policies for k in range(episodes)]
+                         shas[spec], horizon if spec == EXPERT else None)
+             for spec in policies for k in range(episodes)]
     records: dict[EpisodeTask, dict] = {}
     for task in tasks:
         stored = _stored(_episode_file(out, task), task)
@@ -229,7 +236,7 @@ def _setting(env_id: str, scenario: str | None, env_kwargs: dict | None) -> str:
     """What the episodes ran on, for the tables: the env id, its scenario (``None`` for
     random scenarios) and the env settings that differ from the defaults."""
     parts = [] if scenario is None else [scenario]
-    defaults = {"start_shift": 0.0, "disturbance_scale": 1.0}
+    defaults = {"start_shift": 0.0, "disturbance_scale": 1.0, "disturbance": "uniform"}
     parts += [f"{k} {v:g}" if isinstance(v, float) else f"{k} {v}"
               for k, v in sorted((env_kwargs or {}).items()) if defaults.get(k) != v]
     return f"{env_id} ({', '.join(parts)})" if parts else env_id

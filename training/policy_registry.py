@@ -38,15 +38,15 @@ def split_spec(spec: str) -> tuple[str, Path | None]:
 
 
 def make_policy(spec: str, scenario: str = "paper-1", seed: int = 0,
-                real_time: bool = False) -> Any:
+                real_time: bool = False, horizon: int = 20) -> Any:
     """A fresh policy for ``spec``: the expert for ``scenario`` (``real_time``: wall-clock
-    limits instead of work limits), the random leader drawing from ``seed``, a learned
-    policy through the plain forward of :mod:`policies.learned`."""
+    limits instead of work limits; ``horizon``: its N in samples), the random leader drawing
+    from ``seed``, a learned policy through the plain forward of :mod:`policies.learned`."""
     from policies import EarliestDeadlineFirst, MILPConfig, MILPPolicy, RandomTargets
 
     name, path = split_spec(spec)
     if name == EXPERT:
-        return MILPPolicy(scenario, MILPConfig(real_time=real_time))
+        return MILPPolicy(scenario, MILPConfig(real_time=real_time, horizon=horizon))
     if name in ("heuristic", "heuristic+shield"):
         return EarliestDeadlineFirst(shield=name.endswith("+shield"))
     if name in ("random", "random+shield"):
