@@ -3,8 +3,8 @@ the furo theme, MyST Markdown pages, an API reference from the docstrings and a 
 examples executed at build time).
 
 Build it with ``sphinx-build -W --keep-going -n -b html docs docs/_build/html`` (the README's
-docs command; ``tests/test_docs.py`` runs the same build in the slow suite and ``.ci/run``
-runs it in CI).
+docs command; ``tests/test_package.py`` runs the same build in the package suite, which
+``.ci/run`` runs in CI).
 """
 
 from __future__ import annotations
@@ -61,13 +61,11 @@ autosummary_imported_members = False
 autosummary_context = {"public_data": api_names.all_public_data(
     ("intermittent_env", "policies", "training"))}
 autodoc_inherit_docstrings = False  # Gymnasium's own docstrings are theirs to render
-autodoc_default_options: dict[str, object] = {}  # the module template says what to document
-templates_path = ["_templates"]
+templates_path = ["_templates"]  # the module template says what autodoc documents
 autodoc_member_order = "bysource"
 autodoc_typehints = "description"
 autodoc_typehints_format = "short"
 autodoc_preserve_defaults = True
-autodoc_mock_imports: list[str] = []
 napoleon_google_docstring = True
 napoleon_numpy_docstring = True
 napoleon_use_ivar = True  # a dataclass's "Attributes:" section, not a second description
@@ -93,8 +91,8 @@ nitpick_ignore_regex = [
                r"Literal|Protocol|TypeAlias|Self|Generator|ModuleType|Namespace|"
                r"ParallelEnv|AECEnv|VecEnv|VecEnvWrapper|BaseCallback|Env|VectorEnv|"
                r"Space|Box|MultiDiscrete|Discrete|Axes|Figure|ndarray|float64|"
-               r"int64|bool_|float32|dtype|Generator|PCG64|Logger|Thread|Future|"
-               r"optional|array|array-like|callable)"),
+               r"int64|bool_|float32|dtype|PCG64|Logger|Thread|Future|"
+               r"array|array-like|callable)"),
     (r"py:class", r"(int|float|str|bool|bytes|dict|list|tuple|set|frozenset|object|"
                   r"type|None|complex|slice|Exception|ValueError|RuntimeError|Warning|"
                   r"UserWarning)"),
@@ -106,19 +104,13 @@ sphinx_gallery_conf = {
     "gallery_dirs": "gallery",
     "filename_pattern": r"/\d\d_",  # every numbered example runs
     "abort_on_example_error": True,
-    "only_warn_on_example_error": False,
     "download_all_examples": False,
     "remove_config_comments": True,
     "within_subsection_order": "FileNameSortKey",
-    "matplotlib_animations": False,
-    "image_scrapers": ("matplotlib",),
-    "show_memory": False,
-    "plot_gallery": "True",
 }
 
 # -- HTML ------------------------------------------------------------------------------
 html_theme = "furo"
 html_title = f"intermittent-mas {release}"
 html_static_path = ["_static"]
-html_extra_path: list[str] = []
-html_theme_options = {"source_repository": "", "navigation_with_keys": True}
+html_theme_options = {"navigation_with_keys": True}

@@ -42,8 +42,8 @@ print(json.dumps({"file": intermittent_env.__file__, "version": intermittent_env
 def _read_only(site: Path) -> list[str]:
     """A command prefix under which ``site`` is a read-only file system (a bind mount in a
     user and mount namespace; where there are none and we are not root, file modes do)."""
-    probe = subprocess.run(["unshare", "-rm", "true"], capture_output=True)
-    if shutil.which("unshare") and probe.returncode == 0:
+    if shutil.which("unshare") and subprocess.run(["unshare", "-rm", "true"],
+                                                  capture_output=True).returncode == 0:
         return ["unshare", "-rm", "sh", "-c", 'mount --bind -o ro "$0" "$0" && exec "$@"',
                 str(site)]
     if os.geteuid() != 0:

@@ -18,9 +18,9 @@ import importlib
 import inspect
 from typing import Any
 
-from docutils import nodes
+from sphinx.util.nodes import make_refnode
 
-_SKIP = {"log", "logger", "__all__"}
+_SKIP = {"log", "logger"}
 
 
 def public_data(module_name: str) -> list[str]:
@@ -85,11 +85,8 @@ def resolve(app: Any, env: Any, node: Any, contnode: Any) -> Any:
     if len(candidates) != 1:
         return None
     entry = objects[candidates[0]]
-    return domain.resolve_xref(env, node["refdoc"], app.builder, entry.objtype,
-                               candidates[0], node, contnode) or \
-        nodes.reference("", "", contnode, internal=True,
-                        refuri=app.builder.get_relative_uri(node["refdoc"], entry.docname)
-                        + "#" + entry.node_id)
+    return make_refnode(app.builder, node["refdoc"], entry.docname, entry.node_id, contnode,
+                        candidates[0])
 
 
 def drop_type_docstring(app: Any, what: str, name: str, obj: Any, options: Any,
