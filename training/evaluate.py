@@ -56,7 +56,8 @@ class EpisodeMetrics:
     latency_ms: list[float]
 
 
-def load_policy(spec: str, scenario: str, real_time: bool = False, horizon: int = 20):
+def load_policy(spec: str, scenario: str, real_time: bool = False,
+                horizon: int | None = None):
     """A policy from its command-line name (:mod:`training.policy_registry`); ``real_time``
     gives the MILP expert wall-clock limits instead of work limits, ``horizon`` its N."""
     return make_policy(spec, scenario, 0, real_time, horizon)
@@ -108,8 +109,7 @@ def _policy_for(task: EpisodeTask):
     keeps state across samples), the random leader draws from the episode's seed, the
     stateless ones (heuristic, SB3 models) are loaded once per process."""
     if task.policy == EXPERT:
-        return make_policy(EXPERT, task.scenario, task.seed, task.real_time,
-                           task.horizon or 20)
+        return make_policy(EXPERT, task.scenario, task.seed, task.real_time, task.horizon)
     if task.policy in ("random", "random+shield"):
         return make_policy(task.policy, task.scenario, task.seed, task.real_time)
     key = (task.policy, task.model_sha)
@@ -167,9 +167,10 @@ def _model_sha(spec: str) -> str | None:
 def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, seed: int,
              out: Path, env_kwargs: dict | None = None, real_time: bool = False,
              ray_address: str | None = None, max_steps: int | None = None,
-             horizon: int = 20) -> list[dict]:
+             horizon: int | None = None) -> list[dict]:
     """Every policy on seeds ``seed .. seed + episodes - 1``; writes the results to ``out``
-    (``real_time``, ``horizon``: the expert's, see :func:`load_policy`; ``max_steps``: stop
+    (``real_time``, ``horizon``: the expert's, see :func:`load_policy`, ``None`` its
+    default; ``max_steps``: stop
     each episode after that many samples). Each episode is a task (see
     :mod:`training.tasks`): in this process, or on Ray with ``ray_address`` (``"local"``
     or a cluster address). Each episode's record is written to

@@ -10,6 +10,7 @@ line checks specs with :func:`split_spec`; ``evaluate`` and ``rollout`` build po
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -38,15 +39,18 @@ def split_spec(spec: str) -> tuple[str, Path | None]:
 
 
 def make_policy(spec: str, scenario: str = "paper-1", seed: int = 0,
-                real_time: bool = False, horizon: int = 20) -> Any:
+                real_time: bool = False, horizon: int | None = None) -> Any:
     """A fresh policy for ``spec``: the expert for ``scenario`` (``real_time``: wall-clock
-    limits instead of work limits; ``horizon``: its N in samples), the random leader drawing
+    limits instead of work limits; ``horizon``: its N in samples, ``None`` for
+    :class:`~policies.milp.problem.MILPConfig`'s default), the random leader drawing
     from ``seed``, a learned policy through the plain forward of :mod:`policies.learned`."""
     from policies import EarliestDeadlineFirst, MILPConfig, MILPPolicy, RandomTargets
 
     name, path = split_spec(spec)
     if name == EXPERT:
-        return MILPPolicy(scenario, MILPConfig(real_time=real_time, horizon=horizon))
+        config = MILPConfig(real_time=real_time)
+        return MILPPolicy(scenario, config if horizon is None
+                          else dataclasses.replace(config, horizon=horizon))
     if name in ("heuristic", "heuristic+shield"):
         return EarliestDeadlineFirst(shield=name.endswith("+shield"))
     if name in ("random", "random+shield"):
