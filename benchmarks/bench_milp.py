@@ -1,178 +1,145 @@
-"""The MILP expert at the paper's horizon: re-solve time and plan quality, all in one run.
+"""The MILP expert in every benchmark setting, beside a reference commit, in one run.
 
-    python benchmarks/bench_milp.py                      # paper-1 and paper-2, seeds 0-4
-    python benchmarks/bench_milp.py --reference milp     # optimum by the generic MILP (slow)
-    python benchmarks/bench_milp.py --baselines          # also today's generic MILP expert
+    python benchmarks/bench_milp.py --reference ab982f9          # the matrix, 3 held-out seeds
+    python benchmarks/bench_milp.py --settings paper-1 --seeds 100 --reference ab982f9
 
-1. The expert (default settings: N = 20, the schedule search, work limits) in closed loop on
-   each scenario and seed: wall time of every re-solve (Algorithm 1's solve at a service),
-   of the solves ahead of time, and of all solving in each sample; the initial solve.
-2. Every re-solve's problem solved again to proven optimality: by the schedule search with
-   no work limit (``--reference search``, the default), by the generic MILP with no limit
-   (``--reference milp``; tens of seconds a solve at N = 20), or both. The plan's cost
-   against that optimum.
-3. ``--baselines``: the generic MILP expert (``planner="milp"``) at N = 10 and N = 20 in real
-   time (0.9 Ts a re-solve, its settings before the schedule search): steps to consensus,
-   L1 effort and re-solve wall time, on the same seeds.
+For every setting of ``milp_settings.SETTINGS`` (paper-1 and paper-2 under uniform and
+worst-case disturbance, ``paper-2-e-floor``, perturbed starts 15 m off with twice the
+disturbance, random scenarios of 1-6 followers) and every held-out seed, one expert episode
+(default settings: N = 20, the schedule search, work limits) is run by this tree and by a git
+worktree of ``--reference``, one after the other in fresh processes (``milp_episode.py``), so
+both see the same machine and load. Reported per setting and tree:
 
-Plan costs in the default (work-limited) mode are the same on every run; wall times depend
-on the machine and its load: run this alone. Writes ``--out``/bench_milp.{md,json}.
+- the re-solve median and max (Algorithm 1's solve at a service), the most solving in one
+  sample (re-solve and solves ahead of time), against ``Ts`` (0.5 s);
+- the episode's compute (all solving after the start) against its simulated time, and with
+  the first solve (made before the mission starts, Algorithm 1 line 3) added;
+- LPs per episode; steps, consensus, relaxed solves, L1 effort;
+- every re-solve's plan cost against the optimum its tree's search proves (up to
+  ``--optimum-lps`` LPs; problems it cannot prove within them are counted, not compared).
+
+Plan costs and LPs are the same on every run (work limits); wall times depend on the machine
+and its load: run this alone. Writes ``--out``/bench_milp.{md,json}.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import logging
-import time
+import os
+import subprocess
+import sys
 from collections import defaultdict
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from milp_settings import HELD_OUT_SEEDS, SETTINGS
 
-from intermittent_env.scenarios import get_scenario
-from policies.milp import MILPConfig, MILPExpert
-from policies.milp.closed_loop import run_expert
-from policies.milp.problem import LeaderProblem
-
-
-def recording_expert(scenario, config: MILPConfig) -> MILPExpert:
-    """An expert that keeps every re-solve's problem (not the solves ahead of time)."""
-    expert = MILPExpert(scenario, config)
-    solve = expert.problem.solve
-    expert.snapshots = []  # type: ignore[attr-defined]
-
-    def record(x0, past, future, now, reason="", **options):
-        plan = solve(x0, past, future, now, reason, **options)
-        if options.get("relaxed") or options.get("ahead") or now == 0:
-            return plan
-        shot = dict(x0=x0.copy(), past=past, future=future, now=now,
-                    record=expert.problem.records[-1])
-        shots = expert.snapshots  # type: ignore[attr-defined]
-        if options.get("planner") == "milp" and shots and shots[-1]["now"] == now:
-            shots[-1] = shot  # the generic MILP took over this re-solve
-        else:
-            shots.append(shot)
-        return plan
-
-    expert.problem.solve = record  # type: ignore[method-assign]
-    return expert
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
 
 
-def episode_row(ep, label: str) -> dict:
-    records = ep.records
-    resolves = [r.wall_s for r in records if r.reason not in ("start", "anticipate")]
-    return {"expert": label, "scenario": ep.scenario.name, "seed": ep.seed,
-            "consensus": ep.consensus, "steps": ep.steps,
-            "l1_effort": float(np.abs(ep.leader_input).sum()),
-            "initial_s": records[0].wall_s if records else None,
-            "resolve_s": resolves, "sample_compute_max_s": max(ep.act_wall_s[1:], default=0.0),
-            "fallback_steps": len(ep.fallback_steps),
-            "milp_solves": sum(r.planner == "milp" for r in records[1:])}
+def worktree(commit: str, where: Path) -> Path:
+    """A detached git worktree of ``commit`` under ``where`` (made once)."""
+    sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", commit], check=True,
+                         capture_output=True, text=True).stdout.strip()
+    path = where / f"reference-{sha}"
+    if not path.exists():
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(path), sha],
+                       check=True, capture_output=True)
+    return path
 
 
-def optimum_by_search(problem: LeaderProblem, shot: dict) -> float | None:
-    result = problem.search.solve(shot["x0"], shot["past"], shot["future"], shot["now"],
-                                  max_lps=10**7)
-    assert result.proved
-    return result.objective
-
-
-def optimum_by_milp(problem: LeaderProblem, shot: dict) -> float | None:
-    problem.reset()
-    plan = problem.solve(shot["x0"], shot["past"], shot["future"], shot["now"], "optimum")
-    record = problem.records[-1]
-    if plan is None or record.status != "optimal":
-        return None
-    return record.objective
+def run_episode(tree: Path, setting, seed: int, optimum_lps: int) -> dict:
+    """``milp_episode.py`` with ``tree``'s packages first on the path."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    out = subprocess.run([sys.executable, str(HERE / "milp_episode.py"), setting.name,
+                          setting.disturbance, str(seed), "--optimum-lps", str(optimum_lps)],
+                         check=True, capture_output=True, text=True, env=env)
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenarios", nargs="+", default=["paper-1", "paper-2"])
-    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
-    ap.add_argument("--reference", choices=["search", "milp", "both"], default="search")
-    ap.add_argument("--baselines", action="store_true",
-                    help="also the generic MILP expert at N = 10 and 20 in real time")
+    ap.add_argument("--settings", nargs="+", default=None,
+                    help="labels of milp_settings.SETTINGS (default: all)")
+    ap.add_argument("--seeds", nargs="+", type=int, default=list(HELD_OUT_SEEDS))
+    ap.add_argument("--reference", default=None, help="a commit to run beside this tree")
+    ap.add_argument("--optimum-lps", type=int, default=20_000)
     ap.add_argument("--out", default="out/bench_milp")
     args = ap.parse_args()
-    logging.basicConfig(level=logging.WARNING)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    config = MILPConfig()
-    rows, ratios = [], defaultdict(list)
-    for name in args.scenarios:
-        scenario = get_scenario(name)
-        exact_search = LeaderProblem(scenario, config)
-        exact_milp = LeaderProblem(scenario, replace(
-            config, planner="milp", milp_nodes=0, warm_start=False, portfolio=1))
+    settings = [s for s in SETTINGS if args.settings is None or s.label in args.settings]
+    trees = {"this tree": ROOT}
+    if args.reference:
+        trees[f"reference {args.reference}"] = worktree(args.reference, out.resolve())
+    rows = []
+    for setting in settings:
         for seed in args.seeds:
-            expert = recording_expert(scenario, config)
-            ep = run_expert(scenario, seed=seed, expert=expert)
-            row = episode_row(ep, "search (new)")
-            rows.append(row)
-            for shot in expert.snapshots:  # type: ignore[attr-defined]
-                got = shot["record"].objective
-                for ref in ("search", "milp"):
-                    if args.reference not in (ref, "both"):
-                        continue
-                    t = time.perf_counter()
-                    best = (optimum_by_search(exact_search, shot) if ref == "search"
-                            else optimum_by_milp(exact_milp, shot))
-                    took = time.perf_counter() - t
-                    if best is None or got is None:
-                        print(f"  {name} seed {seed} step {shot['now']}: no {ref} optimum")
-                        continue
-                    ratio = got / best if best > 1e-9 else 1.0
-                    ratios[ref].append(ratio)
-                    print(f"  {name} seed {seed} step {shot['now']:3d}: plan {got:8.2f}  "
-                          f"{ref} optimum {best:8.2f} ({took:5.1f} s)  ratio {ratio:.3f}",
-                          flush=True)
-            r = np.array(row["resolve_s"])
-            print(f"{name} seed {seed}: consensus {row['consensus']} in {row['steps']} steps, "
-                  f"L1 {row['l1_effort']:.1f}, initial {row['initial_s']:.2f} s, re-solve "
-                  f"median {np.median(r):.3f} s max {r.max():.3f} s, all solving in a "
-                  f"sample max {row['sample_compute_max_s']:.3f} s", flush=True)
-        if args.baselines:
-            for horizon in (10, 20):
-                base = MILPConfig(horizon=horizon, planner="milp", real_time=True,
-                                  anticipate=True)
-                for seed in args.seeds:
-                    ep = run_expert(scenario, base, seed=seed)
-                    rows.append(episode_row(ep, f"generic MILP N={horizon} (before)"))
-                    r = np.array(rows[-1]["resolve_s"])
-                    print(f"{name} seed {seed} generic MILP N = {horizon}: consensus "
-                          f"{ep.consensus} in {ep.steps} steps, L1 {rows[-1]['l1_effort']:.1f},"
-                          f" re-solve median {np.median(r):.3f} s", flush=True)
-    report = summarise(rows, ratios)
+            for label, tree in trees.items():
+                row = {"tree": label, **run_episode(tree, setting, seed, args.optimum_lps)}
+                rows.append(row)
+                print(f"{label:>20} | {setting.label} seed {seed}: {brief(row)}", flush=True)
+    report = summarise(rows)
     print(report)
     (out / "bench_milp.md").write_text(report)
-    (out / "bench_milp.json").write_text(json.dumps(
-        {"rows": rows, "ratios": {k: list(v) for k, v in ratios.items()}}, indent=1))
+    (out / "bench_milp.json").write_text(json.dumps(rows, indent=1))
 
 
-def summarise(rows: list[dict], ratios: dict[str, list[float]]) -> str:
-    lines = ["| expert | scenario | episodes | consensus | steps | L1 effort | initial s | "
-             "re-solve median s | re-solve max s | max solving in a sample s | MILP solves |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+def brief(row: dict) -> str:
+    r = np.array(row["resolve_s"] or [0.0])
+    return (f"consensus {row['consensus']} in {row['steps']} steps, L1 {row['l1_effort']:.1f}, "
+            f"re-solve median {np.median(r):.3f} s max {r.max():.3f} s, sample max "
+            f"{max(row['sample_s'], default=0):.3f} s, compute / simulated "
+            f"{sum(row['sample_s']) / row['simulated_s']:.3f}, {row['lps']} LPs, plan / optimum "
+            f"max {max(row['ratios'], default=1):.3f}")
+
+
+def summarise(rows: list[dict]) -> str:
+    lines = ["| setting | tree | episodes | consensus | relaxed | steps | L1 | re-solve median s "
+             "| re-solve max s | most solving in a sample s | compute / simulated | with the "
+             "first solve | LPs / episode | plan / optimum: median, max, within 1.05x | "
+             "unproved |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
     for row in rows:
-        groups[(row["expert"], row["scenario"])].append(row)
-    for (label, name), group in groups.items():
-        walls = np.concatenate([g["resolve_s"] for g in group])
+        groups[(row["setting"], row["tree"])].append(row)
+    for (setting, tree), g in groups.items():
+        walls = np.concatenate([r["resolve_s"] for r in g] + [[0.0]])
+        sim = sum(r["simulated_s"] for r in g)
+        compute = sum(sum(r["sample_s"]) for r in g)
+        first = sum(r["initial_s"] for r in g)
+        ratios = np.concatenate([r["ratios"] for r in g] + [[1.0]])
         lines.append(
-            f"| {label} | {name} | {len(group)} | {sum(g['consensus'] for g in group)} | "
-            f"{np.mean([g['steps'] for g in group]):.1f} | "
-            f"{np.mean([g['l1_effort'] for g in group]):.1f} | "
-            f"{max(g['initial_s'] for g in group):.2f} | {np.median(walls):.3f} | "
-            f"{walls.max():.3f} | {max(g['sample_compute_max_s'] for g in group):.3f} | "
-            f"{sum(g['milp_solves'] for g in group)} |")
-    for ref, values in ratios.items():
-        v = np.array(values)
-        lines.append(f"\nPlan cost / {ref} optimum over {len(v)} re-solves: median "
-                     f"{np.median(v):.3f}, max {v.max():.3f}, {np.mean(v <= 1.05):.0%} within "
-                     f"1.05x, {np.mean(v <= 1.25):.0%} within 1.25x.")
+            f"| {setting} | {tree} | {len(g)} | {sum(r['consensus'] for r in g)} | "
+            f"{sum(r['relaxed_solves'] for r in g)} | {np.mean([r['steps'] for r in g]):.1f} | "
+            f"{np.mean([r['l1_effort'] for r in g]):.1f} | {np.median(walls):.3f} | "
+            f"{walls.max():.3f} | {max(max(r['sample_s'], default=0) for r in g):.3f} | "
+            f"{compute / sim:.3f} | {(compute + first) / sim:.3f} | "
+            f"{np.mean([r['lps'] for r in g]):.0f} | {np.median(ratios):.3f}, "
+            f"{ratios.max():.3f}, {np.mean(ratios <= 1.05):.0%} | "
+            f"{sum(r['unproved'] for r in g)} |")
+    by_tree: dict[str, list[dict]] = defaultdict(list)
+    for row in rows:
+        by_tree[row["tree"]].append(row)
+    lines.append("")
+    for tree, g in by_tree.items():
+        walls = np.concatenate([r["resolve_s"] for r in g] + [[0.0]])
+        ratios = np.concatenate([r["ratios"] for r in g] + [[1.0]])
+        sim = sum(r["simulated_s"] for r in g)
+        compute = sum(sum(r["sample_s"]) for r in g)
+        lines.append(
+            f"- {tree}: {len(g)} episodes; compute / simulated {compute / sim:.3f} (target <= "
+            f"0.1); re-solve median {np.median(walls):.3f} s (target <= 0.05 s = 0.1 Ts); most "
+            f"solving in a sample {max(max(r['sample_s'], default=0) for r in g):.3f} s "
+            f"(target <= 0.25 s = 0.5 Ts); plan / optimum within 1.05x on "
+            f"{np.mean(ratios <= 1.05):.1%} (target >= 95%), max {ratios.max():.3f} (target "
+            f"<= 1.25); {sum(r['unproved'] for r in g)} re-solves not proved.")
+    trees = list(by_tree)
+    if len(trees) == 2:
+        new, ref = (sum(sum(r["sample_s"]) for r in by_tree[t]) for t in trees)
+        lines.append(f"- compute, {trees[1]} / {trees[0]}: {ref / new:.2f}x")
     return "\n".join(lines) + "\n"
 
 

@@ -10,6 +10,7 @@ ENV_IDS = {
     "IntermittentMAS-v0": {"scenario": "paper-1"},
     "IntermittentMAS-Scenario2-v0": {"scenario": "paper-2"},
     "IntermittentMAS-Random-v0": {"scenario": "random"},
+    "IntermittentMAS-RandomFeasible-v0": {"scenario": "random-feasible"},
 }
 
 

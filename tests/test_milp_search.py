@@ -65,15 +65,15 @@ def test_far_atoms_branch_on_the_prism_faces():
     search = expert.problem.search
     run = search.start(x0, past, future, now)
     run.advance(10**6)
-    best_value, x, node = run.best
-    y = x[search.pos_cols].copy()
+    best_value, sol, node = run.best
+    y = sol[2].copy()  # the plan's positions (N, 3)
     served = {(s, t) for s, t in node.events}
     k = next(k for k in range(search.N) if (k + 1, 0) not in served)
     y[k] = run.inst.centres[0, k]  # put the plan on follower 1's estimate, unserved
     kids = search._far_kids(run.inst, node, y)
     assert kids, "a pass within eta at an unserved sample must branch"
     assert all(kid.lazy[-1][:2] == (0, k + 1) for kid in kids)
-    assert search._far_kids(run.inst, node, x[search.pos_cols]) is None  # the plan is clean
+    assert search._far_kids(run.inst, node, sol[2]) is None  # the plan is clean
 
 
 def test_work_limited_search_is_deterministic():
@@ -115,4 +115,4 @@ def test_search_runs_after_a_highs_solve_with_another_thread_count():
     worker.join()
     assert out["threads"] == 2  # the conflict the test is about did arise
     assert out["failures"] == 0 and out["found"].proved
-    assert out["found"].objective == reference.objective
+    assert out["found"].objective == pytest.approx(reference.objective, rel=1e-9)

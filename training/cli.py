@@ -100,8 +100,9 @@ def _check_out(out: str) -> None:
 
 def _check_scenario(scenario: str) -> None:
     from intermittent_env.scenarios import get_scenario
+    from intermittent_env.scenarios.bank import RANDOM_SOURCES
 
-    if scenario == "random":
+    if scenario in RANDOM_SOURCES:
         return
     try:
         get_scenario(scenario)

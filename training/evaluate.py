@@ -229,8 +229,10 @@ def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, see
 def _random_scenarios(env_id: str) -> bool:
     """Whether the registered id draws a random scenario per episode (no preset to pass)."""
     from intermittent_env.registration import ENV_IDS
+    from intermittent_env.scenarios.bank import RANDOM_SOURCES
 
-    return ENV_IDS.get(env_id.removeprefix("intermittent_env:"), {}).get("scenario") == "random"
+    return ENV_IDS.get(env_id.removeprefix("intermittent_env:"), {}).get(
+        "scenario") in RANDOM_SOURCES
 
 
 def _setting(env_id: str, scenario: str | None, env_kwargs: dict | None) -> str:

@@ -13,6 +13,7 @@ from gymnasium.wrappers import RenderCollection
 
 import intermittent_env  # noqa: F401  (registers the ids)
 from intermittent_env.envs.rendering import draw_top_view
+from intermittent_env.scenarios.bank import RANDOM_SOURCES
 from intermittent_env.utils import atomic_write
 
 from .episodes import run_episode
@@ -54,8 +55,9 @@ def rollout(env_id: str, policy_name: str, seed: int, out: Path,
         check_video_path(video)
     scenario = ENV_IDS.get(env_id.removeprefix("intermittent_env:"), {}).get("scenario",
                                                                             "paper-1")
-    policy = make_policy(policy_name, scenario="paper-1" if scenario == "random" else scenario,
-                         seed=seed)
+    if scenario in RANDOM_SOURCES:
+        scenario = "paper-1"  # the expert plans for each episode's own scenario
+    policy = make_policy(policy_name, scenario=scenario, seed=seed)
     env = gym.make(env_id, action_type=policy.action_type, disturbance=disturbance,
                    shield=getattr(policy, "shield", False),
                    render_mode=None if video is None else "rgb_array")

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..mtl import Formula, parse
 from ..scenarios import Scenario, TheoremWarning, get_scenario, perturb, random_scenario
+from ..scenarios.bank import RANDOM_SOURCES, feasible_seeds
 from ..scenarios.generator import RANDOM_SPECS
 
 log = logging.getLogger(__name__)
@@ -29,6 +30,8 @@ class EpisodeSource:
     Attributes:
         base: the scenario (for ``random``, the one drawn with seed 0, used for spaces).
         random: a new :func:`random_scenario` at each reset.
+        bank: for ``"random-feasible"``, the generator seeds of the verified bank
+            (:mod:`intermittent_env.scenarios.bank`), one drawn at each reset.
         start_shift: starts shifted by up to this many metres at each reset (``perturb``).
         disturbance_scale: every ``dbar_i`` scaled by this at each reset.
     """
@@ -37,11 +40,13 @@ class EpisodeSource:
     random: bool = False
     start_shift: float = 0.0
     disturbance_scale: float = 1.0
+    bank: tuple[int, ...] = ()
 
     @classmethod
     def of(cls, scenario: Scenario | str, start_shift: float = 0.0,
            disturbance_scale: float = 1.0) -> EpisodeSource:
-        """From an env's arguments: a preset name, a file, a ``Scenario`` or ``"random"``."""
+        """From an env's arguments: a preset name, a file, a ``Scenario``, ``"random"`` or
+        ``"random-feasible"``."""
         for name, value, rule, ok in (
                 ("start_shift", start_shift, ">= 0 (metres)", lambda v: v >= 0),
                 ("disturbance_scale", disturbance_scale, "> 0", lambda v: v > 0)):
@@ -50,9 +55,16 @@ class EpisodeSource:
                     and value <= 1e6):
                 raise ValueError(f"{name} must be a finite number {rule} and at most 1e6, "
                                  f"got {value!r}")
-        random = isinstance(scenario, str) and scenario == "random"
-        base = random_scenario(0) if random else get_scenario(scenario)
-        return cls(base, random, float(start_shift), float(disturbance_scale))
+        random = isinstance(scenario, str) and scenario in RANDOM_SOURCES
+        bank = feasible_seeds() if random and scenario == "random-feasible" else ()
+        base = random_scenario(bank[0] if bank else 0) if random else get_scenario(scenario)
+        return cls(base, random, float(start_shift), float(disturbance_scale), bank)
+
+    @property
+    def proven_feasible(self) -> bool:
+        """Whether every drawn mission is one the expert proved feasible (the bank,
+        unperturbed)."""
+        return bool(self.bank) and self.start_shift == 0 and self.disturbance_scale == 1.0
 
     @property
     def varies(self) -> bool:
@@ -72,7 +84,10 @@ class EpisodeSource:
         asks) is logged at DEBUG level, not warned: training draws thousands."""
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", TheoremWarning)
-            scenario = random_scenario(rng) if self.random else self.base
+            if self.bank:
+                scenario = random_scenario(self.bank[int(rng.integers(len(self.bank)))])
+            else:
+                scenario = random_scenario(rng) if self.random else self.base
             if self.start_shift > 0 or self.disturbance_scale != 1.0:
                 scenario = perturb(scenario, rng, self.start_shift, self.disturbance_scale)
         for w in caught:

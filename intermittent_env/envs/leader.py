@@ -71,8 +71,12 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
     ## Starting State
 
     The scenario's initial states; estimates equal the truth (Assumption 1). With
-    ``start_shift`` > 0 every start is shifted by up to that many metres at each reset, and
-    ``scenario="random"`` draws a new random scenario at each reset.
+    ``start_shift`` > 0 every start is shifted by up to that many metres at each reset,
+    ``scenario="random"`` draws a new random scenario at each reset (some of them missions
+    no leader can fly: about 10% are proved infeasible at the start), and
+    ``scenario="random-feasible"`` (``IntermittentMAS-RandomFeasible-v0``) draws from a bank
+    of random scenarios the expert proved feasible at the start
+    (:mod:`intermittent_env.scenarios.bank`).
 
     ## Episode End
 
@@ -91,7 +95,9 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
     ``reward_terms``, ``cost``, ``is_success`` and more (see ``Mission.info``). With
     ``shield=True`` also ``action_mask`` (as :meth:`action_masks`), ``shield_empty`` (no
     pair keeps every guarantee) and ``shield_replaced`` (the pair chosen was unsafe and a
-    safe one was flown).
+    safe one was flown). From the bank (``scenario="random-feasible"``), the reset's info has
+    ``mission_feasible=True``; ``policies.milp.feasibility.ProveStart`` adds it (``True``,
+    ``False`` when proved infeasible, ``None`` when undecided) to any env's resets.
 
     ## Spec shield
 
@@ -104,8 +110,8 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
 
     ``gym.make("IntermittentMAS-v0", scenario="paper-1", action_type="input",
     disturbance="uniform", reward_weights=None, start_shift=0.0, disturbance_scale=1.0,
-    render_mode=None, shield=False)``: ``scenario`` is a preset name, a YAML/JSON path, a ``Scenario`` or
-    ``"random"``; ``disturbance`` is ``"uniform"``, ``"worst-case"`` or ``"zero"``.
+    render_mode=None, shield=False)``: ``scenario`` is a preset name, a YAML/JSON path, a ``Scenario``,
+    ``"random"`` or ``"random-feasible"``; ``disturbance`` is ``"uniform"``, ``"worst-case"`` or ``"zero"``.
 
     ## Version History
 
@@ -161,7 +167,10 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
         if self._renderer is not None:
             self._renderer.clear()
         self._record()
-        return self.mission.leader_observation()[0], self.mission.info(0)
+        info = self.mission.info(0)
+        if self.episodes.proven_feasible:  # drawn from the bank of proved missions
+            info["mission_feasible"] = True
+        return self.mission.leader_observation()[0], info
 
     def action_masks(self) -> np.ndarray:
         """The spec shield's mask ``(24,)`` of the current sample (``shield=True``), in

@@ -32,11 +32,20 @@ def _uniform(rng: np.random.Generator, low: float, high: float,
     return low + (high - low) * rng.random(size)
 
 
-def random_scenario(seed: int | np.random.Generator, n_followers: int | None = None) -> Scenario:
-    """A new random scenario; the same seed gives the same scenario."""
+def random_scenario(seed: int | np.random.Generator, n_followers: int | None = None,
+                    half_width: float | None = None) -> Scenario:
+    """A new random scenario; the same seed gives the same scenario. ``n_followers``
+    (default: 1-6 at random; any number for studies, the envs take at most 6) and
+    ``half_width`` (m, D's half side; default 25-35 at random) fix those draws, the others
+    are drawn as always."""
     rng = np.random.default_rng(seed)
     q = int(rng.integers(1, MAX_FOLLOWERS + 1)) if n_followers is None else int(n_followers)
     half = float(_uniform(rng, 25.0, 35.0))
+    if half_width is not None:
+        if not half_width > 10.0:
+            raise ValueError(f"half_width must be > 10 m (the followers start >= 10 m from "
+                             f"the goal), got {half_width!r}")
+        half = float(half_width)
     regions = {"D": Box((-half, -half, 1.0), (half, half, 13.0))}
     n_stations = int(rng.integers(1, 3))
     stations = []

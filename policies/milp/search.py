@@ -146,6 +146,16 @@ class _Node:
     near: tuple[int, ...]  # per follower: the sample of its last pass within eta
 
 
+def _reaching_states(A: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """The states that reach the output ``C x`` through ``A`` (the others never move it)."""
+    reach = np.abs(C).sum(axis=0) > 0
+    while True:
+        grown = reach | (np.abs(A[reach]).sum(axis=0) > 0)
+        if (grown == reach).all():
+            return np.flatnonzero(reach)
+        reach = grown
+
+
 class _Instance:
     """The data of one solve, relative to the current sample (positions 1..N)."""
 
@@ -241,14 +251,28 @@ class ScheduleSearch:
 
     # ------------------------------------------------------------------ the LP
     def _build(self, system, bound: np.ndarray) -> None:
-        """Columns: ``u+`` and ``u-`` (``N x 4`` each, in ``[0, bound]``, cost 1), states
-        ``x_1..x_N`` (``N x 8``). Rows: the dynamics (``8 N`` equalities), then one row per
-        sample and prism face ``H_f y_k`` (free unless a node bounds it)."""
+        """Columns: ``u+`` and ``u-`` (``N x nu`` each, in ``[0, bound]``, cost 1), states
+        ``x_1..x_N`` (``N x nx``). Rows: the dynamics (``nx N`` equalities), then one row per
+        sample and prism face ``H_f y_k`` (free unless a node bounds it). Only the states
+        that reach the position and the inputs that drive them are in the LP (the
+        quadrotor's yaw and yaw rate never move it: they stay at zero); the plan's whole
+        state is simulated from its inputs (:meth:`states`)."""
         import highspy as hp
 
-        N, nu, nx = self.N, 4, 8
-        A, B = system.Ad, system.Bd
+        A_full, B_full = np.asarray(system.Ad), np.asarray(system.Bd)
+        C = np.asarray(system.C)
+        reach = _reaching_states(A_full, C)
+        inputs = np.flatnonzero(np.abs(B_full[reach]).sum(axis=0) > 0)
+        self.A_full, self.B_full, self.inputs = A_full, B_full, inputs
+        A, B = A_full[np.ix_(reach, reach)], B_full[np.ix_(reach, inputs)]
+        # the output picks states (C's rows are unit vectors): their places among ``reach``
+        picked = np.argmax(np.abs(C), axis=1)
+        assert np.allclose(np.abs(C).sum(axis=1), 1) and np.isin(picked, reach).all()
+        output = np.searchsorted(reach, picked)
+        self.reach = reach
+        N, nu, nx = self.N, len(inputs), len(reach)
         self.A, self.nu = A, nu
+        bound = bound[inputs]
         self.x_off = 2 * N * nu
         ncol = self.x_off + N * nx
         h = quiet_highs()
@@ -261,8 +285,8 @@ class ScheduleSearch:
         upper = np.concatenate([np.tile(bound, 2 * N), np.full(N * nx, inf)])
         h.addVars(ncol, lower, upper)
         h.changeColsCost(ncol, np.arange(ncol, dtype=np.int32), cost)
-        self.pos_cols = np.array([[self.x_off + k * nx + j for j in range(3)]
-                                  for k in range(N)], dtype=np.int32)  # (N, 3)
+        self.pos_cols = (self.x_off + nx * np.arange(N)[:, None]
+                         + output[None, :]).astype(np.int32)  # (N, 3)
         starts, index, value = [], [], []
         for k in range(N):
             for r in range(nx):
@@ -303,8 +327,18 @@ class ScheduleSearch:
         self.restarts = 0  # LPs solved again from scratch after the warm start gave up
         self.failures = 0  # LPs that failed even then (their nodes dropped unsolved)
 
+    def states(self, x0: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+        """The leader's whole state at samples ``1..N`` (``(N, n_x)``) from ``x0`` under
+        ``inputs (N, n_u)``."""
+        x, out = np.asarray(x0, float), []
+        for u in inputs:
+            x = self.A_full @ x + self.B_full @ u
+            out.append(x)
+        return np.array(out)
+
     def _lp(self, inst: _Instance, node: _Node) -> tuple[float, np.ndarray] | None:
-        """Solve the node's LP: ``(objective, column values)`` or ``None`` if infeasible."""
+        """Solve the node's LP: ``(objective, inputs (N nu,) of the LP's inputs, positions
+        (N, 3))`` or ``None`` if infeasible."""
         N, F, inf = self.N, len(self.H), self.inf
         col_lo = np.repeat(self.hard_lo[None], N, axis=0)
         col_hi = np.repeat(self.hard_hi[None], N, axis=0)
@@ -336,7 +370,7 @@ class ScheduleSearch:
         if (col_lo > col_hi).any() or (row_lo > row_hi).any():
             return None
         h = self.highs
-        b = self.A @ inst.x0  # the first sample's dynamics row: x_1 - B u_0 = A x0
+        b = self.A @ inst.x0[self.reach]  # the first sample's dynamics: x_1 - B u_0 = A x0
         h.changeRowsBounds(len(b), self.dyn_rows, b, b)
         h.changeColsBounds(3 * N, self.pos_cols.ravel(), col_lo.ravel(), col_hi.ravel())
         h.changeRowsBounds(N * F, self.face_rows, row_lo.ravel(), row_hi.ravel())
@@ -359,7 +393,9 @@ class ScheduleSearch:
                             h.modelStatusToString(status))
         if status != self._optimal:
             return None
-        return h.getInfo().objective_function_value, np.asarray(h.getSolution().col_value)
+        x = np.asarray(h.getSolution().col_value)
+        n = N * self.nu
+        return h.getInfo().objective_function_value, x[:n] - x[n:2 * n], x[self.pos_cols]
 
     # ------------------------------------------------------------------ the tree
     def _due(self, inst: _Instance, node: _Node) -> np.ndarray:
@@ -568,10 +604,10 @@ class ScheduleSearch:
             value = sol[0]
             kids = self._expand(inst, node, sol)
             if kids is None:
-                run.best = (value, sol[1], node)
+                run.best = (value, sol, node)
                 continue
             if kids and len(kids[0].lazy) > len(node.lazy):  # lazy faces: one at a time
-                y = sol[1][self.pos_cols]
+                y = sol[2]
                 kids.sort(key=lambda k: (k.lazy[-1] not in hinted, self._shortfall(
                     inst, k.lazy[-1], y)), reverse=True)
                 stack += [(value, kid, None) for kid in kids]
@@ -580,7 +616,7 @@ class ScheduleSearch:
             for kid in kids:
                 if skip is not None and kid.events == skip.events and kid.lazy == skip.lazy:
                     continue
-                if self._keeps(inst, node, kid, sol[1]):
+                if self._keeps(inst, node, kid, sol[2]):
                     ks = sol
                 else:
                     ks = self._lp(inst, kid)
@@ -624,7 +660,7 @@ class ScheduleSearch:
                 if sol is None or sol[0] >= value - 1e-7:
                     continue
                 if self._expand(inst, node, sol) is None:
-                    run.best = (sol[0], sol[1], node)
+                    run.best = (sol[0], sol, node)
                     improved = True
                     break
 
@@ -649,12 +685,12 @@ class ScheduleSearch:
                 continue
             kids = self._expand(inst, node, sol)
             if kids is None:
-                run.best = (sol[0], sol[1], node)
+                run.best = (sol[0], sol, node)
                 continue
             for kid in kids:
                 if skip is not None and kid.events == skip.events and kid.lazy == skip.lazy:
                     continue
-                ks = sol if self._keeps(inst, node, kid, sol[1]) else None
+                ks = sol if self._keeps(inst, node, kid, sol[2]) else None
                 depth = len(kid.events) + len(kid.lazy)
                 heapq.heappush(heap, (sol[0], -depth, tie, kid, ks))
                 tie += 1
@@ -673,10 +709,10 @@ class ScheduleSearch:
             return max(0.0, box.hi[j] + self.tol - y[s - 1, j])
         return max(0.0, y[s - 1, j] - box.lo[j] + self.tol)
 
-    def _keeps(self, inst: _Instance, parent: _Node, kid: _Node, x: np.ndarray) -> bool:
-        """Does the parent's LP solution ``x`` already meet what ``kid`` adds (an event or a
-        lazy face)? Then it is optimal for the child too, and no LP is needed."""
-        y = x[self.pos_cols]
+    def _keeps(self, inst: _Instance, parent: _Node, kid: _Node, y: np.ndarray) -> bool:
+        """Do the parent's LP positions ``y (N, 3)`` already meet what ``kid`` adds (an event
+        or a lazy face)? Then its solution is optimal for the child too, and no LP is
+        needed."""
         F, tol = len(self.H), 1e-9
         if len(kid.lazy) > len(parent.lazy):
             kind, s, code = kid.lazy[-1]
@@ -701,7 +737,7 @@ class ScheduleSearch:
     def _expand(self, inst: _Instance, node: _Node, sol) -> list[_Node] | None:
         """The node's children, or ``None`` when its LP solution is a plan (the schedule is
         complete and breaks no lazy atom)."""
-        y = sol[1][self.pos_cols]
+        y = sol[2]
         complete = self._due(inst, node).min() > self.N
         shaped = self.N if complete else max((t for t, _ in node.events), default=0)
         kids = self._avoid_kids(inst, node, y, shaped)
@@ -733,7 +769,7 @@ class SearchRun:
                  hint: Sequence[tuple[int, int]], hint_lazy: Sequence[tuple[int, int, int]]):
         self.search, self.inst, self.hint = search, inst, tuple(hint)
         self.hint_lazy = tuple(hint_lazy)
-        self.best: tuple[float, np.ndarray, _Node] | None = None
+        self.best: tuple[float, tuple, _Node] | None = None  # (value, LP solution, node)
         self.exhausted = False
         self.failures = 0  # LPs of this run that failed (then nothing is proved)
         self.lps = 0
@@ -763,10 +799,10 @@ class SearchRun:
         if self.best is None:
             return SearchResult(None, None, None, (), (), self.lps, proved,
                                 math.inf if proved else 0.0)
-        obj, x, node = self.best
-        N, nu = s.N, s.nu
-        u = x[: N * nu].reshape(N, nu) - x[N * nu: 2 * N * nu].reshape(N, nu)
-        states = x[s.x_off:].reshape(N, 8)
+        obj, sol, node = self.best
+        u = np.zeros((s.N, s.B_full.shape[1]))
+        u[:, s.inputs] = sol[1].reshape(s.N, s.nu)
+        states = s.states(self.inst.x0, u)
         events = tuple(sorted((t + now, target) for t, target in node.events))
         faces = tuple((kind, t + now, code) for kind, t, code in node.lazy)
         lower = obj if proved else 0.0
