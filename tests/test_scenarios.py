@@ -172,3 +172,15 @@ def test_the_generators_uniform_draws_are_numpys():
     for low, high, size in [(25.0, 35.0, None), (0, 2 * np.pi, None), (-24.8, 24.8, 2),
                             (0.02, 0.04, None), (-27.0, 27.0, 5)] * 200:
         assert np.array_equal(_uniform(ours, low, high, size), numpys.uniform(low, high, size))
+
+
+def test_random_scenario_half_width_fixes_d_and_keeps_the_other_draws():
+    from intermittent_env.scenarios import random_scenario
+
+    wide = random_scenario(5, n_followers=9, half_width=45.0)
+    plain = random_scenario(5, n_followers=9)
+    assert wide.n_followers == 9
+    assert wide.regions["D"].hi[0] == 45.0 and wide.regions["D"].lo[1] == -45.0
+    assert [f.k for f in wide.followers] == [f.k for f in plain.followers]
+    with pytest.raises(ValueError, match="half_width must be > 10 m"):
+        random_scenario(5, half_width=3.0)
