@@ -184,3 +184,16 @@ def test_random_scenario_half_width_fixes_d_and_keeps_the_other_draws():
     assert [f.k for f in wide.followers] == [f.k for f in plain.followers]
     with pytest.raises(ValueError, match="half_width must be > 10 m"):
         random_scenario(5, half_width=3.0)
+
+
+def test_a_scenario_beyond_the_envs_width_is_for_the_expert_only():
+    import gymnasium as gym
+
+    from intermittent_env.scenarios import ScenarioError, random_scenario
+
+    big = random_scenario(2, n_followers=9, half_width=45.0)
+    assert big.n_followers == 9  # the expert and the simulation take it
+    with pytest.raises(ScenarioError, match="the envs take at most 6"):
+        gym.make("IntermittentMAS-v0", scenario=big)
+    with pytest.raises(ScenarioError, match="at most 16"):
+        random_scenario(2, n_followers=17)

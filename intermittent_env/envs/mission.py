@@ -15,7 +15,7 @@ import numpy as np
 from ..mtl import Formula, InRegion
 from ..mtl.batch_monitor import AtomTable, BatchMonitor
 from ..mtl.predicates import box_margins, box_margins_of_rows, inside_any_box
-from ..scenarios import MAX_FOLLOWERS, Scenario
+from ..scenarios import MAX_FOLLOWERS, Scenario, ScenarioError
 from ..simulation import Disturbance, SampleEvents, Simulation
 from ..utils import vectors
 from .actions import MAX_STATIONS, ActionType, LeaderActions
@@ -108,6 +108,10 @@ class Mission:
                  specs: Sequence[Formula] | None = None, shield: bool = False):
         if shield and action_type != "target":
             raise ValueError(f"shield applies to action_type='target', got {action_type!r}")
+        if scenario.n_followers > MAX_FOLLOWERS:
+            raise ScenarioError("followers", f"the envs take at most {MAX_FOLLOWERS} (their "
+                                f"spaces are padded to that many), got {scenario.n_followers};"
+                                " larger scenarios are for the expert and the simulation")
         self.scenario = scenario
         self.varied = specs is not None
         width = MAX_FOLLOWERS if self.varied else None

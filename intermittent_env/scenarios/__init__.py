@@ -12,6 +12,7 @@ from .scenario import (
     LIMITS,
     MAX_COORDINATE,
     MAX_FOLLOWERS,
+    MAX_SCENARIO_FOLLOWERS,
     RANGES,
     Follower,
     Scenario,
@@ -20,8 +21,8 @@ from .scenario import (
 )
 
 __all__ = [
-    "LIMITS", "MAX_COORDINATE", "MAX_FOLLOWERS", "PRESETS", "RANGES", "Follower", "Scenario",
-    "ScenarioError", "TheoremWarning",
+    "LIMITS", "MAX_COORDINATE", "MAX_FOLLOWERS", "MAX_SCENARIO_FOLLOWERS", "PRESETS", "RANGES",
+    "Follower", "Scenario", "ScenarioError", "TheoremWarning",
     "get_scenario", "load_scenario", "paper_scenario", "perturb", "random_scenario",
     "save_scenario", "scenario_from_dict", "scenario_to_dict",
 ]

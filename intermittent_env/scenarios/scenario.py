@@ -25,9 +25,10 @@ from ..mtl.syntax import Distance, InRegion, Linear, subformulas
 from ..utils import vectors
 
 __all__ = ["Follower", "Scenario", "ScenarioError", "TheoremWarning", "MAX_FOLLOWERS",
-           "MAX_REGIONS", "MAX_STATIONS", "LIMITS", "MAX_COORDINATE", "RANGES"]
+           "MAX_SCENARIO_FOLLOWERS", "MAX_REGIONS", "MAX_STATIONS", "LIMITS", "MAX_COORDINATE", "RANGES"]
 
-MAX_FOLLOWERS = 6  # observation spaces are padded to this many followers
+MAX_FOLLOWERS = 6  # observation spaces are padded to this many followers (the envs' limit)
+MAX_SCENARIO_FOLLOWERS = 16  # a scenario's limit (the expert and the simulation, for studies)
 MAX_REGIONS = 6  # ... and to this many regions
 MAX_STATIONS = 6  # the target action's station slots
 LEADER_SIGNAL = "y0"
@@ -204,8 +205,9 @@ class Scenario:
         followers = tuple(self.followers) if isinstance(self.followers, (list, tuple)) else None
         if not followers:
             raise ScenarioError("followers", "must be a non-empty list of followers")
-        if len(followers) > MAX_FOLLOWERS:
-            raise ScenarioError("followers", f"at most {MAX_FOLLOWERS}, got {len(followers)}")
+        if len(followers) > MAX_SCENARIO_FOLLOWERS:
+            raise ScenarioError("followers", f"at most {MAX_SCENARIO_FOLLOWERS}, got "
+                                             f"{len(followers)}")
         if not all(isinstance(f, Follower) for f in followers):
             raise ScenarioError("followers", "must hold Follower entries")
         set_(self, "followers", followers)
