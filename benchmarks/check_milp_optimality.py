@@ -15,8 +15,9 @@
    (docs/design.md 3.7), so the search's feasible set holds the MILP's and its optimum may only
    be lower: a search optimum above the MILP's (by more than the MILP's gap) is a bug.
 
-Results are kept per problem in ``--out``/results: a run that stops can be started again and
-goes on where it was.
+The MILP's results are kept per problem in ``--out``/results: a run that stops can be started
+again and goes on where it was; the search's optima are solved again at every run (minutes),
+so the table always checks this tree's search.
 """
 
 from __future__ import annotations
@@ -113,12 +114,15 @@ def main() -> None:
             done, _ = ray.wait(list(pending))
             problem = pending.pop(done[0])
             row = {"id": problem["id"], "setting": problem["setting"],
-                   "expert_plan": problem["expert_plan"], **ray.get(done[0]),
-                   **search_optimum(problem)}
+                   "expert_plan": problem["expert_plan"], **ray.get(done[0])}
             (out / "results" / f"{problem['id']}.json").write_text(json.dumps(row))
             print(json.dumps(row), flush=True)
         ray.shutdown()
-    rows = [json.loads((out / "results" / f"{p['id']}.json").read_text()) for p in problems]
+    rows = []  # the search's optima come from this tree's search, every run
+    for problem in problems:
+        row = json.loads((out / "results" / f"{problem['id']}.json").read_text())
+        rows.append({**row, **search_optimum(problem)})
+        print(json.dumps(rows[-1]), flush=True)
     report = summarise(rows)
     print(report)
     (out / "optimality.md").write_text(report)

@@ -7,10 +7,13 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
 import intermittent_env  # noqa: F401
-from intermittent_env.scenarios import get_scenario
+from intermittent_env.scenarios import get_scenario, perturb
 from policies.milp import MILPConfig, MILPExpert
 from policies.milp.closed_loop import run_expert
 from policies.milp.policy import MILPPolicy
+
+
+PERTURBED_DRAW = 1101  # the perturbation's seed (benchmark seed 101, held out from tuning)
 
 
 def _verified_expert(scenario, config=None):
@@ -104,6 +107,18 @@ def test_paper_scenarios_reach_consensus(scenario, seed, disturbance):
     s = get_scenario(scenario)
     expert = _verified_expert(s)
     ep = run_expert(s, seed=seed, disturbance=disturbance, expert=expert)
+    check_episode(ep)
+    assert expert.broken_plans == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("disturbance", ["uniform", "worst-case"])
+def test_perturbed_starts_with_twice_the_disturbance_keep_every_guarantee(disturbance):
+    """paper-2 with every start shifted by up to 15 m and dbar_i doubled (the benchmark's
+    perturbed setting, a held-out draw): the theorems' dwell times follow the new dbar_i."""
+    s = perturb(get_scenario("paper-2"), PERTURBED_DRAW, shift=15.0, disturbance_scale=2.0)
+    expert = _verified_expert(s)
+    ep = run_expert(s, seed=7, disturbance=disturbance, expert=expert)
     check_episode(ep)
     assert expert.broken_plans == []
 

@@ -116,3 +116,54 @@ def test_search_runs_after_a_highs_solve_with_another_thread_count():
     assert out["threads"] == 2  # the conflict the test is about did arise
     assert out["failures"] == 0 and out["found"].proved
     assert out["found"].objective == pytest.approx(reference.objective, rel=1e-9)
+
+
+def _stored_problem(name: str):
+    """A re-solve kept from a benchmark run (``check_milp_optimality.py``): the scenario, the
+    signals, and the generic MILP's optimum solved with no limit."""
+    import json
+    from pathlib import Path
+
+    from intermittent_env.scenarios import scenario_from_dict
+
+    data = np.load(Path(__file__).parent / "data" / f"{name}.npz")
+    scenario = scenario_from_dict(json.loads(str(data["scenario_json"])))
+    past = {k.removeprefix("past/"): data[k] for k in data.files if k.startswith("past/")}
+    future = {k.removeprefix("future/"): data[k] for k in data.files if k.startswith("future/")}
+    return scenario, (data["x0"], past, future, int(data["now"])), float(data["milp_optimum"])
+
+
+def test_the_search_may_add_a_service_after_every_deadline_lies_past_the_horizon():
+    """paper-1, seed 200, the re-solve at sample 25: the generic MILP's optimum (73.400, no
+    node limit) passes follower 2 within eta at sample 45, after its last required service
+    and outside its lockout: an extra service the spec allows. The search used to keep every
+    such pass "far" and proved 73.763 optimal."""
+    from policies.milp.problem import LeaderProblem
+
+    scenario, (x0, past, future, now), milp_optimum = _stored_problem(
+        "resolve-paper-1-seed-200-step-25")
+    problem = LeaderProblem(scenario, MILPConfig())
+    found = problem.search.solve(x0, past, future, now, max_lps=10**5)
+    assert found.proved
+    assert found.objective <= milp_optimum * (1 + 1e-4) + 1e-6
+    assert problem.verify(found.states[:, :3], past, future, now) == []
+    served_late = [(s, i) for s, i in found.events if s == now + 20]
+    assert served_late, "the optimum serves a follower at the horizon's last sample"
+
+
+def test_a_pass_after_the_last_service_may_become_a_service():
+    expert, _, (x0, past, future, now) = _problems("paper-1", horizon=20, steps=0)
+    search = expert.problem.search
+    run = search.start(x0, past, future, now)
+    run.advance(10**6)
+    _, sol, node = run.best
+    after = {i: max(node.last[i], node.near[i] + int(run.inst.lock[i])) + 1
+             for i in range(search.Q)}
+    i, s = min(after.items(), key=lambda item: item[1])
+    assert s <= search.N, "a follower's last lockout ends inside the horizon"
+    y = sol[2].copy()
+    y[s - 1] = run.inst.centres[i, s - 1]  # the plan passes over its estimate, unserved
+    kids = search._far_kids(run.inst, node, y)
+    extra = [kid for kid in kids if len(kid.events) == len(node.events) + 1]
+    assert [kid.events[-1] for kid in extra] == [(s, i)]
+    assert extra[0].last[i] == extra[0].near[i] == s

@@ -336,7 +336,7 @@ class ScheduleSearch:
             out.append(x)
         return np.array(out)
 
-    def _lp(self, inst: _Instance, node: _Node) -> tuple[float, np.ndarray] | None:
+    def _lp(self, inst: _Instance, node: _Node) -> tuple[float, np.ndarray, np.ndarray] | None:
         """Solve the node's LP: ``(objective, inputs (N nu,) of the LP's inputs, positions
         (N, 3))`` or ``None`` if infeasible."""
         N, F, inf = self.N, len(self.H), self.inf
@@ -453,7 +453,11 @@ class ScheduleSearch:
         """``None`` if a complete schedule's plan ``y (N, 3)`` keeps "farther than eta" from
         every follower at every sample that does not serve it (true 2-norm); else the
         children that keep the first broken one, one per face of the circumscribed prism
-        that the node's other constraints at that sample leave reachable."""
+        that the node's other constraints at that sample leave reachable, and, when the
+        pass comes after the follower's last service of the schedule and outside its
+        lockout, one child that serves it there (an extra service the spec allows: the tree
+        itself stops adding services once every deadline lies past the horizon, and without
+        this child its optimum could be above the MILP's, docs/design.md 3.23)."""
         F = len(self.H)
         act = np.flatnonzero(inst.active)
         if len(act):  # far from every follower not served at the sample
@@ -468,9 +472,17 @@ class ScheduleSearch:
                 lo, hi = self._reach_box(inst, node, k)
                 c = inst.centres[i, k]
                 support = np.maximum(self.H * lo, self.H * hi).sum(axis=1)  # max H_f y
-                return [_Node(node.events, node.lazy + ((0, k + 1, i * F + f),),
+                kids = [_Node(node.events, node.lazy + ((0, k + 1, i * F + f),),
                               node.last, node.near)
                         for f in range(F) if support[f] >= self.g_out[f] + self.H[f] @ c]
+                s = k + 1
+                if (s > node.last[i] and s > node.near[i] + inst.lock[i]
+                        and self._compatible(inst, node, s, i)):
+                    last, near = list(node.last), list(node.near)
+                    last[i] = near[i] = s
+                    kids.append(_Node(node.events + ((s, i),), node.lazy, tuple(last),
+                                      tuple(near)))
+                return kids
         return None
 
     def _avoid_kids(self, inst: _Instance, node: _Node, y: np.ndarray,
@@ -608,8 +620,9 @@ class ScheduleSearch:
                 continue
             if kids and len(kids[0].lazy) > len(node.lazy):  # lazy faces: one at a time
                 y = sol[2]
-                kids.sort(key=lambda k: (k.lazy[-1] not in hinted, self._shortfall(
-                    inst, k.lazy[-1], y)), reverse=True)
+                kids.sort(key=lambda k: (False, -1.0) if len(k.lazy) == len(node.lazy) else (
+                    k.lazy[-1] not in hinted, self._shortfall(inst, k.lazy[-1], y)),
+                    reverse=True)  # an extra service first, then the faces
                 stack += [(value, kid, None) for kid in kids]
                 continue
             solved = []
