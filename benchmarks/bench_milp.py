@@ -45,6 +45,7 @@ def worktree(commit: str, where: Path) -> Path:
                          capture_output=True, text=True).stdout.strip()
     path = where / f"reference-{sha}"
     if not path.exists():
+        where.mkdir(parents=True, exist_ok=True)
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(path), sha],
                        check=True, capture_output=True)
     return path
@@ -73,7 +74,8 @@ def main() -> None:
     settings = [s for s in SETTINGS if args.settings is None or s.label in args.settings]
     trees = {"this tree": ROOT}
     if args.reference:
-        trees[f"reference {args.reference}"] = worktree(args.reference, out.resolve())
+        trees[f"reference {args.reference}"] = worktree(args.reference,
+                                                        ROOT / "out" / "worktrees")
     rows = []
     for setting in settings:
         for seed in args.seeds:

@@ -12,7 +12,6 @@ from policies.milp import MILPConfig, MILPExpert
 from policies.milp.closed_loop import run_expert
 from policies.milp.policy import MILPPolicy
 
-
 PERTURBED_DRAW = 1101  # the perturbation's seed (benchmark seed 101, held out from tuning)
 
 

@@ -3,7 +3,8 @@
 Each entry is a seed of :func:`random_scenario` whose mission the expert's schedule search
 proved feasible at ``t = 0``: a plan over the first horizon that the MTL library verified (the
 proof's figures are in the file; it is built by ``python -m policies.milp.feasibility``, see
-docs/expert.md). Missions it proved infeasible, or could not decide, are left out. A draw picks an entry uniformly, so a reset costs one scenario generation, as
+docs/environments/scenarios.md). Missions it proved infeasible, or could not decide, are left
+out. A draw picks an entry uniformly, so a reset costs one scenario generation, as
 ``scenario="random"`` does. Each entry keeps a digest of its scenario's data: a generator
 that no longer gives the same scenario for a seed makes the bank fail loudly, not silently
 draw missions nobody proved.

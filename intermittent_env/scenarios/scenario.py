@@ -25,7 +25,8 @@ from ..mtl.syntax import Distance, InRegion, Linear, subformulas
 from ..utils import vectors
 
 __all__ = ["Follower", "Scenario", "ScenarioError", "TheoremWarning", "MAX_FOLLOWERS",
-           "MAX_SCENARIO_FOLLOWERS", "MAX_REGIONS", "MAX_STATIONS", "LIMITS", "MAX_COORDINATE", "RANGES"]
+           "MAX_SCENARIO_FOLLOWERS", "MAX_REGIONS", "MAX_STATIONS", "LIMITS", "MAX_COORDINATE",
+           "RANGES"]
 
 MAX_FOLLOWERS = 6  # observation spaces are padded to this many followers (the envs' limit)
 MAX_SCENARIO_FOLLOWERS = 16  # a scenario's limit (the expert and the simulation, for studies)
