@@ -152,9 +152,12 @@ def plot(followers: list[dict], horizons: list[dict], path: Path) -> None:
     axes[1].legend()
     for name in ("paper-1", "paper-2"):
         rows = [r for r in horizons if r["scenario"] == name and "optimum_s" in r]
-        axes[2].plot([r["horizon"] for r in rows], [r["optimum_s"] for r in rows], "o-",
-                     label=name)
-    axes[2].set(xlabel="horizon N (samples)", ylabel="seconds to the optimum at t = 0",
+        line, = axes[2].plot([r["horizon"] for r in rows], [r["optimum_s"] for r in rows], "-",
+                             label=name)
+        for r in rows:  # filled: proved optimal; hollow: stopped at the LP cap
+            axes[2].plot(r["horizon"], r["optimum_s"], "o", color=line.get_color(),
+                         mfc=line.get_color() if r["optimum_proved"] else "white")
+    axes[2].set(xlabel="horizon N (samples)", ylabel="seconds at t = 0 (hollow: LP cap)",
                 title="Search time against the horizon")
     axes[2].legend()
     fig.tight_layout()
