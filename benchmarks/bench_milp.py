@@ -2,6 +2,7 @@
 
     python benchmarks/bench_milp.py --reference ab982f9          # the matrix, 3 held-out seeds
     python benchmarks/bench_milp.py --settings paper-1 --seeds 100 --reference ab982f9
+    python benchmarks/bench_milp.py --variant 'fast={"sample_lps": 60, "surprise_lps": 60}'
 
 For every setting of ``milp_settings.SETTINGS`` (paper-1 and paper-2 under uniform and
 worst-case disturbance, ``paper-2-e-floor``, perturbed starts 15 m off with twice the
@@ -51,11 +52,12 @@ def worktree(commit: str, where: Path) -> Path:
     return path
 
 
-def run_episode(tree: Path, setting, seed: int, optimum_lps: int) -> dict:
+def run_episode(tree: Path, setting, seed: int, optimum_lps: int, config: str = "{}") -> dict:
     """``milp_episode.py`` with ``tree``'s packages first on the path."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
     out = subprocess.run([sys.executable, str(HERE / "milp_episode.py"), setting.name,
-                          setting.disturbance, str(seed), "--optimum-lps", str(optimum_lps)],
+                          setting.disturbance, str(seed), "--optimum-lps", str(optimum_lps),
+                          "--config", config],
                          check=True, capture_output=True, text=True, env=env)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -67,20 +69,28 @@ def main() -> None:
     ap.add_argument("--seeds", nargs="+", type=int, default=list(HELD_OUT_SEEDS))
     ap.add_argument("--reference", default=None, help="a commit to run beside this tree")
     ap.add_argument("--optimum-lps", type=int, default=20_000)
+    ap.add_argument("--variant", action="append", default=[], metavar="LABEL=JSON",
+                    help="also this tree with MILPConfig fields changed, e.g. "
+                         "'fast={\"sample_lps\": 60}' (repeatable)")
     ap.add_argument("--out", default="out/bench_milp")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     settings = [s for s in SETTINGS if args.settings is None or s.label in args.settings]
-    trees = {"this tree": ROOT}
+    trees = {"this tree": (ROOT, "{}")}
+    for variant in args.variant:
+        label, _, config = variant.partition("=")
+        json.loads(config)  # a bad variant fails here, before any episode
+        trees[f"this tree, {label}"] = (ROOT, config)
     if args.reference:
-        trees[f"reference {args.reference}"] = worktree(args.reference,
-                                                        ROOT / "out" / "worktrees")
+        trees[f"reference {args.reference}"] = (
+            worktree(args.reference, ROOT / "out" / "worktrees"), "{}")
     rows = []
     for setting in settings:
         for seed in args.seeds:
-            for label, tree in trees.items():
-                row = {"tree": label, **run_episode(tree, setting, seed, args.optimum_lps)}
+            for label, (tree, config) in trees.items():
+                row = {"tree": label, **run_episode(tree, setting, seed, args.optimum_lps,
+                                                    config)}
                 rows.append(row)
                 print(f"{label:>20} | {setting.label} seed {seed}: {brief(row)}", flush=True)
     report = summarise(rows)
@@ -139,9 +149,10 @@ def summarise(rows: list[dict]) -> str:
             f"{np.mean(ratios <= 1.05):.1%} (target >= 95%), max {ratios.max():.3f} (target "
             f"<= 1.25); {sum(r['unproved'] for r in g)} re-solves not proved.")
     trees = list(by_tree)
-    if len(trees) == 2:
-        new, ref = (sum(sum(r["sample_s"]) for r in by_tree[t]) for t in trees)
-        lines.append(f"- compute, {trees[1]} / {trees[0]}: {ref / new:.2f}x")
+    base = sum(sum(r["sample_s"]) for r in by_tree[trees[0]])
+    for other in trees[1:]:
+        compute = sum(sum(r["sample_s"]) for r in by_tree[other])
+        lines.append(f"- compute, {other} / {trees[0]}: {compute / base:.2f}x")
     return "\n".join(lines) + "\n"
 
 

@@ -92,6 +92,8 @@ def main() -> None:
     ap.add_argument("--per-setting", type=int, default=5)
     ap.add_argument("--cpus", type=int, default=2, help="Ray's cores for the MILP solves")
     ap.add_argument("--out", default="out/milp-optimality")
+    ap.add_argument("--summarise", action="store_true",
+                    help="no new MILP solves: the table of the problems solved so far")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
     out = Path(args.out)
@@ -104,7 +106,10 @@ def main() -> None:
         pickled.write_bytes(pickle.dumps(problems))
     todo = [p for p in problems if not (out / "results" / f"{p['id']}.json").exists()]
     print(f"{len(problems)} problems, {len(todo)} to solve", flush=True)
-    if todo:
+    if args.summarise:
+        waiting = {p["id"] for p in todo}
+        problems = [p for p in problems if p["id"] not in waiting]
+    elif todo:
         import ray
 
         ray.init(num_cpus=args.cpus, include_dashboard=False, log_to_driver=False)

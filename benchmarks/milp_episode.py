@@ -1,6 +1,6 @@
 """One expert episode of a benchmark setting, as JSON on stdout (``bench_milp``'s worker).
 
-    python benchmarks/milp_episode.py SETTING DISTURBANCE SEED [--optimum-lps K]
+    python benchmarks/milp_episode.py SETTING DISTURBANCE SEED [--optimum-lps K] [--config JSON]
 
 Runs with whichever tree is first on ``PYTHONPATH`` (this one, or a worktree of a reference
 commit), so the same measurement runs both. The episode is timed first; then each re-solve's
@@ -14,6 +14,7 @@ import argparse
 import json
 import logging
 import time
+from dataclasses import replace
 
 import numpy as np
 from milp_settings import Setting
@@ -46,9 +47,9 @@ def recording_expert(scenario, config: MILPConfig) -> MILPExpert:
     return expert
 
 
-def episode(setting: Setting, seed: int, optimum_lps: int) -> dict:
+def episode(setting: Setting, seed: int, optimum_lps: int, config: MILPConfig) -> dict:
     scenario = setting.scenario(seed)
-    expert = recording_expert(scenario, MILPConfig())
+    expert = recording_expert(scenario, config)
     t = time.perf_counter()
     ep = run_expert(scenario, seed=seed, disturbance=setting.disturbance, expert=expert)
     wall = time.perf_counter() - t
@@ -85,9 +86,11 @@ def main() -> None:
     ap.add_argument("disturbance")
     ap.add_argument("seed", type=int)
     ap.add_argument("--optimum-lps", type=int, default=20_000)
+    ap.add_argument("--config", default="{}", help="MILPConfig fields to change, as JSON")
     args = ap.parse_args()
     logging.basicConfig(level=logging.ERROR)
-    row = episode(Setting(args.setting, args.disturbance), args.seed, args.optimum_lps)
+    config = replace(MILPConfig(), **json.loads(args.config))
+    row = episode(Setting(args.setting, args.disturbance), args.seed, args.optimum_lps, config)
     print(json.dumps(row))
 
 
