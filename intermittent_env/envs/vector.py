@@ -33,7 +33,8 @@ class IntermittentMASVectorEnv(VectorEnv):
     leader's view, followers on the paper's law (6)) stepped together: one
     :class:`~intermittent_env.envs.mission.Mission` holds the whole batch, so a step is a
     few numpy calls whatever ``num_envs``. With
-    ``scenario="random"``, ``start_shift`` > 0 or ``disturbance_scale`` != 1 every env
+    ``scenario="random"`` (or ``"random-feasible"``, the bank of missions proved feasible),
+    ``start_shift`` > 0 or ``disturbance_scale`` != 1 every env
     draws its own scenario at each of its resets (1-6 followers, own regions, ``n_i``,
     ``m_i``, ``dbar_i`` and spec), still in the one batch: 6 follower slots, the regions
     and the spec monitors per env.
