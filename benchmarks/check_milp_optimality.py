@@ -8,7 +8,7 @@
    over the episode (the problems, pickled in ``--out``).
 2. Solves each problem by the generic MILP (``planner="milp"``, no node, gap or time limit
    beyond ``mip_rel_gap``) as Ray tasks on ``--cpus`` cores (tens of seconds to minutes a
-   solve at N = 20: run it in the background), and by the schedule search up to 200,000
+   solve at N = 20: run it in the background), and by the schedule search up to 30,000
    LPs (a proof when it ends before).
 3. Writes ``optimality.{md,json}``: both optima per problem and their ratio. The search
    checks "farther than eta" in the true 2-norm and the MILP outside the circumscribed prism
@@ -43,7 +43,7 @@ from policies.milp.problem import LeaderProblem
 os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
 SEED = 200  # one held-out episode per setting
 GAP = MILPConfig().mip_rel_gap
-SEARCH_LPS = 200_000  # the search's cap (minutes): one that needs more is reported unproved
+SEARCH_LPS = 30_000  # the search's cap (about 20 s): one that needs more is reported unproved
 
 
 def draw_problems(per_setting: int) -> list[dict]:
