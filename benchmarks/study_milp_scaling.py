@@ -30,10 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from intermittent_env.scenarios import Scenario, get_scenario, random_scenario
-from intermittent_env.simulation import Simulation
-from policies.milp import MILPConfig, MILPExpert
-from policies.milp.feasibility import prove_start
-from policies.milp.planner import LeaderKnowledge
+from policies.milp import MILPConfig
+from policies.milp.feasibility import prove_start, start_problem
 
 HALF_WIDTH = 45.0
 
@@ -44,13 +42,8 @@ def start_figures(scenario: Scenario, config: MILPConfig, max_lps: int) -> dict:
     row: dict = {"verdict": proof.verdict, "first_plan_lps": proof.lps}
     if proof.verdict != "feasible":
         return row
-    expert = MILPExpert(scenario, config)
-    sim = Simulation(scenario)
-    events = sim.reset([0])
-    expert.reset(LeaderKnowledge(sim.x0[0].copy(), sim.follower_est[0].copy(),
-                                 events.serviced[0].copy(), events.in_feedback[0].copy()))
-    past, future = expert.past_data(), expert.future_data(events.in_feedback[0])
-    run = expert.problem.search.start(sim.x0[0], past, future, 0)  # type: ignore[union-attr]
+    expert, x0, past, future = start_problem(scenario, config)
+    run = expert.problem.search.start(x0, past, future, 0)  # type: ignore[union-attr]
     t = time.perf_counter()
     run.advance(max_lps)
     wall = time.perf_counter() - t

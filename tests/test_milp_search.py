@@ -60,12 +60,18 @@ def test_search_optimum_matches_the_generic_milp(name, steps):
     assert found.objective >= milp.records[-1].objective * (1 - 1e-2)
 
 
-def test_far_atoms_branch_on_the_prism_faces():
-    expert, _, (x0, past, future, now) = _problems("paper-1", horizon=8, steps=0)
+def _solved(name: str, horizon: int):
+    """The search run to its proof on a scenario's first problem, and its best node."""
+    expert, _, (x0, past, future, now) = _problems(name, horizon=horizon, steps=0)
     search = expert.problem.search
     run = search.start(x0, past, future, now)
     run.advance(10**6)
-    best_value, sol, node = run.best
+    _, sol, node = run.best
+    return search, run, sol, node
+
+
+def test_far_atoms_branch_on_the_prism_faces():
+    search, run, sol, node = _solved("paper-1", horizon=8)
     y = sol[2].copy()  # the plan's positions (N, 3)
     served = {(s, t) for s, t in node.events}
     k = next(k for k in range(search.N) if (k + 1, 0) not in served)
@@ -152,11 +158,7 @@ def test_the_search_may_add_a_service_after_every_deadline_lies_past_the_horizon
 
 
 def test_a_pass_after_the_last_service_may_become_a_service():
-    expert, _, (x0, past, future, now) = _problems("paper-1", horizon=20, steps=0)
-    search = expert.problem.search
-    run = search.start(x0, past, future, now)
-    run.advance(10**6)
-    _, sol, node = run.best
+    search, run, sol, node = _solved("paper-1", horizon=20)
     after = {i: max(node.last[i], node.near[i] + int(run.inst.lock[i])) + 1
              for i in range(search.Q)}
     i, s = min(after.items(), key=lambda item: item[1])

@@ -34,8 +34,8 @@ from .problem import MILPConfig
 
 log = logging.getLogger(__name__)
 
-__all__ = ["StartProof", "prove_start", "scenario_digest", "build_bank", "ProveStart",
-           "PROOF_LPS"]
+__all__ = ["StartProof", "start_problem", "prove_start", "scenario_digest", "build_bank",
+           "ProveStart", "PROOF_LPS"]
 
 PROOF_LPS = 20_000  # the search's work limit for a verdict (about 15 s here at most)
 
@@ -55,20 +55,28 @@ class StartProof:
         return {"feasible": True, "infeasible": False}.get(self.verdict)
 
 
-def prove_start(scenario: Scenario, max_lps: int = PROOF_LPS,
-                config: MILPConfig | None = None) -> StartProof:
-    """The schedule search's verdict on ``scenario`` at ``t = 0`` (see the module docstring);
-    ``unknown`` for a spec outside the search's mission class."""
+def start_problem(scenario: Scenario, config: MILPConfig | None = None):
+    """The expert's first solve's problem: ``(expert, x0, past, future)``, the expert reset at
+    ``t = 0`` (estimates equal the truth) and the leader's state and signals as
+    :meth:`~policies.milp.problem.LeaderProblem.solve` takes them."""
     expert = MILPExpert(scenario, config)
-    search = expert.problem.search
-    if search is None:
-        return StartProof("unknown", 0)
     sim = Simulation(scenario)
     events = sim.reset([0])
     expert.reset(LeaderKnowledge(sim.x0[0].copy(), sim.follower_est[0].copy(),
                                  events.serviced[0].copy(), events.in_feedback[0].copy()))
-    past, future = expert.past_data(), expert.future_data(events.in_feedback[0])
-    run = search.start(sim.x0[0], past, future, 0)
+    return (expert, sim.x0[0].copy(), expert.past_data(),
+            expert.future_data(events.in_feedback[0]))
+
+
+def prove_start(scenario: Scenario, max_lps: int = PROOF_LPS,
+                config: MILPConfig | None = None) -> StartProof:
+    """The schedule search's verdict on ``scenario`` at ``t = 0`` (see the module docstring);
+    ``unknown`` for a spec outside the search's mission class."""
+    expert, x0, past, future = start_problem(scenario, config)
+    search = expert.problem.search
+    if search is None:
+        return StartProof("unknown", 0)
+    run = search.start(x0, past, future, 0)
     while run.best is None and not run.exhausted and run.lps < max_lps:
         run.advance(min(20, max_lps - run.lps))
     result = run.result()
