@@ -178,6 +178,20 @@ def _one_thread() -> Iterator[None]:
         torch.set_num_threads(n)
 
 
+def _first_line(err: BaseException) -> str:
+    return str(err).splitlines()[0] if str(err) else ""
+
+
+def _unpickle(path: Path) -> Any:
+    """A pickle (trusted files only: loading one runs code), its failure as one line."""
+    try:
+        with path.open("rb") as fh:
+            return pickle.load(fh)
+    except Exception as err:  # unpickling can raise anything
+        raise ValueError(f"{path}: not a readable pickle ({type(err).__name__}: "
+                         f"{_first_line(err)})") from err
+
+
 class LearnedPolicy:
     """The deterministic action of a trained SB3 policy, by a plain forward (see the module
     docstring). Build with :meth:`from_sb3` or :meth:`load`.
@@ -245,15 +259,32 @@ class LearnedPolicy:
         """From a model zip; ``vecnormalize``: a ``vecnormalize.pkl`` path, ``"auto"`` (the one
         beside the zip, if any) or ``None``. The SB3 model is kept (``model``)."""
         path = Path(path)
-        model = algo_class(algo).load(path, device="cpu")
+        cls_ = algo_class(algo)
+        if not path.is_file():
+            raise ValueError(f"{path}: no such model file")
+        try:
+            model = cls_.load(path, device="cpu")
+        except Exception as err:  # any failure of a foreign file, as one line
+            raise ValueError(f"{path}: not loadable as a {algo} model ({type(err).__name__}: "
+                             f"{_first_line(err)})") from err
         if vecnormalize == "auto":
             beside = path.parent / "vecnormalize.pkl"
             vecnormalize = beside if beside.exists() else None
-        venv = None
-        if vecnormalize is not None:
-            with Path(vecnormalize).open("rb") as fh:  # a pickle: trusted files only
-                venv = pickle.load(fh)
+        venv = None if vecnormalize is None else _unpickle(Path(vecnormalize))
+        if venv is not None and not hasattr(venv, "obs_rms"):
+            raise ValueError(f"{vecnormalize}: not a VecNormalize")
         return cls.from_sb3(model, venv, backend)
+
+    @property
+    def numpy_layers(self) -> list[tuple[str, Any, Any]] | None:
+        """The numpy steps of the forward (``("linear", W (in, out), b)``, ``("tanh", ..)``,
+        ``("relu", ..)``, ``("clip", lo, hi)``), or ``None`` if a layer has none."""
+        return self._np if self._np is not None else _numpy_layers(list(self._seq))
+
+    @property
+    def head(self) -> _Head:
+        """How the last layer's output becomes the action."""
+        return self._head
 
     # ------------------------------------------------------------------ acting
     def normalize(self, observation: np.ndarray) -> np.ndarray:

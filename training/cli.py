@@ -138,6 +138,17 @@ def _check_policy(spec: str) -> None:
         return
     path_text = str(model)
     path = model
+    if path.suffix == ".safetensors":
+        from policies.policy_file import read_policy_info
+
+        try:
+            stored = read_policy_info(path).algo
+        except ValueError as err:
+            raise UsageError("--policy", f"{spec!r}: {err}") from None
+        if stored != algo:
+            raise UsageError("--policy", f"{spec!r}: {path} holds a {stored} policy, not "
+                                         f"{algo}: write {stored}:{path_text}")
+        return
     if not path.is_file() and path.suffix != ".zip" and Path(f"{path_text}.zip").is_file():
         path = Path(f"{path_text}.zip")
     if not path.is_file():
@@ -149,6 +160,26 @@ def _check_policy(spec: str) -> None:
     if saved_by is not None and saved_by != algo:
         raise UsageError("--policy", f"{spec!r}: {path} is a {saved_by.upper()} model, not "
                                      f"{algo.upper()}: write {saved_by}:{path_text}")
+
+
+def _check_export(args: argparse.Namespace) -> None:
+    model = Path(args.model)
+    if model.suffix != ".zip" or not model.is_file():
+        raise UsageError("model", f"no model zip at {args.model}")
+    try:
+        saved_by = model_algo(model)
+    except ValueError as err:
+        raise UsageError("model", f"{model} {err}") from None
+    if args.algo is None:
+        if saved_by is None:
+            raise UsageError("--algo", f"{model}: the algorithm that saved it is unknown: "
+                                       f"name it ({', '.join(LEARNED)})")
+        args.algo = saved_by
+    elif saved_by is not None and saved_by != args.algo:
+        raise UsageError("--algo", f"{model} is a {saved_by.upper()} model, not "
+                                   f"{args.algo.upper()}")
+    if args.out is not None and Path(args.out).suffix != ".safetensors":
+        raise UsageError("--out", f"a policy file ends in .safetensors, got {args.out!r}")
 
 
 def _check(args: argparse.Namespace) -> None:
@@ -179,6 +210,9 @@ def _check(args: argparse.Namespace) -> None:
         config = Path(args.config) if args.config else default_config(args.algo)
         if not config.is_file():
             raise UsageError("--config", f"no config file at {config}")
+    if args.command == "export":
+        _check_export(args)
+        return
     _check_out(args.out)
     if args.command == "reproduce" and args.all:
         for name in ("paper-1", "paper-2"):
@@ -253,6 +287,14 @@ def _imitate(args: argparse.Namespace) -> int:
                       ray_address=args.ray, dagger_beta=args.dagger_beta)
     print(json.dumps(summary))
     return 1 if summary["failed"] else 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    from .export import export_policy
+
+    path = export_policy(args.model, args.algo, args.out)
+    print(json.dumps({"policy_file": str(path)}))
+    return 0
 
 
 def _sweep(args: argparse.Namespace) -> int:
@@ -375,6 +417,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/imitate")
     _ray_option(p)
     p.set_defaults(func=_imitate)
+
+    p = sub.add_parser("export", help="write a model zip's pickle-free policy file "
+                                      "(safetensors: weights, normalisation, the run's facts)")
+    p.add_argument("model", help="a run's model zip (config.yaml beside it)")
+    p.add_argument("--algo", default=None, choices=list(LEARNED),
+                   help="the algorithm that saved it (default: read from the zip)")
+    p.add_argument("--out", default=None,
+                   help="the policy file (default: beside the zip, .zip -> .safetensors)")
+    p.set_defaults(func=_export)
 
     p = sub.add_parser("sweep", help="Ray Tune over training runs (algorithms, seeds, "
                                      "hyperparameters from a YAML file); resumable")

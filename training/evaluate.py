@@ -180,11 +180,11 @@ def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, see
         require_ray()
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    out.mkdir(parents=True, exist_ok=True)
     shas = {spec: _model_sha(spec) for spec in policies}
-    for spec in policies:  # an unknown policy is a usage error before any episode runs
+    for spec in policies:  # a bad model or folder is an error before anything is written
         if split_spec(spec)[1] is not None:
             _CACHE[(spec, shas[spec])] = load_policy(spec, scenario, real_time)
+    out.mkdir(parents=True, exist_ok=True)
     kwargs = tuple(sorted((env_kwargs or {}).items()))
     tasks = [EpisodeTask(spec, env_id, scenario, kwargs, seed + k, real_time, max_steps,
                          shas[spec], horizon if spec == EXPERT else None)

@@ -26,6 +26,7 @@ import numpy as np
 
 import intermittent_env  # noqa: F401  (registers the ids)
 from intermittent_env.envs.actions import MAX_STATIONS
+from intermittent_env.envs.observations import LEADER_OBS_VERSION
 from intermittent_env.scenarios import MAX_FOLLOWERS
 from intermittent_env.state_layout import POSITION
 from intermittent_env.utils import atomic_open
@@ -302,10 +303,13 @@ def imitate(scenario: str, action_type: str, episodes: int, seed: int, out: Path
             policy_kwargs: dict | None = None, real_time: bool = False,
             ray_address: str | None = None, dagger_beta: float = 0.0) -> dict:
     """Record expert demonstrations, clone them into a PPO policy, optionally run DAgger and
-    fine-tune with PPO; writes ``model.zip`` and ``config.yaml`` (for ``evaluate``). The
+    fine-tune with PPO; writes ``model.zip``, its pickle-free ``model.safetensors`` and
+    ``config.yaml`` (for ``evaluate``). The
     expert's episodes run in ``workers`` processes, or on Ray with ``ray_address``."""
     import yaml
     from stable_baselines3 import PPO
+
+    from .export import export_policy
 
     if ray_address is not None:  # before anything is written
         require_ray()
@@ -337,5 +341,8 @@ def imitate(scenario: str, action_type: str, episodes: int, seed: int, out: Path
                "failed": [{"task": f.key, "seed": f.seed, "error": f.error} for f in failures]}
     (out / "config.yaml").write_text(yaml.safe_dump(
         {"algo": "ppo", "env_id": "IntermittentMAS-v0", "env_kwargs": env_kwargs,
-         "imitation": summary}, sort_keys=False))
+         "observation_layout": LEADER_OBS_VERSION, "imitation": summary}, sort_keys=False))
+    for name in ("model_bc", "model_dagger", "model"):  # pickle-free policy files beside
+        if (out / f"{name}.zip").is_file():
+            export_policy(out / f"{name}.zip", "ppo")
     return summary

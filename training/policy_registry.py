@@ -3,7 +3,7 @@
 A policy spec is ``milp`` (the expert), a baseline (``heuristic``, ``random``, or either
 with the spec shield: ``heuristic+shield``, ``random+shield``) or ``ALGO:PATH`` (a trained
 Stable-Baselines3 model, ``ALGO`` in :data:`LEARNED`; a model trained with the shield runs
-with it). The command
+with it); ``PATH`` is a model zip or its pickle-free policy file (``.safetensors``). The command
 line checks specs with :func:`split_spec`; ``evaluate`` and ``rollout`` build policies with
 :func:`make_policy`.
 """
@@ -13,8 +13,6 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 from typing import Any
-
-import yaml
 
 from .train import ALGOS
 
@@ -60,21 +58,29 @@ def make_policy(spec: str, scenario: str = "paper-1", seed: int = 0,
 
 
 class LearnedLeader:
-    """A trained SB3 model's deterministic action by a plain forward of its network
-    (:class:`policies.learned.LearnedPolicy`: one thread, its VecNormalize statistics folded
-    in, equal to ``predict``); the SB3 model is kept as ``model``, the run's action type and
-    shield (from its ``config.yaml``) as ``action_type`` and ``shield``."""
+    """A trained leader's deterministic action by a plain forward of its network
+    (:class:`policies.learned.LearnedPolicy`: one thread, equal to SB3's ``predict``), from
+    a pickle-free policy file (``.safetensors``, :mod:`policies.policy_file`: no SB3 needed)
+    or from a model zip and the files beside it (:mod:`.export`: ``config.yaml``, and
+    ``vecnormalize.pkl`` when the run normalised observations). ``model`` is the SB3 model
+    (``None`` for a policy file); the run's action type and shield are ``action_type`` and
+    ``shield``. A missing, corrupt or mismatched file raises one ``ValueError`` naming it."""
 
     def __init__(self, algo: str, path: Path):
-        from policies.learned import LearnedPolicy
+        if path.suffix == ".safetensors":
+            from policies.policy_file import read_policy_file
 
-        self.fast = LearnedPolicy.load(path, algo)  # with the run's vecnormalize.pkl, if any
+            self.fast, info = read_policy_file(path)
+            if info.algo != algo:
+                raise ValueError(f"{path} holds a {info.algo} policy, not {algo}: write "
+                                 f"{info.algo}:{path}")
+        else:
+            from .export import load_zip_policy
+
+            self.fast, facts = load_zip_policy(path, algo)
+            info = facts.info
         self.model = self.fast.model
-        config_file = path.parent / "config.yaml"
-        config = yaml.safe_load(config_file.read_text()) if config_file.exists() else {}
-        env_kwargs = config.get("env_kwargs", {})
-        self.action_type = env_kwargs.get("action_type", "input")
-        self.shield = bool(env_kwargs.get("shield", False))
+        self.action_type, self.shield = info.action_type, info.shield
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True,
                 action_masks=None):

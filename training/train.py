@@ -3,9 +3,11 @@
 A run folder holds everything: ``config.yaml`` (the resolved hyperparameters), TensorBoard
 logs in ``tb/``, checkpoints in ``checkpoints/`` (model and VecNormalize statistics every
 ``checkpoint_freq`` steps), ``eval/`` (EvalCallback: ``evaluations.npz``, ``best_model.zip``),
-the final ``model.zip`` and ``vecnormalize.pkl``, and ``evaluation.json``.
+the final ``model.zip`` and ``vecnormalize.pkl``, the same policy as a pickle-free
+``model.safetensors`` (:mod:`policies.policy_file`), and ``evaluation.json``.
 
-SB3 model files are pickles: loading one runs code. Load only your own.
+SB3 model files are pickles: loading one runs code. Load only your own; share the
+``.safetensors``.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import numpy as np
 import yaml
 
 import intermittent_env  # noqa: F401  (registers the ids)
+from intermittent_env.envs.observations import LEADER_OBS_VERSION
 from intermittent_env.utils import atomic_write
 
 log = logging.getLogger(__name__)
@@ -169,7 +172,8 @@ def train(config: TrainConfig, timesteps: int, seed: int, out: str | os.PathLike
     (out / "checkpoints").mkdir(parents=True, exist_ok=True)
     vec = default_vec(config.algo) if vec is None else vec
     (out / "config.yaml").write_text(yaml.safe_dump(
-        config.to_dict() | {"timesteps": timesteps, "seed": seed, "vec": vec},
+        config.to_dict() | {"timesteps": timesteps, "seed": seed, "vec": vec,
+                            "observation_layout": LEADER_OBS_VERSION},
         sort_keys=False))
     env = _make_vec(config, config.n_envs, seed, vec)
     lagrangian = config.lagrangian_config
@@ -223,6 +227,9 @@ def train(config: TrainConfig, timesteps: int, seed: int, out: str | os.PathLike
     if config.normalize:
         env.save(str(out / "vecnormalize.pkl"))
         eval_env.obs_rms = env.obs_rms
+    from .export import export_policy
+
+    export_policy(out / "model.zip", config.algo)  # model.safetensors, pickle-free
     successes: list[bool] = []
 
     def count(local: dict, _global: dict) -> None:

@@ -73,7 +73,7 @@ __all__ = [
     "LENGTH_SCALE", "MAX_REGIONS", "LEADER_OBS_SIZE", "FOLLOWER_OBS_SIZE",
     "leader_observation_space", "follower_observation_space", "LeaderObserver",
     "follower_observations", "region_order", "LEADER_PARTS", "decode_leader_observation",
-    "encode_leader_observation",
+    "encode_leader_observation", "LEADER_OBS_VERSION",
 ]
 
 LENGTH_SCALE = 50.0
@@ -84,6 +84,10 @@ MAX_REGIONS = 6
 LEADER_OBS_SIZE = (8 + MAX_FOLLOWERS * FOLLOWER_FEATURES + 1 + MAX_REGIONS * REGION_FEATURES + 2
                    + N_TARGETS)
 FOLLOWER_OBS_SIZE = 12
+LEADER_OBS_VERSION = 1
+"""The version of the leader's layout above: a policy file stores the one it was trained on
+and refuses to load under another (:mod:`policies.policy_file`). Raise it with any change to
+the table (an entry moved, added, rescaled or reordered)."""
 assert OBS_PLAN_TARGET.stop == LEADER_OBS_SIZE  # the layout of ..state_layout
 
 
