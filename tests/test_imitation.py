@@ -55,7 +55,8 @@ def test_imitate_records_the_expert_and_writes_a_model(tmp_path):
     demos = load_demonstrations(out / "demos")
     assert len(demos) == 4 and demos.observations.shape == (4, 107)
     assert demos.actions.shape == (4, 2) and set(demos.actions.ravel()) <= set(range(12))
-    for name in ("model_bc.zip", "model.zip", "config.yaml"):
+    for name in ("model_bc.zip", "model.zip", "config.yaml", "model_bc.safetensors",
+                 "model.safetensors"):
         assert (out / name).exists()
 
 

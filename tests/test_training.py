@@ -138,11 +138,14 @@ def test_maskable_ppo_trains_on_the_shield_and_evaluates_with_its_masks(tmp_path
 
     policy = make_policy(f"maskable-ppo:{out / 'model.zip'}")
     assert policy.shield and policy.action_type == "target"
+    from_file = make_policy(f"maskable-ppo:{out / 'model.safetensors'}")  # written by train
+    assert from_file.shield and from_file.action_type == "target" and from_file.model is None
     env = gym.make("IntermittentMAS-v0", action_type="target", shield=True)
     obs, info = env.reset(seed=5)
     for _ in range(20):
         mask = info["action_mask"]
         action, _ = policy.predict(obs, action_masks=mask)
+        np.testing.assert_array_equal(from_file.predict(obs, action_masks=mask)[0], action)
         assert mask[action[0]] and mask[12 + action[1]]
         obs, _, _, _, info = env.step(action)
     with pytest.raises(ValueError, match="shield: true"):
