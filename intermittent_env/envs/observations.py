@@ -85,9 +85,9 @@ LEADER_OBS_SIZE = (8 + MAX_FOLLOWERS * FOLLOWER_FEATURES + 1 + MAX_REGIONS * REG
                    + N_TARGETS)
 FOLLOWER_OBS_SIZE = 12
 LEADER_OBS_VERSION = 1
-"""The version of the leader's layout above: a policy file stores the one it was trained on
-and refuses to load under another (:mod:`policies.policy_file`). Raise it with any change to
-the table (an entry moved, added, rescaled or reordered)."""
+"""The version of the leader's layout in the table above. A policy file stores the one it
+was trained on and refuses to load under another (:mod:`policies.policy_file`); raise it
+with any change to the table (an entry moved, added, rescaled or reordered)."""
 assert OBS_PLAN_TARGET.stop == LEADER_OBS_SIZE  # the layout of ..state_layout
 
 
