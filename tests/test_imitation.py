@@ -48,16 +48,57 @@ def test_cloned_policy_matches_its_demonstrator_on_held_out_states():
 
 
 def test_imitate_records_the_expert_and_writes_a_model(tmp_path):
+    """``target``: the expert's decisions on the shielded target env, with the shield's
+    masks; a MaskablePPO clone, fine-tuned, each stage with its policy file."""
     out = tmp_path / "bc"
-    assert main(["imitate", "--action-type", "target", "--episodes", "1", "--max-steps", "4",
+    assert main(["imitate", "--action-type", "target", "--episodes", "1", "--max-steps", "8",
                  "--epochs", "2", "--workers", "1", "--finetune-timesteps", "64",
                  "--out", str(out)]) == 0
     demos = load_demonstrations(out / "demos")
-    assert len(demos) == 4 and demos.observations.shape == (4, 107)
-    assert demos.actions.shape == (4, 2) and set(demos.actions.ravel()) <= set(range(12))
+    assert 2 <= len(demos) <= 8 and demos.observations.shape == (len(demos), 107)
+    assert (demos.observations[:, PLAN] == 0).all()  # decisions only
+    assert demos.actions.shape == (len(demos), 2) and set(demos.actions.ravel()) <= set(range(12))
+    rows = np.arange(len(demos))
+    assert demos.masks.shape == (len(demos), 24)
+    assert demos.masks[rows, demos.actions[:, 0]].all()
+    assert demos.masks[rows, 12 + demos.actions[:, 1]].all()
     for name in ("model_bc.zip", "model.zip", "config.yaml", "model_bc.safetensors",
                  "model.safetensors"):
         assert (out / name).exists()
+    from training.policy_registry import make_policy
+
+    policy = make_policy(f"maskable-ppo:{out / 'model.safetensors'}")
+    assert policy.action_type == "target" and policy.shield
+
+
+def test_the_target_teacher_labels_each_decision_with_the_expert_plan():
+    """At every decision the expert re-solves and its label is the first two targets its
+    plan reaches; cloning by the masked cross-entropy fits those labels."""
+    from policies import MILPPolicy
+    from training.episodes import run_episode
+    from training.imitation import _TargetTeacher
+
+    teacher = _TargetTeacher(MILPPolicy("paper-1"))
+    env = gym.make("IntermittentMAS-v0", action_type="target", shield=True)
+    episode = run_episode(teacher, env, seed=4, max_steps=60)
+    observations, labels, masks = teacher.arrays()
+    assert 10 <= len(labels) < episode.steps
+    assert (observations[:, PLAN] == 0).all()
+    expert = teacher.expert.expert
+    solves = [r for r in expert.records if r.reason != "anticipate"]
+    assert len(solves) >= len(labels)  # a solve at every decision, at least
+    assert (labels[:, 0] < 6).mean() > 0.5  # mostly followers: the plan serves them
+    demos = Demonstrations(observations, labels, masks)
+    from sb3_contrib import MaskablePPO
+
+    from training.native_vec import make_native_vec
+
+    model = MaskablePPO("MlpPolicy", make_native_vec("IntermittentMAS-v0", 1, 0, {
+        "action_type": "target", "shield": True}), seed=0)
+    losses = behaviour_cloning(model, demos, epochs=150)
+    fitted = model.predict(observations, deterministic=True, action_masks=masks)[0]
+    assert losses[-1] < 0.5 * losses[0]
+    assert (fitted == labels).all(axis=1).mean() >= 0.9
 
 
 def test_dagger_in_worker_processes_after_cloning_finishes(tmp_path):

@@ -284,7 +284,8 @@ def _imitate(args: argparse.Namespace) -> int:
     summary = imitate(args.scenario, args.action_type, args.episodes, args.seed, Path(args.out),
                       args.dagger_rounds, args.dagger_episodes, args.finetune_timesteps,
                       args.epochs, args.workers, args.max_steps, real_time=args.real_time,
-                      ray_address=args.ray, dagger_beta=args.dagger_beta)
+                      ray_address=args.ray, dagger_beta=args.dagger_beta,
+                      eval_episodes=args.eval_episodes, eval_seed=args.eval_seed)
     print(json.dumps(summary))
     return 1 if summary["failed"] else 0
 
@@ -398,7 +399,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_evaluate)
 
     p = sub.add_parser("imitate", help="clone the MILP expert (demonstrations, BC, DAgger, "
-                                       "PPO fine-tuning)")
+                                       "PPO fine-tuning; MaskablePPO on the shield for "
+                                       "target actions)")
     p.add_argument("--scenario", default="paper-1")
     p.add_argument("--action-type", default="velocity", choices=["input", "velocity", "target"])
     p.add_argument("--episodes", type=positive_int, default=10, help="expert episodes to record")
@@ -411,6 +413,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--finetune-timesteps", type=non_negative_int, default=0)
     p.add_argument("--epochs", type=positive_int, default=30)
     p.add_argument("--workers", type=positive_int, default=2, help="processes recording episodes")
+    p.add_argument("--eval-episodes", type=non_negative_int, default=0,
+                   help="evaluate every stage, the expert and heuristic+shield on this many "
+                        "held-out episodes (OUT/evaluation)")
+    p.add_argument("--eval-seed", type=non_negative_int, default=1000,
+                   help="the first held-out evaluation seed")
     p.add_argument("--max-steps", type=positive_int, default=None,
                    help="cap each episode (samples)")
     _expert_options(p)

@@ -9,6 +9,15 @@ Expert labels in each action type: ``input``, the expert's inputs normalised to 
 ``velocity``, the set-point (over ``max_speed``) for which the env's velocity loop applies
 exactly the expert's input (``Autopilot.velocity_reference``, the loop inverted);
 ``target``, the next two followers (or stations) the expert's plan reaches.
+
+``target`` labels are recorded on the env the learner flies: the shielded ``target`` env.
+Only decision samples are recorded (the env's plan has flown, ``obs[94] == 0``; the env
+ignores the action in between), with the shield's masks. At each, the expert re-solves
+from the leader's state (a state its own plan did not lead to: the target loop flies other
+legs) and names its plan's next two targets; the demonstrations fly those labels, DAgger's
+rounds the learner. The policy is sb3-contrib's MaskablePPO, cloned by the masked
+cross-entropy (the label's own components are always allowed: the look-ahead shield may
+rule out the expert's choice), fine-tuned by MaskablePPO on the shielded env.
 Demonstrations (and DAgger's labels) are written one episode per file, atomically, as the
 episodes finish, so an interrupted recording resumes where it stopped; episodes are recorded
 in parallel processes, or as Ray tasks (:mod:`training.tasks`).
@@ -26,9 +35,9 @@ import numpy as np
 
 import intermittent_env  # noqa: F401  (registers the ids)
 from intermittent_env.envs.actions import MAX_STATIONS
-from intermittent_env.envs.observations import LEADER_OBS_VERSION
+from intermittent_env.envs.observations import LEADER_OBS_SIZE, LEADER_OBS_VERSION, N_TARGETS
 from intermittent_env.scenarios import MAX_FOLLOWERS
-from intermittent_env.state_layout import POSITION
+from intermittent_env.state_layout import OBS_PLAN, POSITION
 from intermittent_env.utils import atomic_open
 
 from .episodes import run_episode
@@ -46,6 +55,7 @@ __all__ = ["expert_label", "demonstration", "record_episode", "record_demonstrat
 class Demonstrations:
     observations: np.ndarray  # (M, 107) float32
     actions: np.ndarray  # (M, ...) in the env's action space
+    masks: np.ndarray | None = None  # (M, 24) bool: the shield's (target actions only)
 
     def __len__(self) -> int:
         return len(self.observations)
@@ -131,29 +141,94 @@ class _Labeller(_Demonstrator):
         return self.learner.predict(obs, deterministic=True)[0], state
 
 
-def demonstration(scenario: str, seed: int, action_type: str, max_steps: int | None = None,
-                  real_time: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """One expert episode on ``IntermittentMAS-v0`` with ``scenario`` (the expert acts on
-    raw inputs); returns its observations and its labels in ``action_type``."""
+class _TargetTeacher:
+    """``target`` labels on the shielded target env (see the module docstring): at each
+    decision sample the expert re-solves and names its plan's next two targets; the label
+    is flown, or with a ``learner``, the learner's masked choice (the label with
+    probability ``beta``). Records observation, label and mask at decisions only."""
+
+    shield = True  # run_episode passes the env's masks
+
+    def __init__(self, expert, learner=None, beta: float = 1.0, seed: int = 0):
+        self.expert, self.learner, self.beta = expert, learner, beta
+        self.rng = np.random.default_rng(seed)
+        self.observations: list[np.ndarray] = []
+        self.labels: list[np.ndarray] = []
+        self.masks: list[np.ndarray] = []
+        self._flying = np.zeros(2, np.int64)
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True,
+                action_masks=None):
+        self.expert.see(obs, bool(np.asarray(episode_start).reshape(-1)[0]))
+        if obs[OBS_PLAN] != 0.0:  # a leg in flight: the env ignores the action
+            return self._flying, state
+        self.expert.expert.request_replan()
+        label = expert_label(self.expert, "target")[0]
+        mask = np.asarray(action_masks, bool).copy()
+        mask[label[0]] = mask[N_TARGETS + label[1]] = True
+        self.observations.append(obs)
+        self.labels.append(label)
+        self.masks.append(mask)
+        if self.learner is None or self.rng.random() < self.beta:
+            self._flying = label
+        else:
+            self._flying = self.learner.predict(obs, deterministic=True,
+                                                action_masks=action_masks)[0]
+        return self._flying, state
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        return (np.array(self.observations, np.float32).reshape(-1, LEADER_OBS_SIZE),
+                np.array(self.labels, np.int64).reshape(-1, 2),
+                np.array(self.masks, bool).reshape(-1, 2 * N_TARGETS))
+
+
+def _target_episode(scenario: str, seed: int, max_steps: int | None, real_time: bool,
+                    learner=None, beta: float = 1.0) -> tuple[np.ndarray, ...]:
     from policies import MILPConfig, MILPPolicy
 
+    teacher = _TargetTeacher(MILPPolicy(scenario, MILPConfig(real_time=real_time)), learner,
+                             beta, seed)
+    env = gym.make("IntermittentMAS-v0", scenario=scenario, action_type="target", shield=True)
+    run_episode(teacher, env, seed, max_steps)
+    env.close()
+    return teacher.arrays()
+
+
+def demonstration(scenario: str, seed: int, action_type: str, max_steps: int | None = None,
+                  real_time: bool = False) -> tuple[np.ndarray, ...]:
+    """One expert episode on ``IntermittentMAS-v0`` with ``scenario``; returns its
+    observations and its labels in ``action_type`` (the expert acts on raw inputs), or, for
+    ``target``, the decisions' observations, labels and masks on the shielded target env
+    (the labels flown)."""
+    from policies import MILPConfig, MILPPolicy
+
+    if action_type == "target":
+        return _target_episode(scenario, seed, max_steps, real_time)
     expert = _Demonstrator(MILPPolicy(scenario, MILPConfig(real_time=real_time)), action_type)
     env = gym.make("IntermittentMAS-v0", scenario=scenario, action_type="input")
     run_episode(expert, env, seed, max_steps)
     return expert.arrays()
 
 
-def _save(path: Path, observations: np.ndarray, actions: np.ndarray) -> None:
+def _save(path: Path, observations: np.ndarray, actions: np.ndarray,
+          masks: np.ndarray | None = None) -> None:
     with atomic_open(path) as fh:
-        np.savez(fh, observations=observations, actions=actions)
+        np.savez(fh, observations=observations, actions=actions,
+                 **({} if masks is None else {"masks": masks}))
+
+
+def _load(path: Path) -> tuple[np.ndarray, ...]:
+    with np.load(path) as data:
+        arrays = (data["observations"], data["actions"])
+        return (*arrays, data["masks"]) if "masks" in data else arrays
 
 
 def record_episode(scenario: str, seed: int, action_type: str, path: Path,
                    max_steps: int | None = None, real_time: bool = False) -> int:
     """:func:`demonstration`, written atomically to ``path``; returns the samples."""
-    observations, actions = demonstration(scenario, seed, action_type, max_steps, real_time)
-    _save(path, observations, actions)
-    return len(observations)
+    result = demonstration(scenario, seed, action_type, max_steps, real_time)
+    _save(path, *result)
+    return len(result[0])
 
 
 def record_demonstrations(scenario: str, seeds: list[int], action_type: str, out: Path,
@@ -168,7 +243,7 @@ def record_demonstrations(scenario: str, seeds: list[int], action_type: str, out
                                                   real_time))
              for s in seeds if not (out / f"episode_{s}.npz").exists()]
 
-    def save(task: Task, result: tuple[np.ndarray, np.ndarray]) -> None:
+    def save(task: Task, result: tuple[np.ndarray, ...]) -> None:
         _save(out / f"episode_{task.seed}.npz", *result)
 
     return run_tasks(tasks, save, ray_address, workers, desc="demonstrations")
@@ -178,15 +253,25 @@ def load_demonstrations(folder: Path) -> Demonstrations:
     files = sorted(Path(folder).glob("episode_*.npz"))
     if not files:
         raise ValueError(f"no demonstrations (episode_*.npz) in {folder}")
-    data = [np.load(f) for f in files]
-    return Demonstrations(np.concatenate([d["observations"] for d in data]),
-                          np.concatenate([d["actions"] for d in data]))
+    return _joined(Demonstrations(*_load(files[0])), [_load(f) for f in files[1:]])
+
+
+def _joined(demos: Demonstrations, more: list[tuple[np.ndarray, ...]]) -> Demonstrations:
+    """``demos`` and the episodes ``more`` (observations, actions[, masks]) in one set."""
+    parts = [(demos.observations, demos.actions, demos.masks), *((*m, None)[:3] for m in more)]
+    masked = [p[2] is not None for p in parts]
+    if any(masked) and not all(masked):
+        raise ValueError("demonstrations with and without masks cannot be joined")
+    return Demonstrations(np.concatenate([p[0] for p in parts]),
+                          np.concatenate([p[1] for p in parts]),
+                          np.concatenate([p[2] for p in parts]) if all(masked) else None)
 
 
 def behaviour_cloning(model, demos: Demonstrations, epochs: int = 30, batch_size: int = 256,
                       learning_rate: float = 1e-3, seed: int = 0) -> list[float]:
-    """Fit ``model.policy`` to the demonstrations by maximum likelihood; returns the mean
-    loss of every epoch."""
+    """Fit ``model.policy`` to the demonstrations by maximum likelihood (under the masks,
+    when they have them: the masked cross-entropy); returns the mean loss of every
+    epoch."""
     import torch
 
     policy = model.policy
@@ -196,6 +281,8 @@ def behaviour_cloning(model, demos: Demonstrations, epochs: int = 30, batch_size
     act = torch.as_tensor(demos.actions, device=policy.device)
     if act.dtype.is_floating_point:
         act = act.float()
+    masks = None if demos.masks is None else torch.as_tensor(demos.masks,
+                                                             device=policy.device)
     optimiser = torch.optim.Adam(policy.parameters(), lr=learning_rate)
     losses = []
     for _ in range(epochs):
@@ -203,7 +290,11 @@ def behaviour_cloning(model, demos: Demonstrations, epochs: int = 30, batch_size
         total = 0.0
         for i in range(0, len(obs), batch_size):
             idx = order[i:i + batch_size]
-            _, log_prob, _ = policy.evaluate_actions(obs[idx], act[idx])
+            if masks is None:
+                _, log_prob, _ = policy.evaluate_actions(obs[idx], act[idx])
+            else:
+                _, log_prob, _ = policy.evaluate_actions(obs[idx], act[idx],
+                                                         action_masks=masks[idx])
             loss = -log_prob.mean()
             optimiser.zero_grad()
             loss.backward()
@@ -214,19 +305,27 @@ def behaviour_cloning(model, demos: Demonstrations, epochs: int = 30, batch_size
     return losses
 
 
+def _algo(action_type: str) -> str:
+    """The algorithm a cloned policy of ``action_type`` is: MaskablePPO for the shielded
+    ``target`` actions, PPO otherwise."""
+    return "maskable-ppo" if action_type == "target" else "ppo"
+
+
 def dagger_episode(model_bytes: bytes, scenario: str, seed: int, action_type: str,
                    max_steps: int | None = None, real_time: bool = False,
-                   beta: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """One DAgger episode: the learner (a saved PPO model) acts on ``IntermittentMAS-v0``
-    (the expert instead at each step with probability ``beta``), an expert that re-solves
-    at every step labels the states it visits."""
+                   beta: float = 0.0) -> tuple[np.ndarray, ...]:
+    """One DAgger episode: the learner (a saved PPO or MaskablePPO model) acts on
+    ``IntermittentMAS-v0`` (the expert instead at each step with probability ``beta``), an
+    expert that re-solves at every step (``target``: at every decision) labels the states
+    it visits."""
     import io
 
-    from stable_baselines3 import PPO
-
     from policies import MILPConfig, MILPPolicy
+    from policies.learned import algo_class
 
-    learner = PPO.load(io.BytesIO(model_bytes), device="cpu")
+    learner = algo_class(_algo(action_type)).load(io.BytesIO(model_bytes), device="cpu")
+    if action_type == "target":
+        return _target_episode(scenario, seed, max_steps, real_time, learner, beta)
     expert = MILPPolicy(scenario, MILPConfig(replan_every_step=True, real_time=real_time))
     labeller = _Labeller(expert, learner, action_type, beta, seed)
     env = gym.make("IntermittentMAS-v0", scenario=scenario, action_type=action_type)
@@ -267,20 +366,18 @@ def dagger(model, scenario: str, demos: Demonstrations, rounds: int, seeds: list
         mix = beta ** (r + 1)
         name = f"round_{r + 1}_{_policy_sha(model)[:12]}" + (f"_beta{mix:.6g}" if mix else "")
         folder = None if out is None else out / name
-        labelled: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        labelled: dict[int, tuple[np.ndarray, ...]] = {}
         if folder is not None:
             folder.mkdir(parents=True, exist_ok=True)
             for path in folder.glob("episode_*.npz"):
-                with np.load(path) as data:
-                    labelled[int(path.stem.split("_")[1])] = (data["observations"],
-                                                              data["actions"])
+                labelled[int(path.stem.split("_")[1])] = _load(path)
         episode_seeds = [seed + 7919 * (r + 1) for seed in seeds]
         tasks = [Task(f"dagger/{s}", s, dagger_episode,
                       (buffer.getvalue(), scenario, s, action_type, max_steps, real_time,
                        mix))
                  for s in episode_seeds if s not in labelled]
 
-        def save(task: Task, result: tuple[np.ndarray, np.ndarray],
+        def save(task: Task, result: tuple[np.ndarray, ...],
                  folder: Path | None = folder, labelled: dict = labelled) -> None:
             labelled[task.seed] = result
             if folder is not None:
@@ -289,9 +386,7 @@ def dagger(model, scenario: str, demos: Demonstrations, rounds: int, seeds: list
         failures += run_tasks(tasks, save, ray_address, workers, desc=f"DAgger {r + 1}")
         new = [labelled[s] for s in episode_seeds if s in labelled and len(labelled[s][0])]
         if new:
-            demos = Demonstrations(
-                np.concatenate([demos.observations, *(o for o, _ in new)]),
-                np.concatenate([demos.actions, *(a for _, a in new)]))
+            demos = _joined(demos, new)
         behaviour_cloning(model, demos, epochs=epochs)
         log.info("DAgger round %d (beta %.3g): %d samples", r + 1, mix, len(demos))
     return demos, failures
@@ -301,13 +396,20 @@ def imitate(scenario: str, action_type: str, episodes: int, seed: int, out: Path
             dagger_rounds: int = 0, dagger_episodes: int = 2, finetune_timesteps: int = 0,
             epochs: int = 30, workers: int = 2, max_steps: int | None = None,
             policy_kwargs: dict | None = None, real_time: bool = False,
-            ray_address: str | None = None, dagger_beta: float = 0.0) -> dict:
-    """Record expert demonstrations, clone them into a PPO policy, optionally run DAgger and
-    fine-tune with PPO; writes ``model.zip``, its pickle-free ``model.safetensors`` and
-    ``config.yaml`` (for ``evaluate``). The
-    expert's episodes run in ``workers`` processes, or on Ray with ``ray_address``."""
+            ray_address: str | None = None, dagger_beta: float = 0.0,
+            eval_episodes: int = 0, eval_seed: int = 1000) -> dict:
+    """Record expert demonstrations, clone them (PPO; MaskablePPO on the shielded env for
+    ``target``), optionally run DAgger and fine-tune (PPO on one env; MaskablePPO on the
+    native vector env with the package's ``maskable-ppo`` hyperparameters, without
+    VecNormalize: the clone learned raw observations); writes ``model_bc.zip``,
+    ``model_dagger.zip``, ``model.zip``, each with its pickle-free ``.safetensors``, and
+    ``config.yaml`` (for ``evaluate``). With ``eval_episodes``, every stage, the expert
+    and the shielded heuristic are evaluated on seeds from ``eval_seed`` (held out: the
+    demonstrations use ``seed..``, DAgger ``seed + 7919 r ..``) into ``out/evaluation``.
+    The expert's episodes run in ``workers`` processes, or on Ray with ``ray_address``."""
     import yaml
-    from stable_baselines3 import PPO
+
+    from policies.learned import algo_class
 
     from .export import export_policy
 
@@ -318,11 +420,22 @@ def imitate(scenario: str, action_type: str, episodes: int, seed: int, out: Path
     failures = record_demonstrations(scenario, seeds, action_type, out / "demos", workers,
                                      max_steps, real_time, ray_address)
     demos = load_demonstrations(out / "demos")
-    env_kwargs = {"scenario": scenario, "action_type": action_type}
-    env = gym.make("IntermittentMAS-v0", **env_kwargs)
-    model = PPO("MlpPolicy", env, seed=seed, verbose=0,
-                policy_kwargs=policy_kwargs or {"net_arch": [128, 128]})
+    algo = _algo(action_type)
+    env_kwargs: dict = {"scenario": scenario, "action_type": action_type}
+    hyperparams: dict = {}
+    if action_type == "target":  # the native vector env, also for fine-tuning
+        from .native_vec import make_native_vec
+
+        env_kwargs["shield"] = True
+        hyperparams, n_envs = _maskable_hyperparams()
+        env = make_native_vec("IntermittentMAS-v0", n_envs, seed, env_kwargs)
+    else:
+        env = gym.make("IntermittentMAS-v0", **env_kwargs)
+    kwargs = hyperparams | {"policy_kwargs": policy_kwargs or
+                            hyperparams.get("policy_kwargs", {"net_arch": [128, 128]})}
+    model = algo_class(algo)("MlpPolicy", env, seed=seed, verbose=0, **kwargs)
     losses = behaviour_cloning(model, demos, epochs=epochs, seed=seed)
+    stages = ["model_bc"]
     model.save(out / "model_bc.zip")
     if dagger_rounds:
         demos, more = dagger(model, scenario, demos, dagger_rounds,
@@ -332,17 +445,46 @@ def imitate(scenario: str, action_type: str, episodes: int, seed: int, out: Path
                              ray_address=ray_address, beta=dagger_beta)
         failures += more
         model.save(out / "model_dagger.zip")
+        stages.append("model_dagger")
     if finetune_timesteps:
         model.learn(total_timesteps=finetune_timesteps)
+        stages.append("model")
     model.save(out / "model.zip")
     summary = {"samples": len(demos), "bc_loss_first": losses[0], "bc_loss_last": losses[-1],
                "dagger_rounds": dagger_rounds, "dagger_beta": dagger_beta,
                "finetune_timesteps": finetune_timesteps,
                "failed": [{"task": f.key, "seed": f.seed, "error": f.error} for f in failures]}
-    (out / "config.yaml").write_text(yaml.safe_dump(
-        {"algo": "ppo", "env_id": "IntermittentMAS-v0", "env_kwargs": env_kwargs,
-         "observation_layout": LEADER_OBS_VERSION, "imitation": summary}, sort_keys=False))
+
+    def write_config() -> None:
+        (out / "config.yaml").write_text(yaml.safe_dump(
+            {"algo": algo, "env_id": "IntermittentMAS-v0", "env_kwargs": env_kwargs,
+             "observation_layout": LEADER_OBS_VERSION, "imitation": summary},
+            sort_keys=False))
+
+    write_config()
     for name in ("model_bc", "model_dagger", "model"):  # pickle-free policy files beside
         if (out / f"{name}.zip").is_file():
-            export_policy(out / f"{name}.zip", "ppo")
+            export_policy(out / f"{name}.zip", algo)
+    if eval_episodes:
+        from .evaluate import evaluate
+
+        specs = [f"{algo}:{out / name}.zip" for name in stages]
+        rows = evaluate([*specs, "milp", "heuristic+shield"], "IntermittentMAS-v0", scenario,
+                        eval_episodes, eval_seed, out / "evaluation", real_time=real_time,
+                        ray_address=ray_address, max_steps=max_steps)
+        names = dict(zip(specs, stages, strict=True))
+        summary["evaluation"] = {names.get(r["policy"], r["policy"]): {
+            k: r[k] for k in ("episodes", "success_rate", "spec_satisfaction_rate",
+                              "dwell_violations_per_episode", "effort_l1")} for r in rows}
+        write_config()
     return summary
+
+
+def _maskable_hyperparams() -> tuple[dict, int]:
+    """The package's ``maskable-ppo`` hyperparameters for ``IntermittentMAS-v0`` and its
+    number of envs."""
+    from .cli import default_config
+    from .train import load_config
+
+    config = load_config(default_config("maskable-ppo"), "maskable-ppo", "IntermittentMAS-v0")
+    return dict(config.hyperparams), config.n_envs

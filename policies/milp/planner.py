@@ -131,6 +131,12 @@ class MILPExpert:
         elif self.config.replan_every_step:
             self._replan_reason = ReplanReason.EVERY_STEP
 
+    def request_replan(self) -> None:
+        """Re-solve at the next :meth:`act` even if no service happened (a teacher labelling
+        a state the expert's own plan did not lead to)."""
+        if self._replan_reason is None:
+            self._replan_reason = ReplanReason.EVERY_STEP
+
     def act(self) -> np.ndarray:
         """The leader's input ``(4,)`` for the current sample."""
         t = time.perf_counter()
