@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import intermittent_env  # noqa: F401  (registers the ids)
-from intermittent_env.envs.shield import _NEVER, _tour_exists, component_masks
+from intermittent_env.envs.actions import component_masks
+from intermittent_env.envs.shield import _NEVER, _tour_exists
 from intermittent_env.envs.spec_windows import SpecWindows
 from intermittent_env.envs.vector import IntermittentMASVectorEnv
 from intermittent_env.scenarios import get_scenario
@@ -202,3 +203,19 @@ def test_rollout_runs_the_shielded_baselines(tmp_path):
     for name in ("heuristic+shield", "random+shield"):
         result = rollout("IntermittentMAS-v0", name, 3, tmp_path / name)
         assert result.steps > 0 and (tmp_path / name / "rollout.json").exists()
+
+
+def test_the_mission_does_not_know_the_shield():
+    """The shield reads the mission; the mission imports nothing of the shield (it builds
+    one from the factory the env passes and knows it as a ``PairShield``)."""
+    import ast
+    from pathlib import Path
+
+    import intermittent_env.envs.mission as mission_module
+
+    tree = ast.parse(Path(mission_module.__file__).read_text())
+    imported = {node.module for node in ast.walk(tree)
+                if isinstance(node, ast.ImportFrom) and node.module}
+    imported |= {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import)
+                 for alias in node.names}
+    assert not any("shield" in name for name in imported), imported

@@ -42,7 +42,7 @@ from ..utils.numpy_order import clip
 from .observations import N_TARGETS
 
 __all__ = ["ActionType", "ACTION_TYPES", "MAX_STATIONS", "LeaderActions", "clipped_scaled",
-           "real_array"]
+           "real_array", "component_masks"]
 
 ActionType = Literal["input", "velocity", "target"]
 ACTION_TYPES: tuple[str, ...] = ("input", "velocity", "target")
@@ -81,6 +81,12 @@ def clipped_scaled(a: np.ndarray, scale: float, out: np.ndarray) -> bool:
             return False
         out[k] = clip(v, 1.0) * scale
     return True
+
+
+def component_masks(pairs: np.ndarray) -> np.ndarray:
+    """sb3-contrib's ``MultiDiscrete`` mask ``(..., 24)`` of pair masks ``(..., 12, 12)``:
+    ``a`` is allowed when some ``b`` is safe with it, ``b`` when some ``a`` is."""
+    return np.concatenate([pairs.any(axis=-1), pairs.any(axis=-2)], axis=-1)
 
 
 class LeaderActions:

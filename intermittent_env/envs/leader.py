@@ -15,6 +15,7 @@ from .mission import Mission
 from .observations import leader_observation_space
 from .rendering import RenderMixin
 from .rewards import RewardWeights
+from .shield import TargetShield
 
 __all__ = ["IntermittentMASEnv"]
 
@@ -148,7 +149,7 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
 
     def _mission(self, scenario: Scenario) -> Mission:
         return Mission(scenario, 1, self.action_type, self.disturbance, self.reward_weights,
-                       shield=self.shield)
+                       shield=TargetShield if self.shield else None)
 
     @property
     def scenario(self) -> Scenario:

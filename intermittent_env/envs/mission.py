@@ -6,8 +6,8 @@ same trajectories, rewards and infos for the same seed and actions.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from typing import NamedTuple
+from collections.abc import Callable, Mapping, Sequence
+from typing import NamedTuple, Protocol
 
 import numba
 import numpy as np
@@ -18,13 +18,12 @@ from ..mtl.predicates import box_margins, box_margins_of_rows, inside_any_box
 from ..scenarios import MAX_FOLLOWERS, Scenario, ScenarioError
 from ..simulation import Disturbance, SampleEvents, Simulation
 from ..utils import vectors
-from .actions import MAX_STATIONS, ActionType, LeaderActions
+from .actions import MAX_STATIONS, ActionType, LeaderActions, component_masks
 from .observations import N_TARGETS, LeaderObserver, follower_observations
 from .rewards import TERMS, RewardWeights, leader_terms
-from .shield import TargetShield, component_masks
 from .spec_windows import SpecWindows
 
-__all__ = ["Mission", "StepResult", "DIVERGENCE_BOUND"]
+__all__ = ["Mission", "StepResult", "DIVERGENCE_BOUND", "PairShield", "ShieldFactory"]
 
 # A lost follower drifts without bound (A = I: ||e1|| grows as e^t); an episode ends
 # (truncation) once any state leaves this bound (m), long before a float overflows (the
@@ -85,6 +84,18 @@ def _replace_rows(old: np.ndarray, rows: np.ndarray, new: np.ndarray) -> np.ndar
     return out
 
 
+class PairShield(Protocol):
+    """What the mission asks of a shield: how many guarantees each ``target`` pair ``(a,
+    b)`` breaks, ``(len(envs), 12, 12)``, for envs ``envs`` choosing at the current sample
+    (0: safe). The shield reads the mission; the mission knows nothing else of it."""
+
+    def breaks(self, envs: np.ndarray) -> np.ndarray: ...
+
+
+ShieldFactory = Callable[["Mission"], PairShield]
+"""Builds a mission's shield from the mission (e.g. :class:`~.shield.TargetShield`)."""
+
+
 class Mission:
     """A batch of ``n_envs`` missions, of ``scenario`` until :meth:`reset` gives an env
     another one.
@@ -94,8 +105,10 @@ class Mission:
     scenario's regions per env; its spec monitors run each env's own ``phi_p`` over one table
     of the atoms of ``specs`` (docs/design.md 3.12).
 
-    With ``shield`` (``target`` actions only), the safe pairs of every env that chooses at
-    the current sample are kept (:meth:`pair_masks`, :class:`~.shield.TargetShield`), and
+    With ``shield`` (``target`` actions only: a :data:`ShieldFactory`, such as
+    :class:`~.shield.TargetShield`, which the mission builds on itself and knows only as a
+    :class:`PairShield`), the safe pairs of every env that chooses at the current sample
+    are kept (:meth:`pair_masks`), and
     :meth:`step` flies a safe pair in place of an unsafe one: the same ``a`` with the first
     safe ``b`` if there is one, else the first safe pair (docs/design.md 3.13). When no pair
     keeps every guarantee, the pairs that break the fewest count as safe, and the info says
@@ -105,8 +118,9 @@ class Mission:
     def __init__(self, scenario: Scenario, n_envs: int = 1, action_type: ActionType = "input",
                  disturbance: Disturbance = "uniform",
                  reward_weights: RewardWeights | Mapping[str, float] | None = None,
-                 specs: Sequence[Formula] | None = None, shield: bool = False):
-        if shield and action_type != "target":
+                 specs: Sequence[Formula] | None = None,
+                 shield: ShieldFactory | None = None):
+        if shield is not None and action_type != "target":
             raise ValueError(f"shield applies to action_type='target', got {action_type!r}")
         if scenario.n_followers > MAX_FOLLOWERS:
             raise ScenarioError("followers", f"the envs take at most {MAX_FOLLOWERS} (their "
@@ -144,7 +158,7 @@ class Mission:
         self._every_atom = (None if self._atom_table is None
                             else self._boxes_of(self._atom_table, None, n_envs))
         self._every_station = self._boxes_of(self._station_boxes, None, n_envs)
-        self.shield = TargetShield(self) if shield else None
+        self.shield: PairShield | None = None if shield is None else shield(self)
 
     @property
     def n_envs(self) -> int:

@@ -38,7 +38,7 @@ from .observations import N_TARGETS
 if TYPE_CHECKING:
     from .mission import Mission
 
-__all__ = ["TargetShield", "component_masks"]
+__all__ = ["TargetShield"]
 
 _NEVER = np.iinfo(np.int64).max // 4  # "no service in this leg" / "locked for good"
 # A window of phi_p closing violated outweighs any number of overdue samples: when no pair
@@ -48,12 +48,6 @@ SPEC_WEIGHT = 1000.0
 DEPTH = 2  # legs the shield looks at
 REACH_SPEEDS = 5  # speeds (0 to max_speed) of the leg reach tables
 TOUR_DUTIES = 4  # the most urgent duties the tour estimate orders (Held-Karp: 2^4 subsets)
-
-
-def component_masks(pairs: np.ndarray) -> np.ndarray:
-    """sb3-contrib's ``MultiDiscrete`` mask ``(..., 24)`` of pair masks ``(..., 12, 12)``:
-    ``a`` is allowed when some ``b`` is safe with it, ``b`` when some ``a`` is."""
-    return np.concatenate([pairs.any(axis=-1), pairs.any(axis=-2)], axis=-1)
 
 
 class TargetShield:

@@ -18,6 +18,7 @@ from .mission import Mission
 from .observations import leader_observation_space
 from .rendering import Renderer
 from .rewards import RewardWeights
+from .shield import TargetShield
 
 __all__ = ["IntermittentMASVectorEnv"]
 
@@ -140,7 +141,7 @@ class IntermittentMASVectorEnv(VectorEnv):
         self._mission = Mission(self.episodes.base, num_envs, action_type, disturbance,
                                 self.reward_weights,
                                 specs=self.episodes.specs if self.varied else None,
-                                shield=shield)
+                                shield=TargetShield if shield else None)
         self.shield = bool(shield)
         self._rngs = [seeding.np_random()[0] for _ in range(num_envs)]
         self._ended = np.zeros(num_envs, dtype=bool)
