@@ -74,11 +74,11 @@ def test_imitate_records_the_expert_and_writes_a_model(tmp_path):
 def test_the_target_teacher_labels_each_decision_with_the_expert_plan():
     """At every decision the expert re-solves and its label is the first two targets its
     plan reaches; cloning by the masked cross-entropy fits those labels."""
-    from policies import MILPPolicy
+    from policies.milp.targets import MILPTargets
     from training.episodes import run_episode
     from training.imitation import _TargetTeacher
 
-    teacher = _TargetTeacher(MILPPolicy("paper-1"))
+    teacher = _TargetTeacher(MILPTargets("paper-1", shield=True))
     env = gym.make("IntermittentMAS-v0", action_type="target", shield=True)
     episode = run_episode(teacher, env, seed=4, max_steps=60)
     observations, labels, masks = teacher.arrays()
@@ -146,3 +146,17 @@ def test_dagger_mixture_flies_the_expert_with_probability_beta():
     with pytest.raises(SystemExit) as stop:  # a usage error, before anything runs
         main(["imitate", "--dagger-beta", "1.5"])
     assert stop.value.code == 2
+
+
+def test_the_expert_schedule_through_the_target_loop_keeps_its_guarantees_on_paper_1():
+    """``milp-targets+shield``: the expert's next two targets at each decision, flown by
+    the target loop on the shielded env, reaches consensus with every guarantee on a
+    held-out paper-1 episode, at more effort than the expert's own plan (the legs' cost)."""
+    from training.evaluate import EpisodeTask, evaluate_episode
+
+    flown = evaluate_episode(EpisodeTask("milp-targets+shield", "IntermittentMAS-v0",
+                                         "paper-1", (), seed=1001, max_steps=100))["metrics"]
+    own = evaluate_episode(EpisodeTask("milp", "IntermittentMAS-v0", "paper-1", (),
+                                       seed=1001, max_steps=100))["metrics"]
+    assert flown["success"] and flown["spec_satisfied"] and flown["dwell_violations"] == 0
+    assert own["success"] and flown["effort_l1"] > 1.5 * own["effort_l1"]

@@ -26,6 +26,12 @@ def test_bad_specs_name_the_accepted_forms(spec):
 def test_make_policy_builds_each_kind():
     assert isinstance(make_policy("heuristic"), EarliestDeadlineFirst)
     assert isinstance(make_policy("milp", "paper-1"), MILPPolicy)
+    from policies.milp.targets import MILPTargets
+
+    for spec, shield in (("milp-targets", False), ("milp-targets+shield", True)):
+        flown = make_policy(spec, "paper-1", horizon=12)
+        assert isinstance(flown, MILPTargets) and flown.action_type == "target"
+        assert flown.shield == shield and flown.expert.config.horizon == 12
     a, b = make_policy("random", seed=3), make_policy("random", seed=3)
     assert isinstance(a, RandomTargets)
     obs = np.zeros(107)

@@ -35,7 +35,7 @@ from intermittent_env.scenarios import scenario_from_dict
 from intermittent_env.utils import atomic_write
 
 from .episodes import run_episode
-from .policy_registry import EXPERT, make_policy, split_spec
+from .policy_registry import EXPERTS, make_policy, split_spec
 from .ray_support import require_ray
 from .tasks import Task, run_tasks
 
@@ -108,8 +108,9 @@ def _policy_for(task: EpisodeTask):
     """A policy that starts ``task``'s episode fresh: the expert is built anew (its search
     keeps state across samples), the random leader draws from the episode's seed, the
     stateless ones (heuristic, SB3 models) are loaded once per process."""
-    if task.policy == EXPERT:
-        return make_policy(EXPERT, task.scenario, task.seed, task.real_time, task.horizon)
+    if task.policy in EXPERTS:
+        return make_policy(task.policy, task.scenario, task.seed, task.real_time,
+                           task.horizon)
     if task.policy in ("random", "random+shield"):
         return make_policy(task.policy, task.scenario, task.seed, task.real_time)
     key = (task.policy, task.model_sha)
@@ -187,7 +188,7 @@ def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, see
     out.mkdir(parents=True, exist_ok=True)
     kwargs = tuple(sorted((env_kwargs or {}).items()))
     tasks = [EpisodeTask(spec, env_id, scenario, kwargs, seed + k, real_time, max_steps,
-                         shas[spec], horizon if spec == EXPERT else None)
+                         shas[spec], horizon if spec in EXPERTS else None)
              for spec in policies for k in range(episodes)]
     records: dict[EpisodeTask, dict] = {}
     for task in tasks:

@@ -34,10 +34,8 @@ import gymnasium as gym
 import numpy as np
 
 import intermittent_env  # noqa: F401  (registers the ids)
-from intermittent_env.envs.actions import MAX_STATIONS
 from intermittent_env.envs.observations import LEADER_OBS_SIZE, LEADER_OBS_VERSION, N_TARGETS
-from intermittent_env.scenarios import MAX_FOLLOWERS
-from intermittent_env.state_layout import OBS_PLAN, POSITION
+from intermittent_env.state_layout import OBS_PLAN
 from intermittent_env.utils import atomic_open
 
 from .episodes import run_episode
@@ -74,28 +72,14 @@ def _label(expert, action_type: str, u: np.ndarray) -> np.ndarray:
     ex = expert.expert
     if action_type == "input":
         return np.clip(u / expert.bound, -1, 1).astype(np.float32)
-    s = expert.scenario
-    plan = ex.plan
-    if action_type == "velocity":  # the set-point for which the env's loop applies u
+    if action_type == "velocity":
+        s = expert.scenario  # the set-point for which the env's loop applies u
         v = ex.autopilot.velocity_reference(ex.x0[None], u[None])[0] / s.max_speed
         return np.clip(v, -1, 1).astype(np.float32)
-    if action_type == "target":  # the next two distinct points the expert's plan reaches
-        visits: list[int] = []
-        if plan is not None:
-            xhat = ex.xhat.copy()
-            for state in plan.states[ex.plan_step:]:
-                xhat = ex._predict(xhat)  # noqa: SLF001 - the expert's own observer copy
-                d = np.linalg.norm(state[POSITION] - xhat, axis=1)
-                hit = int(np.argmin(d)) if (d <= s.eta).any() else next(
-                    (MAX_FOLLOWERS + k for k, name in enumerate(sorted(s.stations)[:MAX_STATIONS])
-                     if s.regions[name].contains(state[POSITION])), None)
-                if hit is not None and (not visits or visits[-1] != hit):
-                    visits.append(hit)
-                if len(visits) == 2:
-                    break
-        empty = MAX_FOLLOWERS + MAX_STATIONS - 1  # no plan: an empty slot, stay
-        visits += [visits[-1] if visits else empty] * (2 - len(visits))
-        return np.array(visits)
+    if action_type == "target":  # the next two distinct targets the expert's plan reaches
+        from policies.milp.targets import plan_targets
+
+        return plan_targets(ex)
     raise ValueError(f"unknown action type {action_type!r}")
 
 
@@ -143,9 +127,10 @@ class _Labeller(_Demonstrator):
 
 class _TargetTeacher:
     """``target`` labels on the shielded target env (see the module docstring): at each
-    decision sample the expert re-solves and names its plan's next two targets; the label
-    is flown, or with a ``learner``, the learner's masked choice (the label with
-    probability ``beta``). Records observation, label and mask at decisions only."""
+    decision the expert (a :class:`~policies.milp.targets.MILPTargets`) re-solves and names
+    its plan's next two targets; the label is flown, or with a ``learner``, the learner's
+    masked choice (the label with probability ``beta``). Records observation, label and
+    mask at decisions only."""
 
     shield = True  # run_episode passes the env's masks
 
@@ -159,11 +144,9 @@ class _TargetTeacher:
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True,
                 action_masks=None):
-        self.expert.see(obs, bool(np.asarray(episode_start).reshape(-1)[0]))
+        label = self.expert.predict(obs, None, episode_start)[0]
         if obs[OBS_PLAN] != 0.0:  # a leg in flight: the env ignores the action
             return self._flying, state
-        self.expert.expert.request_replan()
-        label = expert_label(self.expert, "target")[0]
         mask = np.asarray(action_masks, bool).copy()
         mask[label[0]] = mask[N_TARGETS + label[1]] = True
         self.observations.append(obs)
@@ -184,10 +167,11 @@ class _TargetTeacher:
 
 def _target_episode(scenario: str, seed: int, max_steps: int | None, real_time: bool,
                     learner=None, beta: float = 1.0) -> tuple[np.ndarray, ...]:
-    from policies import MILPConfig, MILPPolicy
+    from policies import MILPConfig
+    from policies.milp.targets import MILPTargets
 
-    teacher = _TargetTeacher(MILPPolicy(scenario, MILPConfig(real_time=real_time)), learner,
-                             beta, seed)
+    teacher = _TargetTeacher(MILPTargets(scenario, MILPConfig(real_time=real_time), True),
+                             learner, beta, seed)
     env = gym.make("IntermittentMAS-v0", scenario=scenario, action_type="target", shield=True)
     run_episode(teacher, env, seed, max_steps)
     env.close()

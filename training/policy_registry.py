@@ -1,6 +1,8 @@
 """Every leader policy the command line can name, in one place.
 
-A policy spec is ``milp`` (the expert), a baseline (``heuristic``, ``random``, or either
+A policy spec is ``milp`` (the expert), ``milp-targets`` (the expert's schedule flown by
+the target loop: the next two targets of its plan at each decision; ``+shield`` on the
+shielded env), a baseline (``heuristic``, ``random``, or either
 with the spec shield: ``heuristic+shield``, ``random+shield``) or ``ALGO:PATH`` (a trained
 Stable-Baselines3 model, ``ALGO`` in :data:`LEARNED`; a model trained with the shield runs
 with it); ``PATH`` is a model zip or its pickle-free policy file (``.safetensors``). The command
@@ -16,19 +18,20 @@ from typing import Any
 
 from .train import ALGOS
 
-__all__ = ["EXPERT", "BASELINES", "LEARNED", "SPEC_HELP", "split_spec", "make_policy",
+__all__ = ["EXPERT", "EXPERTS", "BASELINES", "LEARNED", "SPEC_HELP", "split_spec", "make_policy",
            "LearnedLeader"]
 
 EXPERT = "milp"
+EXPERTS = (EXPERT, "milp-targets", "milp-targets+shield")  # built anew for every episode
 BASELINES = ("heuristic", "random", "heuristic+shield", "random+shield")
 LEARNED = ALGOS  # ppo, maskable-ppo, sac, td3: ALGO:PATH
-SPEC_HELP = f"{EXPERT}, {', '.join(BASELINES)} or {'|'.join(LEARNED)}:PATH"
+SPEC_HELP = f"{', '.join(EXPERTS)}, {', '.join(BASELINES)} or {'|'.join(LEARNED)}:PATH"
 
 
 def split_spec(spec: str) -> tuple[str, Path | None]:
     """``(name, model path)`` of a policy spec (the path ``None`` but for learned
     policies); a ``ValueError`` naming the accepted forms otherwise."""
-    if spec == EXPERT or spec in BASELINES:
+    if spec in EXPERTS or spec in BASELINES:
         return spec, None
     algo, sep, path = spec.partition(":")
     if not sep or algo not in LEARNED or not path:
@@ -45,10 +48,15 @@ def make_policy(spec: str, scenario: str = "paper-1", seed: int = 0,
     from policies import EarliestDeadlineFirst, MILPConfig, MILPPolicy, RandomTargets
 
     name, path = split_spec(spec)
-    if name == EXPERT:
+    if name in EXPERTS:
         config = MILPConfig(real_time=real_time)
-        return MILPPolicy(scenario, config if horizon is None
-                          else dataclasses.replace(config, horizon=horizon))
+        if horizon is not None:
+            config = dataclasses.replace(config, horizon=horizon)
+        if name == EXPERT:
+            return MILPPolicy(scenario, config)
+        from policies.milp.targets import MILPTargets
+
+        return MILPTargets(scenario, config, shield=name.endswith("+shield"))
     if name in ("heuristic", "heuristic+shield"):
         return EarliestDeadlineFirst(shield=name.endswith("+shield"))
     if name in ("random", "random+shield"):

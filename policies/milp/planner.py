@@ -111,7 +111,7 @@ class MILPExpert:
     def observe(self, knowledge: LeaderKnowledge) -> None:
         """The next sample's knowledge (call after each env step)."""
         self.t += 1
-        predicted = self._predict(self.xhat)  # the estimate before this sample's resets
+        predicted = self.predict_estimates(self.xhat)  # the estimate before this sample's resets
         region_reset = knowledge.in_feedback & ~knowledge.serviced
         # lock<i> at a sample is the m_i of the last service *before* it: the lockout that a
         # pass at this sample is judged against; this sample's service sets the next one
@@ -162,7 +162,7 @@ class MILPExpert:
         return self.plan.inputs[self.plan_step]
 
     # ------------------------------------------------------------------ planning
-    def _predict(self, xhat: np.ndarray) -> np.ndarray:
+    def predict_estimates(self, xhat: np.ndarray) -> np.ndarray:
         """One sample of the observers under law (6) (no resets), ``(Q, m)``."""
         w = np.concatenate([xhat, np.ones((len(xhat), 1))], axis=1)
         return np.einsum("qab,qb->qa", self._estimate_map, w)
@@ -175,7 +175,7 @@ class MILPExpert:
         out: dict[str, np.ndarray] = {}
         preds = []
         for _ in range(N):
-            xhat = self._predict(xhat)
+            xhat = self.predict_estimates(xhat)
             preds.append(xhat)
         preds = np.array(preds)  # (N, Q, 3)
         for i in range(self.scenario.n_followers):
@@ -244,7 +244,7 @@ class MILPExpert:
         m = self.m.copy()
         for tau in range(t + 1, plan.time + steps + 1):  # type: ignore[union-attr]
             state = plan.states[tau - plan.time - 1]  # type: ignore[union-attr]
-            xhat = self._predict(xhat)
+            xhat = self.predict_estimates(xhat)
             # a follower whose estimate enters the feedback region is expected to be released
             free = free | (np.linalg.norm(xhat - self.x_goal, axis=1) <= self.scenario.Rg)
             near = (np.linalg.norm(state[POSITION] - xhat, axis=1) <= self.scenario.eta) & ~free
