@@ -273,7 +273,8 @@ def _evaluate(args: argparse.Namespace) -> int:
                   "disturbance": args.disturbance}
     rows = evaluate(args.policy or ["heuristic"], args.env, args.scenario, args.episodes,
                     args.seed, Path(args.out), env_kwargs, real_time=args.real_time,
-                    ray_address=args.ray, max_steps=args.max_steps, horizon=args.horizon)
+                    ray_address=args.ray, max_steps=args.max_steps, horizon=args.horizon,
+                    certified=args.certified)
     print((Path(args.out) / "results.md").read_text())
     return 0 if rows else 1
 
@@ -393,6 +394,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the expert's horizon N in samples (the paper's 20)")
     p.add_argument("--max-steps", type=positive_int, default=None,
                    help="stop each episode after this many samples (default: its end)")
+    p.add_argument("--certified", action="store_true",
+                   help="also run every target leader under the certified filter (the "
+                        "expert's search certifies each pair, its plan is the backup)")
     _expert_options(p)
     p.add_argument("--out", default="out/evaluate")
     _ray_option(p)

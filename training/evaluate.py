@@ -35,7 +35,7 @@ from intermittent_env.scenarios import scenario_from_dict
 from intermittent_env.utils import atomic_write
 
 from .episodes import run_episode
-from .policy_registry import EXPERTS, make_policy, split_spec
+from .policy_registry import EXPERT, EXPERTS, make_policy, split_spec
 from .ray_support import require_ray
 from .tasks import Task, run_tasks
 
@@ -54,6 +54,8 @@ class EpisodeMetrics:
     steps: int
     effort_l1: float
     latency_ms: list[float]
+    backup_share: float | None = None  # under the certified filter: decisions it overrode
+    filter_ms: float | None = None  # and its wall time per decision
 
 
 def load_policy(spec: str, scenario: str, real_time: bool = False,
@@ -66,6 +68,10 @@ def load_policy(spec: str, scenario: str, real_time: bool = False,
 def _aggregate(name: str, episodes: list[EpisodeMetrics]) -> dict:
     lat = np.concatenate([e.latency_ms for e in episodes])
     wins = [e.steps for e in episodes if e.success]
+    filtered = [e for e in episodes if e.backup_share is not None]
+    certified = {} if not filtered else {
+        "backup_share": float(np.mean([e.backup_share for e in filtered])),
+        "filter_ms_per_decision": float(np.mean([e.filter_ms for e in filtered]))}
     return {
         "policy": name, "episodes": len(episodes),
         "success_rate": float(np.mean([e.success for e in episodes])),
@@ -76,7 +82,7 @@ def _aggregate(name: str, episodes: list[EpisodeMetrics]) -> dict:
         "effort_l1": float(np.mean([e.effort_l1 for e in episodes])),
         "latency_median_ms": float(np.median(lat)),
         "latency_p95_ms": float(np.percentile(lat, 95)),
-    }
+    } | certified
 
 
 @dataclass(frozen=True)
@@ -95,10 +101,20 @@ class EpisodeTask:
     max_steps: int | None = None
     model_sha: str | None = None
     horizon: int | None = None
+    certified: bool = False
+
+    @property
+    def label(self) -> str:
+        """The policy's name in the tables (``+certified`` under the certified filter)."""
+        return f"{self.policy} +certified" if self.certified else self.policy
 
     def identity(self) -> dict:
-        """The task as JSON data (as stored beside its result)."""
-        return json.loads(json.dumps(asdict(self)))
+        """The task as JSON data (as stored beside its result; ``certified`` only when set,
+        so the records of earlier runs still match)."""
+        data = json.loads(json.dumps(asdict(self)))
+        if not self.certified:
+            del data["certified"]
+        return data
 
 
 _CACHE: dict[tuple[str, str | None], Any] = {}  # stateless policies, built once a process
@@ -130,12 +146,20 @@ def evaluate_episode(task: EpisodeTask) -> dict:
     if not _random_scenarios(task.env_id):
         kwargs["scenario"] = task.scenario
     env = gym.make(task.env_id, **kwargs)
+    if task.certified:
+        from policies.milp.certified import CertifiedShield
+
+        env = CertifiedShield(env)
     try:
         ep = run_episode(policy, env, task.seed, task.max_steps)
     finally:
         env.close()
+    share = filter_ms = None
+    if task.certified and env.decisions:
+        share, filter_ms = env.backups / env.decisions, 1e3 * env.filter_s / env.decisions
     metrics = EpisodeMetrics(task.seed, ep.success, ep.spec_satisfied, ep.dwell_violations,
-                             float(np.max(ep.max_e1)), ep.steps, ep.effort_l1, ep.latency_ms)
+                             float(np.max(ep.max_e1)), ep.steps, ep.effort_l1, ep.latency_ms,
+                             share, filter_ms)
     trail = {"leader": ep.trail.leader_array().tolist(),
              "followers": np.array(ep.trail.followers).tolist(),
              "serviced": np.array(ep.trail.serviced).tolist(),
@@ -145,7 +169,7 @@ def evaluate_episode(task: EpisodeTask) -> dict:
 
 
 def _episode_file(out: Path, task: EpisodeTask) -> Path:
-    safe = task.policy.replace(":", "_").replace("/", "_")
+    safe = task.label.replace(":", "_").replace("/", "_").replace(" ", "")
     return out / "episodes" / safe / f"seed_{task.seed}.json"
 
 
@@ -168,7 +192,7 @@ def _model_sha(spec: str) -> str | None:
 def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, seed: int,
              out: Path, env_kwargs: dict | None = None, real_time: bool = False,
              ray_address: str | None = None, max_steps: int | None = None,
-             horizon: int | None = None) -> list[dict]:
+             horizon: int | None = None, certified: bool = False) -> list[dict]:
     """Every policy on seeds ``seed .. seed + episodes - 1``; writes the results to ``out``
     (``real_time``, ``horizon``: the expert's, see :func:`load_policy`, ``None`` its
     default; ``max_steps``: stop
@@ -187,9 +211,13 @@ def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, see
             _CACHE[(spec, shas[spec])] = load_policy(spec, scenario, real_time)
     out.mkdir(parents=True, exist_ok=True)
     kwargs = tuple(sorted((env_kwargs or {}).items()))
+    arms = [(spec, False) for spec in policies]
+    if certified:  # every target leader also under the certified filter, beside itself
+        arms = [arm for spec in policies for arm in ((spec, False), (spec, True))
+                if not arm[1] or _target_actions(spec, shas[spec])]
     tasks = [EpisodeTask(spec, env_id, scenario, kwargs, seed + k, real_time, max_steps,
-                         shas[spec], horizon if spec in EXPERTS else None)
-             for spec in policies for k in range(episodes)]
+                         shas[spec], horizon if spec in EXPERTS else None, filtered)
+             for spec, filtered in arms for k in range(episodes)]
     records: dict[EpisodeTask, dict] = {}
     for task in tasks:
         stored = _stored(_episode_file(out, task), task)
@@ -207,16 +235,18 @@ def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, see
         atomic_write(path, json.dumps(record))
         records[task] = record
 
-    failures = run_tasks([Task(f"{t.policy}/{t.seed}", t.seed, evaluate_episode, (t,))
+    failures = run_tasks([Task(f"{t.label}/{t.seed}", t.seed, evaluate_episode, (t,))
                           for t in todo], save, ray_address, desc="evaluate")
     rows, per_episode, trails = [], {}, {}
-    for spec in policies:
-        done = [records[t] for t in tasks if t.policy == spec and t in records]
+    for spec, filtered in arms:
+        label = EpisodeTask(spec, env_id, scenario, kwargs, 0, certified=filtered).label
+        done = [records[t] for t in tasks
+                if (t.policy, t.certified) == (spec, filtered) and t in records]
         results = [EpisodeMetrics(**r["metrics"]) for r in done]
         if results:
-            rows.append(_aggregate(spec, results))
-            per_episode[spec] = [asdict(r) | {"latency_ms": None} for r in results]
-            trails[spec] = done[0]
+            rows.append(_aggregate(label, results))
+            per_episode[label] = [asdict(r) | {"latency_ms": None} for r in results]
+            trails[label] = done[0]
     failed = [{"policy": f.key.rpartition("/")[0], "seed": f.seed, "error": f.error}
               for f in failures]
     random = _random_scenarios(env_id)
@@ -225,6 +255,16 @@ def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, see
              "setting": _setting(env_id, None if random else scenario, env_kwargs)}
     _write(rows, per_episode, trails, out, where, seed, episodes, failed)
     return rows
+
+
+def _target_actions(spec: str, sha: str | None) -> bool:
+    """Whether ``spec``'s leader flies ``target`` actions (all but the expert's inputs; a
+    learned one as its run says)."""
+    if spec == EXPERT:
+        return False
+    if split_spec(spec)[1] is None:
+        return True
+    return _CACHE[(spec, sha)].action_type == "target"
 
 
 def _random_scenarios(env_id: str) -> bool:
@@ -253,9 +293,9 @@ def _write(rows, per_episode, trails, out: Path, where: dict, seed, episodes,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    keys = list(rows[0]) if rows else []
+    keys = list(dict.fromkeys(k for r in rows for k in r))
     with (out / "results.csv").open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=keys)
+        writer = csv.DictWriter(fh, fieldnames=keys, restval="")
         writer.writeheader()
         writer.writerows(rows)
     atomic_write(out / "results.json", json.dumps(
@@ -263,13 +303,20 @@ def _write(rows, per_episode, trails, out: Path, where: dict, seed, episodes,
                  "per_episode": per_episode, "failed": failed}, indent=2))
     header = ("| policy | success | spec | dwell viol./ep | max e1 | steps | effort L1 "
               "| latency ms (median / p95) |")
-    lines = [header, "|" + "---|" * 8]
+    filtered = any("backup_share" in r for r in rows)  # the certified filter's columns
+    if filtered:
+        header += " backups | filter ms / decision |"
+    lines = [header, "|" + "---|" * (10 if filtered else 8)]
     for r in rows:
-        lines.append(f"| {r['policy']} | {r['success_rate']:.0%} | "
-                     f"{r['spec_satisfaction_rate']:.0%} | "
-                     f"{r['dwell_violations_per_episode']:.2f} | {r['max_e1']:.3g} | "
-                     f"{r['steps_to_consensus']:.1f} | {r['effort_l1']:.0f} | "
-                     f"{r['latency_median_ms']:.3g} / {r['latency_p95_ms']:.3g} |")
+        line = (f"| {r['policy']} | {r['success_rate']:.0%} | "
+                f"{r['spec_satisfaction_rate']:.0%} | "
+                f"{r['dwell_violations_per_episode']:.2f} | {r['max_e1']:.3g} | "
+                f"{r['steps_to_consensus']:.1f} | {r['effort_l1']:.0f} | "
+                f"{r['latency_median_ms']:.3g} / {r['latency_p95_ms']:.3g} |")
+        if filtered:
+            line += (f" {r['backup_share']:.1%} | {r['filter_ms_per_decision']:.0f} |"
+                     if "backup_share" in r else " - | - |")
+        lines.append(line)
     if failed:
         lines += ["", "Failed episodes (each run twice, then given up; not in the rows above):"]
         lines += [f"- {f['policy']} seed {f['seed']}: {f['error']}" for f in failed]

@@ -149,6 +149,20 @@ class LeaderActions:
         self._station_rows = self.stations if self.stations.ndim == 3 else self.stations[None]
         self._station_counts = np.atleast_1d(self.n_stations)
 
+    def fly(self, row: int, inputs: np.ndarray) -> None:
+        """Fly ``inputs`` ``(k, 4)`` (N, rad/s; ``1 <= k <=`` the target loop's longest
+        plan) from the current sample in env ``row``, as the plan in flight: the env's
+        ``target`` action is ignored until they have flown, then it chooses again (a
+        safety filter's backup plan, flown through the target loop's own mechanism)."""
+        inputs = np.asarray(inputs, dtype=float)
+        k = len(inputs)
+        if self.action_type != "target" or not 1 <= k <= self.interceptor.horizon:
+            raise ValueError(f"fly takes 1 to {self.interceptor.horizon} samples of inputs "
+                             f"for target actions, got {k} ({self.action_type})")
+        self._plan[row] = 0.0
+        self._plan[row, :k] = inputs
+        self._length[row], self._step[row], self._choice[row] = k, 0, -1
+
     def samples_to_arrival(self) -> np.ndarray:
         """Samples until the current target plan arrives, ``(E,)`` (0: no plan)."""
         return self._length - self._step

@@ -302,10 +302,18 @@ class Mission:
 
     def _shielded(self, actions: np.ndarray) -> np.ndarray:
         """``actions`` with every unsafe pair replaced (the class docstring's rule)."""
+        out = self.flown_pairs(actions)
+        self.shield_replaced = (out != actions).any(axis=1)
+        return out
+
+    def flown_pairs(self, actions: np.ndarray) -> np.ndarray:
+        """The pairs :meth:`step` flies for validated ``target`` actions ``(E, 2)``: with
+        the shield, each unsafe pair replaced by the class docstring's rule."""
+        if self.shield is None:
+            return actions
         E = self.n_envs
         a, b = actions[:, 0], actions[:, 1]
         unsafe = ~self._pairs[np.arange(E), a, b]
-        self.shield_replaced = unsafe.copy()
         if not unsafe.any():
             return actions
         out = actions.copy()

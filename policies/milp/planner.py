@@ -236,31 +236,11 @@ class MILPExpert:
         service (this sample's compute budget would otherwise go unused), so that re-solve
         starts from a better plan."""
         plan, t = self.plan, self.t
-        steps = len(plan.inputs)  # type: ignore[union-attr]
-        xhat, hist = self.xhat.copy(), _History(self.history.length)
-        for name in ("y0", "yhat", "reset", "free", "lock"):
-            getattr(hist, name).extend(getattr(self.history, name))
-        free = np.array(self.history.free[-1], dtype=bool)
-        m = self.m.copy()
-        for tau in range(t + 1, plan.time + steps + 1):  # type: ignore[union-attr]
-            state = plan.states[tau - plan.time - 1]  # type: ignore[union-attr]
-            xhat = self.predict_estimates(xhat)
-            # a follower whose estimate enters the feedback region is expected to be released
-            free = free | (np.linalg.norm(xhat - self.x_goal, axis=1) <= self.scenario.Rg)
-            near = (np.linalg.norm(state[POSITION] - xhat, axis=1) <= self.scenario.eta) & ~free
-            hist.push(state[POSITION], xhat, np.zeros(len(m)), free, m)
-            if near.any() or tau == plan.time + steps:  # type: ignore[union-attr]
-                for i in np.flatnonzero(near):
-                    e2 = float(np.linalg.norm(self.x_goal - xhat[i]))
-                    m[i] = min_dwell_samples(e2, self.scenario.V_T, float(self.k[i]),
-                                             self.scenario.Ts)
-                break
-        else:
+        expected = self.expected_problem(
+            plan.states[t - plan.time:], stop_at_service=True)  # type: ignore[union-attr]
+        if expected is None:
             return
-        saved = (self.history, self.xhat, self.m)
-        self.history, self.xhat, self.m = hist, xhat, m
-        past, future = self.past_data(), self.future_data(free)
-        self.history, self.xhat, self.m = saved
+        tau, state, past, future = expected
         known = self._anticipated
         if known is not None and known.time == tau and known.record.status == SolveStatus.OPTIMAL:
             return  # already solved to optimality for this very sample
@@ -272,6 +252,42 @@ class MILPExpert:
         self.records.extend(self.problem.records[start:])
         if ahead is not None:
             self._anticipated = ahead
+
+    def expected_problem(self, states: np.ndarray, stop_at_service: bool = False,
+                         release: bool = True) -> tuple[int, np.ndarray, dict, dict] | None:
+        """The problem expected once the leader has flown ``states`` ``(k, 8)`` (samples
+        ``t + 1 .. t + k``; with ``stop_at_service``, up to its first pass within ``eta``
+        of a bound estimate): ``(sample, state, past, future)`` for
+        :meth:`LeaderProblem.solve`, each reset assumed to move nothing and, with
+        ``release``, a follower whose estimate enters the feedback region released (a
+        guess: the release follows the robot's true position; a certificate must not
+        assume it). ``None`` for no states."""
+        if len(states) == 0:
+            return None
+        s = self.scenario
+        xhat, hist = self.xhat.copy(), _History(self.history.length)
+        for name in ("y0", "yhat", "reset", "free", "lock"):
+            getattr(hist, name).extend(getattr(self.history, name))
+        free = np.array(self.history.free[-1], dtype=bool)
+        m = self.m.copy()
+        flown = 0
+        for state in states:
+            flown += 1
+            xhat = self.predict_estimates(xhat)
+            if release:
+                free = free | (np.linalg.norm(xhat - self.x_goal, axis=1) <= s.Rg)
+            near = (np.linalg.norm(state[POSITION] - xhat, axis=1) <= s.eta) & ~free
+            hist.push(state[POSITION], xhat, np.zeros(len(m)), free, m)
+            for i in np.flatnonzero(near):
+                m[i] = min_dwell_samples(float(np.linalg.norm(self.x_goal - xhat[i])), s.V_T,
+                                         float(self.k[i]), s.Ts)
+            if stop_at_service and near.any():
+                break
+        saved = (self.history, self.xhat, self.m)
+        self.history, self.xhat, self.m = hist, xhat, m
+        past, future = self.past_data(), self.future_data(free)
+        self.history, self.xhat, self.m = saved
+        return self.t + flown, np.asarray(state), past, future
 
     def _remainder_valid(self, past, future) -> bool:
         if self.plan is None or self.plan_step >= len(self.plan.inputs):

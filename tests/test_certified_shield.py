@@ -1,0 +1,85 @@
+"""The certified safety filter: the expert's schedule search certifies each decision's pair,
+the expert's plan flies as the backup (policies.milp.certified, docs/design.md 3.24)."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import intermittent_env  # noqa: F401
+from policies import RandomTargets
+from policies.milp.certified import CertifiedShield
+
+
+def _random_pairs(env_id: str, seed: int, certified: bool, scenario: str | None = None):
+    """A leader choosing uniformly among the look-ahead shield's pairs; returns the episode's
+    last info, its dwell violations and the env."""
+    kwargs = {"action_type": "target", "shield": True} | (
+        {} if scenario is None else {"scenario": scenario})
+    env = gym.make(env_id, **kwargs)
+    if certified:
+        env = CertifiedShield(env)
+    policy = RandomTargets(seed, shield=True)
+    obs, info = env.reset(seed=seed)
+    violations = 0
+    for _ in range(200):
+        action, _ = policy.predict(obs, action_masks=info["action_mask"])
+        obs, _, terminated, truncated, info = env.step(action)
+        violations += int(info["newly_overdue"].sum() + info["lockout_violations"].sum())
+        if terminated or truncated:
+            break
+    return info, violations, env
+
+
+def test_the_filter_predicts_the_leg_the_env_flies():
+    """Every certified pair's predicted leg is the leader's realised path, sample by sample
+    (the leader has no disturbance)."""
+    env = CertifiedShield(gym.make("IntermittentMAS-v0", action_type="target", shield=True))
+    policy = RandomTargets(3, shield=True)
+    obs, info = env.reset(seed=3)
+    predicted: list[np.ndarray] = []
+    checked = 0
+    for _ in range(40):
+        mission = env.mission
+        if mission.actions.samples_to_arrival()[0] <= 0:
+            action, _ = policy.predict(obs, action_masks=info["action_mask"])
+            pair = mission.flown_pairs(np.asarray(action, np.int64)[None])[0]
+            predicted = list(env.leg_states(pair))
+        else:
+            action = np.zeros(2, np.int64)  # ignored mid-leg
+        obs, _, terminated, truncated, info = env.step(action)
+        if info["certified"] is not None:
+            certified = info["certified"]
+        if predicted and certified:
+            np.testing.assert_allclose(mission.sim.x0[0], predicted.pop(0), rtol=0, atol=1e-9)
+            checked += 1
+        elif predicted:
+            predicted = []
+        if terminated or truncated:
+            break
+    assert checked >= 10
+
+
+@pytest.mark.parametrize(("env_id", "scenario", "seed"), [
+    ("IntermittentMAS-v0", "paper-2", 1000),
+    # a draw where a certified plan's leg itself broke phi_p before the leg was checked too
+    ("IntermittentMAS-RandomFeasible-v0", None, 1000),
+])
+def test_random_masked_pairs_under_the_filter_keep_every_guarantee(env_id, scenario, seed):
+    info, violations, env = _random_pairs(env_id, seed, True, scenario)
+    assert info["is_success"] and info["spec_weak"] and violations == 0
+    assert 0 < env.backups < env.decisions  # the filter works, and lets most pairs through
+    if scenario == "paper-2":  # the look-ahead shield alone breaks deadlines on this draw
+        unfiltered, broken, _ = _random_pairs(env_id, seed, False, scenario)
+        assert broken > 0
+
+
+def test_fly_takes_one_leg_of_inputs():
+    env = gym.make("IntermittentMAS-v0", action_type="target")
+    env.reset(seed=0)
+    actions = env.unwrapped.mission.actions
+    with pytest.raises(ValueError, match="fly takes 1 to 4 samples"):
+        actions.fly(0, np.zeros((5, 4)))
+    actions.fly(0, np.zeros((2, 4)))
+    assert actions.samples_to_arrival()[0] == 2
+    with pytest.raises(ValueError, match="filters target actions"):
+        CertifiedShield(gym.make("IntermittentMAS-v0", action_type="input"))
