@@ -201,7 +201,7 @@ def _usage_error(argv, capsys) -> str:
     (["reproduce", "--horizon", "1000"], "argument --horizon: must be at most 100"),
     (["evaluate", "--policy", "ppo:/nonexistent.zip"],
      "argument --policy: 'ppo:/nonexistent.zip': no model file at /nonexistent.zip"),
-    (["evaluate", "--policy", "nope"], "argument --policy: 'nope': must be milp, heuristic"),
+    (["evaluate", "--policy", "nope"], "argument --policy: 'nope': must be milp, milp-targets"),
     (["rollout", "--env", "Nope-v0"], "argument --env: unknown env id 'Nope-v0'"),
     (["evaluate", "--env", "Nope-v0"], "argument --env: unknown env id 'Nope-v0'"),
     (["train", "--env", "Nope-v0"], "argument --env: unknown env id 'Nope-v0'"),
