@@ -83,3 +83,16 @@ def test_fly_takes_one_leg_of_inputs():
     assert actions.samples_to_arrival()[0] == 2
     with pytest.raises(ValueError, match="filters target actions"):
         CertifiedShield(gym.make("IntermittentMAS-v0", action_type="input"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("env_id", "scenario"), [
+    ("IntermittentMAS-v0", "paper-1"), ("IntermittentMAS-v0", "paper-2"),
+    ("IntermittentMAS-RandomFeasible-v0", None)])
+def test_random_masked_pairs_keep_every_guarantee_over_held_out_episodes(env_id, scenario):
+    """Ten held-out episodes a setting (the full check, 100 a setting, is
+    ``benchmarks/check_certified_shield.py``): no dwell violation, ``phi_p`` kept,
+    consensus, from starts the expert proves feasible."""
+    for seed in range(3000, 3010):
+        info, violations, env = _random_pairs(env_id, seed, True, scenario)
+        assert (info["is_success"], info["spec_weak"], violations) == (True, True, 0), seed

@@ -29,6 +29,7 @@ SHIPPED = {
     "ppo-random": ("ppo", ("model",)),
     "maskable-ppo-lagrangian-random": ("maskable-ppo", ("model",)),
     "ppo-velocity-dagger": ("ppo", ("model", "model_bc", "model_dagger")),
+    "maskable-ppo-target-dagger": ("maskable-ppo", ("model", "model_bc", "model_dagger")),
 }
 
 

@@ -15,6 +15,7 @@ SHIPPED = {
     "ppo-random": ("ppo", "model.zip", "target", False, True),
     "maskable-ppo-lagrangian-random": ("maskable-ppo", "model.zip", "target", True, True),
     "ppo-velocity-dagger": ("ppo", "model_dagger.zip", "velocity", False, False),
+    "maskable-ppo-target-dagger": ("maskable-ppo", "model_dagger.zip", "target", True, False),
 }
 
 

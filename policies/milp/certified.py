@@ -35,7 +35,7 @@ import numpy as np
 
 from intermittent_env.state_layout import POSITION
 
-from .problem import MILPConfig
+from .problem import MILPConfig, Plan
 from .targets import MILPTargets
 
 __all__ = ["CertifiedShield"]
@@ -86,7 +86,7 @@ class CertifiedShield(gym.Wrapper):
         if mission.actions.samples_to_arrival()[0] <= 0:  # a decision
             pair = mission.flown_pairs(mission.actions.validate_batch(
                 np.asarray(action)[None], 1))[0]
-            certified, lps = self._certify(self.leg_states(pair))
+            certified, lps = self._certify(*self.leg(pair))
             self.decisions += 1
             if not certified:
                 self.backups += 1
@@ -103,6 +103,11 @@ class CertifiedShield(gym.Wrapper):
         """The leader's states ``(h1, 8)`` over the leg of ``pair`` ``(a, b)`` from now, as
         the target loop plans and flies it (its inputs clipped to the bounds, as the
         simulation clips them)."""
+        return self.leg(pair)[1]
+
+    def leg(self, pair: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The leg of ``pair`` from now: its inputs ``(h1, 4)`` and states ``(h1, 8)``
+        (:meth:`leg_states`)."""
         mission = self.mission
         acts, sim = mission.actions, mission.sim
         H = acts.interceptor.horizon
@@ -113,16 +118,20 @@ class CertifiedShield(gym.Wrapper):
             keep = (keep[0][:1], keep[1][:1])
         inputs, length, _, _ = acts.interceptor.plan(sim.x0[:1], first, then, keep)
         ld, bound = sim.leader_discrete, acts.bound
+        flown = np.clip(inputs[0, :int(length[0])], -bound, bound)
         x, states = sim.x0[0], []
-        for u in np.clip(inputs[0, :int(length[0])], -bound, bound):
+        for u in flown:
             x = ld.Ad @ x + ld.Bd @ u
             states.append(x)
-        return np.array(states)
+        return flown, np.array(states)
 
-    def _certify(self, states: np.ndarray) -> tuple[bool, int]:
-        """Does the schedule search find a plan from the end of the leg ``states``, such
-        that the leg and the plan together, over the horizon from now, pass the MTL
-        library's check of every requirement (the leg's own samples included)?"""
+    def _certify(self, inputs: np.ndarray, states: np.ndarray) -> tuple[bool, int]:
+        """Does the schedule search find a plan from the end of the leg (``inputs``,
+        ``states``), such that the leg and the plan together, over the horizon from now,
+        pass the MTL library's check of every requirement (the leg's own samples
+        included)? A certified leg and plan become the expert's plan: the backup kept at
+        all times (a later re-solve that finds nothing keeps its remainder while it still
+        holds, the expert's own rule)."""
         expert = self.expert.expert
         expected = expert.expected_problem(states, release=False)
         if expected is None:
@@ -137,10 +146,16 @@ class CertifiedShield(gym.Wrapper):
         lps = sum(r.lps for r in problem.records[start:])
         if plan is None:
             return False, lps
-        joined = np.concatenate([states[:, POSITION], plan.positions])[:problem.N]
+        N = problem.N
+        joined = Plan(np.concatenate([inputs, plan.inputs])[:N],
+                      np.concatenate([states, plan.states])[:N], plan.record, expert.t,
+                      plan.events, plan.faces)
         now_past = expert.past_data()
         now_future = expert.future_data(np.array(expert.history.free[-1], dtype=bool))
-        return not problem.verify(joined, now_past, now_future, expert.t), lps
+        if problem.verify(joined.positions, now_past, now_future, expert.t):
+            return False, lps
+        expert.plan, expert.plan_step = joined, 0
+        return True, lps
 
     def _backup_inputs(self) -> np.ndarray:
         """The expert's plan from now, re-solved (its fallbacks included), up to its first
