@@ -94,27 +94,28 @@ def test_a_local_run_retries_once_too(ray_instance, tmp_path):
 
 
 def test_demonstrations_and_dagger_labels_on_ray_equal_the_local_ones(ray_instance, tmp_path):
-    from stable_baselines3 import PPO
+    from sb3_contrib import MaskablePPO
 
     for ray in (None, "local"):
         assert record_demonstrations("paper-1", [0], "target", tmp_path / f"d{ray}",
-                                     max_steps=3, ray_address=ray) == []
+                                     max_steps=4, ray_address=ray) == []
     for seed in (0,):
         a, b = (np.load(tmp_path / f"d{r}" / f"episode_{seed}.npz") for r in (None, "local"))
-        assert len(a["observations"]) == 3
-        for key in ("observations", "actions"):
+        assert 1 <= len(a["observations"]) <= 4  # the decisions of 4 samples
+        for key in ("observations", "actions", "masks"):
             assert np.array_equal(a[key], b[key])
-    demos = Demonstrations(np.zeros((0, 107), np.float32), np.zeros((0, 2), np.int64))
+    demos = Demonstrations(np.zeros((0, 107), np.float32), np.zeros((0, 2), np.int64),
+                           np.zeros((0, 24), bool))
     labelled = []
     for ray in (None, "local"):
-        env = gym.make("IntermittentMAS-v0", action_type="target")
-        model = PPO("MlpPolicy", env, seed=0, policy_kwargs={"net_arch": [16]})
+        env = gym.make("IntermittentMAS-v0", action_type="target", shield=True)
+        model = MaskablePPO("MlpPolicy", env, seed=0, policy_kwargs={"net_arch": [16]})
         out, failures = dagger(model, "paper-1", demos, 1, [5], "target", epochs=1,
-                               max_steps=3, out=tmp_path / f"dagger{ray}", ray_address=ray)
-        assert failures == [] and len(out) == 3
+                               max_steps=4, out=tmp_path / f"dagger{ray}", ray_address=ray)
+        assert failures == [] and 1 <= len(out) <= 4
         labelled.append(out)
-    assert np.array_equal(labelled[0].observations, labelled[1].observations)
-    assert np.array_equal(labelled[0].actions, labelled[1].actions)
+    for key in ("observations", "actions", "masks"):
+        assert np.array_equal(getattr(labelled[0], key), getattr(labelled[1], key))
     assert len(list((tmp_path / "daggerNone").glob("round_1_*/episode_7924.npz"))) == 1
 
 
