@@ -51,8 +51,8 @@ class CertifiedShield(gym.Wrapper):
 
     ``info`` gains, at every step: ``certified`` (``True``: the pair was certified and
     flown; ``False``: the backup flew instead; ``None``: no decision at this sample) and
-    ``certificate_lps`` (the search's work for it). Over the episode: :attr:`decisions`,
-    :attr:`backups` and :attr:`filter_s` (the filter's wall time, s).
+    ``certificate_lps`` (the search's work for it). Over the episode: ``decisions``,
+    ``backups`` and ``filter_s`` (the filter's wall time, s).
     """
 
     def __init__(self, env: gym.Env, config: MILPConfig | None = None,

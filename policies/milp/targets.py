@@ -24,7 +24,7 @@ from .problem import MILPConfig
 __all__ = ["MILPTargets", "plan_targets"]
 
 STAY = MAX_FOLLOWERS + MAX_STATIONS - 1
-"""An empty slot: the target loop holds the leader where it is."""
+"""The last empty slot's target (the target loop holds the leader where it is)."""
 
 
 def plan_targets(expert: MILPExpert) -> np.ndarray:
