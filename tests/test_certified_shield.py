@@ -96,3 +96,20 @@ def test_random_masked_pairs_keep_every_guarantee_over_held_out_episodes(env_id,
     for seed in range(3000, 3010):
         info, violations, env = _random_pairs(env_id, seed, True, scenario)
         assert (info["is_success"], info["spec_weak"], violations) == (True, True, 0), seed
+
+
+def test_evaluate_runs_target_leaders_under_the_filter_beside_themselves(tmp_path):
+    from training.evaluate import EpisodeTask, evaluate
+
+    rows = evaluate(["heuristic+shield", "milp"], "IntermittentMAS-v0", "paper-1", 1, 1000,
+                    tmp_path, max_steps=8, certified=True)
+    names = [r["policy"] for r in rows]
+    assert names == ["heuristic+shield", "heuristic+shield +certified", "milp"]
+    filtered = rows[1]
+    assert 0.0 <= filtered["backup_share"] <= 1.0 and filtered["filter_ms_per_decision"] > 0
+    assert "backup_share" not in rows[0] and "backup_share" not in rows[2]
+    table = (tmp_path / "results.md").read_text()
+    assert "| backups | filter ms / decision |" in table
+    # a task without the filter keeps the identity of the records written before it existed
+    plain = EpisodeTask("heuristic", "IntermittentMAS-v0", "paper-1", (), 1000)
+    assert "certified" not in plain.identity()
