@@ -341,6 +341,6 @@ def _write(rows, per_episode, trails, out: Path, where: dict, seed, episodes,
         draw_top_view(ax, scenario_from_dict(record["scenario"]), np.array(trail["leader"]),
                       np.stack(trail["followers"], axis=1), np.array(trail["estimates"]),
                       title=f"{name} on {where['env']}")
-        safe = name.replace(":", "_").replace("/", "_")
+        safe = name.replace(":", "_").replace("/", "_").replace(" ", "")
         fig.savefig(out / f"trajectory_{safe}.png", dpi=100, bbox_inches="tight")
         plt.close(fig)
