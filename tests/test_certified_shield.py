@@ -109,7 +109,27 @@ def test_evaluate_runs_target_leaders_under_the_filter_beside_themselves(tmp_pat
     assert 0.0 <= filtered["backup_share"] <= 1.0 and filtered["filter_ms_per_decision"] > 0
     assert "backup_share" not in rows[0] and "backup_share" not in rows[2]
     table = (tmp_path / "results.md").read_text()
-    assert "| backups | filter ms / decision |" in table
+    assert "| backups | filter ms / decision |" in table and "followers lost/ep" in table
+    assert all(r["followers_lost_per_episode"] == 0 for r in rows)
     # a task without the filter keeps the identity of the records written before it existed
     plain = EpisodeTask("heuristic", "IntermittentMAS-v0", "paper-1", (), 1000)
     assert "certified" not in plain.identity()
+
+
+def test_episodes_count_the_followers_lost():
+    """``followers_lost``: ``||e1||`` above ``V_T`` at the end. A random leader without the
+    shield loses some on paper-1 (it misses deadlines and the estimates drift); the
+    shielded heuristic loses none."""
+    from training.episodes import run_episode
+    from training.policy_registry import make_policy
+
+    lost = {}
+    for spec in ("random", "heuristic+shield"):
+        policy = make_policy(spec, "paper-1", seed=1006)
+        env = gym.make("IntermittentMAS-v0", action_type="target", shield=policy.shield)
+        episode = run_episode(policy, env, seed=1006)
+        e1 = np.linalg.norm(env.unwrapped.mission.sim.follower_pos[0]
+                            - env.unwrapped.mission.sim.follower_est[0], axis=1)
+        assert episode.followers_lost == int((e1 > env.unwrapped.mission.scenario.V_T).sum())
+        lost[spec] = episode.followers_lost
+    assert lost["random"] > 0 and lost["heuristic+shield"] == 0

@@ -39,6 +39,8 @@ class Episode:
         spec_satisfied: ``phi_p`` weakly satisfied (the last step's ``spec_weak``).
         dwell_violations: late services plus lockout breaks, over the episode.
         max_e1: per follower, the largest ``||e1||`` (the reset's included).
+        followers_lost: followers whose ``||e1||`` is above ``V_T`` at the end (Theorem 1
+            keeps it within ``V_T`` while every deadline holds).
         effort_l1: L1 norm of the applied leader inputs.
         total_reward: sum of the rewards.
         total_cost: sum of ``info["cost"]``.
@@ -55,6 +57,7 @@ class Episode:
     spec_satisfied: bool
     dwell_violations: int
     max_e1: np.ndarray
+    followers_lost: int
     effort_l1: float
     total_reward: float
     total_cost: float
@@ -101,6 +104,7 @@ def run_episode(policy: PredictPolicy, env: Any, seed: int,
     return Episode(
         seed=seed, steps=steps, success=bool(info["is_success"]),
         spec_satisfied=bool(info["spec_weak"]), dwell_violations=dwell, max_e1=max_e1,
+        followers_lost=int((np.asarray(info["e1"]) > mission.scenario.V_T).sum()),
         effort_l1=effort, total_reward=reward_sum, total_cost=cost_sum,
         service_count=[int(c) for c in info["service_count"]], latency_ms=latency,
         trail=trail, estimates=mission.sim.follower_est[0].copy(), scenario=mission.scenario)

@@ -54,6 +54,7 @@ class EpisodeMetrics:
     steps: int
     effort_l1: float
     latency_ms: list[float]
+    followers_lost: int | None = None  # ||e1|| above V_T at the end (None: older records)
     backup_share: float | None = None  # under the certified filter: decisions it overrode
     filter_ms: float | None = None  # and its wall time per decision
 
@@ -68,6 +69,9 @@ def load_policy(spec: str, scenario: str, real_time: bool = False,
 def _aggregate(name: str, episodes: list[EpisodeMetrics]) -> dict:
     lat = np.concatenate([e.latency_ms for e in episodes])
     wins = [e.steps for e in episodes if e.success]
+    counted = [e.followers_lost for e in episodes if e.followers_lost is not None]
+    lost = {} if len(counted) < len(episodes) else {
+        "followers_lost_per_episode": float(np.mean(counted))}
     filtered = [e for e in episodes if e.backup_share is not None]
     certified = {} if not filtered else {
         "backup_share": float(np.mean([e.backup_share for e in filtered])),
@@ -82,7 +86,7 @@ def _aggregate(name: str, episodes: list[EpisodeMetrics]) -> dict:
         "effort_l1": float(np.mean([e.effort_l1 for e in episodes])),
         "latency_median_ms": float(np.median(lat)),
         "latency_p95_ms": float(np.percentile(lat, 95)),
-    } | certified
+    } | lost | certified
 
 
 @dataclass(frozen=True)
@@ -159,7 +163,7 @@ def evaluate_episode(task: EpisodeTask) -> dict:
         share, filter_ms = env.backups / env.decisions, 1e3 * env.filter_s / env.decisions
     metrics = EpisodeMetrics(task.seed, ep.success, ep.spec_satisfied, ep.dwell_violations,
                              float(np.max(ep.max_e1)), ep.steps, ep.effort_l1, ep.latency_ms,
-                             share, filter_ms)
+                             ep.followers_lost, share, filter_ms)
     trail = {"leader": ep.trail.leader_array().tolist(),
              "followers": np.array(ep.trail.followers).tolist(),
              "serviced": np.array(ep.trail.serviced).tolist(),
@@ -257,6 +261,12 @@ def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, see
     return rows
 
 
+def _lost(row: dict) -> str:
+    """The followers-lost column (``-`` where stored records predate the count)."""
+    lost = row.get("followers_lost_per_episode")
+    return "-" if lost is None else f"{lost:.2f}"
+
+
 def _target_actions(spec: str, sha: str | None) -> bool:
     """Whether ``spec``'s leader flies ``target`` actions (all but the expert's inputs; a
     learned one as its run says)."""
@@ -301,17 +311,17 @@ def _write(rows, per_episode, trails, out: Path, where: dict, seed, episodes,
     atomic_write(out / "results.json", json.dumps(
         where | {"seed": seed, "episodes": episodes, "results": rows,
                  "per_episode": per_episode, "failed": failed}, indent=2))
-    header = ("| policy | success | spec | dwell viol./ep | max e1 | steps | effort L1 "
-              "| latency ms (median / p95) |")
+    header = ("| policy | success | spec | dwell viol./ep | max e1 | followers lost/ep | steps "
+              "| effort L1 | latency ms (median / p95) |")
     filtered = any("backup_share" in r for r in rows)  # the certified filter's columns
     if filtered:
         header += " backups | filter ms / decision |"
-    lines = [header, "|" + "---|" * (10 if filtered else 8)]
+    lines = [header, "|" + "---|" * (11 if filtered else 9)]
     for r in rows:
         line = (f"| {r['policy']} | {r['success_rate']:.0%} | "
                 f"{r['spec_satisfaction_rate']:.0%} | "
                 f"{r['dwell_violations_per_episode']:.2f} | {r['max_e1']:.3g} | "
-                f"{r['steps_to_consensus']:.1f} | {r['effort_l1']:.0f} | "
+                f"{_lost(r)} | {r['steps_to_consensus']:.1f} | {r['effort_l1']:.0f} | "
                 f"{r['latency_median_ms']:.3g} / {r['latency_p95_ms']:.3g} |")
         if filtered:
             line += (f" {r['backup_share']:.1%} | {r['filter_ms_per_decision']:.0f} |"
