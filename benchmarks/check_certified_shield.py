@@ -30,13 +30,14 @@ SETTINGS = {"paper-1": ("IntermittentMAS-v0", "paper-1"),
 
 
 def episode(setting: str, seed: int, certified: bool) -> dict:
+    """One episode of random masked pairs in ``setting`` (:data:`SETTINGS`), with or without
+    the certified filter: its figures as JSON data."""
     import gymnasium as gym
 
     import intermittent_env  # noqa: F401
     from policies import RandomTargets
     from policies.milp.certified import CertifiedShield
 
-    logging.disable(logging.WARNING)  # the expert's relaxed solves are counted, not logged
     env_id, scenario = SETTINGS[setting]
     kwargs = {"action_type": "target", "shield": True} | (
         {} if scenario is None else {"scenario": scenario})
@@ -64,6 +65,11 @@ def episode(setting: str, seed: int, certified: bool) -> dict:
             "relaxed": sum(r.relaxed for r in env.expert.expert.records) if certified else 0}
 
 
+def _quiet() -> None:
+    """A worker's logging: the expert's relaxed solves are counted, not logged."""
+    logging.disable(logging.WARNING)
+
+
 def _row(setting: str, arm: str, eps: list[dict]) -> str:
     dec = sum(e["decisions"] for e in eps)
     share = f"{sum(e['backups'] for e in eps) / dec:.1%}" if dec else "-"
@@ -87,7 +93,7 @@ def main() -> None:
     jobs = [(s, args.seed + k, c) for s in args.settings for c in (True, False)
             for k in range(args.episodes)]
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(args.workers) as pool:
+    with ProcessPoolExecutor(args.workers, initializer=_quiet) as pool:
         results = list(pool.map(episode, *zip(*jobs, strict=True)))
     lines = [f"Random masked pairs, {args.episodes} episodes a setting from seed {args.seed} "
              f"({time.perf_counter() - t0:.0f} s on {args.workers} workers)", "",

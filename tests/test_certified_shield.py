@@ -6,28 +6,9 @@ import numpy as np
 import pytest
 
 import intermittent_env  # noqa: F401
+from benchmarks.check_certified_shield import episode
 from policies import RandomTargets
 from policies.milp.certified import CertifiedShield
-
-
-def _random_pairs(env_id: str, seed: int, certified: bool, scenario: str | None = None):
-    """A leader choosing uniformly among the look-ahead shield's pairs; returns the episode's
-    last info, its dwell violations and the env."""
-    kwargs = {"action_type": "target", "shield": True} | (
-        {} if scenario is None else {"scenario": scenario})
-    env = gym.make(env_id, **kwargs)
-    if certified:
-        env = CertifiedShield(env)
-    policy = RandomTargets(seed, shield=True)
-    obs, info = env.reset(seed=seed)
-    violations = 0
-    for _ in range(200):
-        action, _ = policy.predict(obs, action_masks=info["action_mask"])
-        obs, _, terminated, truncated, info = env.step(action)
-        violations += int(info["newly_overdue"].sum() + info["lockout_violations"].sum())
-        if terminated or truncated:
-            break
-    return info, violations, env
 
 
 def test_the_filter_predicts_the_leg_the_env_flies():
@@ -43,7 +24,7 @@ def test_the_filter_predicts_the_leg_the_env_flies():
         if mission.actions.samples_to_arrival()[0] <= 0:
             action, _ = policy.predict(obs, action_masks=info["action_mask"])
             pair = mission.flown_pairs(np.asarray(action, np.int64)[None])[0]
-            predicted = list(env.leg_states(pair))
+            predicted = list(env.leg(pair)[1])
         else:
             action = np.zeros(2, np.int64)  # ignored mid-leg
         obs, _, terminated, truncated, info = env.step(action)
@@ -59,18 +40,19 @@ def test_the_filter_predicts_the_leg_the_env_flies():
     assert checked >= 10
 
 
-@pytest.mark.parametrize(("env_id", "scenario", "seed"), [
-    ("IntermittentMAS-v0", "paper-2", 1000),
+@pytest.mark.parametrize(("setting", "seed"), [
+    ("paper-2", 1000),
     # a draw where a certified plan's leg itself broke phi_p before the leg was checked too
-    ("IntermittentMAS-RandomFeasible-v0", None, 1000),
+    ("random-feasible", 1000),
 ])
-def test_random_masked_pairs_under_the_filter_keep_every_guarantee(env_id, scenario, seed):
-    info, violations, env = _random_pairs(env_id, seed, True, scenario)
-    assert info["is_success"] and info["spec_weak"] and violations == 0
-    assert 0 < env.backups < env.decisions  # the filter works, and lets most pairs through
-    if scenario == "paper-2":  # the look-ahead shield alone breaks deadlines on this draw
-        unfiltered, broken, _ = _random_pairs(env_id, seed, False, scenario)
-        assert broken > 0
+def test_random_masked_pairs_under_the_filter_keep_every_guarantee(setting, seed):
+    """A leader choosing uniformly among the look-ahead shield's pairs (the episodes of
+    ``benchmarks/check_certified_shield.py``)."""
+    ep = episode(setting, seed, certified=True)
+    assert ep["success"] and ep["spec"] and ep["violations"] == 0
+    assert 0 < ep["backups"] < ep["decisions"]  # the filter works, and lets most pairs through
+    if setting == "paper-2":  # the look-ahead shield alone breaks deadlines on this draw
+        assert episode(setting, seed, certified=False)["violations"] > 0
 
 
 def test_fly_takes_one_leg_of_inputs():
@@ -86,16 +68,14 @@ def test_fly_takes_one_leg_of_inputs():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("env_id", "scenario"), [
-    ("IntermittentMAS-v0", "paper-1"), ("IntermittentMAS-v0", "paper-2"),
-    ("IntermittentMAS-RandomFeasible-v0", None)])
-def test_random_masked_pairs_keep_every_guarantee_over_held_out_episodes(env_id, scenario):
+@pytest.mark.parametrize("setting", ["paper-1", "paper-2", "random-feasible"])
+def test_random_masked_pairs_keep_every_guarantee_over_held_out_episodes(setting):
     """Ten held-out episodes a setting (the full check, 100 a setting, is
     ``benchmarks/check_certified_shield.py``): no dwell violation, ``phi_p`` kept,
     consensus, from starts the expert proves feasible."""
     for seed in range(3000, 3010):
-        info, violations, env = _random_pairs(env_id, seed, True, scenario)
-        assert (info["is_success"], info["spec_weak"], violations) == (True, True, 0), seed
+        ep = episode(setting, seed, certified=True)
+        assert (ep["success"], ep["spec"], ep["violations"]) == (True, True, 0), seed
 
 
 def test_evaluate_runs_target_leaders_under_the_filter_beside_themselves(tmp_path):

@@ -33,10 +33,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from intermittent_env.state_layout import POSITION
-
 from .problem import MILPConfig, Plan
-from .targets import MILPTargets
+from .targets import MILPTargets, plan_passes
 
 __all__ = ["CertifiedShield"]
 
@@ -99,15 +97,10 @@ class CertifiedShield(gym.Wrapper):
         return obs, reward, terminated, truncated, info | {"certified": certified,
                                                            "certificate_lps": lps}
 
-    def leg_states(self, pair: np.ndarray) -> np.ndarray:
-        """The leader's states ``(h1, 8)`` over the leg of ``pair`` ``(a, b)`` from now, as
-        the target loop plans and flies it (its inputs clipped to the bounds, as the
-        simulation clips them)."""
-        return self.leg(pair)[1]
-
     def leg(self, pair: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The leg of ``pair`` from now: its inputs ``(h1, 4)`` and states ``(h1, 8)``
-        (:meth:`leg_states`)."""
+        """The leg of ``pair`` ``(a, b)`` from now, as the target loop plans and flies it:
+        its inputs ``(h1, 4)`` (clipped to the bounds, as the simulation clips them) and
+        the leader's states ``(h1, 8)``."""
         mission = self.mission
         acts, sim = mission.actions, mission.sim
         H = acts.interceptor.horizon
@@ -163,13 +156,11 @@ class CertifiedShield(gym.Wrapper):
         expert = self.expert.expert
         expert.request_replan()
         first_input = expert.act()
-        plan, H, s = expert.plan, self.mission.actions.interceptor.horizon, expert.scenario
+        plan, H = expert.plan, self.mission.actions.interceptor.horizon
         if plan is None or expert.plan_step >= len(plan.inputs):
             return first_input[None]  # no plan at all: the expert's own hold
         inputs = plan.inputs[expert.plan_step:expert.plan_step + H]
-        xhat = expert.xhat.copy()
-        for k, state in enumerate(plan.states[expert.plan_step:expert.plan_step + len(inputs)]):
-            xhat = expert.predict_estimates(xhat)
-            if (np.linalg.norm(state[POSITION] - xhat, axis=1) <= s.eta).any():
+        for k, (_, d) in zip(range(len(inputs)), plan_passes(expert), strict=False):
+            if (d <= expert.scenario.eta).any():
                 return inputs[:k + 1]
         return inputs

@@ -9,6 +9,7 @@ expert can reach (``imitate --action-type target`` clones these choices).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -21,10 +22,23 @@ from .planner import MILPExpert
 from .policy import MILPPolicy
 from .problem import MILPConfig
 
-__all__ = ["MILPTargets", "plan_targets"]
+__all__ = ["MILPTargets", "plan_targets", "plan_passes"]
 
 STAY = MAX_FOLLOWERS + MAX_STATIONS - 1
 """The last empty slot's target (the target loop holds the leader where it is)."""
+
+
+def plan_passes(expert: MILPExpert) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """The expert's current plan from its current step, sample by sample: the planned state
+    ``(8,)`` and its distance to every follower's estimate as law (6) predicts it then
+    ``(Q,)`` (m; resets assumed to move nothing)."""
+    plan = expert.plan
+    if plan is None:
+        return
+    xhat = expert.xhat.copy()
+    for state in plan.states[expert.plan_step:]:
+        xhat = expert.predict_estimates(xhat)
+        yield state, np.linalg.norm(state[POSITION] - xhat, axis=1)
 
 
 def plan_targets(expert: MILPExpert) -> np.ndarray:
@@ -33,21 +47,17 @@ def plan_targets(expert: MILPExpert) -> np.ndarray:
     predicted estimate, station ``MAX_FOLLOWERS + k`` (the scenario's stations in name
     order) where it is inside the box; repeated when the plan reaches only one, and
     :data:`STAY` when it has none."""
-    s, plan = expert.scenario, expert.plan
+    s = expert.scenario
+    stations = sorted(s.stations)[:MAX_STATIONS]
     visits: list[int] = []
-    if plan is not None:
-        stations = sorted(s.stations)[:MAX_STATIONS]
-        xhat = expert.xhat.copy()
-        for state in plan.states[expert.plan_step:]:
-            xhat = expert.predict_estimates(xhat)
-            d = np.linalg.norm(state[POSITION] - xhat, axis=1)
-            hit = int(np.argmin(d)) if (d <= s.eta).any() else next(
-                (MAX_FOLLOWERS + k for k, name in enumerate(stations)
-                 if s.regions[name].contains(state[POSITION])), None)
-            if hit is not None and (not visits or visits[-1] != hit):
-                visits.append(hit)
-            if len(visits) == 2:
-                break
+    for state, d in plan_passes(expert):
+        hit = int(np.argmin(d)) if (d <= s.eta).any() else next(
+            (MAX_FOLLOWERS + k for k, name in enumerate(stations)
+             if s.regions[name].contains(state[POSITION])), None)
+        if hit is not None and (not visits or visits[-1] != hit):
+            visits.append(hit)
+        if len(visits) == 2:
+            break
     visits += [visits[-1] if visits else STAY] * (2 - len(visits))
     return np.array(visits)
 
