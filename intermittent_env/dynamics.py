@@ -261,62 +261,76 @@ def first_plans(x0: np.ndarray, first: np.ndarray, then: np.ndarray, keep_lo: np
                 rate_bound: np.ndarray, max_speed: float, dt: float, stop_gain: np.ndarray,
                 input_bound: np.ndarray, inputs: np.ndarray, chosen: np.ndarray,
                 found: np.ndarray) -> None:
-    """:meth:`Interceptor.plan`'s search, env by env: the first leg pair ``legs[l] = (h1,
-    h2)`` whose rates (``rate_maps[l] @ z`` per axis) are within ``rate_bound``, whose speed at
-    ``b`` is at most ``max_speed`` and (``keep_in``, for a leader inside ``[keep_lo,
-    keep_hi]``, one row or one per env) whose positions and ``a``'s altitude lie in it.
-    Writes its inputs into the zeroed ``inputs`` ``(E, N, 4)`` (the pitch and roll rates,
-    the climb to ``a`` in the first sample and to ``b`` in sample ``h1``, the yaw to 0),
-    ``(h1, h2)`` into ``chosen`` and ``found``; where no pair passes, one sample of the
-    deadbeat stop (``_stop_input``) and ``(1, 0)``."""
-    lo, hi = np.empty(3), np.empty(3)
+    """:meth:`Interceptor.plan`'s search, env by env (:func:`first_plan`; ``first``
+    ``(H, E, 3)``, ``then`` ``(2H, E, 3)``, the region to keep to one row or one per env),
+    into the zeroed ``inputs`` ``(E, N, 4)``, ``chosen`` ``(E, 2)`` and ``found`` ``(E,)``."""
     for e in range(x0.shape[0]):
-        found[e] = False
-        if keep_in:  # a leader already outside D is not held to it
-            row = e if keep_lo.shape[0] > 1 else 0
-            inside = True
-            for axis in range(3):
-                inside = inside and keep_lo[row, axis] <= x0[e, axis] <= keep_hi[row, axis]
-            for axis in range(3):
-                lo[axis] = keep_lo[row, axis] if inside else -np.inf
-                hi[axis] = keep_hi[row, axis] if inside else np.inf
-        for l in range(legs.shape[0]):
-            h1, h2 = legs[l, 0], legs[l, 1]
-            n = h1 + h2 + 3
-            a, b = first[h1 - 1, e], then[h1 + h2 - 1, e]
-            z = (_axis_state(x0[e], a, b, 0), _axis_state(x0[e], a, b, 1))
-            ok = True
+        row = e if keep_lo.shape[0] > 1 else 0
+        found[e] = first_plan(x0[e], first[:, e], then[:, e], keep_lo[row], keep_hi[row],
+                              keep_in, rate_maps, position_maps, speed_maps, legs,
+                              rate_bound, max_speed, dt, stop_gain, input_bound, inputs[e],
+                              chosen[e])
+
+
+@numba.njit(cache=True, nogil=True)
+def first_plan(x0: np.ndarray, first: np.ndarray, then: np.ndarray, keep_lo: np.ndarray,
+               keep_hi: np.ndarray, keep_in: bool, rate_maps: np.ndarray,
+               position_maps: np.ndarray, speed_maps: np.ndarray, legs: np.ndarray,
+               rate_bound: np.ndarray, max_speed: float, dt: float, stop_gain: np.ndarray,
+               input_bound: np.ndarray, inputs: np.ndarray, chosen: np.ndarray) -> bool:
+    """:meth:`Interceptor.plan`'s search for one leader state ``x0`` (8,), ``a`` at
+    ``first[h - 1]`` ``h`` samples on and ``b`` at ``then[h - 1]``: the first leg pair
+    ``legs[l] = (h1, h2)`` whose rates (``rate_maps[l] @ z`` per axis) are within
+    ``rate_bound``, whose speed at ``b`` is at most ``max_speed`` and (``keep_in``, for a
+    leader inside ``[keep_lo, keep_hi]``) whose positions and ``a``'s altitude lie in it.
+    Writes its inputs into the zeroed ``inputs`` ``(N, 4)`` (the pitch and roll rates, the
+    climb to ``a`` in the first sample and to ``b`` in sample ``h1``, the yaw to 0) and
+    ``(h1, h2)`` into ``chosen``; returns whether one passed. Where none does, one sample
+    of the deadbeat stop (``_stop_input``) and ``(1, 0)``."""
+    lo, hi = np.empty(3), np.empty(3)
+    if keep_in:  # a leader already outside D is not held to it
+        inside = True
+        for axis in range(3):
+            inside = inside and keep_lo[axis] <= x0[axis] <= keep_hi[axis]
+        for axis in range(3):
+            lo[axis] = keep_lo[axis] if inside else -np.inf
+            hi[axis] = keep_hi[axis] if inside else np.inf
+    for l in range(legs.shape[0]):
+        h1, h2 = legs[l, 0], legs[l, 1]
+        n = h1 + h2 + 3
+        a, b = first[h1 - 1], then[h1 + h2 - 1]
+        z = (_axis_state(x0, a, b, 0), _axis_state(x0, a, b, 1))
+        ok = True
+        for axis in range(2):
+            for j in range(n):
+                if not abs(dot4(rate_maps[l, j], z[axis])) <= rate_bound[axis]:
+                    ok = False
+                    break
+            if not ok:
+                break
+        if not ok or not math.hypot(dot4(speed_maps[l], z[0]),
+                                    dot4(speed_maps[l], z[1])) <= max_speed:
+            continue
+        if keep_in:
+            ok = lo[2] <= a[2] <= hi[2]
             for axis in range(2):
                 for j in range(n):
-                    if not abs(dot4(rate_maps[l, j], z[axis])) <= rate_bound[axis]:
-                        ok = False
-                        break
-                if not ok:
-                    break
-            if not ok or not math.hypot(dot4(speed_maps[l], z[0]),
-                                        dot4(speed_maps[l], z[1])) <= max_speed:
+                    p = dot4(position_maps[l, j], z[axis]) + a[axis]
+                    ok = ok and lo[axis] <= p <= hi[axis]
+            if not ok:
                 continue
-            if keep_in:
-                ok = lo[2] <= a[2] <= hi[2]
-                for axis in range(2):
-                    for j in range(n):
-                        p = dot4(position_maps[l, j], z[axis]) + a[axis]
-                        ok = ok and lo[axis] <= p <= hi[axis]
-                if not ok:
-                    continue
-            for axis in range(2):  # pitch rate (input 2) on axis 1, roll rate (1) negated
-                for j in range(n):
-                    rate = dot4(rate_maps[l, j], z[axis])
-                    inputs[e, j, 2 - axis] = rate if axis == 0 else -rate
-            inputs[e, 0, 0] = (a[2] - x0[e, 2]) / dt  # the altitude of a in one sample
-            inputs[e, 0, 3] = -x0[e, 7] / dt  # yaw to 0
-            inputs[e, h1, 0] = (b[2] - a[2]) / dt  # the altitude of b
-            chosen[e, 0], chosen[e, 1] = h1, h2
-            found[e] = True
-            break
-        if not found[e]:  # no plan: one sample of a deadbeat stop
-            _stop_input(x0[e], stop_gain, dt, input_bound, inputs[e, 0])
-            chosen[e, 0], chosen[e, 1] = 1, 0
+        for axis in range(2):  # pitch rate (input 2) on axis 1, roll rate (1) negated
+            for j in range(n):
+                rate = dot4(rate_maps[l, j], z[axis])
+                inputs[j, 2 - axis] = rate if axis == 0 else -rate
+        inputs[0, 0] = (a[2] - x0[2]) / dt  # the altitude of a in one sample
+        inputs[0, 3] = -x0[7] / dt  # yaw to 0
+        inputs[h1, 0] = (b[2] - a[2]) / dt  # the altitude of b
+        chosen[0], chosen[1] = h1, h2
+        return True
+    _stop_input(x0, stop_gain, dt, input_bound, inputs[0])  # no plan: one sample of a stop
+    chosen[0], chosen[1] = 1, 0
+    return False
 
 
 #: The keep-in bounds of no region (read only with ``keep_in``).

@@ -219,3 +219,44 @@ def test_the_mission_does_not_know_the_shield():
     imported |= {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import)
                  for alias in node.names}
     assert not any("shield" in name for name in imported), imported
+
+
+@pytest.mark.parametrize("env_id", ["IntermittentMAS-v0", "IntermittentMAS-Scenario2-v0",
+                                    "IntermittentMAS-Random-v0",
+                                    "IntermittentMAS-RandomFeasible-v0"])
+@pytest.mark.parametrize("depth", [1, 2])
+def test_compiled_look_ahead_scores_as_the_numpy_one(env_id, depth, monkeypatch):
+    """The compiled look-ahead (``shield_code``) gives the numpy path's scores, pair for
+    pair, on the states random pairs reach (services, lockouts, recharges, episodes ending
+    and new scenarios drawn)."""
+    env = gym.make_vec(env_id, num_envs=6, vectorization_mode="vector_entry_point",
+                       action_type="target", shield=True, shield_depth=depth,
+                       autoreset_mode="same_step")
+    env.reset(seed=40 + depth)
+    env.action_space.seed(depth)
+    mission = env.unwrapped._mission
+    shield = mission.shield
+    assert shield.depth == depth
+    numpy_calls = []
+    numpy_path = shield._numpy
+    monkeypatch.setattr(shield, "_numpy", lambda *a: numpy_calls.append(1) or numpy_path(*a))
+    compared = 0
+    for _ in range(45):
+        choosing = np.flatnonzero(mission.actions.samples_to_arrival() <= 0)
+        if len(choosing):
+            compiled = shield.breaks(choosing)
+            assert not numpy_calls  # the compiled path applies to every preset's phi_p
+            shield.compiled = False
+            reference = shield.breaks(choosing)
+            shield.compiled = True
+            numpy_calls.clear()
+            np.testing.assert_array_equal(compiled, reference)
+            compared += len(choosing)
+        env.step(env.action_space.sample())
+    assert compared >= 100
+
+
+@pytest.mark.parametrize("depth", [0, -1, 1.5, True, "2"])
+def test_shield_depth_is_a_number_of_legs(depth):
+    with pytest.raises(ValueError, match="shield_depth is a number of legs"):
+        gym.make("IntermittentMAS-v0", action_type="target", shield=True, shield_depth=depth)

@@ -350,6 +350,16 @@ class Mission:
             self.since_recharge[envs] = since
         return violations, change
 
+    def box_tables(self, envs: np.ndarray) -> tuple[tuple, tuple] | None:
+        """The atoms' and the stations' boxes of envs ``envs`` as the compiled look-ahead
+        reads them (``lo``, ``hi``, ``rows``, as :func:`box_margins_of_rows` takes them;
+        the atoms' ``strict`` flags last), or ``None`` where an atom is not a box of the
+        leader's position."""
+        if self._atom_table is None:
+            return None
+        atoms = (*self._boxes_of(self._atom_table, envs, len(envs)), self.windows.atoms.strict)
+        return atoms, self._boxes_of(self._station_boxes, envs, len(envs))
+
     def at_station(self, envs: np.ndarray | None, y0: np.ndarray) -> np.ndarray:
         """Whether leader position ``y0[r]`` ``(n, 3)`` is inside one of env ``envs[r]``'s
         station boxes (a recharge; ``envs`` ``None``: row ``r`` is env ``r``), ``(n,)``."""

@@ -26,39 +26,49 @@ invariants are not shielded.
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..dwell import min_dwell_samples_batch
+from ..dynamics import NO_REGION
 from ..scenarios import MAX_FOLLOWERS
+from ..simulation import _leader_step
 from ..utils import vectors
 from .observations import N_TARGETS
+from .shield_code import NEVER as _NEVER
+from .shield_code import SPEC_WEIGHT, TOUR_DUTIES, score_pairs
 
 if TYPE_CHECKING:
     from .mission import Mission
 
-__all__ = ["TargetShield"]
+__all__ = ["DEPTH", "TargetShield", "shield_factory"]
 
-_NEVER = np.iinfo(np.int64).max // 4  # "no service in this leg" / "locked for good"
-# A window of phi_p closing violated outweighs any number of overdue samples: when no pair
-# keeps everything, the shield gives up deadlines before phi_p, as the expert's fallback
-# does (it extends deadlines by the fewest samples, docs/design.md 3.10).
-SPEC_WEIGHT = 1000.0
 DEPTH = 2  # legs the shield looks at
 REACH_SPEEDS = 5  # speeds (0 to max_speed) of the leg reach tables
-TOUR_DUTIES = 4  # the most urgent duties the tour estimate orders (Held-Karp: 2^4 subsets)
+
+
+def shield_factory(shield: bool, depth: int = DEPTH
+                   ) -> Callable[[Mission], TargetShield] | None:
+    """What an env gives its :class:`~.mission.Mission` for ``shield`` (``None``: no
+    shield): :class:`TargetShield` of ``depth`` legs, checked now (an int >= 1)."""
+    if isinstance(depth, bool) or not isinstance(depth, (int, np.integer)) or depth < 1:
+        raise ValueError(f"shield_depth is a number of legs >= 1, got {depth!r}")
+    return functools.partial(TargetShield, depth=int(depth)) if shield else None
 
 
 class TargetShield:
     """Scores ``target`` pairs of a :class:`~.mission.Mission`'s envs at the current sample
     (:meth:`breaks`); ``depth`` legs are flown in the look-ahead, the pair's own first."""
 
-    def __init__(self, mission: Mission, depth: int = DEPTH):
+    def __init__(self, mission: Mission, depth: int = DEPTH, compiled: bool = True):
         if depth < 1:
             raise ValueError(f"the shield's depth is at least 1 leg, got {depth!r}")
         self.mission = mission
         self.depth = depth  # legs looked at: the pair's own and depth - 1 more
+        self.compiled = compiled  # the compiled look-ahead where it applies (same scores)
         self.horizon = mission.actions.interceptor.horizon
         self.ahead = self.horizon * (depth + 1)  # samples of predicted targets
         # the farthest a leg reaches in 1..H samples, by the speed it starts at
@@ -75,7 +85,6 @@ class TargetShield:
         n, T = len(envs), N_TARGETS
         if n == 0:
             return np.zeros((0, T, T))
-        sim = self.mission.sim
         self._envs = envs
         table, stay, self._estimates = self._target_table(envs)
         keep_in = self.mission.actions.keep_in
@@ -91,6 +100,16 @@ class TargetShield:
         self._candidates = np.where(np.arange(width) < count[:, None], order[:, :width],
                                     order[:, :1])
         slot = np.where(stay, duties[:, None], np.argsort(order, axis=1))  # target -> slot
+        score = self._compiled(envs, width) if self.compiled else None
+        if score is None:
+            score = self._numpy(envs, width)
+        e = np.arange(n)[:, None, None]
+        return score[e, slot[:, :, None], slot[:, None, :]]
+
+    def _numpy(self, envs: np.ndarray, width: int) -> np.ndarray:
+        """The breaks of every pair of candidates ``(n, width, width)``, flown side by side
+        in numpy arrays (any depth, any formula)."""
+        sim, n = self.mission.sim, len(envs)
         row = np.repeat(np.arange(n), width * width)
         a = self._candidates[row, np.tile(np.repeat(np.arange(width), width), n)]
         b = self._candidates[row, np.tile(np.arange(width), n * width)]
@@ -102,9 +121,36 @@ class TargetShield:
         trace = (np.zeros((len(row), 0, 3)), np.zeros((len(row), 0, n_atoms)))
         since = self.mission.since_recharge[envs][row]
         score = self._legs(row, sim.x0[envs][row], a, b, duty, zero, trace, since, self.depth)
-        score = score.reshape(n, width, width)
-        e = np.arange(n)[:, None, None]
-        return score[e, slot[:, :, None], slot[:, None, :]]
+        return score.reshape(n, width, width)
+
+    def _compiled(self, envs: np.ndarray, width: int) -> np.ndarray | None:
+        """:meth:`_numpy`'s breaks by the compiled look-ahead (:mod:`.shield_code`), or
+        ``None`` where it does not apply (a depth above 2, a body of ``phi_p`` without
+        window code, an atom not a box of the leader's position)."""
+        mission = self.mission
+        windows, boxes = mission.windows.lookahead(envs), mission.box_tables(envs)
+        if self.depth > 2 or windows is None or boxes is None:
+            return None
+        sim, s, interceptor = mission.sim, mission.scenario, mission.actions.interceptor
+        keep_in = self._keep_in
+        keep = ((NO_REGION, NO_REGION, False) if keep_in is None else
+                (_contiguous(np.atleast_2d(keep_in[0])), _contiguous(np.atleast_2d(keep_in[1])),
+                 True))
+        plan = (interceptor._rate_maps, interceptor._position_maps, interceptor._speed_maps,
+                interceptor._legs, interceptor._rate_bound[:, 0], interceptor.max_speed,
+                interceptor.dt, interceptor.stop_gain, interceptor.input_bound, self.horizon)
+        ld = sim.leader_discrete
+        bound = (sim.active & ~mission.last_events.in_feedback)[envs]
+        constants = (sim.x_goal, float(s.eta), float(s.V_T), float(s.Ts),
+                     int(s.recharge_period), MAX_FOLLOWERS)
+        atoms, stations = (tuple(_contiguous(t) for t in table) for table in boxes)
+        out = np.empty((len(envs), width, width))
+        score_pairs(_contiguous(sim.x0[envs]), self._candidates, self._table, self._stay,
+                    self._estimates, sim.dwell_slack[envs], sim.lockout_left[envs], bound,
+                    sim.n_max[envs], sim.k[envs], mission.since_recharge[envs], keep, plan,
+                    (ld.Ad, ld.Bd, mission.actions.bound), windows, atoms, stations,
+                    self.reach, self.reach_speeds, constants, self.depth, out)
+        return out
 
     def _legs(self, row: np.ndarray, x: np.ndarray, a: np.ndarray, b: np.ndarray,
               duty: _Duties, offset: np.ndarray, trace: tuple[np.ndarray, np.ndarray],
@@ -232,11 +278,10 @@ class TargetShield:
         inputs, length, _, _ = mission.actions.interceptor.plan(
             start, points(a, H), points(b, 2 * H), keep_in)
         ld = mission.sim.leader_discrete
-        u = np.minimum(np.maximum(inputs[:, :H], -mission.actions.bound), mission.actions.bound)
-        x, positions = start, np.zeros((N, H, 3))
+        x, positions, clipped = start, np.zeros((N, H, 3)), np.empty((N, 4))
         arrival = start.copy()
-        for s in range(H):
-            x = x @ ld.Ad.T + u[:, s] @ ld.Bd.T
+        for s in range(H):  # the simulation's own step: the same positions
+            x = _leader_step(x, ld.Ad, ld.Bd, inputs[:, s], mission.actions.bound, clipped)
             positions[:, s] = x[:, :3]
             arrival[length == s + 1] = x[length == s + 1]
         return _Leg(positions, length, arrival)
@@ -280,6 +325,11 @@ class TargetShield:
         e2 = vectors.norm(sim.x_goal - picked) - s.V_T
         m = min_dwell_samples_batch(e2, s.V_T, sim.k[envs], s.Ts)  # Theorem 2, where e2 > V_T
         return np.where(e2 > s.V_T, np.minimum(m, _NEVER), _NEVER)
+
+
+def _contiguous(a: np.ndarray) -> np.ndarray:
+    """``a`` in C order (one layout, so the look-ahead compiles once for every mission)."""
+    return np.ascontiguousarray(a)
 
 
 class _Leg:

@@ -278,6 +278,17 @@ class SpecWindows:
                             np.array(columns[4], dtype=np.int64), int(sizes.max(initial=0)))
         return self._packed
 
+    def lookahead(self, envs: np.ndarray) -> tuple | None:
+        """What the compiled look-ahead (:func:`.shield_code.score_pairs`) reads of envs
+        ``envs``: their truth windows ``(n, span, n_atoms)``, sample counts and formulas,
+        which formula holds which body, then the bodies' code (:meth:`_pack`); ``None``
+        while a body has none (:meth:`violations_ahead` decides then)."""
+        packed = self._pack()
+        if packed is None:
+            return None
+        return (np.ascontiguousarray(self._margins[envs]), self._count[envs],
+                self._spec[envs], self._uses, *packed)
+
     def violations_ahead(self, envs: np.ndarray, margins: np.ndarray, positions: np.ndarray,
                          length: np.ndarray, skip: np.ndarray | None = None) -> np.ndarray:
         """What-if: how many invariant windows env ``envs[r]``, continuing with the samples

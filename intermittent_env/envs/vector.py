@@ -18,7 +18,7 @@ from .mission import Mission
 from .observations import leader_observation_space
 from .rendering import Renderer
 from .rewards import RewardWeights
-from .shield import TargetShield
+from .shield import DEPTH, shield_factory
 
 __all__ = ["IntermittentMASVectorEnv"]
 
@@ -89,7 +89,9 @@ class IntermittentMASVectorEnv(VectorEnv):
     **kwargs)`` or ``IntermittentMASVectorEnv(num_envs, scenario="paper-1",
     action_type="input", disturbance="uniform", reward_weights=None, start_shift=0.0,
     disturbance_scale=1.0, max_episode_steps=None, autoreset_mode="next_step",
-    render_mode=None, shield=False)``; ``render_mode="rgb_array"`` draws env 0.
+    render_mode=None, shield=False, shield_depth=2)``; ``render_mode="rgb_array"`` draws
+    env 0; ``shield_depth`` is the legs the shield's look-ahead flies (1: the faster training
+    shield, docs/design.md 3.25).
 
     ## Version History
 
@@ -112,6 +114,7 @@ class IntermittentMASVectorEnv(VectorEnv):
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         render_mode: str | None = None,
         shield: bool = False,
+        shield_depth: int = DEPTH,
     ):
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -141,7 +144,7 @@ class IntermittentMASVectorEnv(VectorEnv):
         self._mission = Mission(self.episodes.base, num_envs, action_type, disturbance,
                                 self.reward_weights,
                                 specs=self.episodes.specs if self.varied else None,
-                                shield=TargetShield if shield else None)
+                                shield=shield_factory(shield, shield_depth))
         self.shield = bool(shield)
         self._rngs = [seeding.np_random()[0] for _ in range(num_envs)]
         self._ended = np.zeros(num_envs, dtype=bool)

@@ -1,0 +1,139 @@
+"""The spec shield's throughput, this tree beside a reference commit, in one run.
+
+    python benchmarks/bench_shield.py --reference 7fa7b0b     # 256 envs, paper-1 and random
+    python benchmarks/bench_shield.py --num-envs 16 --steps 20 --reference 7fa7b0b
+
+Each case is the native vector env (``target`` actions, ``shield=True``) taking random pairs,
+drawn before the timed loop, for ``--steps`` steps after one untimed step (which compiles
+the kernels or loads them from numba's cache); env-steps per second = ``num_envs`` x steps
+/ wall time, autoresets included. Random pairs make most envs choose at most samples, so the
+shield scores nearly every env at every step: the worst case for training. Every case runs
+in a fresh process with its tree first on ``PYTHONPATH`` (this one, or a git worktree of
+``--reference``), at shield depth 2 (the default) and 1; for a tree without the
+``shield_depth`` option the depth is set as the default of ``TargetShield``. The rounds are
+interleaved and the best is kept; the unshielded ``target`` env is the ceiling. Also printed:
+the shield's share of the step time and its cost per choosing env. Run it alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+SETTINGS = {"paper-1": "IntermittentMAS-v0", "random": "IntermittentMAS-Random-v0"}
+
+
+def worker(env_id: str, num_envs: int, steps: int, depth: int) -> dict:
+    """One case in this process (``depth`` 0: no shield)."""
+    import gymnasium as gym
+    import numpy as np
+
+    import intermittent_env  # noqa: F401  (registers the ids)
+    from intermittent_env.envs import shield as shield_module
+
+    kwargs = {"action_type": "target", "shield": depth > 0}
+    try:
+        env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
+                           **kwargs, **({"shield_depth": depth} if depth else {}))
+    except TypeError:  # a tree before shield_depth: the depth as the shield's default
+        shield_module.TargetShield.__init__.__defaults__ = (depth,)
+        env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
+                           **kwargs)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(steps + 1)]
+    env.step(actions[0])  # compiles, or loads from the cache
+    shield = env.unwrapped._mission.shield
+    spent, scored = [0.0], [0]
+    if shield is not None:
+        assert shield.depth == depth
+        breaks = shield.breaks
+
+        def timed(envs: np.ndarray) -> np.ndarray:
+            t = time.perf_counter()
+            out = breaks(envs)
+            spent[0] += time.perf_counter() - t
+            scored[0] += len(envs)
+            return out
+
+        shield.breaks = timed
+    t = time.perf_counter()
+    for a in actions[1:]:
+        env.step(a)
+    wall = time.perf_counter() - t
+    return {"sps": num_envs * steps / wall, "shield_share": spent[0] / wall,
+            "us_per_scored_env": 1e6 * spent[0] / max(scored[0], 1),
+            "scored_per_step": scored[0] / steps}
+
+
+def worktree(commit: str, where: Path) -> Path:
+    """A detached git worktree of ``commit`` under ``where`` (made once)."""
+    sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", commit], check=True,
+                         capture_output=True, text=True).stdout.strip()
+    path = where / f"reference-{sha}"
+    if not path.exists():
+        where.mkdir(parents=True, exist_ok=True)
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(path), sha],
+                       check=True, capture_output=True)
+    return path
+
+
+def run_case(tree: Path, env_id: str, num_envs: int, steps: int, depth: int) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    out = subprocess.run([sys.executable, __file__, "--worker", env_id, str(num_envs),
+                          str(steps), str(depth)],
+                         check=True, capture_output=True, text=True, env=env)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reference", default=None, help="a commit to run beside this tree")
+    ap.add_argument("--num-envs", type=int, default=256)
+    ap.add_argument("--steps", type=int, default=30, help="timed steps of each case")
+    ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds; best is kept")
+    ap.add_argument("--worktrees", default="out/worktrees")
+    ap.add_argument("--worker", nargs=4, metavar=("ENV_ID", "NUM_ENVS", "STEPS", "DEPTH"),
+                    help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.worker:
+        env_id, n, steps, depth = args.worker
+        print(json.dumps(worker(env_id, int(n), int(steps), int(depth))))
+        return
+    trees = {"this tree": ROOT}
+    if args.reference:
+        trees[f"reference {args.reference}"] = worktree(args.reference, Path(args.worktrees))
+    cases = [(label, tree, setting, depth) for setting in SETTINGS
+             for label, tree in trees.items() for depth in (2, 1)]
+    cases += [("this tree", ROOT, setting, 0) for setting in SETTINGS]
+    best: dict[tuple, dict] = {}
+    for _ in range(args.repeats):
+        for label, tree, setting, depth in cases:
+            got = run_case(tree, SETTINGS[setting], args.num_envs, args.steps, depth)
+            key = (label, setting, depth)
+            if key not in best or got["sps"] > best[key]["sps"]:
+                best[key] = got
+    print(f"env-steps/s of {args.num_envs} shielded envs taking random target pairs, "
+          f"{args.steps} steps, best of {args.repeats} interleaved rounds")
+    print(f"{'tree':<22} {'setting':<8} {'shield':<9} {'env-steps/s':>12} {'vs ref. d2':>10} "
+          f"{'vs this d2':>10} {'shield share':>12} {'us/scored env':>14}")
+    for (label, setting, depth), got in best.items():
+        ref = next((v["sps"] for (t, s, d), v in best.items()
+                    if t.startswith("reference") and s == setting and d == 2), None)
+        ours = best[("this tree", setting, 2)]["sps"]
+        shield = f"depth {depth}" if depth else "none"
+        print(f"{label:<22} {setting:<8} {shield:<9} {got['sps']:>12.0f} "
+              f"{(got['sps'] / ref if ref else float('nan')):>9.1f}x "
+              f"{got['sps'] / ours:>9.1f}x {100 * got['shield_share']:>11.0f}% "
+              f"{got['us_per_scored_env']:>14.0f}")
+
+
+if __name__ == "__main__":
+    main()
