@@ -226,9 +226,10 @@ def test_the_mission_does_not_know_the_shield():
                                     "IntermittentMAS-RandomFeasible-v0"])
 @pytest.mark.parametrize("depth", [1, 2])
 def test_compiled_look_ahead_scores_as_the_numpy_one(env_id, depth, monkeypatch):
-    """The compiled look-ahead (``shield_code``) gives the numpy path's scores, pair for
-    pair, on the states random pairs reach (services, lockouts, recharges, episodes ending
-    and new scenarios drawn)."""
+    """The compiled look-ahead (``shield_code``) gives the numpy path's masks and least
+    scores on the states random pairs reach (services, lockouts, recharges, episodes ending
+    and new scenarios drawn): at depth 1 every score; at depth 2 a pair pruned (its own
+    leg already breaks more than the least) has a lower bound above the least."""
     env = gym.make_vec(env_id, num_envs=6, vectorization_mode="vector_entry_point",
                        action_type="target", shield=True, shield_depth=depth,
                        autoreset_mode="same_step")
@@ -250,7 +251,12 @@ def test_compiled_look_ahead_scores_as_the_numpy_one(env_id, depth, monkeypatch)
             reference = shield.breaks(choosing)
             shield.compiled = True
             numpy_calls.clear()
-            np.testing.assert_array_equal(compiled, reference)
+            least = compiled.min(axis=(1, 2), keepdims=True)
+            np.testing.assert_array_equal(least, reference.min(axis=(1, 2), keepdims=True))
+            np.testing.assert_array_equal(compiled <= least, reference <= least)
+            assert (compiled <= reference).all()
+            if depth == 1:
+                np.testing.assert_array_equal(compiled, reference)
             compared += len(choosing)
         env.step(env.action_space.sample())
     assert compared >= 100

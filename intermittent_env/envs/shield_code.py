@@ -18,7 +18,7 @@ import numpy as np
 
 from ..dwell import min_dwell_samples_compiled
 from ..dynamics import first_plan
-from ..mtl.predicates import point_box_margin
+from ..mtl.predicates import table_box_margin
 from ..utils.numpy_order import clip, dot4, dot8
 from .window_code import _body_value
 
@@ -39,7 +39,9 @@ def score_pairs(x0: np.ndarray, candidates: np.ndarray, table: np.ndarray, stay:
                 stations: tuple, reach: np.ndarray, reach_speeds: np.ndarray,
                 constants: tuple, depth: int, out: np.ndarray) -> None:
     """The breaks of pair ``(candidates[e, i], candidates[e, j])`` of each choosing env
-    ``e`` into ``out[e, i, j]``, as :meth:`.shield.TargetShield.breaks` scores them.
+    ``e`` into ``out[e, i, j]``, as :meth:`.shield.TargetShield.breaks` scores them where
+    they may be the least of the env; a pair whose own leg breaks more than some pair's
+    whole look-ahead gets its own leg's breaks (above the least: the same masks).
 
     Per env: leader state ``x0`` ``(n, 8)``; the targets' points ``table`` ``(K, n, 12,
     3)`` ``1..K`` samples on and the empty slots ``stay`` ``(n, 12)``; the estimates
@@ -56,17 +58,30 @@ def score_pairs(x0: np.ndarray, candidates: np.ndarray, table: np.ndarray, stay:
     history, count, spec, uses = windows[0], windows[1], windows[2], windows[3]
     H = plan[9]
     W, width, span = slack.shape[1], candidates.shape[1], history.shape[1]
+    own = np.empty(width * width)
     for e in range(x0.shape[0]):
         scratch = _scratch(H, W, span + depth * H, history.shape[2], windows[12], span)
         scratch[_FULL][:span] = history[e]
-        for i in range(width):
-            for j in range(width):
-                out[e, i, j] = _pair(e, candidates[e, i], candidates[e, j], x0[e],
-                                     candidates, table, stay, estimates, slack[e],
-                                     lockout[e], bound[e], n_max[e], k[e], since[e],
-                                     count[e], spec[e], uses, keep, plan, leader, windows,
-                                     atoms, stations, reach, reach_speeds, constants,
-                                     depth, scratch)
+        args = (e, x0[e], candidates, table, stay, estimates, slack[e], lockout[e], bound[e],
+                n_max[e], k[e], since[e], count[e], spec[e], uses, keep, plan, leader,
+                windows, atoms, stations, reach, reach_speeds, constants, scratch)
+        if depth == 1:  # one leg a pair: no pass to prune
+            for p in range(width * width):
+                out[e, p // width, p % width] = _pair(candidates[e, p // width],
+                                                      candidates[e, p % width], 1, 0, args)[0]
+            continue
+        for p in range(width * width):  # every pair's own leg
+            own[p] = _own_leg(candidates[e, p // width], candidates[e, p % width], args)
+        # the pairs by their own leg's breaks: once one is above the least total so far,
+        # so are the totals of it and of every pair after it (the rest only adds)
+        least, start = np.inf, 0
+        for p in np.argsort(own, kind="mergesort"):
+            i, j = p // width, p % width
+            if own[p] > least:
+                out[e, i, j] = own[p]
+                continue
+            out[e, i, j], start = _pair(candidates[e, i], candidates[e, j], depth, start, args)
+            least = min(least, out[e, i, j])
 
 
 # the buffers of one env (:func:`_scratch`), a row per leg of the look-ahead (0: the pair's
@@ -96,31 +111,50 @@ def _scratch(H: int, W: int, samples: int, n_atoms: int, body_depth: int, span: 
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _pair(e, a, b, x, candidates, table, stay, estimates, slack, lockout, bound, n_max, k,
-          since, count, spec, uses, keep, plan, leader, windows, atoms, stations, reach,
-          reach_speeds, constants, depth, scratch):
-    """The breaks of pair ``(a, b)`` of env ``e``: its leg, then the fewest over one more
-    leg to each candidate (``depth`` 2), then whether a tour is out of reach."""
+def _own_leg(a, b, args):
+    """The breaks of the leg of pair ``(a, b)`` alone (``args``: :func:`score_pairs`' of
+    one env)."""
+    (e, x, candidates, table, stay, estimates, slack, lockout, bound, n_max, k, since, count,
+     spec, uses, keep, plan, leader, windows, atoms, stations, reach, reach_speeds, constants,
+     scratch) = args
     length = _fly(e, 0, x, 0, a, b, table, stay, keep, plan, leader, scratch)
-    score = _leg_breaks(e, 0, 0, length, slack, lockout, bound, n_max, k, since, count, spec,
-                        uses, estimates, windows, atoms, stations, constants, scratch)
+    return _leg_breaks(e, 0, 0, length, slack, lockout, bound, n_max, k, count, spec, uses,
+                       estimates, windows, atoms, constants, scratch)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _pair(a, b, depth, start, args):
+    """The breaks of pair ``(a, b)``: its leg, then the fewest over one more leg to each
+    candidate (``depth`` 2; tried from candidate ``start`` on, to the first that breaks
+    nothing), then whether a tour is out of reach; and the candidate of the fewest."""
+    (e, x, candidates, table, stay, estimates, slack, lockout, bound, n_max, k, since, count,
+     spec, uses, keep, plan, leader, windows, atoms, stations, reach, reach_speeds, constants,
+     scratch) = args
+    length = _fly(e, 0, x, 0, a, b, table, stay, keep, plan, leader, scratch)
+    score = _leg_breaks(e, 0, 0, length, slack, lockout, bound, n_max, k, count, spec, uses,
+                        estimates, windows, atoms, constants, scratch)
     after = _recharged(e, 0, length, since, stations, scratch)
     if depth == 1:
         return score + _out_of_reach(e, 0, length, after, bound, table, stay, reach,
-                                     reach_speeds, constants, scratch)
-    fewest = np.inf
-    for c in range(candidates.shape[1]):
+                                     reach_speeds, constants, scratch), start
+    width = candidates.shape[1]
+    fewest, best = np.inf, start
+    for q in range(width):
+        c = (start + q) % width
         t = candidates[e, c]
         more = _fly(e, 1, scratch[_ARRIVAL][0], length, t, t, table, stay, keep, plan, leader,
                     scratch)
         s = _leg_breaks(e, 1, length, more, scratch[_SLACK][0], scratch[_LOCKOUT][0], bound,
-                        n_max, k, after, count, spec, uses, estimates, windows, atoms,
-                        stations, constants, scratch)
+                        n_max, k, count, spec, uses, estimates, windows, atoms, constants,
+                        scratch)
         s += _out_of_reach(e, 1, length + more, _recharged(e, 1, more, after, stations,
                                                            scratch),
                            bound, table, stay, reach, reach_speeds, constants, scratch)
-        fewest = min(fewest, s)
-    return score + fewest
+        if s < fewest:
+            fewest, best = s, c
+            if s == 0.0:  # none can break fewer
+                break
+    return score + fewest, best
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -143,7 +177,7 @@ def _fly(e, level, start, offset, a, b, table, stay, keep, plan, leader, scratch
                plan[4], plan[5], plan[6], plan[7], plan[8], inputs, scratch[_CHOSEN])
     length = scratch[_CHOSEN][0]  # h1 <= H
     Ad, Bd, input_bound = leader
-    state, moved = scratch[_STATE][0], scratch[_STATE][1]
+    state, moved, positions = scratch[_STATE][0], scratch[_STATE][1], scratch[_POSITIONS]
     state[:] = start
     for s in range(H):  # as Simulation.step's leader step (_leader_step)
         z = (clip(inputs[s, 0], input_bound[0]), clip(inputs[s, 1], input_bound[1]),
@@ -151,15 +185,16 @@ def _fly(e, level, start, offset, a, b, table, stay, keep, plan, leader, scratch
         for i in range(8):
             moved[i] = dot8(Ad[i], state) + dot4(Bd[i], z)
         state[:] = moved
-        scratch[_POSITIONS][level, s] = state[:3]
+        for axis in range(3):
+            positions[level, s, axis] = state[axis]
         if s + 1 == length:
             scratch[_ARRIVAL][level] = state
     return length
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _leg_breaks(e, level, offset, length, slack, lockout, bound, n_max, k, since, count,
-                spec, uses, estimates, windows, atoms, stations, constants, scratch):
+def _leg_breaks(e, level, offset, length, slack, lockout, bound, n_max, k, count, spec, uses,
+                estimates, windows, atoms, constants, scratch):
     """The dwell guarantees leg ``level`` breaks (samples overdue, services inside a
     lockout or a second in the leg) plus :data:`SPEC_WEIGHT` per invariant window closing
     violated in it; the duties after it into the scratch's slack and lockout rows."""
@@ -173,7 +208,9 @@ def _leg_breaks(e, level, offset, length, slack, lockout, bound, n_max, k, since
             continue
         for s in range(1, length + 1):
             at = min(offset + s - 1, K - 1)
-            if _gap(positions[s - 1], estimates[at, e, w]) <= eta:
+            gap = _gap(positions[s - 1, 0], positions[s - 1, 1], positions[s - 1, 2],
+                       estimates[at, e, w, 0], estimates[at, e, w, 1], estimates[at, e, w, 2])
+            if gap <= eta:
                 if served[w] == NEVER:
                     served[w] = s
                     if s <= lockout[w]:
@@ -187,13 +224,14 @@ def _leg_breaks(e, level, offset, length, slack, lockout, bound, n_max, k, since
             if served[w] < NEVER and length - served[w] > n_max[w]:
                 late += 1
     score += late
-    for w in range(W):  # an upper bound on the m_i a service sets (TargetShield._lockout_bound)
-        at = min(offset + min(max(served[w] - 1, 0), H - 1), K - 1)
-        e2 = _gap(x_goal, estimates[at, e, w]) - v_t
-        m = NEVER
-        if e2 > v_t:
-            m = min(min_dwell_samples_compiled(e2, v_t, k[w], ts), NEVER)
-        if served[w] < NEVER:
+    for w in range(W):
+        if served[w] < NEVER:  # locked for an upper bound on the m_i the service sets
+            at = min(offset + min(served[w] - 1, H - 1), K - 1)  # (TargetShield._lockout_bound)
+            e2 = _gap(x_goal[0], x_goal[1], x_goal[2], estimates[at, e, w, 0],
+                      estimates[at, e, w, 1], estimates[at, e, w, 2]) - v_t
+            m = NEVER
+            if e2 > v_t:
+                m = min(min_dwell_samples_compiled(e2, v_t, k[w], ts), NEVER)
             gone = length - served[w]
             scratch[_SLACK][level, w] = n_max[w] - gone
             scratch[_LOCKOUT][level, w] = max(m - gone, 0)
@@ -205,9 +243,9 @@ def _leg_breaks(e, level, offset, length, slack, lockout, bound, n_max, k, since
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _gap(p: np.ndarray, q: np.ndarray) -> float:
-    """``||p - q||`` of two 3-vectors, summed as :func:`..utils.vectors.norm` sums."""
-    d0, d1, d2 = p[0] - q[0], p[1] - q[1], p[2] - q[2]
+def _gap(p0: float, p1: float, p2: float, q0: float, q1: float, q2: float) -> float:
+    """``||p - q||`` of two points, summed as :func:`..utils.vectors.norm` sums."""
+    d0, d1, d2 = p0 - q0, p1 - q1, p2 - q2
     return math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
 
 
@@ -223,9 +261,9 @@ def _windows_ahead(e, level, offset, length, count, spec, uses, windows, atoms, 
     t = rows[e] if rows.shape[0] else 0
     positions, full = scratch[_POSITIONS][level], scratch[_FULL]
     for s in range(length):
-        p = positions[s]
+        p0, p1, p2 = positions[s, 0], positions[s, 1], positions[s, 2]
         for a in range(lo.shape[1]):
-            v = point_box_margin(p[0], p[1], p[2], lo[t, a], hi[t, a])
+            v = table_box_margin(p0, p1, p2, lo, hi, t, a)
             true = (v > 0.0) if strict[a] else (v >= 0.0)
             full[span + offset + s, a] = 1.0 if true else -1.0
     bad = 0.0
@@ -247,11 +285,12 @@ def _recharged(e, level, length, since, stations, scratch):
     """Samples since a recharge after the ``length`` flown samples of leg ``level``."""
     lo, hi, rows = stations
     t = rows[e] if rows.shape[0] else 0
+    positions = scratch[_POSITIONS][level]
     for s in range(length):
-        p = scratch[_POSITIONS][level, s]
+        p0, p1, p2 = positions[s, 0], positions[s, 1], positions[s, 2]
         inside = False
         for b in range(lo.shape[1]):
-            inside = inside or point_box_margin(p[0], p[1], p[2], lo[t, b], hi[t, b]) >= 0
+            inside = inside or table_box_margin(p0, p1, p2, lo, hi, t, b) >= 0
         since = 0 if inside else since + 1
     return since
 
