@@ -35,21 +35,10 @@ from pathlib import Path
 
 import numpy as np
 from milp_settings import HELD_OUT_SEEDS, SETTINGS
+from worktrees import worktree
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-
-
-def worktree(commit: str, where: Path) -> Path:
-    """A detached git worktree of ``commit`` under ``where`` (made once)."""
-    sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", commit], check=True,
-                         capture_output=True, text=True).stdout.strip()
-    path = where / f"reference-{sha}"
-    if not path.exists():
-        where.mkdir(parents=True, exist_ok=True)
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(path), sha],
-                       check=True, capture_output=True)
-    return path
 
 
 def run_episode(tree: Path, setting, seed: int, optimum_lps: int, config: str = "{}") -> dict:

@@ -6,13 +6,14 @@
 Each case is the native vector env (``target`` actions, ``shield=True``) taking random pairs,
 drawn before the timed loop, for ``--steps`` steps after one untimed step (which compiles
 the kernels or loads them from numba's cache); env-steps per second = ``num_envs`` x steps
-/ wall time, autoresets included. Random pairs make most envs choose at most samples, so the
-shield scores nearly every env at every step: the worst case for training. Every case runs
-in a fresh process with its tree first on ``PYTHONPATH`` (this one, or a git worktree of
-``--reference``), at shield depth 2 (the default) and 1; for a tree without the
-``shield_depth`` option the depth is set as the default of ``TargetShield``. The rounds are
-interleaved and the best is kept; the unshielded ``target`` env is the ceiling. Also printed:
-the shield's share of the step time and its cost per choosing env. Run it alone.
+/ wall time, autoresets included. With random pairs nearly every env chooses at nearly
+every sample, so the shield scores nearly every env at every step: training's worst case.
+Every case runs in a fresh process with its tree first on ``PYTHONPATH`` (this one, or a
+git worktree of ``--reference``), at shield depth 2 (the default) and 1; for a tree
+without the ``shield_depth`` option the depth is set as the default of ``TargetShield``.
+The rounds are interleaved and the best is kept; the unshielded ``target`` env is the
+ceiling. Also printed: the shield's share of the step time and its cost per scored env.
+Run it alone.
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+
+from worktrees import worktree
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -43,7 +46,8 @@ def worker(env_id: str, num_envs: int, steps: int, depth: int) -> dict:
         env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
                            **kwargs, **({"shield_depth": depth} if depth else {}))
     except TypeError:  # a tree before shield_depth: the depth as the shield's default
-        shield_module.TargetShield.__init__.__defaults__ = (depth,)
+        defaults = shield_module.TargetShield.__init__.__defaults__
+        shield_module.TargetShield.__init__.__defaults__ = (depth, *defaults[1:])
         env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
                            **kwargs)
     env.reset(seed=0)
@@ -69,20 +73,7 @@ def worker(env_id: str, num_envs: int, steps: int, depth: int) -> dict:
         env.step(a)
     wall = time.perf_counter() - t
     return {"sps": num_envs * steps / wall, "shield_share": spent[0] / wall,
-            "us_per_scored_env": 1e6 * spent[0] / max(scored[0], 1),
-            "scored_per_step": scored[0] / steps}
-
-
-def worktree(commit: str, where: Path) -> Path:
-    """A detached git worktree of ``commit`` under ``where`` (made once)."""
-    sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", commit], check=True,
-                         capture_output=True, text=True).stdout.strip()
-    path = where / f"reference-{sha}"
-    if not path.exists():
-        where.mkdir(parents=True, exist_ok=True)
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(path), sha],
-                       check=True, capture_output=True)
-    return path
+            "us_per_scored_env": 1e6 * spent[0] / max(scored[0], 1)}
 
 
 def run_case(tree: Path, env_id: str, num_envs: int, steps: int, depth: int) -> dict:
@@ -99,7 +90,8 @@ def main() -> None:
     ap.add_argument("--num-envs", type=int, default=256)
     ap.add_argument("--steps", type=int, default=30, help="timed steps of each case")
     ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds; best is kept")
-    ap.add_argument("--worktrees", default="out/worktrees")
+    ap.add_argument("--worktrees", default=str(ROOT / "out" / "worktrees"),
+                    help="where the reference's worktree is made")
     ap.add_argument("--worker", nargs=4, metavar=("ENV_ID", "NUM_ENVS", "STEPS", "DEPTH"),
                     help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -109,7 +101,7 @@ def main() -> None:
         return
     trees = {"this tree": ROOT}
     if args.reference:
-        trees[f"reference {args.reference}"] = worktree(args.reference, Path(args.worktrees))
+        trees[f"reference {args.reference}"] = worktree(args.reference, args.worktrees)
     cases = [(label, tree, setting, depth) for setting in SETTINGS
              for label, tree in trees.items() for depth in (2, 1)]
     cases += [("this tree", ROOT, setting, 0) for setting in SETTINGS]

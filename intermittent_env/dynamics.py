@@ -287,14 +287,11 @@ def first_plan(x0: np.ndarray, first: np.ndarray, then: np.ndarray, keep_lo: np.
     climb to ``a`` in the first sample and to ``b`` in sample ``h1``, the yaw to 0) and
     ``(h1, h2)`` into ``chosen``; returns whether one passed. Where none does, one sample
     of the deadbeat stop (``_stop_input``) and ``(1, 0)``."""
-    lo, hi = np.empty(3), np.empty(3)
-    if keep_in:  # a leader already outside D is not held to it
-        inside = True
+    held = False  # a leader already outside D is not held to it
+    if keep_in:
+        held = True
         for axis in range(3):
-            inside = inside and keep_lo[axis] <= x0[axis] <= keep_hi[axis]
-        for axis in range(3):
-            lo[axis] = keep_lo[axis] if inside else -np.inf
-            hi[axis] = keep_hi[axis] if inside else np.inf
+            held = held and keep_lo[axis] <= x0[axis] <= keep_hi[axis]
     for l in range(legs.shape[0]):
         h1, h2 = legs[l, 0], legs[l, 1]
         n = h1 + h2 + 3
@@ -311,12 +308,12 @@ def first_plan(x0: np.ndarray, first: np.ndarray, then: np.ndarray, keep_lo: np.
         if not ok or not math.hypot(dot4(speed_maps[l], z[0]),
                                     dot4(speed_maps[l], z[1])) <= max_speed:
             continue
-        if keep_in:
-            ok = lo[2] <= a[2] <= hi[2]
+        if held:
+            ok = keep_lo[2] <= a[2] <= keep_hi[2]
             for axis in range(2):
                 for j in range(n):
                     p = dot4(position_maps[l, j], z[axis]) + a[axis]
-                    ok = ok and lo[axis] <= p <= hi[axis]
+                    ok = ok and keep_lo[axis] <= p <= keep_hi[axis]
             if not ok:
                 continue
         for axis in range(2):  # pitch rate (input 2) on axis 1, roll rate (1) negated

@@ -266,3 +266,14 @@ def test_compiled_look_ahead_scores_as_the_numpy_one(env_id, depth, monkeypatch)
 def test_shield_depth_is_a_number_of_legs(depth):
     with pytest.raises(ValueError, match="shield_depth is a number of legs"):
         gym.make("IntermittentMAS-v0", action_type="target", shield=True, shield_depth=depth)
+
+
+def test_a_deeper_look_ahead_runs_the_numpy_path(monkeypatch):
+    env = IntermittentMASVectorEnv(2, action_type="target", shield=True, shield_depth=3)
+    env.reset(seed=0)
+    shield = env._mission.shield
+    calls = []
+    numpy_path = shield._numpy
+    monkeypatch.setattr(shield, "_numpy", lambda *a: calls.append(1) or numpy_path(*a))
+    env.step(np.zeros((2, 2), dtype=np.int64))
+    assert shield.depth == 3 and calls and env.action_masks().shape == (2, 24)

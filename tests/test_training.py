@@ -4,13 +4,15 @@ import json
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 import pytest
 from stable_baselines3 import PPO
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
 import training
-from training.cli import default_config
+from training.cli import default_config, main
+from training.curves import CURVE_FIELDS, LearningCurves, read_curves
 from training.train import TrainConfig, load_config, train
 
 
@@ -25,8 +27,14 @@ def test_train_resume_save_load_evaluate(tmp_path):
     assert first["timesteps"] == 1024
     assert sorted(p.name for p in (out / "checkpoints").glob("*.zip")) == [
         "rl_model_1024_steps.zip", "rl_model_512_steps.zip"]
+    first_curves = read_curves(out / "curves.csv")
+    assert len(first_curves) and first_curves[:, 0].max() <= 1024
     resumed = train(config, 2048, seed=0, out=out, resume=True, vec="dummy", progress_bar=False)
     assert resumed["timesteps"] == 2048  # continued from the 1024-step checkpoint
+    curves = read_curves(out / "curves.csv")  # the first run's rows, then the resumed run's
+    np.testing.assert_array_equal(curves[:len(first_curves)], first_curves)
+    assert len(curves) > len(first_curves) and (np.diff(curves[:, 0]) >= 0).all()
+    assert curves[:, 0].max() <= 2048
     assert (out / "eval" / "evaluations.npz").exists() and (out / "vecnormalize.pkl").exists()
     assert json.loads((out / "evaluation.json").read_text())["timesteps"] == 2048
     model = PPO.load(out / "model.zip")
@@ -152,3 +160,64 @@ def test_maskable_ppo_trains_on_the_shield_and_evaluates_with_its_masks(tmp_path
         TrainConfig(algo="maskable-ppo", env_id="IntermittentMAS-v0",
                     env_kwargs={"action_type": "target"})
     np.testing.assert_array_equal(info["action_mask"], env.unwrapped.action_masks())
+
+
+def test_learning_curves_sum_each_episode_and_plot(tmp_path):
+    """Each env's episode: the steps so far at its end, its last ``is_success`` and
+    ``spec_weak``, its late services plus lockout breaks, its L1 effort."""
+    from types import SimpleNamespace
+
+    curves = LearningCurves(tmp_path / "curves.csv")
+    curves.model = SimpleNamespace(get_env=lambda: SimpleNamespace(num_envs=2))
+    curves.num_timesteps = 0
+    curves._on_training_start()
+
+    def info(overdue, locked, u, success=False, spec=True):
+        return {"newly_overdue": np.array(overdue), "lockout_violations": np.array(locked),
+                "leader_input": np.array(u), "is_success": success, "spec_weak": spec}
+
+    steps = [([info([0, 1], [0, 0], [1.0, -2.0]), info([0, 0], [1, 0], [0.5, 0.0])],
+              [False, False]),
+             ([info([1, 0], [0, 1], [-1.0, 0.0], success=True), info([0, 0], [0, 0], [3.0, 0.0])],
+              [True, False]),
+             ([info([0, 0], [0, 0], [0.0, 0.25]), info([0, 0], [0, 0], [0.0, -1.0], spec=False)],
+              [False, True])]
+    for k, (infos, dones) in enumerate(steps, start=1):
+        curves.num_timesteps = 2 * k
+        curves.locals = {"infos": infos, "dones": np.array(dones)}
+        curves._on_step()
+    curves._on_rollout_end()
+    rows = read_curves(tmp_path / "curves.csv")
+    np.testing.assert_array_equal(rows, [[4, 1, 1, 3, 4.0], [6, 0, 0, 1, 4.5]])
+    (tmp_path / "bad.csv").write_text("timesteps,success\n1,2\n")
+    with pytest.raises(ValueError, match="not a curves file"):
+        read_curves(tmp_path / "bad.csv")
+    assert tuple((tmp_path / "curves.csv").read_text().splitlines()[0].split(",")) == CURVE_FIELDS
+    record = {"results": [{"policy": "milp", "success_rate": 1.0, "spec_satisfaction_rate": 1.0,
+                           "dwell_violations_per_episode": 0.0, "effort_l1": 336.0}]}
+    (tmp_path / "results.json").write_text(json.dumps(record))
+    assert main(["curves", str(tmp_path), "--reference", str(tmp_path / "results.json"),
+                 "--reference-policy", "milp", "--bins", "2"]) == 0
+    assert (tmp_path / "curves.png").stat().st_size > 10_000
+    with pytest.raises(ValueError, match="no results of heuristic"):
+        from training.curves import plot_curves
+
+        plot_curves(tmp_path, tmp_path / "x.png", tmp_path / "results.json",
+                    policies=["heuristic"])
+
+
+def test_learning_curves_resume_drops_rows_past_the_checkpoint_and_a_cut_row(tmp_path):
+    from types import SimpleNamespace
+
+    path = tmp_path / "curves.csv"
+    path.write_text("timesteps,success,spec,dwell_violations,effort_l1\n"
+                    "100,1,1,0,12.5\n300,0,1,2,40.25\n700,1,1,0,9.0\n900,1,0")  # cut by a crash
+    curves = LearningCurves(path)
+    curves.model = SimpleNamespace(get_env=lambda: SimpleNamespace(num_envs=1))
+    curves.num_timesteps = 300  # the checkpoint resumed from
+    curves._on_training_start()
+    assert path.read_text().splitlines()[1:] == ["100,1,1,0,12.5", "300,0,1,2,40.25"]
+    path.write_text("timesteps,success,spec,dwell_violations,effort_l1\n100,1,yes,0,1\n"
+                    "200,1,1,0,1\n")
+    with pytest.raises(ValueError, match="line 2: not 5 numbers"):
+        read_curves(path)

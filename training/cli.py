@@ -213,6 +213,16 @@ def _check(args: argparse.Namespace) -> None:
     if args.command == "export":
         _check_export(args)
         return
+    if args.command == "curves":
+        if not (Path(args.run) / "curves.csv").is_file():
+            raise UsageError("run", f"no curves.csv in {args.run} (train writes it)")
+        if args.reference is not None and not Path(args.reference).is_file():
+            raise UsageError("--reference", f"no evaluate record at {args.reference}")
+        if args.reference_policy and args.reference is None:
+            raise UsageError("--reference-policy", "draws a policy of --reference: give it")
+        if args.bins < 1:
+            raise UsageError("--bins", f"must be >= 1, got {args.bins}")
+        return
     _check_out(args.out)
     if args.command == "reproduce" and args.all:
         for name in ("paper-1", "paper-2"):
@@ -296,6 +306,15 @@ def _export(args: argparse.Namespace) -> int:
 
     path = export_policy(args.model, args.algo, args.out)
     print(json.dumps({"policy_file": str(path)}))
+    return 0
+
+
+def _curves(args: argparse.Namespace) -> int:
+    from .curves import plot_curves
+
+    out = Path(args.out) if args.out else Path(args.run) / "curves.png"
+    figure = plot_curves(args.run, out, args.reference, args.bins, args.reference_policy)
+    print(json.dumps({"figure": str(figure)}))
     return 0
 
 
@@ -437,6 +456,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None,
                    help="the policy file (default: beside the zip, .zip -> .safetensors)")
     p.set_defaults(func=_export)
+
+    p = sub.add_parser("curves", help="plot a training run's learning curves (its "
+                                      "curves.csv) against an evaluation's levels")
+    p.add_argument("run", help="a training run's folder")
+    p.add_argument("--reference", default=None,
+                   help="an evaluate results.json: its policies' levels as lines")
+    p.add_argument("--reference-policy", action="append", default=None, metavar="POLICY",
+                   help="draw only this policy of --reference (repeatable; default: all)")
+    p.add_argument("--bins", type=int, default=25, help="spans of env-steps averaged")
+    p.add_argument("--out", default=None, help="the figure (default: RUN/curves.png)")
+    p.set_defaults(func=_curves)
 
     p = sub.add_parser("sweep", help="Ray Tune over training runs (algorithms, seeds, "
                                      "hyperparameters from a YAML file); resumable")

@@ -4,7 +4,8 @@ A run folder holds everything: ``config.yaml`` (the resolved hyperparameters), T
 logs in ``tb/``, checkpoints in ``checkpoints/`` (model and VecNormalize statistics every
 ``checkpoint_freq`` steps), ``eval/`` (EvalCallback: ``evaluations.npz``, ``best_model.zip``),
 the final ``model.zip`` and ``vecnormalize.pkl``, the same policy as a pickle-free
-``model.safetensors`` (:mod:`policies.policy_file`), and ``evaluation.json``.
+``model.safetensors`` (:mod:`policies.policy_file`), ``evaluation.json``, and
+``curves.csv``: every training episode's outcome against env-steps (:mod:`.curves`).
 
 SB3 model files are pickles: loading one runs code. Load only your own; share the
 ``.safetensors``.
@@ -131,9 +132,11 @@ def _make_vec(config: TrainConfig, n_envs: int, seed: int, vec: str):
     if vec not in VEC_KINDS:
         raise ValueError(f"vec must be one of {VEC_KINDS}, got {vec!r}")
     if vec == "native":
-        from .native_vec import make_native_vec
+        from .curves import CURVE_INFO_KEYS
+        from .native_vec import DEFAULT_INFO_KEYS, make_native_vec
 
-        return make_native_vec(config.env_id, n_envs, seed, config.env_kwargs)
+        return make_native_vec(config.env_id, n_envs, seed, config.env_kwargs,
+                               info_keys=DEFAULT_INFO_KEYS + CURVE_INFO_KEYS)
     cls = SubprocVecEnv if vec == "subproc" and n_envs > 1 else DummyVecEnv
     # "module:id" so that worker processes (forkserver) import the package and its ids
     env_id = config.env_id if ":" in config.env_id else f"intermittent_env:{config.env_id}"
@@ -217,6 +220,9 @@ def train(config: TrainConfig, timesteps: int, seed: int, out: str | os.PathLike
     if lagrangian is not None:
         callbacks.callbacks.append(LagrangeMultiplierCallback(shaping, lagrangian,
                                                               multiplier_path))
+    from .curves import LearningCurves
+
+    callbacks.callbacks.append(LearningCurves(out / "curves.csv"))
     if config.normalize:  # the evaluation env must see the training statistics
         callbacks.callbacks[1].eval_env.obs_rms = env.obs_rms  # type: ignore[attr-defined]
     remaining = max(0, timesteps - model.num_timesteps)

@@ -54,18 +54,25 @@ def shield_factory(shield: bool, depth: int = DEPTH
                    ) -> Callable[[Mission], TargetShield] | None:
     """What an env gives its :class:`~.mission.Mission` for ``shield`` (``None``: no
     shield): :class:`TargetShield` of ``depth`` legs, checked now (an int >= 1)."""
+    depth = _legs_of(depth)
+    return functools.partial(TargetShield, depth=depth) if shield else None
+
+
+def _legs_of(depth: object) -> int:
+    """``depth`` as a number of legs, or a ``ValueError``."""
     if isinstance(depth, bool) or not isinstance(depth, (int, np.integer)) or depth < 1:
         raise ValueError(f"shield_depth is a number of legs >= 1, got {depth!r}")
-    return functools.partial(TargetShield, depth=int(depth)) if shield else None
+    return int(depth)
 
 
 class TargetShield:
     """Scores ``target`` pairs of a :class:`~.mission.Mission`'s envs at the current sample
-    (:meth:`breaks`); ``depth`` legs are flown in the look-ahead, the pair's own first."""
+    (:meth:`breaks`); ``depth`` legs are flown in the look-ahead, the pair's own first.
+    ``compiled`` (default): by :mod:`.shield_code` where it applies, else (and with
+    ``compiled=False``) by numpy arrays, with the same masks."""
 
     def __init__(self, mission: Mission, depth: int = DEPTH, compiled: bool = True):
-        if depth < 1:
-            raise ValueError(f"the shield's depth is at least 1 leg, got {depth!r}")
+        depth = _legs_of(depth)
         self.mission = mission
         self.depth = depth  # legs looked at: the pair's own and depth - 1 more
         self.compiled = compiled  # the compiled look-ahead where it applies (same scores)
@@ -126,12 +133,15 @@ class TargetShield:
     def _compiled(self, envs: np.ndarray, width: int) -> np.ndarray | None:
         """:meth:`_numpy`'s breaks by the compiled look-ahead (:mod:`.shield_code`), or
         ``None`` where it does not apply (a depth above 2, a body of ``phi_p`` without
-        window code, an atom not a box of the leader's position)."""
+        window code, an atom not a box of the leader's position, a leader state not
+        finite)."""
         mission = self.mission
-        windows, boxes = mission.windows.lookahead(envs), mission.box_tables(envs)
-        if self.depth > 2 or windows is None or boxes is None:
-            return None
         sim, s, interceptor = mission.sim, mission.scenario, mission.actions.interceptor
+        if self.depth > 2 or not np.isfinite(sim.x0[envs]).all():  # numpy says what is wrong
+            return None
+        windows, boxes = mission.windows.lookahead(envs), mission.box_tables(envs)
+        if windows is None or boxes is None:
+            return None
         keep_in = self._keep_in
         keep = ((NO_REGION, NO_REGION, False) if keep_in is None else
                 (_contiguous(np.atleast_2d(keep_in[0])), _contiguous(np.atleast_2d(keep_in[1])),

@@ -351,7 +351,7 @@ def _samples(distance: float, reach: np.ndarray, row: int) -> float:
     (:meth:`.shield.TargetShield._samples`)."""
     H = reach.shape[1]
     if distance > reach[row, H - 1]:
-        return H * math.ceil(distance / reach[reach.shape[0] - 1, H - 1])
+        return H * np.ceil(distance / reach[reach.shape[0] - 1, H - 1])
     h = 1.0
     for s in range(H):
         h += reach[row, s] < distance

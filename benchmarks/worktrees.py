@@ -1,0 +1,24 @@
+"""Git worktrees of reference commits, for the benchmarks that run today's code beside
+this tree in the same run (``bench_milp``, ``bench_shield``)."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def worktree(commit: str, where: str | Path) -> Path:
+    """A detached git worktree of ``commit`` under ``where`` (relative: to the current
+    folder), made once and reused."""
+    sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", commit], check=True,
+                         capture_output=True, text=True).stdout.strip()
+    path = Path(where).resolve() / f"reference-{sha}"
+    if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(path), sha],
+                       check=True, capture_output=True)
+    if not (path / "intermittent_env").is_dir():
+        raise SystemExit(f"{path} is not a worktree of this project: remove it")
+    return path
