@@ -275,5 +275,8 @@ def test_a_deeper_look_ahead_runs_the_numpy_path(monkeypatch):
     calls = []
     numpy_path = shield._numpy
     monkeypatch.setattr(shield, "_numpy", lambda *a: calls.append(1) or numpy_path(*a))
-    env.step(np.zeros((2, 2), dtype=np.int64))
+    for _ in range(10):  # until an env chooses again
+        env.step(np.zeros((2, 2), dtype=np.int64))
+        if calls:
+            break
     assert shield.depth == 3 and calls and env.action_masks().shape == (2, 24)

@@ -130,6 +130,10 @@ def plot_curves(run: str | Path, out: str | Path, reference: str | Path | None =
             ax.axhline(result[key], color=f"C{k + 1}", linestyle="--", linewidth=1,
                        label=policy)
         ax.set_title(title)
+        if column in ("success", "spec"):  # rates on their whole range, counts from zero
+            ax.set_ylim(-0.02, 1.02)
+        else:
+            ax.set_ylim(bottom=0.0)
         ax.set_xlabel("env-steps")
         ax.grid(alpha=0.3)
     handles, labels = axes[0].get_legend_handles_labels()
