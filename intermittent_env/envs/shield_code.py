@@ -18,7 +18,8 @@ import numpy as np
 
 from ..dwell import min_dwell_samples_compiled
 from ..dynamics import first_plan
-from ..mtl.predicates import table_box_margin
+from ..mtl.predicates import point_box_margin
+from ..simulation import _distance3
 from ..utils.numpy_order import clip, dot4, dot8
 from .window_code import _body_value
 
@@ -71,7 +72,7 @@ def score_pairs(x0: np.ndarray, candidates: np.ndarray, table: np.ndarray, stay:
                                                       candidates[e, p % width], 1, 0, args)[0]
             continue
         for p in range(width * width):  # every pair's own leg
-            own[p] = _own_leg(candidates[e, p // width], candidates[e, p % width], args)
+            own[p] = _own_leg(candidates[e, p // width], candidates[e, p % width], args)[0]
         # the pairs by their own leg's breaks: once one is above the least total so far,
         # so are the totals of it and of every pair after it (the rest only adds)
         least, start = np.inf, 0
@@ -113,13 +114,13 @@ def _scratch(H: int, W: int, samples: int, n_atoms: int, body_depth: int, span: 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _own_leg(a, b, args):
     """The breaks of the leg of pair ``(a, b)`` alone (``args``: :func:`score_pairs`' of
-    one env)."""
+    one env), and its length (samples)."""
     (e, x, candidates, table, stay, estimates, slack, lockout, bound, n_max, k, since, count,
      spec, uses, keep, plan, leader, windows, atoms, stations, reach, reach_speeds, constants,
      scratch) = args
     length = _fly(e, 0, x, 0, a, b, table, stay, keep, plan, leader, scratch)
     return _leg_breaks(e, 0, 0, length, slack, lockout, bound, n_max, k, count, spec, uses,
-                       estimates, windows, atoms, constants, scratch)
+                       estimates, windows, atoms, constants, scratch), length
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -130,9 +131,7 @@ def _pair(a, b, depth, start, args):
     (e, x, candidates, table, stay, estimates, slack, lockout, bound, n_max, k, since, count,
      spec, uses, keep, plan, leader, windows, atoms, stations, reach, reach_speeds, constants,
      scratch) = args
-    length = _fly(e, 0, x, 0, a, b, table, stay, keep, plan, leader, scratch)
-    score = _leg_breaks(e, 0, 0, length, slack, lockout, bound, n_max, k, count, spec, uses,
-                        estimates, windows, atoms, constants, scratch)
+    score, length = _own_leg(a, b, args)
     after = _recharged(e, 0, length, since, stations, scratch)
     if depth == 1:
         return score + _out_of_reach(e, 0, length, after, bound, table, stay, reach,
@@ -208,9 +207,7 @@ def _leg_breaks(e, level, offset, length, slack, lockout, bound, n_max, k, count
             continue
         for s in range(1, length + 1):
             at = min(offset + s - 1, K - 1)
-            gap = _gap(positions[s - 1, 0], positions[s - 1, 1], positions[s - 1, 2],
-                       estimates[at, e, w, 0], estimates[at, e, w, 1], estimates[at, e, w, 2])
-            if gap <= eta:
+            if _distance3(positions[s - 1], estimates[at, e, w]) <= eta:
                 if served[w] == NEVER:
                     served[w] = s
                     if s <= lockout[w]:
@@ -227,8 +224,7 @@ def _leg_breaks(e, level, offset, length, slack, lockout, bound, n_max, k, count
     for w in range(W):
         if served[w] < NEVER:  # locked for an upper bound on the m_i the service sets
             at = min(offset + min(served[w] - 1, H - 1), K - 1)  # (TargetShield._lockout_bound)
-            e2 = _gap(x_goal[0], x_goal[1], x_goal[2], estimates[at, e, w, 0],
-                      estimates[at, e, w, 1], estimates[at, e, w, 2]) - v_t
+            e2 = _distance3(x_goal, estimates[at, e, w]) - v_t
             m = NEVER
             if e2 > v_t:
                 m = min(min_dwell_samples_compiled(e2, v_t, k[w], ts), NEVER)
@@ -240,13 +236,6 @@ def _leg_breaks(e, level, offset, length, slack, lockout, bound, n_max, k, count
             scratch[_LOCKOUT][level, w] = max(lockout[w] - length, 0)
     return score + SPEC_WEIGHT * _windows_ahead(e, level, offset, length, count, spec, uses,
                                                  windows, atoms, scratch)
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _gap(p0: float, p1: float, p2: float, q0: float, q1: float, q2: float) -> float:
-    """``||p - q||`` of two points, summed as :func:`..utils.vectors.norm` sums."""
-    d0, d1, d2 = p0 - q0, p1 - q1, p2 - q2
-    return math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -263,7 +252,7 @@ def _windows_ahead(e, level, offset, length, count, spec, uses, windows, atoms, 
     for s in range(length):
         p0, p1, p2 = positions[s, 0], positions[s, 1], positions[s, 2]
         for a in range(lo.shape[1]):
-            v = table_box_margin(p0, p1, p2, lo, hi, t, a)
+            v = point_box_margin(p0, p1, p2, lo[t, a], hi[t, a])
             true = (v > 0.0) if strict[a] else (v >= 0.0)
             full[span + offset + s, a] = 1.0 if true else -1.0
     bad = 0.0
@@ -290,7 +279,7 @@ def _recharged(e, level, length, since, stations, scratch):
         p0, p1, p2 = positions[s, 0], positions[s, 1], positions[s, 2]
         inside = False
         for b in range(lo.shape[1]):
-            inside = inside or table_box_margin(p0, p1, p2, lo, hi, t, b) >= 0
+            inside = inside or point_box_margin(p0, p1, p2, lo[t, b], hi[t, b]) >= 0
         since = 0 if inside else since + 1
     return since
 

@@ -106,16 +106,6 @@ def point_box_margin(p0: float, p1: float, p2: float, lo: np.ndarray, hi: np.nda
     return minimum(m, minimum(p2 - lo[2], hi[2] - p2))
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def table_box_margin(p0: float, p1: float, p2: float, lo: np.ndarray, hi: np.ndarray, t: int,
-                     a: int) -> float:
-    """:func:`point_box_margin` to box ``a`` of table ``t`` of ``lo``, ``hi`` ``(tables, A,
-    3)``, read in place (no view of the box: cheaper in the compiled loops)."""
-    m = minimum(p0 - lo[t, a, 0], hi[t, a, 0] - p0)
-    m = minimum(m, minimum(p1 - lo[t, a, 1], hi[t, a, 1] - p1))
-    return minimum(m, minimum(p2 - lo[t, a, 2], hi[t, a, 2] - p2))
-
-
 @numba.njit(cache=True, nogil=True)
 def box_margins_of_rows(points: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                         rows: np.ndarray, out: np.ndarray) -> bool:
