@@ -259,17 +259,18 @@ def first_plans(x0: np.ndarray, first: np.ndarray, then: np.ndarray, keep_lo: np
                 keep_hi: np.ndarray, keep_in: bool, rate_maps: np.ndarray,
                 position_maps: np.ndarray, speed_maps: np.ndarray, legs: np.ndarray,
                 rate_bound: np.ndarray, max_speed: float, dt: float, stop_gain: np.ndarray,
-                input_bound: np.ndarray, inputs: np.ndarray, chosen: np.ndarray,
-                found: np.ndarray) -> None:
+                input_bound: np.ndarray, leg_range: np.ndarray, inputs: np.ndarray,
+                chosen: np.ndarray, found: np.ndarray) -> None:
     """:meth:`Interceptor.plan`'s search, env by env (:func:`first_plan`; ``first``
-    ``(H, E, 3)``, ``then`` ``(2H, E, 3)``, the region to keep to one row or one per env),
-    into the zeroed ``inputs`` ``(E, N, 4)``, ``chosen`` ``(E, 2)`` and ``found`` ``(E,)``."""
+    ``(H, E, 3)``, ``then`` ``(2H, E, 3)``, the region to keep to one row or one per env,
+    the legs to try ``leg_range`` ``(E, 2)``), into the zeroed ``inputs`` ``(E, N, 4)``,
+    ``chosen`` ``(E, 2)`` and ``found`` ``(E,)``."""
     for e in range(x0.shape[0]):
         row = e if keep_lo.shape[0] > 1 else 0
         found[e] = first_plan(x0[e], first[:, e], then[:, e], keep_lo[row], keep_hi[row],
                               keep_in, rate_maps, position_maps, speed_maps, legs,
-                              rate_bound, max_speed, dt, stop_gain, input_bound, inputs[e],
-                              chosen[e])
+                              rate_bound, max_speed, dt, stop_gain, input_bound,
+                              leg_range[e, 0], leg_range[e, 1], inputs[e], chosen[e])
 
 
 @numba.njit(cache=True, nogil=True)
@@ -277,10 +278,12 @@ def first_plan(x0: np.ndarray, first: np.ndarray, then: np.ndarray, keep_lo: np.
                keep_hi: np.ndarray, keep_in: bool, rate_maps: np.ndarray,
                position_maps: np.ndarray, speed_maps: np.ndarray, legs: np.ndarray,
                rate_bound: np.ndarray, max_speed: float, dt: float, stop_gain: np.ndarray,
-               input_bound: np.ndarray, inputs: np.ndarray, chosen: np.ndarray) -> bool:
+               input_bound: np.ndarray, leg_from: int, leg_to: int, inputs: np.ndarray,
+               chosen: np.ndarray) -> bool:
     """:meth:`Interceptor.plan`'s search for one leader state ``x0`` (8,), ``a`` at
     ``first[h - 1]`` ``h`` samples on and ``b`` at ``then[h - 1]``: the first leg pair
-    ``legs[l] = (h1, h2)`` whose rates (``rate_maps[l] @ z`` per axis) are within
+    ``legs[l] = (h1, h2)``, ``leg_from <= l < leg_to`` (:meth:`Interceptor.leg_range`), whose
+    rates (``rate_maps[l] @ z`` per axis) are within
     ``rate_bound``, whose speed at ``b`` is at most ``max_speed`` and (``keep_in``, for a
     leader inside ``[keep_lo, keep_hi]``) whose positions and ``a``'s altitude lie in it.
     Writes its inputs into the zeroed ``inputs`` ``(N, 4)`` (the pitch and roll rates, the
@@ -292,7 +295,7 @@ def first_plan(x0: np.ndarray, first: np.ndarray, then: np.ndarray, keep_lo: np.
         held = True
         for axis in range(3):
             held = held and keep_lo[axis] <= x0[axis] <= keep_hi[axis]
-    for l in range(legs.shape[0]):
+    for l in range(leg_from, leg_to):
         h1, h2 = legs[l, 0], legs[l, 1]
         n = h1 + h2 + 3
         a, b = first[h1 - 1], then[h1 + h2 - 1]
@@ -423,12 +426,21 @@ class Interceptor:
         return np.clip(self._inputs(x0, rates, x0[:, 2])[:, 0], -self.input_bound,
                        self.input_bound)
 
+    def leg_range(self, h1: int | None = None) -> tuple[int, int]:
+        """The legs :meth:`plan` tries, as a range of its table's rows: all of them
+        (shortest ``h1`` first), or those arriving at ``a`` in ``h1`` samples (shortest
+        ``h2`` first; the rows are ``h1``-major)."""
+        H = self.horizon
+        return (0, H * H) if h1 is None else ((h1 - 1) * H, h1 * H)
+
     def plan(self, x0: np.ndarray, first: np.ndarray, then: np.ndarray,
-             keep_in: tuple[np.ndarray, np.ndarray] | None = None
+             keep_in: tuple[np.ndarray, np.ndarray] | None = None,
+             leg_range: np.ndarray | None = None
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Plans from leader states ``x0`` ``(E, 8)`` through ``first`` ``(horizon, E, 3)``
         (row ``h-1``: where ``a`` is ``h`` samples on, e.g. a predicted estimate) heading for
-        ``then`` ``(2 horizon, E, 3)`` (where ``b`` is).
+        ``then`` ``(2 horizon, E, 3)`` (where ``b`` is); ``leg_range`` ``(E, 2)``: the legs
+        each env tries (:meth:`leg_range`; default all).
 
         Returns the whole certificate's inputs ``(E, 2 horizon + 3, 4)`` (the leg to ``a``,
         the leg to ``b``, the stop; only the first ``h1`` are meant to be flown), ``h1`` and
@@ -446,5 +458,7 @@ class Interceptor:
         first_plans(np.ascontiguousarray(x0, dtype=float), first, then, keep_lo, keep_hi,
                     keep_in is not None, self._rate_maps, self._position_maps,
                     self._speed_maps, self._legs, self._rate_bound[:, 0], self.max_speed,
-                    self.dt, self.stop_gain, self.input_bound, inputs, chosen, found)
+                    self.dt, self.stop_gain, self.input_bound,
+                    np.tile(self.leg_range(), (E, 1)) if leg_range is None
+                    else np.asarray(leg_range, dtype=np.int64), inputs, chosen, found)
         return inputs, chosen[:, 0], chosen[:, 1], found

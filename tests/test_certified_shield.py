@@ -11,10 +11,12 @@ from policies import RandomTargets
 from policies.milp.certified import CertifiedShield
 
 
-def test_the_filter_predicts_the_leg_the_env_flies():
-    """Every certified pair's predicted leg is the leader's realised path, sample by sample
-    (the leader has no disturbance)."""
-    env = CertifiedShield(gym.make("IntermittentMAS-v0", action_type="target", shield=True))
+@pytest.mark.parametrize("legs", ["earliest", "least-effort"])
+def test_the_filter_predicts_the_leg_the_env_flies(legs):
+    """Every certified pair's predicted leg (of the legs the mission plans for it) is the
+    leader's realised path, sample by sample (the leader has no disturbance)."""
+    env = CertifiedShield(gym.make("IntermittentMAS-v0", action_type="target", shield=True,
+                                   target_legs=legs))
     policy = RandomTargets(3, shield=True)
     obs, info = env.reset(seed=3)
     predicted: list[np.ndarray] = []
@@ -23,8 +25,8 @@ def test_the_filter_predicts_the_leg_the_env_flies():
         mission = env.mission
         if mission.actions.samples_to_arrival()[0] <= 0:
             action, _ = policy.predict(obs, action_masks=info["action_mask"])
-            pair = mission.flown_pairs(np.asarray(action, np.int64)[None])[0]
-            predicted = list(env.leg(pair)[1])
+            pairs = mission.flown_pairs(np.asarray(action, np.int64)[None])
+            predicted = list(env.leg(pairs[0], mission.planned_legs(pairs)[0])[1])
         else:
             action = np.zeros(2, np.int64)  # ignored mid-leg
         obs, _, terminated, truncated, info = env.step(action)

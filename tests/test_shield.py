@@ -280,3 +280,62 @@ def test_a_deeper_look_ahead_runs_the_numpy_path(monkeypatch):
         if calls:
             break
     assert shield.depth == 3 and calls and env.action_masks().shape == (2, 24)
+
+
+@pytest.mark.parametrize("env_id", ["IntermittentMAS-v0", "IntermittentMAS-Random-v0"])
+def test_least_effort_legs_fly_the_cheapest_certified_arrival(env_id):
+    """``target_legs="least-effort"``: at each decision the leg flown arrives at the ``h1``
+    of least effort among those whose pair breaks no more than the mask's least; each
+    arrival's effort is the interceptor's own plan's L1 (rows up to ``b``), the earliest
+    arrival's breaks are the mask's score of the pair, and the leg flown has that ``h1``."""
+    env = gym.make_vec(env_id, num_envs=4, vectorization_mode="vector_entry_point",
+                       action_type="target", shield=True, target_legs="least-effort",
+                       autoreset_mode="same_step")
+    env.reset(seed=11)
+    rng = np.random.default_rng(11)
+    mission = env.unwrapped._mission
+    shield, acts, sim = mission.shield, mission.actions, mission.sim
+    it, H = acts.interceptor, acts.interceptor.horizon
+    decisions = later = 0
+    for _ in range(60):
+        masks = mission.pair_masks()
+        pairs = np.array([safe[rng.integers(len(safe))]
+                          for safe in (np.argwhere(m) for m in masks)], dtype=np.int64)
+        choosing = np.flatnonzero(acts.samples_to_arrival() <= 0)
+        if len(choosing):
+            fewest = shield.breaks(choosing).min(axis=(1, 2))
+            breaks, effort = shield.leg_scores(choosing, pairs[choosing])
+            legs = mission.planned_legs(pairs)
+            for r, e in enumerate(choosing.tolist()):
+                first = acts.target_points(sim, pairs[:, 0], H)[:, e:e + 1]
+                then = acts.target_points(sim, pairs[:, 1], 2 * H)[:, e:e + 1]
+                keep = acts.keep_in
+                if keep is not None and keep[0].ndim == 2:
+                    keep = (keep[0][e:e + 1], keep[1][e:e + 1])
+                for h1 in range(1, H + 1):
+                    inputs, _, h2, found = it.plan(sim.x0[e:e + 1], first, then, keep,
+                                                   np.array([it.leg_range(h1)]))
+                    used = np.abs(np.clip(inputs[0, :h1 + h2[0]], -acts.bound, acts.bound))
+                    want = used.sum() if found[0] else np.inf
+                    assert effort[r, h1 - 1] == pytest.approx(want, rel=1e-12)
+                if not np.isfinite(effort[r]).any():  # no leg meets the limits: a stop
+                    assert tuple(legs[e]) == it.leg_range()
+                    continue
+                earliest = int(np.flatnonzero(np.isfinite(effort[r]))[0])
+                assert breaks[r, earliest] == fewest[r]  # the pair as the mask scored it
+                kept = np.where(breaks[r] <= fewest[r], effort[r], np.inf)
+                assert tuple(legs[e]) == it.leg_range(int(np.argmin(kept)) + 1)
+                later += int(np.argmin(kept)) > earliest
+            decisions += len(choosing)
+        _, _, terminated, truncated, _ = env.step(pairs)
+        for e in choosing[~(terminated | truncated)[choosing]].tolist():
+            h1 = legs[e, 0] // H + 1  # the leg in flight arrives then: h1 - 1 samples on
+            assert acts.samples_to_arrival()[e] == h1 - 1
+    assert decisions >= 40 and later >= 5
+
+
+def test_least_effort_legs_need_the_shield():
+    with pytest.raises(ValueError, match="legs must be one of"):
+        gym.make("IntermittentMAS-v0", action_type="target", shield=True, target_legs="slow")
+    with pytest.raises(ValueError, match="make the env with shield=True"):
+        gym.make("IntermittentMAS-v0", action_type="target", target_legs="least-effort")

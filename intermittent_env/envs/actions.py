@@ -231,16 +231,25 @@ class LeaderActions:
             raise ValueError(f"leader action must be finite, got {bad.tolist()}")
         return clipped
 
-    def inputs(self, sim: Simulation, actions: np.ndarray) -> np.ndarray:
-        """Quadrotor inputs for a batch of validated actions."""
+    def inputs(self, sim: Simulation, actions: np.ndarray,
+               leg_range: np.ndarray | None = None) -> np.ndarray:
+        """Quadrotor inputs for a batch of validated actions; ``target`` envs that plan
+        now try the legs ``leg_range`` ``(E, 2)`` (:meth:`.Interceptor.leg_range`; default
+        all, the earliest arrival first)."""
         if self.action_type == "input":
             return actions.reshape(sim.n_envs, 4) * self.bound
         if self.action_type == "velocity":
             v = actions.reshape(sim.n_envs, 3) * self.scenario.max_speed
             return self.autopilot.velocity_inputs(sim.x0, v)
-        return self._target_inputs(sim, np.asarray(actions, dtype=np.int64).reshape(sim.n_envs, 2))
+        return self._target_inputs(sim, np.asarray(actions, dtype=np.int64).reshape(sim.n_envs, 2),
+                                   leg_range)
 
-    def _target_inputs(self, sim: Simulation, choice: np.ndarray) -> np.ndarray:
+    def every_leg(self, n_envs: int) -> np.ndarray:
+        """The leg range of every leg, for ``n_envs`` envs ``(n_envs, 2)``."""
+        return np.tile(np.array(self.interceptor.leg_range(), dtype=np.int64), (n_envs, 1))
+
+    def _target_inputs(self, sim: Simulation, choice: np.ndarray,
+                       leg_range: np.ndarray | None) -> np.ndarray:
         """The current sample's inputs of the envs' target plans: a plan in flight runs on,
         the others plan for their choice (:meth:`Interceptor.plan`'s search, compiled with
         the target points in one call: :func:`_fly_targets`)."""
@@ -249,12 +258,15 @@ class LeaderActions:
         it = self.interceptor
         keep_lo, keep_hi = self._keep_rows
         u = np.empty((sim.n_envs, 4))
+        if leg_range is None:
+            leg_range = self.every_leg(sim.n_envs)
         _fly_targets(choice, self._plan, self._step, self._length, self._choice, sim.xhat,
                      sim._gain_T, sim._P, sim.x_goal, sim.n_followers, self._station_rows,
                      self._station_counts, sim.x0, self.scenario.service_altitude,
                      keep_lo, keep_hi, self.keep_in is not None, it._rate_maps,
                      it._position_maps, it._speed_maps, it._legs, it._rate_bound[:, 0],
-                     it.max_speed, it.dt, it.stop_gain, it.input_bound, it.horizon, u)
+                     it.max_speed, it.dt, it.stop_gain, it.input_bound, it.horizon,
+                     leg_range, u)
         return u
 
     def target_points(self, sim: Simulation, choice: np.ndarray, horizon: int = 1) -> np.ndarray:
@@ -312,13 +324,13 @@ def _fly_targets(choice: np.ndarray, plan: np.ndarray, step: np.ndarray, length:
                  rate_maps: np.ndarray, position_maps: np.ndarray, speed_maps: np.ndarray,
                  legs: np.ndarray, rate_bound: np.ndarray, max_speed: float, dt: float,
                  stop_gain: np.ndarray, input_bound: np.ndarray, horizon: int,
-                 u: np.ndarray) -> None:
+                 leg_range: np.ndarray, u: np.ndarray) -> None:
     """Every env whose plan has flown (``step >= length``) plans for its choice ``(a,
     b)``: the target points (:func:`_target_points`, ``horizon`` and ``2 horizon`` samples
     on) and the search (:func:`..dynamics.first_plans`; the region to keep to one row, or
-    one per env), its inputs into ``plan[e]``, ``length[e] = h1`` (1 for a stop),
-    ``target[e] = a``, ``step[e] = 0``. Then every env's input of the sample into ``u``,
-    and ``step += 1``."""
+    one per env; the legs ``leg_range`` ``(E, 2)`` to try), its inputs into ``plan[e]``,
+    ``length[e] = h1`` (1 for a stop), ``target[e] = a``, ``step[e] = 0``. Then every env's
+    input of the sample into ``u``, and ``step += 1``."""
     new = np.flatnonzero(step >= length)
     n = new.shape[0]
     if n:
@@ -335,7 +347,7 @@ def _fly_targets(choice: np.ndarray, plan: np.ndarray, step: np.ndarray, length:
         chosen, found = np.empty((n, 2), dtype=np.int64), np.empty(n, dtype=np.bool_)
         first_plans(x0[new], first, then, lo, hi, keep_in, rate_maps, position_maps,
                     speed_maps, legs, rate_bound, max_speed, dt, stop_gain, input_bound,
-                    inputs, chosen, found)
+                    leg_range[new], inputs, chosen, found)
         for k in range(n):
             e = new[k]
             plan[e] = inputs[k]

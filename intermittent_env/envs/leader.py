@@ -15,7 +15,7 @@ from .mission import Mission
 from .observations import leader_observation_space
 from .rendering import RenderMixin
 from .rewards import RewardWeights
-from .shield import DEPTH, shield_factory
+from .shield import DEPTH, LegChoice, shield_factory
 
 __all__ = ["IntermittentMASEnv"]
 
@@ -107,12 +107,17 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
     (sb3-contrib's ``MaskablePPO`` convention, ``(24,)``: ``a``'s flags then ``b``'s), and
     an unsafe pair is replaced by a safe one (docs/design.md 3.13). ``shield_depth`` is
     the legs the look-ahead flies (2; 1 is the faster training shield, docs/design.md 3.25).
+    ``target_legs="least-effort"`` lets the target loop arrive later than its earliest
+    sample: of the arrivals whose pair still breaks no more than the mask allows, it flies
+    the one of least L1 effort (docs/design.md 3.26; the default ``"earliest"`` flies the
+    fewest samples).
 
     ## Arguments
 
     ``gym.make("IntermittentMAS-v0", scenario="paper-1", action_type="input",
     disturbance="uniform", reward_weights=None, start_shift=0.0, disturbance_scale=1.0,
-    render_mode=None, shield=False, shield_depth=2)``: ``scenario`` is a preset name, a YAML/JSON path, a ``Scenario``,
+    render_mode=None, shield=False, shield_depth=2,
+    target_legs="earliest")``: ``scenario`` is a preset name, a YAML/JSON path, a ``Scenario``,
     ``"random"`` or ``"random-feasible"``; ``disturbance`` is ``"uniform"``, ``"worst-case"`` or ``"zero"``.
 
     ## Version History
@@ -133,6 +138,7 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
         render_mode: str | None = None,
         shield: bool = False,
         shield_depth: int = DEPTH,
+        target_legs: LegChoice = "earliest",
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
@@ -144,7 +150,7 @@ class IntermittentMASEnv(RenderMixin, gym.Env):
         self.start_shift, self.disturbance_scale = float(start_shift), float(disturbance_scale)
         self.render_mode = render_mode
         self.shield = bool(shield)
-        self._shield_factory = shield_factory(shield, shield_depth)
+        self._shield_factory = shield_factory(shield, shield_depth, target_legs)
         self.action_space = LeaderActions(self.base_scenario, action_type).space
         self.observation_space = leader_observation_space()
         self.mission = self._mission(self.base_scenario)

@@ -91,6 +91,12 @@ class PairShield(Protocol):
 
     def breaks(self, envs: np.ndarray) -> np.ndarray: ...
 
+    def legs(self, envs: np.ndarray, pairs: np.ndarray, fewest: np.ndarray) -> np.ndarray:
+        """The legs the target loop may fly for ``envs`` flying ``pairs`` ``(n, 2)``, as
+        :meth:`~intermittent_env.dynamics.Interceptor.leg_range` rows ``(n, 2)`` (every
+        leg: the earliest arrival), given the least score ``fewest`` ``(n,)`` of each."""
+        ...
+
 
 ShieldFactory = Callable[["Mission"], PairShield]
 """Builds a mission's shield from the mission (e.g. :class:`~.shield.TargetShield`)."""
@@ -233,6 +239,7 @@ class Mission:
             self._pairs = np.ones((E, N_TARGETS, N_TARGETS), dtype=bool)
             self.shield_empty = np.zeros(E, dtype=bool)
             self.shield_replaced = np.zeros(E, dtype=bool)
+            self._fewest = np.zeros(E)  # the least score of each env's pairs
             self.last_events = events
             self.last_success = vectors.fold(np.logical_and, events.in_feedback)
         else:
@@ -282,11 +289,13 @@ class Mission:
         choosing = envs[self.actions.samples_to_arrival()[envs] <= 0]
         self._pairs[envs] = True
         self.shield_empty[envs] = False
+        self._fewest[envs] = 0.0
         if len(choosing):
             breaks = self.shield.breaks(choosing)  # type: ignore[union-attr]
             fewest = breaks.min(axis=(1, 2), keepdims=True)
             self._pairs[choosing] = breaks <= fewest
             self.shield_empty[choosing] = fewest[:, 0, 0] > 0
+            self._fewest[choosing] = fewest[:, 0, 0]
 
     def pair_masks(self) -> np.ndarray:
         """Safe target pairs ``(E, 12, 12)`` at the current sample (``shield`` only)."""
@@ -324,6 +333,19 @@ class Mission:
             else:
                 out[e] = np.argwhere(self._pairs[e])[0]
         return out
+
+    def planned_legs(self, pairs: np.ndarray) -> np.ndarray | None:
+        """The legs ``(E, 2)`` the target loop tries for the flown ``pairs`` ``(E, 2)`` of
+        the envs that choose now (the shield's :meth:`PairShield.legs`), or ``None``
+        (every leg, the earliest arrival first: no shield)."""
+        if self.shield is None:
+            return None
+        legs = self.actions.every_leg(self.n_envs)
+        choosing = np.flatnonzero(self.actions.samples_to_arrival() <= 0)
+        if len(choosing):
+            legs[choosing] = self.shield.legs(choosing, pairs[choosing],
+                                              self._fewest[choosing])
+        return legs
 
     def _observe_spec(self, envs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Feed the new sample to the monitors (of every env, or of ``envs``). Returns the
@@ -372,9 +394,11 @@ class Mission:
     def step(self, leader_actions: np.ndarray, follower_u: np.ndarray | None = None) -> StepResult:
         """Advance by one sample. ``leader_actions`` are validated actions, one per env."""
         sim = self.sim
+        legs = None
         if self.shield is not None:
             leader_actions = self._shielded(leader_actions)
-        u = self.actions.inputs(sim, leader_actions)
+            legs = self.planned_legs(leader_actions)
+        u = self.actions.inputs(sim, leader_actions, legs)
         e2_before = sim.e2
         events = sim.step(u, follower_u)
         self.last_input = sim.leader_input  # u clipped to the bounds

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
@@ -39,23 +39,31 @@ from ..simulation import _leader_step
 from ..utils import vectors
 from .observations import N_TARGETS
 from .shield_code import NEVER as _NEVER
-from .shield_code import SPEC_WEIGHT, TOUR_DUTIES, score_pairs
+from .shield_code import SPEC_WEIGHT, TOUR_DUTIES, score_legs, score_pairs
 
 if TYPE_CHECKING:
     from .mission import Mission
 
-__all__ = ["DEPTH", "TargetShield", "shield_factory"]
+__all__ = ["DEPTH", "LEG_CHOICES", "LegChoice", "TargetShield", "shield_factory"]
 
 DEPTH = 2  # legs the shield looks at
+LegChoice = Literal["earliest", "least-effort"]
+LEG_CHOICES: tuple[str, ...] = ("earliest", "least-effort")
 REACH_SPEEDS = 5  # speeds (0 to max_speed) of the leg reach tables
 
 
-def shield_factory(shield: bool, depth: int = DEPTH
+def shield_factory(shield: bool, depth: int = DEPTH, legs: LegChoice = "earliest"
                    ) -> Callable[[Mission], TargetShield] | None:
     """What an env gives its :class:`~.mission.Mission` for ``shield`` (``None``: no
-    shield): :class:`TargetShield` of ``depth`` legs, checked now (an int >= 1)."""
+    shield): :class:`TargetShield` of ``depth`` legs (an int >= 1) choosing ``legs``
+    (:meth:`TargetShield.legs`; ``"least-effort"`` needs the shield), checked now."""
     depth = _legs_of(depth)
-    return functools.partial(TargetShield, depth=depth) if shield else None
+    if legs not in LEG_CHOICES:
+        raise ValueError(f"legs must be one of {LEG_CHOICES}, got {legs!r}")
+    if legs != "earliest" and not shield:
+        raise ValueError(f"legs={legs!r} chooses among the legs the shield certifies: make "
+                         "the env with shield=True")
+    return functools.partial(TargetShield, depth=depth, legs=legs) if shield else None
 
 
 def _legs_of(depth: object) -> int:
@@ -71,8 +79,12 @@ class TargetShield:
     ``compiled`` (default): by :mod:`.shield_code` where it applies, else (and with
     ``compiled=False``) by numpy arrays, with the same masks."""
 
-    def __init__(self, mission: Mission, depth: int = DEPTH, compiled: bool = True):
+    def __init__(self, mission: Mission, depth: int = DEPTH, compiled: bool = True,
+                 legs: LegChoice = "earliest"):
         depth = _legs_of(depth)
+        if legs not in LEG_CHOICES:
+            raise ValueError(f"legs must be one of {LEG_CHOICES}, got {legs!r}")
+        self.leg_choice = legs  # which certified leg the target loop flies (:meth:`legs`)
         self.mission = mission
         self.depth = depth  # legs looked at: the pair's own and depth - 1 more
         self.compiled = compiled  # the compiled look-ahead where it applies (same scores)
@@ -92,6 +104,54 @@ class TargetShield:
         n, T = len(envs), N_TARGETS
         if n == 0:
             return np.zeros((0, T, T))
+        width, slot = self._prepare(envs)
+        score = self._compiled(envs, width) if self.compiled else None
+        if score is None:
+            score = self._numpy(envs, width)
+        e = np.arange(n)[:, None, None]
+        return score[e, slot[:, :, None], slot[:, None, :]]
+
+    def legs(self, envs: np.ndarray, pairs: np.ndarray, fewest: np.ndarray) -> np.ndarray:
+        """The legs the target loop may fly for ``envs`` choosing ``pairs`` ``(n, 2)`` now,
+        as :meth:`~intermittent_env.dynamics.Interceptor.leg_range` rows ``(n, 2)``: with
+        ``legs="least-effort"``, of the arrivals ``h1 = 1..H`` at ``a`` whose pair breaks at
+        most ``fewest`` (the env's least score: the mask's), the one of least L1 effort
+        through ``a`` to ``b`` (the earliest on a tie; docs/design.md 3.26); else, or where
+        the compiled look-ahead does not apply, every leg (the earliest arrival)."""
+        it = self.mission.actions.interceptor
+        out = np.tile(np.array(it.leg_range(), dtype=np.int64), (len(envs), 1))
+        scores = (self.leg_scores(envs, pairs)
+                  if self.leg_choice == "least-effort" and len(envs) else None)
+        if scores is None:
+            return out
+        breaks, effort = scores
+        kept = np.where(breaks <= np.asarray(fewest)[:, None], effort, np.inf)
+        h1 = np.argmin(kept, axis=1) + 1
+        found = np.isfinite(kept).any(axis=1)  # else the earliest, as the mask scored it
+        for r in np.flatnonzero(found).tolist():
+            out[r] = it.leg_range(int(h1[r]))
+        return out
+
+    def leg_scores(self, envs: np.ndarray, pairs: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray] | None:
+        """For ``envs`` flying ``pairs`` ``(n, 2)`` with the leg to ``a`` arriving in ``h1 =
+        1..H`` samples: the pair's breaks (as :meth:`breaks` scores it, the later legs the
+        earliest) and the plan's L1 effort through ``a`` to ``b`` (rad/s and m/s summed, the
+        inputs clipped to their bounds), each ``(n, H)``, ``inf`` where no leg arrives then;
+        ``None`` where the compiled look-ahead does not apply."""
+        self._prepare(envs)
+        args = self._kernel_args(envs) if self.compiled else None
+        if args is None:
+            return None
+        breaks, effort = np.empty((2, len(envs), self.horizon))
+        score_legs(args[0], np.ascontiguousarray(pairs, dtype=np.int64), *args[1:], breaks,
+                   effort)
+        return breaks, effort
+
+    def _prepare(self, envs: np.ndarray) -> tuple[int, np.ndarray]:
+        """The look-ahead's tables of ``envs``; returns the candidates' count and each
+        target's candidate slot ``(n, 12)``."""
+        T = N_TARGETS
         self._envs = envs
         table, stay, self._estimates = self._target_table(envs)
         keep_in = self.mission.actions.keep_in
@@ -107,11 +167,7 @@ class TargetShield:
         self._candidates = np.where(np.arange(width) < count[:, None], order[:, :width],
                                     order[:, :1])
         slot = np.where(stay, duties[:, None], np.argsort(order, axis=1))  # target -> slot
-        score = self._compiled(envs, width) if self.compiled else None
-        if score is None:
-            score = self._numpy(envs, width)
-        e = np.arange(n)[:, None, None]
-        return score[e, slot[:, :, None], slot[:, None, :]]
+        return width, slot
 
     def _numpy(self, envs: np.ndarray, width: int) -> np.ndarray:
         """The breaks of every pair of candidates ``(n, width, width)``, flown side by side
@@ -135,6 +191,16 @@ class TargetShield:
         ``None`` where it does not apply (a depth above 2, a body of ``phi_p`` without
         window code, an atom not a box of the leader's position, a leader state not
         finite)."""
+        args = self._kernel_args(envs)
+        if args is None:
+            return None
+        out = np.empty((len(envs), width, width))
+        score_pairs(*args, out)
+        return out
+
+    def _kernel_args(self, envs: np.ndarray) -> tuple | None:
+        """:func:`.shield_code.score_pairs`' arguments for ``envs`` (after :meth:`breaks`
+        has set their tables), or ``None`` where the compiled look-ahead does not apply."""
         mission = self.mission
         sim, s, interceptor = mission.sim, mission.scenario, mission.actions.interceptor
         if self.depth > 2 or not np.isfinite(sim.x0[envs]).all():  # numpy says what is wrong
@@ -154,13 +220,11 @@ class TargetShield:
         constants = (sim.x_goal, float(s.eta), float(s.V_T), float(s.Ts),
                      int(s.recharge_period), MAX_FOLLOWERS)
         atoms, stations = (tuple(_contiguous(t) for t in table) for table in boxes)
-        out = np.empty((len(envs), width, width))
-        score_pairs(_contiguous(sim.x0[envs]), self._candidates, self._table, self._stay,
-                    self._estimates, sim.dwell_slack[envs], sim.lockout_left[envs], bound,
-                    sim.n_max[envs], sim.k[envs], mission.since_recharge[envs], keep, plan,
-                    (ld.Ad, ld.Bd, mission.actions.bound), windows, atoms, stations,
-                    self.reach, self.reach_speeds, constants, self.depth, out)
-        return out
+        return (_contiguous(sim.x0[envs]), self._candidates, self._table, self._stay,
+                self._estimates, sim.dwell_slack[envs], sim.lockout_left[envs], bound,
+                sim.n_max[envs], sim.k[envs], mission.since_recharge[envs], keep, plan,
+                (ld.Ad, ld.Bd, mission.actions.bound), windows, atoms, stations, self.reach,
+                self.reach_speeds, constants, self.depth)
 
     def _legs(self, row: np.ndarray, x: np.ndarray, a: np.ndarray, b: np.ndarray,
               duty: _Duties, offset: np.ndarray, trace: tuple[np.ndarray, np.ndarray],

@@ -23,7 +23,7 @@ from ..simulation import _distance3
 from ..utils.numpy_order import clip, dot4, dot8
 from .window_code import _body_value
 
-__all__ = ["NEVER", "SPEC_WEIGHT", "TOUR_DUTIES", "score_pairs"]
+__all__ = ["NEVER", "SPEC_WEIGHT", "TOUR_DUTIES", "score_legs", "score_pairs"]
 
 NEVER = np.iinfo(np.int64).max // 4  # "no service in this leg" / "locked for good"
 # A window of phi_p closing violated outweighs any number of overdue samples: when no pair
@@ -56,23 +56,21 @@ def score_pairs(x0: np.ndarray, candidates: np.ndarray, table: np.ndarray, stay:
     and the atoms' ``strict`` flags last; ``reach`` ``(speeds, H)`` (m) by
     ``reach_speeds`` (m/s); ``constants`` ``(x_goal, eta, V_T, Ts, recharge period,
     followers' slots)``."""
-    history, count, spec, uses = windows[0], windows[1], windows[2], windows[3]
-    H = plan[9]
-    W, width, span = slack.shape[1], candidates.shape[1], history.shape[1]
+    width, every = candidates.shape[1], (0, plan[3].shape[0])
     own = np.empty(width * width)
     for e in range(x0.shape[0]):
-        scratch = _scratch(H, W, span + depth * H, history.shape[2], windows[12], span)
-        scratch[_FULL][:span] = history[e]
-        args = (e, x0[e], candidates, table, stay, estimates, slack[e], lockout[e], bound[e],
-                n_max[e], k[e], since[e], count[e], spec[e], uses, keep, plan, leader,
-                windows, atoms, stations, reach, reach_speeds, constants, scratch)
+        args = _env_args(e, x0, candidates, table, stay, estimates, slack, lockout, bound,
+                         n_max, k, since, keep, plan, leader, windows, atoms, stations, reach,
+                         reach_speeds, constants, depth)
         if depth == 1:  # one leg a pair: no pass to prune
             for p in range(width * width):
                 out[e, p // width, p % width] = _pair(candidates[e, p // width],
-                                                      candidates[e, p % width], 1, 0, args)[0]
+                                                      candidates[e, p % width], every, 1, 0,
+                                                      args)[0]
             continue
         for p in range(width * width):  # every pair's own leg
-            own[p] = _own_leg(candidates[e, p // width], candidates[e, p % width], args)[0]
+            own[p] = _own_leg(candidates[e, p // width], candidates[e, p % width], every,
+                              args)[0]
         # the pairs by their own leg's breaks: once one is above the least total so far,
         # so are the totals of it and of every pair after it (the rest only adds)
         least, start = np.inf, 0
@@ -81,8 +79,57 @@ def score_pairs(x0: np.ndarray, candidates: np.ndarray, table: np.ndarray, stay:
             if own[p] > least:
                 out[e, i, j] = own[p]
                 continue
-            out[e, i, j], start = _pair(candidates[e, i], candidates[e, j], depth, start, args)
+            out[e, i, j], start = _pair(candidates[e, i], candidates[e, j], every, depth,
+                                        start, args)
             least = min(least, out[e, i, j])
+
+
+@numba.njit(cache=True, nogil=True)
+def score_legs(x0: np.ndarray, pairs: np.ndarray, candidates: np.ndarray, table: np.ndarray,
+               stay: np.ndarray, estimates: np.ndarray, slack: np.ndarray,
+               lockout: np.ndarray, bound: np.ndarray, n_max: np.ndarray, k: np.ndarray,
+               since: np.ndarray, keep: tuple, plan: tuple, leader: tuple, windows: tuple,
+               atoms: tuple, stations: tuple, reach: np.ndarray, reach_speeds: np.ndarray,
+               constants: tuple, depth: int, breaks: np.ndarray, effort: np.ndarray) -> None:
+    """For each env ``e`` (:func:`score_pairs`' arguments) flying pair ``pairs[e]`` (target
+    numbers): with its leg arriving at ``a`` in ``h1 = 1..H`` samples (the shortest ``h2``
+    that meets the limits), the pair's breaks into ``breaks[e, h1 - 1]`` (as
+    :func:`score_pairs` scores it, every later leg the earliest) and the plan's L1 effort
+    through ``a`` to ``b`` into ``effort[e, h1 - 1]``; both ``inf`` where no such leg
+    meets the limits."""
+    H, bound_u = plan[9], leader[2]
+    for e in range(x0.shape[0]):
+        args = _env_args(e, x0, candidates, table, stay, estimates, slack, lockout, bound,
+                         n_max, k, since, keep, plan, leader, windows, atoms, stations, reach,
+                         reach_speeds, constants, depth)
+        inputs, chosen = args[-1][_INPUTS], args[-1][_CHOSEN]
+        a, b = pairs[e, 0], pairs[e, 1]
+        for h in range(H):
+            legs = (h * H, (h + 1) * H)
+            _own_leg(a, b, legs, args)
+            breaks[e, h] = effort[e, h] = np.inf
+            if chosen[1] == 0:  # no leg of this h1 (the stop)
+                continue
+            used = 0.0
+            for j in range(chosen[0] + chosen[1]):
+                for c in range(4):
+                    used += abs(clip(inputs[j, c], bound_u[c]))
+            effort[e, h] = used
+            breaks[e, h] = _pair(a, b, legs, depth, 0, args)[0]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _env_args(e, x0, candidates, table, stay, estimates, slack, lockout, bound, n_max, k,
+              since, keep, plan, leader, windows, atoms, stations, reach, reach_speeds,
+              constants, depth):
+    """The arguments of env ``e``'s legs (:func:`_pair`'s ``args``), its buffers last."""
+    history, count, spec, uses = windows[0], windows[1], windows[2], windows[3]
+    H, W, span = plan[9], slack.shape[1], history.shape[1]
+    scratch = _scratch(H, W, span + depth * H, history.shape[2], windows[12], span)
+    scratch[_FULL][:span] = history[e]
+    return (e, x0[e], candidates, table, stay, estimates, slack[e], lockout[e], bound[e],
+            n_max[e], k[e], since[e], count[e], spec[e], uses, keep, plan, leader, windows,
+            atoms, stations, reach, reach_speeds, constants, scratch)
 
 
 # the buffers of one env (:func:`_scratch`), a row per leg of the look-ahead (0: the pair's
@@ -112,26 +159,28 @@ def _scratch(H: int, W: int, samples: int, n_atoms: int, body_depth: int, span: 
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _own_leg(a, b, args):
-    """The breaks of the leg of pair ``(a, b)`` alone (``args``: :func:`score_pairs`' of
-    one env), and its length (samples)."""
+def _own_leg(a, b, legs, args):
+    """The breaks of the leg of pair ``(a, b)`` alone, planned over the interceptor's legs
+    ``legs`` ``(from, to)`` (``args``: :func:`score_pairs`' of one env), and its length
+    (samples)."""
     (e, x, candidates, table, stay, estimates, slack, lockout, bound, n_max, k, since, count,
      spec, uses, keep, plan, leader, windows, atoms, stations, reach, reach_speeds, constants,
      scratch) = args
-    length = _fly(e, 0, x, 0, a, b, table, stay, keep, plan, leader, scratch)
+    length = _fly(e, 0, x, 0, a, b, legs, table, stay, keep, plan, leader, scratch)
     return _leg_breaks(e, 0, 0, length, slack, lockout, bound, n_max, k, count, spec, uses,
                        estimates, windows, atoms, constants, scratch), length
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _pair(a, b, depth, start, args):
-    """The breaks of pair ``(a, b)``: its leg, then the fewest over one more leg to each
-    candidate (``depth`` 2; tried from candidate ``start`` on, to the first that breaks
-    nothing), then whether a tour is out of reach; and the candidate of the fewest."""
+def _pair(a, b, legs, depth, start, args):
+    """The breaks of pair ``(a, b)``: its leg (planned over ``legs``), then the fewest over
+    one more leg to each candidate (``depth`` 2; tried from candidate ``start`` on, to the
+    first that breaks nothing), then whether a tour is out of reach; and the candidate of
+    the fewest."""
     (e, x, candidates, table, stay, estimates, slack, lockout, bound, n_max, k, since, count,
      spec, uses, keep, plan, leader, windows, atoms, stations, reach, reach_speeds, constants,
      scratch) = args
-    score, length = _own_leg(a, b, args)
+    score, length = _own_leg(a, b, legs, args)
     after = _recharged(e, 0, length, since, stations, scratch)
     if depth == 1:
         return score + _out_of_reach(e, 0, length, after, bound, table, stay, reach,
@@ -141,8 +190,8 @@ def _pair(a, b, depth, start, args):
     for q in range(width):
         c = (start + q) % width
         t = candidates[e, c]
-        more = _fly(e, 1, scratch[_ARRIVAL][0], length, t, t, table, stay, keep, plan, leader,
-                    scratch)
+        more = _fly(e, 1, scratch[_ARRIVAL][0], length, t, t, (0, plan[3].shape[0]), table,
+                    stay, keep, plan, leader, scratch)
         s = _leg_breaks(e, 1, length, more, scratch[_SLACK][0], scratch[_LOCKOUT][0], bound,
                         n_max, k, count, spec, uses, estimates, windows, atoms, constants,
                         scratch)
@@ -157,10 +206,11 @@ def _pair(a, b, depth, start, args):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _fly(e, level, start, offset, a, b, table, stay, keep, plan, leader, scratch):
+def _fly(e, level, start, offset, a, b, legs, table, stay, keep, plan, leader, scratch):
     """Leg ``level`` to ``a`` heading for ``b`` from leader state ``start`` ``offset``
-    samples on, as the target loop plans and flies it: its positions and arrival state
-    into ``scratch``; returns its length (samples)."""
+    samples on, as the target loop plans and flies it over the interceptor's legs ``legs``
+    ``(from, to)``: its positions and arrival state into ``scratch``; returns its length
+    (samples)."""
     K, H = table.shape[0], plan[9]
     first, then, inputs = scratch[_FIRST], scratch[_THEN], scratch[_INPUTS]
     for t in range(2 * H):
@@ -173,7 +223,8 @@ def _fly(e, level, start, offset, a, b, table, stay, keep, plan, leader, scratch
     row = e if lo.shape[0] > 1 else 0
     inputs[:] = 0.0
     first_plan(start, first, then, lo[row], hi[row], on, plan[0], plan[1], plan[2], plan[3],
-               plan[4], plan[5], plan[6], plan[7], plan[8], inputs, scratch[_CHOSEN])
+               plan[4], plan[5], plan[6], plan[7], plan[8], legs[0], legs[1], inputs,
+               scratch[_CHOSEN])
     length = scratch[_CHOSEN][0]  # h1 <= H
     Ad, Bd, input_bound = leader
     state, moved, positions = scratch[_STATE][0], scratch[_STATE][1], scratch[_POSITIONS]

@@ -18,7 +18,7 @@ from .mission import Mission
 from .observations import leader_observation_space
 from .rendering import Renderer
 from .rewards import RewardWeights
-from .shield import DEPTH, shield_factory
+from .shield import DEPTH, LegChoice, shield_factory
 
 __all__ = ["IntermittentMASVectorEnv"]
 
@@ -89,9 +89,11 @@ class IntermittentMASVectorEnv(VectorEnv):
     **kwargs)`` or ``IntermittentMASVectorEnv(num_envs, scenario="paper-1",
     action_type="input", disturbance="uniform", reward_weights=None, start_shift=0.0,
     disturbance_scale=1.0, max_episode_steps=None, autoreset_mode="next_step",
-    render_mode=None, shield=False, shield_depth=2)``; ``render_mode="rgb_array"`` draws
+    render_mode=None, shield=False, shield_depth=2,
+    target_legs="earliest")``; ``render_mode="rgb_array"`` draws
     env 0; ``shield_depth`` is the legs the shield's look-ahead flies (1: the faster training
-    shield, docs/design.md 3.25).
+    shield, docs/design.md 3.25); ``target_legs="least-effort"``: the shield's certified leg
+    of least L1 effort, not the earliest (docs/design.md 3.26).
 
     ## Version History
 
@@ -115,6 +117,7 @@ class IntermittentMASVectorEnv(VectorEnv):
         render_mode: str | None = None,
         shield: bool = False,
         shield_depth: int = DEPTH,
+        target_legs: LegChoice = "earliest",
     ):
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -144,7 +147,7 @@ class IntermittentMASVectorEnv(VectorEnv):
         self._mission = Mission(self.episodes.base, num_envs, action_type, disturbance,
                                 self.reward_weights,
                                 specs=self.episodes.specs if self.varied else None,
-                                shield=shield_factory(shield, shield_depth))
+                                shield=shield_factory(shield, shield_depth, target_legs))
         self.shield = bool(shield)
         self._rngs = [seeding.np_random()[0] for _ in range(num_envs)]
         self._ended = np.zeros(num_envs, dtype=bool)

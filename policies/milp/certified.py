@@ -82,9 +82,11 @@ class CertifiedShield(gym.Wrapper):
         certified, lps = None, 0
         t = time.perf_counter()
         if mission.actions.samples_to_arrival()[0] <= 0:  # a decision
-            pair = mission.flown_pairs(mission.actions.validate_batch(
-                np.asarray(action)[None], 1))[0]
-            certified, lps = self._certify(*self.leg(pair))
+            pairs = mission.flown_pairs(mission.actions.validate_batch(
+                np.asarray(action)[None], 1))
+            legs = mission.planned_legs(pairs)
+            certified, lps = self._certify(*self.leg(pairs[0], None if legs is None
+                                                     else legs[0]))
             self.decisions += 1
             if not certified:
                 self.backups += 1
@@ -97,10 +99,12 @@ class CertifiedShield(gym.Wrapper):
         return obs, reward, terminated, truncated, info | {"certified": certified,
                                                            "certificate_lps": lps}
 
-    def leg(self, pair: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The leg of ``pair`` ``(a, b)`` from now, as the target loop plans and flies it:
-        its inputs ``(h1, 4)`` (clipped to the bounds, as the simulation clips them) and
-        the leader's states ``(h1, 8)``."""
+    def leg(self, pair: np.ndarray, leg_range: np.ndarray | None = None
+            ) -> tuple[np.ndarray, np.ndarray]:
+        """The leg of ``pair`` ``(a, b)`` from now, as the target loop plans and flies it
+        (over the legs ``leg_range`` the mission gives it: ``Mission.planned_legs``): its
+        inputs ``(h1, 4)`` (clipped to the bounds, as the simulation clips them) and the
+        leader's states ``(h1, 8)``."""
         mission = self.mission
         acts, sim = mission.actions, mission.sim
         H = acts.interceptor.horizon
@@ -109,7 +113,8 @@ class CertifiedShield(gym.Wrapper):
         keep = acts.keep_in
         if keep is not None and keep[0].ndim == 2:  # per env
             keep = (keep[0][:1], keep[1][:1])
-        inputs, length, _, _ = acts.interceptor.plan(sim.x0[:1], first, then, keep)
+        inputs, length, _, _ = acts.interceptor.plan(
+            sim.x0[:1], first, then, keep, None if leg_range is None else leg_range[None])
         ld, bound = sim.leader_discrete, acts.bound
         flown = np.clip(inputs[0, :int(length[0])], -bound, bound)
         x, states = sim.x0[0], []
