@@ -43,6 +43,7 @@ from safetensors.numpy import save as safetensors_bytes
 from torch import nn
 
 from intermittent_env.envs.observations import LEADER_OBS_VERSION
+from intermittent_env.envs.shield import LEG_CHOICES
 from intermittent_env.utils.atomic import atomic_write
 
 from .learned import LearnedPolicy, ObsNormalizer
@@ -61,13 +62,15 @@ class PolicyFileError(ValueError):
 @dataclass(frozen=True)
 class PolicyInfo:
     """What a policy file says about its run: the SB3 ``algo`` it was trained with, the env's
-    ``action_type`` and ``shield``, the ``env_id`` and the ``observation_layout`` version."""
+    ``action_type`` and ``shield``, the ``env_id``, the ``observation_layout`` version and
+    the ``target_legs`` its env flew (stored only when not ``"earliest"``)."""
 
     algo: str
     action_type: str
     shield: bool
     env_id: str
     observation_layout: int = LEADER_OBS_VERSION
+    target_legs: str = "earliest"
 
 
 def _digest(tensors: Mapping[str, np.ndarray]) -> str:
@@ -121,7 +124,7 @@ def write_policy_file(policy: LearnedPolicy, path: str | Path, info: PolicyInfo)
         "algo": info.algo, "action_type": info.action_type,
         "shield": json.dumps(info.shield), "env_id": info.env_id,
         "sha256": _digest(tensors),
-    }
+    } | ({} if info.target_legs == "earliest" else {"target_legs": info.target_legs})
     return atomic_write(path, safetensors_bytes(tensors, metadata))
 
 
@@ -149,9 +152,12 @@ def _info(path: Path, meta: Mapping[str, str]) -> PolicyInfo:
         raise PolicyFileError(f"{path}: trained on observation layout version {layout}, "
                               f"but this code's leader observation is version "
                               f"{LEADER_OBS_VERSION}: retrain it with this code")
+    legs = meta.get("target_legs", "earliest")
+    if legs not in LEG_CHOICES:
+        raise PolicyFileError(f"{path}: target_legs {legs!r} is not one of {LEG_CHOICES}")
     try:
         return PolicyInfo(meta["algo"], meta["action_type"], bool(json.loads(meta["shield"])),
-                          meta["env_id"], int(layout))
+                          meta["env_id"], int(layout), legs)
     except (KeyError, ValueError) as err:
         raise PolicyFileError(f"{path}: metadata field {err} missing or invalid") from None
 

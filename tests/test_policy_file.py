@@ -1,6 +1,7 @@
 """Pickle-free policy files (safetensors): the shipped models act as their zips do, load
 without SB3, and a corrupt, mismatched or incomplete model ends in one clear error."""
 
+import dataclasses
 import shutil
 import subprocess
 import sys
@@ -148,6 +149,12 @@ def test_a_corrupt_or_foreign_policy_file_is_one_clear_error(small, tmp_path):
         read_policy_file(older)
     from safetensors.numpy import save_file
 
+    info = PolicyInfo(*dataclasses.astuple(facts.info)[:-1], "least-effort")
+    slower = write_policy_file(fast, tmp_path / "slower.safetensors", info)
+    assert read_policy_info(slower).target_legs == "least-effort"  # the legs it flew
+    _rewrite(slower, lambda d: d.__setitem__(d.index(b"least-effort"), ord("L")))
+    with pytest.raises(PolicyFileError, match="target_legs 'Least-effort' is not one of"):
+        read_policy_file(slower)
     other = tmp_path / "other.safetensors"
     save_file({"w": np.ones(3)}, str(other), metadata={"format": "something-else"})
     with pytest.raises(PolicyFileError, match="not an intermittent-mas policy file"):

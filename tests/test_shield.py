@@ -339,3 +339,17 @@ def test_least_effort_legs_need_the_shield():
         gym.make("IntermittentMAS-v0", action_type="target", shield=True, target_legs="slow")
     with pytest.raises(ValueError, match="make the env with shield=True"):
         gym.make("IntermittentMAS-v0", action_type="target", target_legs="least-effort")
+
+
+def test_evaluate_offers_the_shields_leg_choices():
+    """``evaluate --target-legs`` lists its choices without importing the envs (a fast
+    ``--help``): they must be the shield's."""
+    from intermittent_env.envs.shield import LEG_CHOICES
+    from training.cli import build_parser
+
+    args = build_parser().parse_args(["evaluate", "--target-legs", "least-effort"])
+    assert args.target_legs == "least-effort"
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    evaluate = sub.choices["evaluate"]
+    legs = next(a for a in evaluate._actions if a.dest == "target_legs")
+    assert tuple(legs.choices) == LEG_CHOICES

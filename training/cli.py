@@ -281,6 +281,8 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     env_kwargs = {"start_shift": args.start_shift, "disturbance_scale": args.disturbance_scale,
                   "disturbance": args.disturbance}
+    if args.target_legs != "earliest":  # the tables' settings name it only then
+        env_kwargs["target_legs"] = args.target_legs
     rows = evaluate(args.policy or ["heuristic"], args.env, args.scenario, args.episodes,
                     args.seed, Path(args.out), env_kwargs, real_time=args.real_time,
                     ray_address=args.ray, max_steps=args.max_steps, horizon=args.horizon,
@@ -416,6 +418,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--certified", action="store_true",
                    help="also run every target leader under the certified filter (the "
                         "expert's search certifies each pair, its plan is the backup)")
+    p.add_argument("--target-legs", default="earliest",
+                   choices=["earliest", "least-effort"],  # shield.LEG_CHOICES (a test)
+                   help="the legs of shielded target leaders not trained with their own "
+                        "(least-effort: the certified arrival of least L1 effort)")
     _expert_options(p)
     p.add_argument("--out", default="out/evaluate")
     _ray_option(p)

@@ -147,6 +147,10 @@ def evaluate_episode(task: EpisodeTask) -> dict:
     policy = _policy_for(task)
     kwargs = dict(task.env_kwargs) | {"action_type": policy.action_type,
                                       "shield": bool(getattr(policy, "shield", False))}
+    # the legs a learned leader flew in training, else the run's (of shielded leaders only)
+    kwargs["target_legs"] = getattr(policy, "target_legs", kwargs.get("target_legs"))
+    if not kwargs["shield"] or kwargs["target_legs"] in (None, "earliest"):
+        kwargs.pop("target_legs")
     if not _random_scenarios(task.env_id):
         kwargs["scenario"] = task.scenario
     env = gym.make(task.env_id, **kwargs)
@@ -290,7 +294,8 @@ def _setting(env_id: str, scenario: str | None, env_kwargs: dict | None) -> str:
     """What the episodes ran on, for the tables: the env id, its scenario (``None`` for
     random scenarios) and the env settings that differ from the defaults."""
     parts = [] if scenario is None else [scenario]
-    defaults = {"start_shift": 0.0, "disturbance_scale": 1.0, "disturbance": "uniform"}
+    defaults = {"start_shift": 0.0, "disturbance_scale": 1.0, "disturbance": "uniform",
+                "target_legs": "earliest"}
     parts += [f"{k} {v:g}" if isinstance(v, float) else f"{k} {v}"
               for k, v in sorted((env_kwargs or {}).items()) if defaults.get(k) != v]
     return f"{env_id} ({', '.join(parts)})" if parts else env_id

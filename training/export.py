@@ -68,7 +68,8 @@ def run_facts(model: str | Path, algo: str) -> RunFacts:
                              f"but {vecnormalize.name} is missing beside it")
     info = PolicyInfo(algo, str(env_kwargs.get("action_type", "input")),
                       bool(env_kwargs.get("shield", False)),
-                      str(config.get("env_id", "IntermittentMAS-v0")), layout)
+                      str(config.get("env_id", "IntermittentMAS-v0")), layout,
+                      str(env_kwargs.get("target_legs", "earliest")))
     return RunFacts(info, vecnormalize)
 
 

@@ -89,6 +89,7 @@ class LearnedLeader:
             info = facts.info
         self.model = self.fast.model
         self.action_type, self.shield = info.action_type, info.shield
+        self.target_legs = info.target_legs  # the legs its env flew in training
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True,
                 action_masks=None):

@@ -144,8 +144,8 @@ class TargetShield:
         if args is None:
             return None
         breaks, effort = np.empty((2, len(envs), self.horizon))
-        score_legs(args[0], np.ascontiguousarray(pairs, dtype=np.int64), *args[1:], breaks,
-                   effort)
+        score_legs(*(args[0], np.ascontiguousarray(pairs, dtype=np.int64), *args[1:], breaks,
+                     effort))
         return breaks, effort
 
     def _prepare(self, envs: np.ndarray) -> tuple[int, np.ndarray]:
@@ -195,7 +195,7 @@ class TargetShield:
         if args is None:
             return None
         out = np.empty((len(envs), width, width))
-        score_pairs(*args, out)
+        score_pairs(*(*args, out))
         return out
 
     def _kernel_args(self, envs: np.ndarray) -> tuple | None:
