@@ -353,3 +353,17 @@ def test_evaluate_offers_the_shields_leg_choices():
     evaluate = sub.choices["evaluate"]
     legs = next(a for a in evaluate._actions if a.dest == "target_legs")
     assert tuple(legs.choices) == LEG_CHOICES
+
+
+def test_evaluate_reports_the_shields_share_of_decision_time(tmp_path):
+    """``evaluate`` gives each shielded leader's look-ahead time against its policy's
+    forward (the masks and the legs of every decision), and no such figure without it."""
+    from training.evaluate import evaluate
+
+    rows = evaluate(["heuristic+shield", "heuristic"], "IntermittentMAS-v0", "paper-1", 2,
+                    1000, tmp_path, max_steps=12, env_kwargs={"target_legs": "least-effort"})
+    shielded, plain = rows
+    assert 0.0 < shielded["shield_share"] < 1.0 and shielded["shield_ms_per_decision"] > 0
+    assert "shield_share" not in plain  # and the unshielded leader flew the earliest legs
+    table = (tmp_path / "results.md").read_text()
+    assert "| shield share (ms / decision) |" in table and "target_legs least-effort" in table

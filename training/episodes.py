@@ -46,6 +46,10 @@ class Episode:
         total_cost: sum of ``info["cost"]``.
         service_count: services per follower at the end.
         latency_ms: wall time of every ``predict`` call.
+        decisions: samples at which a ``target`` leader's choice was flown (0 for the other
+            action types: every sample is one).
+        shield_s: wall time in the spec shield over the episode (its reset's masks
+            included; 0 without a shield), s.
         trail: positions after the reset and every step.
         estimates: the followers' final estimates ``(Q, 3)``.
         scenario: the scenario the episode ran.
@@ -63,6 +67,8 @@ class Episode:
     total_cost: float
     service_count: list[int]
     latency_ms: list[float]
+    decisions: int
+    shield_s: float
     trail: Trail
     estimates: np.ndarray
     scenario: Any
@@ -85,7 +91,10 @@ def run_episode(policy: PredictPolicy, env: Any, seed: int,
     max_e1 = np.asarray(info["e1"], dtype=float).copy()
     start, done, steps = True, False, 0
     masked = bool(getattr(policy, "shield", False))
+    target = mission.actions.action_type == "target"
+    decisions = 0
     while not done and (max_steps is None or steps < max_steps):
+        decisions += int(target and mission.actions.samples_to_arrival()[0] <= 0)
         t = time.perf_counter()
         if masked:
             action, _ = policy.predict(obs, None, np.array([start]), True,
@@ -107,4 +116,5 @@ def run_episode(policy: PredictPolicy, env: Any, seed: int,
         followers_lost=int((np.asarray(info["e1"]) > mission.scenario.V_T).sum()),
         effort_l1=effort, total_reward=reward_sum, total_cost=cost_sum,
         service_count=[int(c) for c in info["service_count"]], latency_ms=latency,
-        trail=trail, estimates=mission.sim.follower_est[0].copy(), scenario=mission.scenario)
+        decisions=decisions, shield_s=mission.shield_s, trail=trail,
+        estimates=mission.sim.follower_est[0].copy(), scenario=mission.scenario)

@@ -11,7 +11,9 @@ the action type (and shield) it was built or trained for.
 Per policy: success rate (consensus within the time limit), spec satisfaction rate (``phi_p``
 weakly satisfied by the realised trajectory, the online monitor), dwell-time violations per
 episode (late services and lockout breaks), max ``||e1||``, steps to consensus, control effort
-(L1 of the applied inputs) and decision latency (median and p95, ms). Writes
+(L1 of the applied inputs) and decision latency (median and p95, ms); with the spec shield,
+its share of the decision time (its masks and legs against the policy's forward) and its
+wall time per decision. Writes
 ``results.csv``, ``results.json``, ``results.md``, ``metrics.png`` and one trajectory figure
 per policy.
 """
@@ -57,6 +59,8 @@ class EpisodeMetrics:
     followers_lost: int | None = None  # ||e1|| above V_T at the end (None: older records)
     backup_share: float | None = None  # under the certified filter: decisions it overrode
     filter_ms: float | None = None  # and its wall time per decision
+    shield_share: float | None = None  # with the spec shield: its part of the decision time
+    shield_ms: float | None = None  # and its wall time per decision
 
 
 def load_policy(spec: str, scenario: str, real_time: bool = False,
@@ -76,6 +80,10 @@ def _aggregate(name: str, episodes: list[EpisodeMetrics]) -> dict:
     certified = {} if not filtered else {
         "backup_share": float(np.mean([e.backup_share for e in filtered])),
         "filter_ms_per_decision": float(np.mean([e.filter_ms for e in filtered]))}
+    shielded = [e for e in episodes if e.shield_share is not None]
+    shield = {} if len(shielded) < len(episodes) or not shielded else {
+        "shield_share": float(np.mean([e.shield_share for e in shielded])),
+        "shield_ms_per_decision": float(np.mean([e.shield_ms for e in shielded]))}
     return {
         "policy": name, "episodes": len(episodes),
         "success_rate": float(np.mean([e.success for e in episodes])),
@@ -86,7 +94,7 @@ def _aggregate(name: str, episodes: list[EpisodeMetrics]) -> dict:
         "effort_l1": float(np.mean([e.effort_l1 for e in episodes])),
         "latency_median_ms": float(np.median(lat)),
         "latency_p95_ms": float(np.percentile(lat, 95)),
-    } | lost | certified
+    } | lost | certified | shield
 
 
 @dataclass(frozen=True)
@@ -165,9 +173,14 @@ def evaluate_episode(task: EpisodeTask) -> dict:
     share = filter_ms = None
     if task.certified and env.decisions:
         share, filter_ms = env.backups / env.decisions, 1e3 * env.filter_s / env.decisions
+    shield_share = shield_ms = None
+    if kwargs["shield"]:  # the look-ahead's part of a decision: its masks and legs
+        policy_s = 1e-3 * sum(ep.latency_ms)
+        shield_share = ep.shield_s / (ep.shield_s + policy_s) if ep.shield_s else 0.0
+        shield_ms = 1e3 * ep.shield_s / max(ep.decisions, 1)
     metrics = EpisodeMetrics(task.seed, ep.success, ep.spec_satisfied, ep.dwell_violations,
                              float(np.max(ep.max_e1)), ep.steps, ep.effort_l1, ep.latency_ms,
-                             ep.followers_lost, share, filter_ms)
+                             ep.followers_lost, share, filter_ms, shield_share, shield_ms)
     trail = {"leader": ep.trail.leader_array().tolist(),
              "followers": np.array(ep.trail.followers).tolist(),
              "serviced": np.array(ep.trail.serviced).tolist(),
@@ -318,16 +331,22 @@ def _write(rows, per_episode, trails, out: Path, where: dict, seed, episodes,
                  "per_episode": per_episode, "failed": failed}, indent=2))
     header = ("| policy | success | spec | dwell viol./ep | max e1 | followers lost/ep | steps "
               "| effort L1 | latency ms (median / p95) |")
+    shielded = any("shield_share" in r for r in rows)  # the look-ahead shield's column
     filtered = any("backup_share" in r for r in rows)  # the certified filter's columns
+    if shielded:
+        header += " shield share (ms / decision) |"
     if filtered:
         header += " backups | filter ms / decision |"
-    lines = [header, "|" + "---|" * (11 if filtered else 9)]
+    lines = [header, "|" + "---|" * (9 + shielded + 2 * filtered)]
     for r in rows:
         line = (f"| {r['policy']} | {r['success_rate']:.0%} | "
                 f"{r['spec_satisfaction_rate']:.0%} | "
                 f"{r['dwell_violations_per_episode']:.2f} | {r['max_e1']:.3g} | "
                 f"{_lost(r)} | {r['steps_to_consensus']:.1f} | {r['effort_l1']:.0f} | "
                 f"{r['latency_median_ms']:.3g} / {r['latency_p95_ms']:.3g} |")
+        if shielded:
+            line += (f" {r['shield_share']:.0%} ({r['shield_ms_per_decision']:.2g}) |"
+                     if "shield_share" in r else " - |")
         if filtered:
             line += (f" {r['backup_share']:.1%} | {r['filter_ms_per_decision']:.0f} |"
                      if "backup_share" in r else " - | - |")

@@ -6,6 +6,7 @@ same trajectories, rewards and infos for the same seed and actions.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import NamedTuple, Protocol
 
@@ -165,6 +166,7 @@ class Mission:
                             else self._boxes_of(self._atom_table, None, n_envs))
         self._every_station = self._boxes_of(self._station_boxes, None, n_envs)
         self.shield: PairShield | None = None if shield is None else shield(self)
+        self.shield_s = 0.0  # wall time in the shield's calls since the last full reset (s)
 
     @property
     def n_envs(self) -> int:
@@ -240,6 +242,7 @@ class Mission:
             self.shield_empty = np.zeros(E, dtype=bool)
             self.shield_replaced = np.zeros(E, dtype=bool)
             self._fewest = np.zeros(E)  # the least score of each env's pairs
+            self.shield_s = 0.0
             self.last_events = events
             self.last_success = vectors.fold(np.logical_and, events.in_feedback)
         else:
@@ -291,7 +294,9 @@ class Mission:
         self.shield_empty[envs] = False
         self._fewest[envs] = 0.0
         if len(choosing):
+            t = time.perf_counter()
             breaks = self.shield.breaks(choosing)  # type: ignore[union-attr]
+            self.shield_s += time.perf_counter() - t
             fewest = breaks.min(axis=(1, 2), keepdims=True)
             self._pairs[choosing] = breaks <= fewest
             self.shield_empty[choosing] = fewest[:, 0, 0] > 0
@@ -343,8 +348,10 @@ class Mission:
         legs = self.actions.every_leg(self.n_envs)
         choosing = np.flatnonzero(self.actions.samples_to_arrival() <= 0)
         if len(choosing):
+            t = time.perf_counter()
             legs[choosing] = self.shield.legs(choosing, pairs[choosing],
                                               self._fewest[choosing])
+            self.shield_s += time.perf_counter() - t
         return legs
 
     def _observe_spec(self, envs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
