@@ -9,8 +9,10 @@ the kernels or loads them from numba's cache); env-steps per second = ``num_envs
 / wall time, autoresets included. With random pairs nearly every env chooses at nearly
 every sample, so the shield scores nearly every env at every step: training's worst case.
 Every case runs in a fresh process with its tree first on ``PYTHONPATH`` (this one, or a
-git worktree of ``--reference``), at shield depth 2 (the default) and 1; for a tree
-without the ``shield_depth`` option the depth is set as the default of ``TargetShield``.
+git worktree of ``--reference``), at shield depth 2 (the default) and 1, and in this tree
+depth 2 with ``target_legs="least-effort"`` (each decision's pair scored once more per
+arrival); for a tree without the ``shield_depth`` option the depth is set as the default of
+``TargetShield``.
 The rounds are interleaved and the best is kept; the unshielded ``target`` env is the
 ceiling. Also printed: the shield's share of the step time and its cost per scored env.
 Run it alone.
@@ -33,7 +35,7 @@ ROOT = HERE.parent
 SETTINGS = {"paper-1": "IntermittentMAS-v0", "random": "IntermittentMAS-Random-v0"}
 
 
-def worker(env_id: str, num_envs: int, steps: int, depth: int) -> dict:
+def worker(env_id: str, num_envs: int, steps: int, depth: int, legs: str) -> dict:
     """One case in this process (``depth`` 0: no shield)."""
     import gymnasium as gym
     import numpy as np
@@ -44,7 +46,8 @@ def worker(env_id: str, num_envs: int, steps: int, depth: int) -> dict:
     kwargs = {"action_type": "target", "shield": depth > 0}
     try:
         env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
-                           **kwargs, **({"shield_depth": depth} if depth else {}))
+                           **kwargs, **({"shield_depth": depth} if depth else {}),
+                           **({"target_legs": legs} if legs != "earliest" else {}))
     except TypeError:  # a tree before shield_depth: the depth as the shield's default
         defaults = shield_module.TargetShield.__init__.__defaults__
         shield_module.TargetShield.__init__.__defaults__ = (depth, *defaults[1:])
@@ -68,6 +71,16 @@ def worker(env_id: str, num_envs: int, steps: int, depth: int) -> dict:
             return out
 
         shield.breaks = timed
+        if hasattr(shield, "legs"):  # the legs' scores too (least-effort legs)
+            legs_of = shield.legs
+
+            def timed_legs(*args: np.ndarray) -> np.ndarray:
+                t = time.perf_counter()
+                out = legs_of(*args)
+                spent[0] += time.perf_counter() - t
+                return out
+
+            shield.legs = timed_legs
     t = time.perf_counter()
     for a in actions[1:]:
         env.step(a)
@@ -76,10 +89,11 @@ def worker(env_id: str, num_envs: int, steps: int, depth: int) -> dict:
             "us_per_scored_env": 1e6 * spent[0] / max(scored[0], 1)}
 
 
-def run_case(tree: Path, env_id: str, num_envs: int, steps: int, depth: int) -> dict:
+def run_case(tree: Path, env_id: str, num_envs: int, steps: int, depth: int,
+             legs: str) -> dict:
     env = {**os.environ, "PYTHONPATH": str(tree)}
     out = subprocess.run([sys.executable, __file__, "--worker", env_id, str(num_envs),
-                          str(steps), str(depth)],
+                          str(steps), str(depth), legs],
                          check=True, capture_output=True, text=True, env=env)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -92,36 +106,39 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds; best is kept")
     ap.add_argument("--worktrees", default=str(ROOT / "out" / "worktrees"),
                     help="where the reference's worktree is made")
-    ap.add_argument("--worker", nargs=4, metavar=("ENV_ID", "NUM_ENVS", "STEPS", "DEPTH"),
+    ap.add_argument("--worker", nargs=5,
+                    metavar=("ENV_ID", "NUM_ENVS", "STEPS", "DEPTH", "LEGS"),
                     help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
-        env_id, n, steps, depth = args.worker
-        print(json.dumps(worker(env_id, int(n), int(steps), int(depth))))
+        env_id, n, steps, depth, legs = args.worker
+        print(json.dumps(worker(env_id, int(n), int(steps), int(depth), legs)))
         return
     trees = {"this tree": ROOT}
     if args.reference:
         trees[f"reference {args.reference}"] = worktree(args.reference, args.worktrees)
-    cases = [(label, tree, setting, depth) for setting in SETTINGS
+    cases = [(label, tree, setting, depth, "earliest") for setting in SETTINGS
              for label, tree in trees.items() for depth in (2, 1)]
-    cases += [("this tree", ROOT, setting, 0) for setting in SETTINGS]
+    cases += [("this tree", ROOT, setting, depth, legs) for setting in SETTINGS
+              for depth, legs in ((2, "least-effort"), (0, "earliest"))]
     best: dict[tuple, dict] = {}
     for _ in range(args.repeats):
-        for label, tree, setting, depth in cases:
-            got = run_case(tree, SETTINGS[setting], args.num_envs, args.steps, depth)
-            key = (label, setting, depth)
+        for label, tree, setting, depth, legs in cases:
+            got = run_case(tree, SETTINGS[setting], args.num_envs, args.steps, depth, legs)
+            key = (label, setting, depth, legs)
             if key not in best or got["sps"] > best[key]["sps"]:
                 best[key] = got
     print(f"env-steps/s of {args.num_envs} shielded envs taking random target pairs, "
           f"{args.steps} steps, best of {args.repeats} interleaved rounds")
-    print(f"{'tree':<22} {'setting':<8} {'shield':<9} {'env-steps/s':>12} {'vs ref. d2':>10} "
+    print(f"{'tree':<22} {'setting':<8} {'shield':<12} {'env-steps/s':>12} {'vs ref. d2':>10} "
           f"{'vs this d2':>10} {'shield share':>12} {'us/scored env':>14}")
-    for (label, setting, depth), got in best.items():
-        ref = next((v["sps"] for (t, s, d), v in best.items()
+    for (label, setting, depth, legs), got in best.items():
+        ref = next((v["sps"] for (t, s, d, _), v in best.items()
                     if t.startswith("reference") and s == setting and d == 2), None)
-        ours = best[("this tree", setting, 2)]["sps"]
-        shield = f"depth {depth}" if depth else "none"
-        print(f"{label:<22} {setting:<8} {shield:<9} {got['sps']:>12.0f} "
+        ours = best[("this tree", setting, 2, "earliest")]["sps"]
+        shield = ((f"depth {depth}" if depth else "none")
+                  + (" least" if legs == "least-effort" else ""))
+        print(f"{label:<22} {setting:<8} {shield:<12} {got['sps']:>12.0f} "
               f"{(got['sps'] / ref if ref else float('nan')):>9.1f}x "
               f"{got['sps'] / ours:>9.1f}x {100 * got['shield_share']:>11.0f}% "
               f"{got['us_per_scored_env']:>14.0f}")
