@@ -43,7 +43,7 @@ from safetensors.numpy import save as safetensors_bytes
 from torch import nn
 
 from intermittent_env.envs.observations import LEADER_OBS_VERSION
-from intermittent_env.envs.shield import LEG_CHOICES
+from intermittent_env.envs.shield import DEPTH, LEG_CHOICES, checked_depth
 from intermittent_env.utils.atomic import atomic_write
 
 from .learned import LearnedPolicy, ObsNormalizer
@@ -62,8 +62,9 @@ class PolicyFileError(ValueError):
 @dataclass(frozen=True)
 class PolicyInfo:
     """What a policy file says about its run: the SB3 ``algo`` it was trained with, the env's
-    ``action_type`` and ``shield``, the ``env_id``, the ``observation_layout`` version and
-    the ``target_legs`` its env flew (stored only when not ``"earliest"``)."""
+    ``action_type`` and ``shield``, the ``env_id``, the ``observation_layout`` version, and
+    the shield's ``shield_depth`` and ``target_legs`` its env ran (each stored only when not
+    the default)."""
 
     algo: str
     action_type: str
@@ -71,6 +72,7 @@ class PolicyInfo:
     env_id: str
     observation_layout: int = LEADER_OBS_VERSION
     target_legs: str = "earliest"
+    shield_depth: int = DEPTH
 
 
 def _digest(tensors: Mapping[str, np.ndarray]) -> str:
@@ -124,7 +126,8 @@ def write_policy_file(policy: LearnedPolicy, path: str | Path, info: PolicyInfo)
         "algo": info.algo, "action_type": info.action_type,
         "shield": json.dumps(info.shield), "env_id": info.env_id,
         "sha256": _digest(tensors),
-    } | ({} if info.target_legs == "earliest" else {"target_legs": info.target_legs})
+    } | ({} if info.target_legs == "earliest" else {"target_legs": info.target_legs}) | (
+        {} if info.shield_depth == DEPTH else {"shield_depth": str(info.shield_depth)})
     return atomic_write(path, safetensors_bytes(tensors, metadata))
 
 
@@ -157,7 +160,8 @@ def _info(path: Path, meta: Mapping[str, str]) -> PolicyInfo:
         raise PolicyFileError(f"{path}: target_legs {legs!r} is not one of {LEG_CHOICES}")
     try:
         return PolicyInfo(meta["algo"], meta["action_type"], bool(json.loads(meta["shield"])),
-                          meta["env_id"], int(layout), legs)
+                          meta["env_id"], int(layout), legs,
+                          checked_depth(int(meta.get("shield_depth", DEPTH))))
     except (KeyError, ValueError) as err:
         raise PolicyFileError(f"{path}: metadata field {err} missing or invalid") from None
 

@@ -149,9 +149,10 @@ def test_a_corrupt_or_foreign_policy_file_is_one_clear_error(small, tmp_path):
         read_policy_file(older)
     from safetensors.numpy import save_file
 
-    info = PolicyInfo(*dataclasses.astuple(facts.info)[:-1], "least-effort")
+    info = dataclasses.replace(facts.info, target_legs="least-effort", shield_depth=1)
     slower = write_policy_file(fast, tmp_path / "slower.safetensors", info)
-    assert read_policy_info(slower).target_legs == "least-effort"  # the legs it flew
+    assert read_policy_info(slower) == info  # the legs and the look-ahead it trained with
+    assert read_policy_info(good).shield_depth == 2  # not stored: the default
     _rewrite(slower, lambda d: d.__setitem__(d.index(b"least-effort"), ord("L")))
     with pytest.raises(PolicyFileError, match="target_legs 'Least-effort' is not one of"):
         read_policy_file(slower)

@@ -33,6 +33,7 @@ import numpy as np
 
 import intermittent_env  # noqa: F401  (registers the ids)
 from intermittent_env.envs.rendering import draw_top_view
+from intermittent_env.envs.shield import DEPTH
 from intermittent_env.scenarios import scenario_from_dict
 from intermittent_env.utils import atomic_write
 
@@ -155,10 +156,12 @@ def evaluate_episode(task: EpisodeTask) -> dict:
     policy = _policy_for(task)
     kwargs = dict(task.env_kwargs) | {"action_type": policy.action_type,
                                       "shield": bool(getattr(policy, "shield", False))}
-    # the legs a learned leader flew in training, else the run's (of shielded leaders only)
+    # the legs and look-ahead a learned leader trained with, else the run's (shielded only)
     kwargs["target_legs"] = getattr(policy, "target_legs", kwargs.get("target_legs"))
     if not kwargs["shield"] or kwargs["target_legs"] in (None, "earliest"):
         kwargs.pop("target_legs")
+    if kwargs["shield"] and getattr(policy, "shield_depth", DEPTH) != DEPTH:
+        kwargs["shield_depth"] = policy.shield_depth
     if not _random_scenarios(task.env_id):
         kwargs["scenario"] = task.scenario
     env = gym.make(task.env_id, **kwargs)

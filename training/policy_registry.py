@@ -90,6 +90,7 @@ class LearnedLeader:
         self.model = self.fast.model
         self.action_type, self.shield = info.action_type, info.shield
         self.target_legs = info.target_legs  # the legs its env flew in training
+        self.shield_depth = info.shield_depth  # and its shield's look-ahead
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True,
                 action_masks=None):

@@ -22,6 +22,10 @@ The mission keeps the pairs of least score. It is a look-ahead, not a proof of r
 feasibility: an allowed pair may lead, two legs on, to a state where every pair breaks
 something (several deadlines due together). Conjuncts of ``phi_p`` that are not bounded
 invariants are not shielded.
+
+With ``legs="least-effort"`` the shield also chooses how the flown pair's leg arrives
+(:meth:`TargetShield.legs`, docs/design.md 3.26): of the arrivals at ``a`` that break no
+more than the mask allows, the one of least L1 effort.
 """
 
 from __future__ import annotations
@@ -44,7 +48,8 @@ from .shield_code import SPEC_WEIGHT, TOUR_DUTIES, score_legs, score_pairs
 if TYPE_CHECKING:
     from .mission import Mission
 
-__all__ = ["DEPTH", "LEG_CHOICES", "LegChoice", "TargetShield", "shield_factory"]
+__all__ = ["DEPTH", "LEG_CHOICES", "LegChoice", "TargetShield", "checked_depth",
+           "checked_legs", "shield_factory"]
 
 DEPTH = 2  # legs the shield looks at
 LegChoice = Literal["earliest", "least-effort"]
@@ -57,16 +62,21 @@ def shield_factory(shield: bool, depth: int = DEPTH, legs: LegChoice = "earliest
     """What an env gives its :class:`~.mission.Mission` for ``shield`` (``None``: no
     shield): :class:`TargetShield` of ``depth`` legs (an int >= 1) choosing ``legs``
     (:meth:`TargetShield.legs`; ``"least-effort"`` needs the shield), checked now."""
-    depth = _legs_of(depth)
-    if legs not in LEG_CHOICES:
-        raise ValueError(f"legs must be one of {LEG_CHOICES}, got {legs!r}")
+    depth, legs = checked_depth(depth), checked_legs(legs)
     if legs != "earliest" and not shield:
         raise ValueError(f"legs={legs!r} chooses among the legs the shield certifies: make "
                          "the env with shield=True")
     return functools.partial(TargetShield, depth=depth, legs=legs) if shield else None
 
 
-def _legs_of(depth: object) -> int:
+def checked_legs(legs: object) -> LegChoice:
+    """``legs`` as a :data:`LegChoice`, or a ``ValueError``."""
+    if legs not in LEG_CHOICES:
+        raise ValueError(f"legs must be one of {LEG_CHOICES}, got {legs!r}")
+    return legs  # type: ignore[return-value]
+
+
+def checked_depth(depth: object) -> int:
     """``depth`` as a number of legs, or a ``ValueError``."""
     if isinstance(depth, bool) or not isinstance(depth, (int, np.integer)) or depth < 1:
         raise ValueError(f"shield_depth is a number of legs >= 1, got {depth!r}")
@@ -81,10 +91,8 @@ class TargetShield:
 
     def __init__(self, mission: Mission, depth: int = DEPTH, compiled: bool = True,
                  legs: LegChoice = "earliest"):
-        depth = _legs_of(depth)
-        if legs not in LEG_CHOICES:
-            raise ValueError(f"legs must be one of {LEG_CHOICES}, got {legs!r}")
-        self.leg_choice = legs  # which certified leg the target loop flies (:meth:`legs`)
+        depth = checked_depth(depth)
+        self.leg_choice = checked_legs(legs)  # the leg the target loop flies (:meth:`legs`)
         self.mission = mission
         self.depth = depth  # legs looked at: the pair's own and depth - 1 more
         self.compiled = compiled  # the compiled look-ahead where it applies (same scores)
