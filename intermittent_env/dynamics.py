@@ -282,10 +282,10 @@ def first_plan(x0: np.ndarray, first: np.ndarray, then: np.ndarray, keep_lo: np.
                chosen: np.ndarray) -> bool:
     """:meth:`Interceptor.plan`'s search for one leader state ``x0`` (8,), ``a`` at
     ``first[h - 1]`` ``h`` samples on and ``b`` at ``then[h - 1]``: the first leg pair
-    ``legs[l] = (h1, h2)``, ``leg_from <= l < leg_to`` (:meth:`Interceptor.leg_range`), whose
-    rates (``rate_maps[l] @ z`` per axis) are within
-    ``rate_bound``, whose speed at ``b`` is at most ``max_speed`` and (``keep_in``, for a
-    leader inside ``[keep_lo, keep_hi]``) whose positions and ``a``'s altitude lie in it.
+    ``legs[l] = (h1, h2)``, ``leg_from <= l < leg_to`` (:meth:`Interceptor.leg_range`),
+    whose rates (``rate_maps[l] @ z`` per axis) are within ``rate_bound``, whose speed at
+    ``b`` is at most ``max_speed`` and (``keep_in``, for a leader inside ``[keep_lo,
+    keep_hi]``) whose positions and ``a``'s altitude lie in it.
     Writes its inputs into the zeroed ``inputs`` ``(N, 4)`` (the pitch and roll rates, the
     climb to ``a`` in the first sample and to ``b`` in sample ``h1``, the yaw to 0) and
     ``(h1, h2)`` into ``chosen``; returns whether one passed. Where none does, one sample
