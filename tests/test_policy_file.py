@@ -214,3 +214,29 @@ def test_a_model_folder_missing_or_garbling_a_file_is_one_clear_error(tmp_path, 
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and words in err, err
     assert not out.exists()  # nothing half-written
+
+
+def test_evaluate_flies_a_leader_with_the_legs_and_look_ahead_it_trained_with(tmp_path,
+                                                                               monkeypatch):
+    """A policy file's ``target_legs`` and ``shield_depth`` reach the env ``evaluate``
+    makes for it (and a baseline gets the run's legs only with its shield)."""
+    import training.evaluate as evaluation
+    from training.evaluate import EpisodeTask, evaluate_episode
+
+    fast, facts = load_zip_policy(MODELS / "maskable-ppo-random" / "model.zip", "maskable-ppo")
+    info = dataclasses.replace(facts.info, target_legs="least-effort", shield_depth=1)
+    path = write_policy_file(fast, tmp_path / "slow.safetensors", info)
+    made: list[dict] = []
+    real_make = evaluation.gym.make
+    monkeypatch.setattr(evaluation.gym, "make",
+                        lambda env_id, **kw: made.append(kw) or real_make(env_id, **kw))
+    legs = (("target_legs", "earliest"),)
+    for policy in (f"maskable-ppo:{path}", "heuristic"):
+        evaluate_episode(EpisodeTask(policy, "IntermittentMAS-v0", "paper-1", legs, 1000,
+                                     max_steps=2))
+    learned, baseline = made
+    assert (learned["target_legs"], learned["shield_depth"]) == ("least-effort", 1)
+    assert "target_legs" not in baseline and "shield_depth" not in baseline
+    unwrapped = real_make("IntermittentMAS-v0", **learned).unwrapped
+    assert (unwrapped.mission.shield.leg_choice, unwrapped.mission.shield.depth) == (
+        "least-effort", 1)
