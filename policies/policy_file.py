@@ -159,9 +159,13 @@ def _info(path: Path, meta: Mapping[str, str]) -> PolicyInfo:
     if legs not in LEG_CHOICES:
         raise PolicyFileError(f"{path}: target_legs {legs!r} is not one of {LEG_CHOICES}")
     try:
+        depth = checked_depth(int(meta.get("shield_depth", DEPTH)))
+    except ValueError:
+        raise PolicyFileError(f"{path}: shield_depth {meta.get('shield_depth')!r} is not a "
+                              "number of legs >= 1") from None
+    try:
         return PolicyInfo(meta["algo"], meta["action_type"], bool(json.loads(meta["shield"])),
-                          meta["env_id"], int(layout), legs,
-                          checked_depth(int(meta.get("shield_depth", DEPTH))))
+                          meta["env_id"], int(layout), legs, depth)
     except (KeyError, ValueError) as err:
         raise PolicyFileError(f"{path}: metadata field {err} missing or invalid") from None
 

@@ -20,13 +20,14 @@ def test_the_filter_predicts_the_leg_the_env_flies(legs):
     policy = RandomTargets(3, shield=True)
     obs, info = env.reset(seed=3)
     predicted: list[np.ndarray] = []
-    checked = 0
+    checked = later = 0
     for _ in range(40):
         mission = env.mission
         if mission.actions.samples_to_arrival()[0] <= 0:
             action, _ = policy.predict(obs, action_masks=info["action_mask"])
             pairs = mission.flown_pairs(np.asarray(action, np.int64)[None])
             predicted = list(env.leg(pairs[0], mission.planned_legs(pairs)[0])[1])
+            later += len(predicted) > len(env.leg(pairs[0])[1])  # past the earliest
         else:
             action = np.zeros(2, np.int64)  # ignored mid-leg
         obs, _, terminated, truncated, info = env.step(action)
@@ -40,6 +41,7 @@ def test_the_filter_predicts_the_leg_the_env_flies(legs):
         if terminated or truncated:
             break
     assert checked >= 10
+    assert (later > 0) == (legs == "least-effort")
 
 
 @pytest.mark.parametrize(("setting", "seed"), [

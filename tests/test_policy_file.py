@@ -156,6 +156,10 @@ def test_a_corrupt_or_foreign_policy_file_is_one_clear_error(small, tmp_path):
     _rewrite(slower, lambda d: d.__setitem__(d.index(b"least-effort"), ord("L")))
     with pytest.raises(PolicyFileError, match="target_legs 'Least-effort' is not one of"):
         read_policy_file(slower)
+    deeper = write_policy_file(fast, tmp_path / "deeper.safetensors", info)
+    _rewrite(deeper, lambda d: d.__setitem__(d.index(b'"shield_depth":"1"') + 16, ord("0")))
+    with pytest.raises(PolicyFileError, match="shield_depth '0' is not a number of legs"):
+        read_policy_file(deeper)
     other = tmp_path / "other.safetensors"
     save_file({"w": np.ones(3)}, str(other), metadata={"format": "something-else"})
     with pytest.raises(PolicyFileError, match="not an intermittent-mas policy file"):

@@ -296,7 +296,7 @@ def test_least_effort_legs_fly_the_cheapest_certified_arrival(env_id):
     mission = env.unwrapped._mission
     shield, acts, sim = mission.shield, mission.actions, mission.sim
     it, H = acts.interceptor, acts.interceptor.horizon
-    decisions = later = 0
+    decisions = later = binding = 0
     for _ in range(60):
         masks = mission.pair_masks()
         pairs = np.array([safe[rng.integers(len(safe))]
@@ -326,12 +326,14 @@ def test_least_effort_legs_fly_the_cheapest_certified_arrival(env_id):
                 kept = np.where(breaks[r] <= fewest[r], effort[r], np.inf)
                 assert tuple(legs[e]) == it.leg_range(int(np.argmin(kept)) + 1)
                 later += int(np.argmin(kept)) > earliest
+                binding += bool((breaks[r][np.isfinite(breaks[r])] > fewest[r]).any())
             decisions += len(choosing)
         _, _, terminated, truncated, _ = env.step(pairs)
         for e in choosing[~(terminated | truncated)[choosing]].tolist():
             h1 = legs[e, 0] // H + 1  # the leg in flight arrives then: h1 - 1 samples on
             assert acts.samples_to_arrival()[e] == h1 - 1
     assert decisions >= 40 and later >= 5
+    assert binding >= 5  # later arrivals that break more: the arrival changes the score
 
 
 def test_least_effort_legs_need_the_shield():
@@ -339,6 +341,9 @@ def test_least_effort_legs_need_the_shield():
         gym.make("IntermittentMAS-v0", action_type="target", shield=True, target_legs="slow")
     with pytest.raises(ValueError, match="make the env with shield=True"):
         gym.make("IntermittentMAS-v0", action_type="target", target_legs="least-effort")
+    with pytest.raises(ValueError, match="compiled look-ahead, of depth 1 or 2"):
+        gym.make("IntermittentMAS-v0", action_type="target", shield=True, shield_depth=3,
+                 target_legs="least-effort")
 
 
 def test_evaluate_offers_the_shields_leg_choices():

@@ -207,10 +207,16 @@ def _stored(path: Path, task: EpisodeTask) -> dict | None:
 
 
 def _model_sha(spec: str) -> str | None:
+    """The SHA-256 of an SB3 policy's file and, for a zip, of the ``config.yaml`` beside it
+    (its action type, shield, depth and legs: a changed run is a changed model)."""
     _, path = split_spec(spec)
     if path is None or not path.is_file():
         return None
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+    h = hashlib.sha256(path.read_bytes())
+    config = path.parent / "config.yaml"
+    if path.suffix == ".zip" and config.is_file():
+        h.update(config.read_bytes())
+    return h.hexdigest()
 
 
 def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, seed: int,

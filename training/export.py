@@ -71,11 +71,15 @@ def run_facts(model: str | Path, algo: str) -> RunFacts:
     if legs not in LEG_CHOICES:
         raise ValueError(f"{model.parent / 'config.yaml'}: target_legs must be one of "
                          f"{LEG_CHOICES}, got {legs!r}")
+    try:
+        depth = checked_depth(env_kwargs.get("shield_depth", DEPTH))
+    except ValueError as err:
+        raise ValueError(f"{model.parent / 'config.yaml'}: {err}") from None
     info = PolicyInfo(algo, str(env_kwargs.get("action_type", "input")),
                       bool(env_kwargs.get("shield", False)),
                       str(config.get("env_id", "IntermittentMAS-v0")), layout,
                       str(legs),
-                      checked_depth(env_kwargs.get("shield_depth", DEPTH)))
+                      depth)
     return RunFacts(info, vecnormalize)
 
 

@@ -95,7 +95,8 @@ class PairShield(Protocol):
     def legs(self, envs: np.ndarray, pairs: np.ndarray, fewest: np.ndarray) -> np.ndarray:
         """The legs the target loop may fly for ``envs`` flying ``pairs`` ``(n, 2)``, as
         :meth:`~intermittent_env.dynamics.Interceptor.leg_range` rows ``(n, 2)`` (every
-        leg: the earliest arrival), given the least score ``fewest`` ``(n,)`` of each."""
+        leg: the earliest arrival), given the least score ``fewest`` ``(n,)`` of each.
+        Optional: a shield without it flies every pair's earliest arrival."""
         ...
 
 
@@ -343,14 +344,14 @@ class Mission:
         """The legs ``(E, 2)`` the target loop tries for the flown ``pairs`` ``(E, 2)`` of
         the envs that choose now (the shield's :meth:`PairShield.legs`), or ``None``
         (every leg, the earliest arrival first: no shield)."""
-        if self.shield is None:
+        legs_of = getattr(self.shield, "legs", None)  # a shield may score pairs only
+        if legs_of is None:
             return None
         legs = self.actions.every_leg(self.n_envs)
         choosing = np.flatnonzero(self.actions.samples_to_arrival() <= 0)
         if len(choosing):
             t = time.perf_counter()
-            legs[choosing] = self.shield.legs(choosing, pairs[choosing],
-                                              self._fewest[choosing])
+            legs[choosing] = legs_of(choosing, pairs[choosing], self._fewest[choosing])
             self.shield_s += time.perf_counter() - t
         return legs
 

@@ -66,6 +66,9 @@ def shield_factory(shield: bool, depth: int = DEPTH, legs: LegChoice = "earliest
     if legs != "earliest" and not shield:
         raise ValueError(f"legs={legs!r} chooses among the legs the shield certifies: make "
                          "the env with shield=True")
+    if legs != "earliest" and depth > 2:
+        raise ValueError(f"legs={legs!r} is scored by the compiled look-ahead, of depth 1 or "
+                         f"2: got shield_depth={depth}")
     return functools.partial(TargetShield, depth=depth, legs=legs) if shield else None
 
 
