@@ -102,7 +102,8 @@ def _aggregate(name: str, episodes: list[EpisodeMetrics]) -> dict:
 class EpisodeTask:
     """One evaluation episode: everything its result depends on (a pure function of this,
     so it runs alike in this process, another process or a Ray worker). ``model_sha``: the
-    SHA-256 of an SB3 policy's model file (a changed model is not taken for a finished
+    SHA-256 of an SB3 policy's model file and its run's ``config.yaml`` (:func:`_model_sha`:
+    a changed model is not taken for a finished
     episode); ``horizon``: the expert's N (``None`` for the other policies)."""
 
     policy: str
