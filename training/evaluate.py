@@ -103,8 +103,8 @@ class EpisodeTask:
     """One evaluation episode: everything its result depends on (a pure function of this,
     so it runs alike in this process, another process or a Ray worker). ``model_sha``: the
     SHA-256 of an SB3 policy's model file and its run's ``config.yaml`` (:func:`_model_sha`:
-    a changed model is not taken for a finished
-    episode); ``horizon``: the expert's N (``None`` for the other policies)."""
+    a changed model is not taken for a finished episode); ``horizon``: the expert's N
+    (``None`` for the other policies)."""
 
     policy: str
     env_id: str
