@@ -433,6 +433,11 @@ class Interceptor:
         H = self.horizon
         return (0, H * H) if h1 is None else ((h1 - 1) * H, h1 * H)
 
+    def every_leg(self, n: int) -> np.ndarray:
+        """:meth:`leg_range` of all legs for ``n`` envs, ``(n, 2)``: the earliest arrival
+        first (:meth:`plan`'s default)."""
+        return np.tile(np.array(self.leg_range(), dtype=np.int64), (n, 1))
+
     def plan(self, x0: np.ndarray, first: np.ndarray, then: np.ndarray,
              keep_in: tuple[np.ndarray, np.ndarray] | None = None,
              leg_range: np.ndarray | None = None
@@ -459,6 +464,6 @@ class Interceptor:
                     keep_in is not None, self._rate_maps, self._position_maps,
                     self._speed_maps, self._legs, self._rate_bound[:, 0], self.max_speed,
                     self.dt, self.stop_gain, self.input_bound,
-                    np.tile(self.leg_range(), (E, 1)) if leg_range is None
+                    self.every_leg(E) if leg_range is None
                     else np.asarray(leg_range, dtype=np.int64), inputs, chosen, found)
         return inputs, chosen[:, 0], chosen[:, 1], found

@@ -16,7 +16,7 @@ from typing import Any
 import yaml
 
 from intermittent_env.envs.observations import LEADER_OBS_VERSION
-from intermittent_env.envs.shield import DEPTH, LEG_CHOICES, checked_depth
+from intermittent_env.envs.shield import DEPTH, checked_depth, checked_legs
 from policies.policy_file import PolicyInfo, write_policy_file
 
 __all__ = ["RunFacts", "run_facts", "load_zip_policy", "export_policy", "policy_file_for"]
@@ -67,18 +67,15 @@ def run_facts(model: str | Path, algo: str) -> RunFacts:
         if not vecnormalize.is_file():
             raise ValueError(f"{model}: config.yaml says its observations were normalised, "
                              f"but {vecnormalize.name} is missing beside it")
-    legs = env_kwargs.get("target_legs", "earliest")
-    if legs not in LEG_CHOICES:
-        raise ValueError(f"{model.parent / 'config.yaml'}: target_legs must be one of "
-                         f"{LEG_CHOICES}, got {legs!r}")
     try:
+        legs = checked_legs(env_kwargs.get("target_legs", "earliest"))
         depth = checked_depth(env_kwargs.get("shield_depth", DEPTH))
     except ValueError as err:
         raise ValueError(f"{model.parent / 'config.yaml'}: {err}") from None
     info = PolicyInfo(algo, str(env_kwargs.get("action_type", "input")),
                       bool(env_kwargs.get("shield", False)),
                       str(config.get("env_id", "IntermittentMAS-v0")), layout,
-                      str(legs),
+                      legs,
                       depth)
     return RunFacts(info, vecnormalize)
 

@@ -244,10 +244,6 @@ class LeaderActions:
         return self._target_inputs(sim, np.asarray(actions, dtype=np.int64).reshape(sim.n_envs, 2),
                                    leg_range)
 
-    def every_leg(self, n_envs: int) -> np.ndarray:
-        """The leg range of every leg, for ``n_envs`` envs ``(n_envs, 2)``."""
-        return np.tile(np.array(self.interceptor.leg_range(), dtype=np.int64), (n_envs, 1))
-
     def _target_inputs(self, sim: Simulation, choice: np.ndarray,
                        leg_range: np.ndarray | None) -> np.ndarray:
         """The current sample's inputs of the envs' target plans: a plan in flight runs on,
@@ -259,7 +255,7 @@ class LeaderActions:
         keep_lo, keep_hi = self._keep_rows
         u = np.empty((sim.n_envs, 4))
         if leg_range is None:
-            leg_range = self.every_leg(sim.n_envs)
+            leg_range = it.every_leg(sim.n_envs)
         _fly_targets(choice, self._plan, self._step, self._length, self._choice, sim.xhat,
                      sim._gain_T, sim._P, sim.x_goal, sim.n_followers, self._station_rows,
                      self._station_counts, sim.x0, self.scenario.service_altitude,

@@ -347,7 +347,7 @@ class Mission:
         legs_of = getattr(self.shield, "legs", None)  # a shield may score pairs only
         if legs_of is None:
             return None
-        legs = self.actions.every_leg(self.n_envs)
+        legs = self.actions.interceptor.every_leg(self.n_envs)
         choosing = np.flatnonzero(self.actions.samples_to_arrival() <= 0)
         if len(choosing):
             t = time.perf_counter()

@@ -130,7 +130,7 @@ class TargetShield:
         through ``a`` to ``b`` (the earliest on a tie; docs/design.md 3.26); else, or where
         the compiled look-ahead does not apply, every leg (the earliest arrival)."""
         it = self.mission.actions.interceptor
-        out = np.tile(np.array(it.leg_range(), dtype=np.int64), (len(envs), 1))
+        out = it.every_leg(len(envs))
         scores = (self.leg_scores(envs, pairs)
                   if self.leg_choice == "least-effort" and len(envs) else None)
         if scores is None:
