@@ -118,7 +118,7 @@ def score_legs(x0: np.ndarray, pairs: np.ndarray, candidates: np.ndarray, table:
             breaks[e, h] = _pair(a, b, legs, depth, 0, args)[0]
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _env_args(e, x0, candidates, table, stay, estimates, slack, lockout, bound, n_max, k,
               since, keep, plan, leader, windows, atoms, stations, reach, reach_speeds,
               constants, depth):
@@ -158,7 +158,7 @@ def _scratch(H: int, W: int, samples: int, n_atoms: int, body_depth: int, span: 
             np.empty(D, np.int64), np.empty((1 << D, D)))
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _own_leg(a, b, legs, args):
     """The breaks of the leg of pair ``(a, b)`` alone, planned over the interceptor's legs
     ``legs`` ``(from, to)`` (``args``: :func:`score_pairs`' of one env), and its length
@@ -171,7 +171,7 @@ def _own_leg(a, b, legs, args):
                        estimates, windows, atoms, constants, scratch), length
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _pair(a, b, legs, depth, start, args):
     """The breaks of pair ``(a, b)``: its leg (planned over ``legs``), then the fewest over
     one more leg to each candidate (``depth`` 2; tried from candidate ``start`` on, to the
@@ -205,7 +205,7 @@ def _pair(a, b, legs, depth, start, args):
     return score + fewest, best
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _fly(e, level, start, offset, a, b, legs, table, stay, keep, plan, leader, scratch):
     """Leg ``level`` to ``a`` heading for ``b`` from leader state ``start`` ``offset``
     samples on, as the target loop plans and flies it over the interceptor's legs ``legs``
@@ -242,7 +242,7 @@ def _fly(e, level, start, offset, a, b, legs, table, stay, keep, plan, leader, s
     return length
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _leg_breaks(e, level, offset, length, slack, lockout, bound, n_max, k, count, spec, uses,
                 estimates, windows, atoms, constants, scratch):
     """The dwell guarantees leg ``level`` breaks (samples overdue, services inside a
@@ -289,7 +289,7 @@ def _leg_breaks(e, level, offset, length, slack, lockout, bound, n_max, k, count
                                                  windows, atoms, scratch)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _windows_ahead(e, level, offset, length, count, spec, uses, windows, atoms, scratch):
     """The invariant windows closing violated at samples ``offset + 1 .. offset + length``
     (:meth:`.SpecWindows.violations_ahead`), leg ``level``'s samples written after the
@@ -320,7 +320,7 @@ def _windows_ahead(e, level, offset, length, count, spec, uses, windows, atoms, 
     return bad
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _recharged(e, level, length, since, stations, scratch):
     """Samples since a recharge after the ``length`` flown samples of leg ``level``."""
     lo, hi, rows = stations
@@ -335,7 +335,7 @@ def _recharged(e, level, length, since, stations, scratch):
     return since
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _out_of_reach(e, level, offset, since, bound, table, stay, reach, reach_speeds,
                   constants, scratch):
     """1.0 where no tour from leg ``level``'s arrival meets the most urgent duties, else
@@ -385,7 +385,7 @@ def _out_of_reach(e, level, offset, since, bound, table, stay, reach, reach_spee
     return 0.0 if _tour_exists(first, between, pending, D, scratch[_BEST]) else 1.0
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _samples(distance: float, reach: np.ndarray, row: int) -> float:
     """The fewest samples a leg starting at speed row ``row`` needs for ``distance`` (m)
     (:meth:`.shield.TargetShield._samples`)."""
@@ -398,7 +398,7 @@ def _samples(distance: float, reach: np.ndarray, row: int) -> float:
     return h
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _tour_exists(first: np.ndarray, between: np.ndarray, due: np.ndarray, D: int,
                  best: np.ndarray) -> bool:
     """Whether some order of visits meets every pending duty of the first ``D``
