@@ -1,9 +1,45 @@
 """Shared test setup."""
 
+import subprocess
+import sys
+
 import gymnasium as gym
 import pytest
 
 import intermittent_env  # noqa: F401  (registers the ids)
+
+# The look-ahead shield's kernels (envs/shield_code.py) take about three minutes to compile
+# on a fresh clone, and every pytest-xdist worker that reaches them first compiles them too.
+# The controller compiles them once into numba's cache before the workers start, each part in
+# a process of its own, side by side; the workers then load them.
+_WARM = {
+    "the shield with least-effort legs": (
+        "import gymnasium as gym, intermittent_env\n"
+        "env = gym.make('IntermittentMAS-v0', action_type='target', shield=True,"
+        " target_legs='least-effort')\n"
+        "env.reset(seed=0)\n"
+        "for _ in range(3): env.step(env.action_space.sample())\n"),
+    "the envs": (
+        "import gymnasium as gym, intermittent_env\n"
+        "for env_id in ('IntermittentMAS-v0', 'IntermittentMAS-Random-v0'):\n"
+        "    vec = gym.make_vec(env_id, num_envs=8, vectorization_mode='vector_entry_point',"
+        " action_type='target')\n"
+        "    vec.reset(seed=0)\n"
+        "    for _ in range(3): vec.step(vec.action_space.sample())\n"),
+}
+
+
+def pytest_configure(config):
+    """Compile the numba kernels once, on the controller of a run with xdist workers."""
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+        return
+    jobs = {name: subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.PIPE, text=True)
+            for name, code in _WARM.items()}
+    for name, job in jobs.items():
+        _, err = job.communicate()
+        if job.returncode:  # the tests that need these kernels will fail and say why
+            sys.stderr.write(f"conftest: compiling {name} failed:\n{err}\n")
 
 
 @pytest.fixture(scope="session", autouse=True)

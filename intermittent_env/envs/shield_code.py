@@ -57,30 +57,29 @@ def score_pairs(x0: np.ndarray, candidates: np.ndarray, table: np.ndarray, stay:
     ``reach_speeds`` (m/s); ``constants`` ``(x_goal, eta, V_T, Ts, recharge period,
     followers' slots)``."""
     width, every = candidates.shape[1], (0, plan[3].shape[0])
-    own = np.empty(width * width)
+    own, every_pair = np.empty(width * width), np.arange(width * width)
     for e in range(x0.shape[0]):
         args = _env_args(e, x0, candidates, table, stay, estimates, slack, lockout, bound,
                          n_max, k, since, keep, plan, leader, windows, atoms, stations, reach,
                          reach_speeds, constants, depth)
         if depth == 1:  # one leg a pair: no pass to prune
+            order = every_pair
+        else:  # every pair's own leg, then the pairs by it
             for p in range(width * width):
-                out[e, p // width, p % width] = _pair(candidates[e, p // width],
-                                                      candidates[e, p % width], every, 1, 0,
-                                                      args)[0]
-            continue
-        for p in range(width * width):  # every pair's own leg
-            own[p] = _own_leg(candidates[e, p // width], candidates[e, p % width], every,
-                              args)[0]
-        # the pairs by their own leg's breaks: once one is above the least total so far,
-        # so are the totals of it and of every pair after it (the rest only adds)
+                own[p] = _own_leg(candidates[e, p // width], candidates[e, p % width], every,
+                                  args)[0]
+            order = np.argsort(own, kind="mergesort")
+        # once a pair's own leg is above the least total so far, so are the totals of it and
+        # of every pair after it (the rest only adds); one call site of the inlined _pair
+        # keeps the compile short (docs/design.md 3.25)
         least, start = np.inf, 0
-        for p in np.argsort(own, kind="mergesort"):
+        for p in order:
             i, j = p // width, p % width
-            if own[p] > least:
+            if depth > 1 and own[p] > least:
                 out[e, i, j] = own[p]
                 continue
-            out[e, i, j], start = _pair(candidates[e, i], candidates[e, j], every, depth,
-                                        start, args)
+            out[e, i, j], start, _ = _pair(candidates[e, i], candidates[e, j], every, depth,
+                                           start, args)
             least = min(least, out[e, i, j])
 
 
@@ -97,28 +96,20 @@ def score_legs(x0: np.ndarray, pairs: np.ndarray, candidates: np.ndarray, table:
     :func:`score_pairs` scores it, every later leg the earliest) and the plan's L1 effort
     through ``a`` to ``b`` into ``effort[e, h1 - 1]``; both ``inf`` where no such leg
     meets the limits."""
-    H, bound_u = plan[9], leader[2]
+    H = plan[9]
     for e in range(x0.shape[0]):
         args = _env_args(e, x0, candidates, table, stay, estimates, slack, lockout, bound,
                          n_max, k, since, keep, plan, leader, windows, atoms, stations, reach,
                          reach_speeds, constants, depth)
-        inputs, chosen = args[-1][_INPUTS], args[-1][_CHOSEN]
         a, b = pairs[e, 0], pairs[e, 1]
         for h in range(H):
-            legs = (h * H, (h + 1) * H)
-            _own_leg(a, b, legs, args)
+            score, _, used = _pair(a, b, (h * H, (h + 1) * H), depth, 0, args)
             breaks[e, h] = effort[e, h] = np.inf
-            if chosen[1] == 0:  # no leg of this h1 (the stop)
-                continue
-            used = 0.0
-            for j in range(chosen[0] + chosen[1]):
-                for c in range(4):
-                    used += abs(clip(inputs[j, c], bound_u[c]))
-            effort[e, h] = used
-            breaks[e, h] = _pair(a, b, legs, depth, 0, args)[0]
+            if used < np.inf:  # else no leg of this h1 (the stop)
+                effort[e, h], breaks[e, h] = used, score
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def _env_args(e, x0, candidates, table, stay, estimates, slack, lockout, bound, n_max, k,
               since, keep, plan, leader, windows, atoms, stations, reach, reach_speeds,
               constants, depth):
@@ -158,7 +149,7 @@ def _scratch(H: int, W: int, samples: int, n_atoms: int, body_depth: int, span: 
             np.empty(D, np.int64), np.empty((1 << D, D)))
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def _own_leg(a, b, legs, args):
     """The breaks of the leg of pair ``(a, b)`` alone, planned over the interceptor's legs
     ``legs`` ``(from, to)`` (``args``: :func:`score_pairs`' of one env), and its length
@@ -171,20 +162,28 @@ def _own_leg(a, b, legs, args):
                        estimates, windows, atoms, constants, scratch), length
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def _pair(a, b, legs, depth, start, args):
     """The breaks of pair ``(a, b)``: its leg (planned over ``legs``), then the fewest over
     one more leg to each candidate (``depth`` 2; tried from candidate ``start`` on, to the
-    first that breaks nothing), then whether a tour is out of reach; and the candidate of
-    the fewest."""
+    first that breaks nothing), then whether a tour is out of reach; the candidate of the
+    fewest; and the L1 effort of the leg's plan through ``a`` to ``b`` (``inf`` when the
+    plan has no second leg: the stop)."""
     (e, x, candidates, table, stay, estimates, slack, lockout, bound, n_max, k, since, count,
      spec, uses, keep, plan, leader, windows, atoms, stations, reach, reach_speeds, constants,
      scratch) = args
     score, length = _own_leg(a, b, legs, args)
+    inputs, chosen, bound_u = scratch[_INPUTS], scratch[_CHOSEN], leader[2]
+    used = np.inf
+    if chosen[1] > 0:
+        used = 0.0
+        for j in range(chosen[0] + chosen[1]):
+            for c in range(4):
+                used += abs(clip(inputs[j, c], bound_u[c]))
     after = _recharged(e, 0, length, since, stations, scratch)
     if depth == 1:
         return score + _out_of_reach(e, 0, length, after, bound, table, stay, reach,
-                                     reach_speeds, constants, scratch), start
+                                     reach_speeds, constants, scratch), start, used
     width = candidates.shape[1]
     fewest, best = np.inf, start
     for q in range(width):
@@ -202,10 +201,10 @@ def _pair(a, b, legs, depth, start, args):
             fewest, best = s, c
             if s == 0.0:  # none can break fewer
                 break
-    return score + fewest, best
+    return score + fewest, best, used
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def _fly(e, level, start, offset, a, b, legs, table, stay, keep, plan, leader, scratch):
     """Leg ``level`` to ``a`` heading for ``b`` from leader state ``start`` ``offset``
     samples on, as the target loop plans and flies it over the interceptor's legs ``legs``
@@ -242,7 +241,7 @@ def _fly(e, level, start, offset, a, b, legs, table, stay, keep, plan, leader, s
     return length
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def _leg_breaks(e, level, offset, length, slack, lockout, bound, n_max, k, count, spec, uses,
                 estimates, windows, atoms, constants, scratch):
     """The dwell guarantees leg ``level`` breaks (samples overdue, services inside a
@@ -289,7 +288,7 @@ def _leg_breaks(e, level, offset, length, slack, lockout, bound, n_max, k, count
                                                  windows, atoms, scratch)
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def _windows_ahead(e, level, offset, length, count, spec, uses, windows, atoms, scratch):
     """The invariant windows closing violated at samples ``offset + 1 .. offset + length``
     (:meth:`.SpecWindows.violations_ahead`), leg ``level``'s samples written after the
@@ -320,7 +319,7 @@ def _windows_ahead(e, level, offset, length, count, spec, uses, windows, atoms, 
     return bad
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def _recharged(e, level, length, since, stations, scratch):
     """Samples since a recharge after the ``length`` flown samples of leg ``level``."""
     lo, hi, rows = stations
@@ -335,7 +334,7 @@ def _recharged(e, level, length, since, stations, scratch):
     return since
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def _out_of_reach(e, level, offset, since, bound, table, stay, reach, reach_speeds,
                   constants, scratch):
     """1.0 where no tour from leg ``level``'s arrival meets the most urgent duties, else
@@ -385,7 +384,7 @@ def _out_of_reach(e, level, offset, since, bound, table, stay, reach, reach_spee
     return 0.0 if _tour_exists(first, between, pending, D, scratch[_BEST]) else 1.0
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def _samples(distance: float, reach: np.ndarray, row: int) -> float:
     """The fewest samples a leg starting at speed row ``row`` needs for ``distance`` (m)
     (:meth:`.shield.TargetShield._samples`)."""
@@ -398,7 +397,7 @@ def _samples(distance: float, reach: np.ndarray, row: int) -> float:
     return h
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def _tour_exists(first: np.ndarray, between: np.ndarray, due: np.ndarray, D: int,
                  best: np.ndarray) -> bool:
     """Whether some order of visits meets every pending duty of the first ``D``
