@@ -103,7 +103,7 @@ def score_legs(x0: np.ndarray, pairs: np.ndarray, candidates: np.ndarray, table:
                          reach_speeds, constants, depth)
         a, b = pairs[e, 0], pairs[e, 1]
         for h in range(H):
-            score, _, used = _pair(a, b, (h * H, (h + 1) * H), depth, 0, args)
+            score, _, used = _pair(a, b, (h * H, (h + 1) * H), depth, 0, args, True)
             breaks[e, h] = effort[e, h] = np.inf
             if used < np.inf:  # else no leg of this h1 (the stop)
                 effort[e, h], breaks[e, h] = used, score
@@ -163,20 +163,19 @@ def _own_leg(a, b, legs, args):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _pair(a, b, legs, depth, start, args):
+def _pair(a, b, legs, depth, start, args, effort=False):
     """The breaks of pair ``(a, b)``: its leg (planned over ``legs``), then the fewest over
     one more leg to each candidate (``depth`` 2; tried from candidate ``start`` on, to the
     first that breaks nothing), then whether a tour is out of reach; the candidate of the
-    fewest; and the L1 effort of the leg's plan through ``a`` to ``b`` (``inf`` when the
-    plan has no second leg: the stop)."""
+    fewest; and the L1 effort of the leg's plan through ``a`` to ``b`` if ``effort`` (else
+    0; ``inf`` either way when the plan has no second leg: the stop)."""
     (e, x, candidates, table, stay, estimates, slack, lockout, bound, n_max, k, since, count,
      spec, uses, keep, plan, leader, windows, atoms, stations, reach, reach_speeds, constants,
      scratch) = args
     score, length = _own_leg(a, b, legs, args)
     inputs, chosen, bound_u = scratch[_INPUTS], scratch[_CHOSEN], leader[2]
-    used = np.inf
-    if chosen[1] > 0:
-        used = 0.0
+    used = np.inf if chosen[1] == 0 else 0.0
+    if effort and chosen[1] > 0:
         for j in range(chosen[0] + chosen[1]):
             for c in range(4):
                 used += abs(clip(inputs[j, c], bound_u[c]))
