@@ -169,3 +169,50 @@ def test_a_pass_after_the_last_service_may_become_a_service():
     extra = [kid for kid in kids if len(kid.events) == len(node.events) + 1]
     assert [kid.events[-1] for kid in extra] == [(s, i)]
     assert extra[0].last[i] == extra[0].near[i] == s
+
+
+def test_the_children_of_a_window_spent_in_e_partition_its_ways_out():
+    """A plan that stays in E for a whole window branches into children that cover every way
+    out (some sample of the window beyond a face of E) and share none: the child leaving by
+    face ``f`` at sample ``s`` keeps the window's earlier samples inside E and ``s`` inside
+    the faces before ``f`` (docs/design.md 3.27)."""
+    from policies.milp.search import _Node
+
+    expert, _, (x0, past, future, now) = _problems("paper-2-e-floor", horizon=8, steps=0)
+    search = expert.problem.search
+    inst = search.start(x0, past, future, now).inst
+    node = _Node((), (), inst.start_last, inst.start_near)  # the root: no event yet
+    (avoid,) = search.mission.avoidances
+    box, w, tol = search.regions[avoid.region], avoid.window + 1, search.tol
+    first = 3
+    window = range(first, first + w)
+    y = search._lp(inst, node)[2].copy()
+    centre = (np.asarray(box.lo) + np.asarray(box.hi)) / 2
+    y[first - 1:first - 1 + w] = centre  # the plan now lingers in E for the whole window
+    kids = search._avoid_kids(inst, node, y, search.N)
+    assert kids and all(kid.lazy[:len(node.lazy)] == node.lazy for kid in kids)
+    assert {kid.lazy[-1][1] for kid in kids} == set(window)
+    # candidate positions at each sample: inside E, or beyond one or two of its faces (in D)
+    lo, hi = search.hard_lo, search.hard_hi
+    options = [centre]
+    for j in range(3):
+        for v in (box.lo[j] - 2 * tol, box.hi[j] + 2 * tol):
+            if lo[j] <= v <= hi[j]:
+                p = centre.copy()
+                p[j] = v
+                options.append(p)
+    corner = centre.copy()
+    corner[0], corner[1] = box.hi[0] + 2 * tol, box.lo[1] - 2 * tol
+    options.append(corner)
+    rng = np.random.default_rng(0)
+    outside = 0
+    for _ in range(300):
+        trial = y.copy()
+        for s in window:
+            trial[s - 1] = options[rng.integers(len(options))]
+        gets_out = any(not box.contains(trial[s - 1][None])[0] for s in window)
+        below = [kid for kid in kids
+                 if all(search._meets(inst, lazy, trial) for lazy in kid.lazy[len(node.lazy):])]
+        assert len(below) == (1 if gets_out else 0)
+        outside += gets_out
+    assert outside > 100  # the draws did test the cover, not only the empty case

@@ -141,7 +141,9 @@ class SearchResult:
 @dataclass(frozen=True)
 class _Node:
     events: tuple[tuple[int, int], ...]  # (relative sample, target), time ordered
-    lazy: tuple[tuple[int, int, int], ...]  # (kind, sample, face): 0 far (follower), 1 out
+    # (kind, sample, code): 0 far from a follower by a face, 1 out of an avoided region by a
+    # face, 2 not out of it by that face (the partition of :meth:`ScheduleSearch._avoid_kids`)
+    lazy: tuple[tuple[int, int, int], ...]
     last: tuple[int, ...]  # per duty: the sample of the last service / station visit
     near: tuple[int, ...]  # per follower: the sample of its last pass within eta
 
@@ -359,11 +361,15 @@ class ScheduleSearch:
                 i, f = divmod(code, F)
                 bound = self.g_out[f] + self.H[f] @ inst.centres[i, k]
                 row_lo[k, f] = max(row_lo[k, f], bound)
-            else:  # outside avoided region code // 6 by face code % 6
+            else:  # outside avoided region code // 6 by face code % 6 (kind 1), or not (2)
                 a, face = divmod(code, 6)
                 box = self.regions[self.mission.avoidances[a].region]
                 j, upper = face % 3, face >= 3
-                if upper:
+                if kind == 2 and upper:
+                    col_hi[k, j] = min(col_hi[k, j], box.hi[j] + self.tol)
+                elif kind == 2:
+                    col_lo[k, j] = max(col_lo[k, j], box.lo[j] - self.tol)
+                elif upper:
                     col_lo[k, j] = max(col_lo[k, j], box.hi[j] + self.tol)
                 else:
                     col_hi[k, j] = min(col_hi[k, j], box.lo[j] - self.tol)
@@ -489,9 +495,13 @@ class ScheduleSearch:
                     until: int) -> list[_Node] | None:
         """``None`` if the plan ``y (N, 3)`` leaves every avoided region in every window that
         ends by sample ``until``; else the children that keep the first broken window, one
-        per sample of it and face of the region that the node leaves reachable. Every
-        completion must keep the windows whatever its schedule, so partial schedules branch
-        too, on the windows their events already shape (those up to their last event)."""
+        per sample of it and face of the region that the node leaves reachable. The children
+        partition the window's choices (docs/design.md 3.27): the child leaving by face ``f``
+        at sample ``s`` also keeps every earlier sample of the window inside the region and
+        ``s`` on the inner side of the faces before ``f`` (half-spaces: LP bounds), so no
+        plan lies below two children and the tree explores none twice. Every completion must
+        keep the windows whatever its schedule, so partial schedules branch too, on the
+        windows their events already shape (those up to their last event)."""
         for a, avoid in enumerate(self.mission.avoidances):
             box = self.regions[avoid.region]
             inside = np.concatenate([~inst.past_out[a],
@@ -503,15 +513,18 @@ class ScheduleSearch:
             bad_w = bad_w[bad_w - self.P + w - 1 <= until]
             if len(bad_w):
                 first = int(bad_w[0]) - self.P  # relative start of the window
-                kids = []
+                kids, before = [], node.lazy
                 for s in range(max(first, 1), first + w):
                     lo, hi = self._reach_box(inst, node, s - 1)
+                    kept = before
                     for face in range(6):
                         j = face % 3
                         if (hi[j] >= box.hi[j] + self.tol if face >= 3
                                 else lo[j] <= box.lo[j] - self.tol):
-                            kids.append(_Node(node.events, node.lazy + ((1, s, a * 6 + face),),
+                            kids.append(_Node(node.events, kept + ((1, s, a * 6 + face),),
                                               node.last, node.near))
+                        kept = kept + ((2, s, a * 6 + face),)
+                    before = kept
                 return kids
         return None
 
@@ -723,22 +736,12 @@ class ScheduleSearch:
         return max(0.0, y[s - 1, j] - box.lo[j] + self.tol)
 
     def _keeps(self, inst: _Instance, parent: _Node, kid: _Node, y: np.ndarray) -> bool:
-        """Do the parent's LP positions ``y (N, 3)`` already meet what ``kid`` adds (an event
-        or a lazy face)? Then its solution is optimal for the child too, and no LP is
+        """Do the parent's LP positions ``y (N, 3)`` already meet what ``kid`` adds (an event,
+        or lazy constraints)? Then its solution is optimal for the child too, and no LP is
         needed."""
-        F, tol = len(self.H), 1e-9
         if len(kid.lazy) > len(parent.lazy):
-            kind, s, code = kid.lazy[-1]
-            if kind == 0:
-                i, f = divmod(code, F)
-                c = inst.centres[i, s - 1]
-                return bool(self.H[f] @ (y[s - 1] - c) >= self.g_out[f] - tol)
-            a, face = divmod(code, 6)
-            box = self.regions[self.mission.avoidances[a].region]
-            j = face % 3
-            if face >= 3:
-                return bool(y[s - 1, j] >= box.hi[j] + self.tol - tol)
-            return bool(y[s - 1, j] <= box.lo[j] - self.tol + tol)
+            return all(self._meets(inst, lazy, y) for lazy in kid.lazy[len(parent.lazy):])
+        tol = 1e-9
         s, target = kid.events[-1]
         if target < self.Q:
             c = inst.centres[target, s - 1]
@@ -746,6 +749,23 @@ class ScheduleSearch:
         box = self.stations[target - self.Q][1]
         return bool(((y[s - 1] >= np.asarray(box.lo) + self.tol - tol)
                      & (y[s - 1] <= np.asarray(box.hi) - self.tol + tol)).all())
+
+    def _meets(self, inst: _Instance, lazy: tuple[int, int, int], y: np.ndarray) -> bool:
+        """Do the positions ``y (N, 3)`` meet one lazy constraint (:meth:`_lp` reads them)?"""
+        kind, s, code = lazy
+        tol = 1e-9
+        if kind == 0:
+            F = len(self.H)
+            i, f = divmod(code, F)
+            c = inst.centres[i, s - 1]
+            return bool(self.H[f] @ (y[s - 1] - c) >= self.g_out[f] - tol)
+        a, face = divmod(code, 6)
+        box = self.regions[self.mission.avoidances[a].region]
+        j, upper, v = face % 3, face >= 3, y[s - 1, face % 3]
+        if kind == 2:  # not out by the face
+            return bool(v <= box.hi[j] + self.tol + tol if upper
+                        else v >= box.lo[j] - self.tol - tol)
+        return bool(v >= box.hi[j] + self.tol - tol if upper else v <= box.lo[j] - self.tol + tol)
 
     def _expand(self, inst: _Instance, node: _Node, sol) -> list[_Node] | None:
         """The node's children, or ``None`` when its LP solution is a plan (the schedule is
