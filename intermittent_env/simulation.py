@@ -13,9 +13,11 @@ Per sample ``j -> j + 1`` (Section II):
    integrated exactly, the disturbance ``d`` held on each of ``substeps`` sub-steps;
 3. at the new sample, follower ``i`` is **serviced** when ``||y0 - yhat_i|| <= eta`` (the
    switching signal zeta_i, eq. 17) and ``||y0 - y_i|| <= R``; an attempt within ``eta`` but
-   out of reach ``R`` is a *missed* service. A follower with ``||y_i - C x_g|| <= Rg`` is
-   serviced by the **feedback region** itself at every sample (``e1 = 0`` there) and is
-   released from the dwell conditions (docs/design.md 3.3). A service resets ``xhat_i := x_i``.
+   out of reach ``R`` is a *missed* service. With several leaders, any leader meeting both
+   services it, once however many do (docs/design.md 3.28). A follower with
+   ``||y_i - C x_g|| <= Rg`` is serviced by the **feedback region** itself at every sample
+   (``e1 = 0`` there) and is released from the dwell conditions (docs/design.md 3.3). A
+   service resets ``xhat_i := x_i``.
 4. dwell bookkeeping: ``m_i`` is recomputed at each leader service from ``||e2||`` after the
    reset and held until the next (docs/design.md 3.3); a leader service within ``m_i`` samples of
    the last is a *lockout violation*; a gap of more than ``n_i`` samples since the last
@@ -46,7 +48,7 @@ Disturbance = Literal["uniform", "worst-case", "zero"]
 DISTURBANCES: tuple[str, ...] = ("uniform", "worst-case", "zero")
 
 # What the envs of one batch may hold each their own; every other scenario field is shared.
-PER_ENV_FIELDS = ("name", "followers", "leader_start", "regions", "spec", "stations",
+PER_ENV_FIELDS = ("name", "followers", "leader_start", "leaders", "regions", "spec", "stations",
                   "description")
 
 
@@ -146,13 +148,14 @@ def _distance3(a: np.ndarray, b: np.ndarray) -> float:
 
 
 @numba.njit(cache=True, nogil=True)
-def _service(x0: np.ndarray, x: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray,
-             active: np.ndarray, t: np.ndarray, lockout_until: np.ndarray,
+def _service(x0: np.ndarray, leader_active: np.ndarray, x: np.ndarray, xhat: np.ndarray,
+             x_goal: np.ndarray, active: np.ndarray, t: np.ndarray, lockout_until: np.ndarray,
              last_service: np.ndarray, service_count: np.ndarray, n_max: np.ndarray,
              m: np.ndarray, k: np.ndarray, eta: float, R: float, Rg: float, v_t: float,
              ts: float, advance: bool, events: np.ndarray, e1: np.ndarray, e2: np.ndarray,
              dwell_slack: np.ndarray, lockout_left: np.ndarray) -> None:
-    """Step 3 and 4 of the sample (the module docstring) for every env and follower, after
+    """Step 3 and 4 of the sample (the module docstring) for every env and follower (leader
+    states ``x0`` ``(E, K, 8)``, the slots ``leader_active`` holds), after
     the clock's tick ``t += 1`` if ``advance`` (a step, not a reset): the estimate resets
     (``xhat``), ``last_service``, ``service_count`` and, at a leader service, the new ``m``
     and lockout (:meth:`Simulation._start_lockouts`) updated in place, and
@@ -164,17 +167,21 @@ def _service(x0: np.ndarray, x: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray
         if advance:
             t[e] += 1
         for i in range(x.shape[1]):
-            near = _distance3(x0[e], xhat[e, i]) <= eta and active[e, i]
-            reach = _distance3(x0[e], x[e, i]) <= R
+            near = serviced = False  # by some leader; serviced: within eta and R of one
+            for j in range(x0.shape[1]):
+                if (leader_active[e, j] and active[e, i]
+                        and _distance3(x0[e, j], xhat[e, i]) <= eta):
+                    near = True
+                    serviced = serviced or _distance3(x0[e, j], x[e, i]) <= R
             region = _distance3(x[e, i], x_goal) <= Rg
-            serviced = near and reach
             if serviced or region:  # the estimate resets to the state
                 xhat[e, i, 0], xhat[e, i, 1], xhat[e, i, 2] = x[e, i, 0], x[e, i, 1], x[e, i, 2]
                 last_service[e, i] = t[e]
             gap = t[e] - last_service[e, i]
             overdue = gap > n_max[e, i] and not region
             service_count[e, i] += serviced
-            events[0, e, i], events[1, e, i], events[2, e, i] = serviced, near and not reach, region
+            events[0, e, i], events[1, e, i] = serviced, near and not serviced
+            events[2, e, i] = region
             events[3, e, i] = serviced and not region and t[e] <= lockout_until[e, i]
             events[4, e, i], events[5, e, i] = overdue, overdue and gap == n_max[e, i] + 1
             e1[e, i] = _distance3(xhat[e, i], x[e, i])
@@ -189,13 +196,14 @@ def _service(x0: np.ndarray, x: np.ndarray, xhat: np.ndarray, x_goal: np.ndarray
 @numba.njit(cache=True, nogil=True)
 def _leader_step(x0: np.ndarray, Ad: np.ndarray, Bd: np.ndarray, u: np.ndarray,
                  bound: np.ndarray, clipped: np.ndarray) -> np.ndarray:
-    """Step 1 of the sample for every env: ``Ad x0 + Bd clip(u, -bound, bound)`` (``(E, 8)``,
-    a new array), the clip as numpy's ``minimum(maximum(u, -bound), bound)``, into
+    """Step 1 of the sample for every leader ``e`` (rows: envs times leader slots):
+    ``Ad x0 + Bd clip(u, -bound, bound)`` (``(n, 8)``, a new array), the clip as numpy's
+    ``minimum(maximum(u, -bound), bound)`` with the leader's own ``bound[e]``, into
     ``clipped``."""
     out = np.empty_like(x0)
     for e in range(x0.shape[0]):
         for j in range(4):
-            clipped[e, j] = clip(u[e, j], bound[j])
+            clipped[e, j] = clip(u[e, j], bound[e, j])
         z = (clipped[e, 0], clipped[e, 1], clipped[e, 2], clipped[e, 3])
         for i in range(8):
             out[e, i] = dot8(Ad[i], x0[e]) + dot4(Bd[i], z)
@@ -263,10 +271,12 @@ class Simulation:
 
     Every env runs ``scenario`` until :meth:`reset` gives it another: the envs of a batch
     may differ in everything a scenario holds per mission (:data:`PER_ENV_FIELDS`: the
-    followers, the leader's start, the regions and the spec), the rest is shared. Envs with
+    followers, the leaders, the regions and the spec), the rest is shared. Envs with
     fewer followers than the batch's ``width`` slots leave the last slots empty
     (:attr:`active`): an empty slot sits at the goal, is never serviced, never overdue and
-    has no disturbance.
+    has no disturbance. Leaders have ``leader_width`` slots the same way
+    (:attr:`leader_active`): an empty one holds the first leader's start, its inputs are
+    zero and it services no one.
 
     Args:
         scenario: the mission of every env until it is reset with another.
@@ -275,10 +285,11 @@ class Simulation:
             ``B``, the default), ``"worst-case"`` (full magnitude ``dbar_i``, aligned so that
             ``||e1||`` grows fastest) or ``"zero"``.
         width: follower slots ``W`` (default: the scenario's followers).
+        leader_width: leader slots ``K`` (default: the scenario's leaders).
     """
 
     def __init__(self, scenario: Scenario, n_envs: int = 1, disturbance: Disturbance = "uniform",
-                 width: int | None = None):
+                 width: int | None = None, leader_width: int | None = None):
         if disturbance not in DISTURBANCES:
             raise ValueError(f"disturbance must be one of {DISTURBANCES}, got {disturbance!r}")
         if not isinstance(n_envs, int) or n_envs < 1:
@@ -288,6 +299,9 @@ class Simulation:
         self.Q = s.n_followers if width is None else int(width)
         if s.n_followers > self.Q:
             raise ValueError(f"width {self.Q} is less than the {s.n_followers} followers")
+        self.K = s.n_leaders if leader_width is None else int(leader_width)
+        if s.n_leaders > self.K:
+            raise ValueError(f"leader_width {self.K} is less than the {s.n_leaders} leaders")
         self.leader_model: LinearSystem = quadrotor_hover(s.gravity)
         self.leader_discrete = self.leader_model.discretize(s.Ts)
         A, B = np.array(s.follower_A), np.array(s.follower_B)
@@ -321,7 +335,10 @@ class Simulation:
         self._gain_T = np.zeros((E, W))  # 1 - e^{-k Ts}: law (6)'s pull on e2 over a sample
         self._gain_h = np.zeros((E, W))
         self._start = np.zeros((E, W, 3))
-        self._leader_start = np.zeros((E, 8))
+        self.n_leaders = np.zeros(E, dtype=np.int64)
+        self.leader_active = np.zeros((E, self.K), dtype=bool)
+        self._leader_start = np.zeros((E, self.K, 8))
+        self._leader_bound = np.zeros((E, self.K, 4))
         self._initial_min_dwell = np.zeros((E, W), dtype=np.int64)
         self._configure(np.arange(E), self.scenarios)
 
@@ -332,8 +349,10 @@ class Simulation:
             groups.setdefault(id(scenario), (scenario, []))[1].append(r)
             self.scenarios[r] = scenario
         W, Ts = self.Q, self.scenario.Ts
+        K = self.K
         columns: dict[str, list] = {name: [] for name in (
-            "q", "k", "dbar", "n_max", "gain_T", "gain_h", "start", "leader", "m")}
+            "q", "k", "dbar", "n_max", "gain_T", "gain_h", "start", "leader", "bound",
+            "n_leaders", "m")}
         for scenario, _ in groups.values():  # each scenario's parameters once, padded to W
             if shared_fields(scenario) != self._shared:
                 raise ValueError(f"scenario {scenario.name!r} differs from {self.scenario.name!r} "
@@ -342,6 +361,11 @@ class Simulation:
             if q > W:
                 raise ValueError(f"scenario {scenario.name!r} has {q} followers, the batch "
                                  f"{W} slots")
+            team = scenario.team
+            if len(team) > K:
+                raise ValueError(f"scenario {scenario.name!r} has {len(team)} leaders, the "
+                                 f"batch {K} slots")
+            parked = [team[0]] * (K - len(team))  # empty slots: the first leader's, inert
             k = [f.k for f in scenario.followers]
             pad = W - q
             start = [f.position for f in scenario.followers] + [scenario.x_goal] * pad
@@ -352,7 +376,9 @@ class Simulation:
             columns["gain_T"].append([-math.expm1(-ki * Ts) for ki in k] + [0.0] * pad)
             columns["gain_h"].append([-math.expm1(-ki * self._h) for ki in k] + [0.0] * pad)
             columns["start"].append(start)
-            columns["leader"].append(scenario.leader_start)
+            columns["leader"].append([leader.start for leader in team + tuple(parked)])
+            columns["bound"].append([leader.input_bound for leader in team + tuple(parked)])
+            columns["n_leaders"].append(len(team))
             columns["m"].append(list(scenario.initial_min_dwell) + [0] * pad)
         # every env of a group takes its scenario's row: one assignment per array
         members = [m for _, m in groups.values()]
@@ -370,6 +396,11 @@ class Simulation:
         self._gain_T[r], self._gain_h[r] = rows_of(columns["gain_T"]), rows_of(columns["gain_h"])
         self._start[r] = rows_of(columns["start"])
         self._leader_start[r] = rows_of(columns["leader"])
+        self._leader_bound[r] = rows_of(columns["bound"])
+        leaders = rows_of(columns["n_leaders"])
+        self.n_leaders[r] = leaders
+        self.leader_active[r] = np.arange(K) < leaders[:, None]
+        self._all_leaders = bool(self.leader_active.all())
         self._initial_min_dwell[r] = rows_of(columns["m"])
         self._stream.seed(r.tolist(), [None] * len(r), counts.tolist())
 
@@ -394,16 +425,16 @@ class Simulation:
             self._configure(idx, scenarios)
         if envs is None or not hasattr(self, "t"):
             self.t = np.zeros(E, dtype=np.int64)
-            self.x0 = np.zeros((E, 8))
+            self.leader_x = np.zeros((E, self.K, 8))
             self.x = np.zeros((E, Q, 3))
             self.xhat = np.zeros((E, Q, 3))
             self.last_service = np.zeros((E, Q), dtype=np.int64)
             self.m = np.zeros((E, Q), dtype=np.int64)
             self.lockout_until = np.zeros((E, Q), dtype=np.int64)
             self.service_count = np.zeros((E, Q), dtype=np.int64)
-            self.leader_input = np.zeros((E, 4))  # the last step's, clipped (none yet)
+            self.leader_inputs = np.zeros((E, self.K, 4))  # the last step's, clipped (none yet)
         self.t[idx] = 0
-        self.x0[idx] = self._leader_start[idx]
+        self.leader_x[idx] = self._leader_start[idx]
         self.x[idx] = self._start[idx]
         self.xhat[idx] = self._start[idx]  # Assumption 1
         self.last_service[idx] = 0  # t_0 = 0
@@ -415,14 +446,35 @@ class Simulation:
         return self._sample_events(None if envs is None else idx)
 
     def set_state(self, env: int, x0: np.ndarray, x: np.ndarray, xhat: np.ndarray) -> None:
-        """Overwrite one environment's states (leader ``(8,)``, followers ``(Q, 3)``)."""
-        self.x0[env], self.x[env], self.xhat[env] = x0, x, xhat
+        """Overwrite one environment's states (the first leader's ``(8,)`` or every leader's
+        ``(K, 8)``, followers ``(Q, 3)``)."""
+        x0 = np.asarray(x0, float)
+        if x0.ndim == 2:
+            self.leader_x[env] = x0
+        else:
+            self.leader_x[env, 0] = x0
+        self.x[env], self.xhat[env] = x, xhat
         self._memo = {}
 
     @property
+    def x0(self) -> np.ndarray:
+        """The first leader's state, ``(E, 8)`` (a view of :attr:`leader_x`, ``(E, K, 8)``)."""
+        return self.leader_x[:, 0]
+
+    @property
+    def leader_input(self) -> np.ndarray:
+        """The first leader's last inputs, clipped, ``(E, 4)`` (of :attr:`leader_inputs`)."""
+        return self.leader_inputs[:, 0]
+
+    @property
     def leader_pos(self) -> np.ndarray:
-        """``y0 = C0 x0``, shape ``(E, 3)`` (m)."""
-        return self.x0[:, :3]
+        """The first leader's ``y0 = C0 x0``, shape ``(E, 3)`` (m)."""
+        return self.leader_x[:, 0, :3]
+
+    @property
+    def leader_positions(self) -> np.ndarray:
+        """Every leader slot's position, ``(E, K, 3)`` (m)."""
+        return self.leader_x[:, :, :3]
 
     @property
     def follower_pos(self) -> np.ndarray:
@@ -499,16 +551,26 @@ class Simulation:
         """Advance every environment by one sample ``Ts``.
 
         Args:
-            leader_u: ``(E, 4)`` leader inputs in the model's units, clipped to the bounds
-                (the clipped inputs: :attr:`leader_input`).
+            leader_u: ``(E, K, 4)`` leader inputs in the model's units (``(E, 4)`` for one
+                leader), clipped to each leader's bounds (the clipped inputs:
+                :attr:`leader_inputs`); an empty slot's are taken as zero.
             follower_u: ``(E, Q, n_u)`` follower inputs held over the sample; ``None`` runs
                 law (6) in continuous time (the paper's model).
         """
-        E, Q = self.n_envs, self.Q
+        E, Q, K = self.n_envs, self.Q, self.K
         ld = self.leader_discrete
-        self.leader_input = np.empty((E, 4))
-        self.x0 = _leader_step(self.x0, ld.Ad, ld.Bd, np.asarray(leader_u, float).reshape(E, 4),
-                               self.input_bound, self.leader_input)
+        u0 = np.asarray(leader_u, float)
+        if u0.size != E * K * 4:
+            raise ValueError(f"leader inputs must have shape {(E, K, 4) if K > 1 else (E, 4)}, "
+                             f"got {u0.shape}")
+        u0 = u0.reshape(E * K, 4)
+        if not self._all_leaders:
+            u0 = np.where(self.leader_active.reshape(-1, 1), u0, 0.0)
+        clipped = np.empty((E * K, 4))
+        self.leader_x = _leader_step(self.leader_x.reshape(E * K, 8), ld.Ad, ld.Bd, u0,
+                                     self._leader_bound.reshape(E * K, 4),
+                                     clipped).reshape(E, K, 8)
+        self.leader_inputs = clipped.reshape(E, K, 4)
         if follower_u is None:
             self._step_law()
         else:
@@ -598,7 +660,8 @@ class Simulation:
             e1, e2 = np.empty(self.active.shape), np.empty(self.active.shape)
             slack = np.empty(self.active.shape, dtype=np.int64)
             left = np.empty(self.active.shape, dtype=np.int64)
-            _service(self.x0, self.x, self.xhat, self.x_goal, self.active, self.t,
+            _service(self.leader_x, self.leader_active, self.x, self.xhat, self.x_goal,
+                     self.active, self.t,
                      self.lockout_until, self.last_service, self.service_count, self.n_max,
                      self.m, self.k, s.eta, s.R, s.Rg, s.V_T, s.Ts, advance, events, e1, e2,
                      slack, left)
@@ -607,11 +670,13 @@ class Simulation:
             return SampleEvents(*events)
         idx = rows = np.asarray(envs)  # a partial reset: numpy, on copies of the rows
         x, xhat = self.x[idx], self.xhat[idx]
-        y0 = self.x0[idx, None, :3]
-        near = (vectors.norm(y0 - xhat) <= s.eta) & self.active[idx]  # an empty slot is never met
-        reach = vectors.norm(y0 - x) <= s.R
+        y0 = self.leader_x[idx, :, None, :3]  # (n, K, 1, 3): every leader against every follower
+        # empty follower and leader slots never meet
+        near_by = ((vectors.norm(y0 - xhat[:, None]) <= s.eta) & self.active[idx, None]
+                   & self.leader_active[idx, :, None])
+        serviced = (near_by & (vectors.norm(y0 - x[:, None]) <= s.R)).any(axis=1)
+        near = near_by.any(axis=1)
         region = vectors.norm(x - self.x_goal) <= s.Rg
-        serviced = near & reach
         t = self.t[idx, None]
         lockout = serviced & ~region & (t <= self.lockout_until[idx])
         reset = serviced | region
@@ -628,6 +693,6 @@ class Simulation:
         n_max = self.n_max[idx]
         overdue = (gap > n_max) & ~region
         return SampleEvents(
-            serviced=serviced, missed=near & ~reach, in_feedback=region,
+            serviced=serviced, missed=near & ~serviced, in_feedback=region,
             lockout_violation=lockout, overdue=overdue,
             newly_overdue=overdue & (gap == n_max + 1))

@@ -563,7 +563,7 @@ def test_leader_step_sums_in_its_documented_order():
     x0 = rng.normal(size=(6, 8)) * 10.0 ** rng.integers(-3, 4, size=(6, 8))
     u, bound = rng.normal(size=(6, 4)) * 3, np.array([1.0, 2.0, 0.5, 4.0])
     clipped = np.empty((6, 4))
-    got = _leader_step(x0, Ad, Bd, u, bound, clipped)
+    got = _leader_step(x0, Ad, Bd, u, np.tile(bound, (6, 1)), clipped)  # each leader's bound
     z = np.minimum(np.maximum(u, -bound), bound)
     assert clipped.tobytes() == z.tobytes() and (z != u).any()
     for e in range(6):

@@ -195,5 +195,5 @@ def test_a_scenario_beyond_the_envs_width_is_for_the_expert_only():
     assert big.n_followers == 9  # the expert and the simulation take it
     with pytest.raises(ScenarioError, match="the envs take at most 6"):
         gym.make("IntermittentMAS-v0", scenario=big)
-    with pytest.raises(ScenarioError, match="at most 16"):
-        random_scenario(2, n_followers=17)
+    with pytest.raises(ScenarioError, match="at most 24"):
+        random_scenario(2, n_followers=25)

@@ -16,7 +16,7 @@ import numpy as np
 from ..mtl import Formula, InRegion
 from ..mtl.batch_monitor import AtomTable, BatchMonitor
 from ..mtl.predicates import box_margins, box_margins_of_rows, inside_any_box
-from ..scenarios import MAX_FOLLOWERS, Scenario, ScenarioError
+from ..scenarios import MAX_FOLLOWERS, Scenario, ScenarioError, require_one_leader
 from ..simulation import Disturbance, SampleEvents, Simulation
 from ..utils import vectors
 from .actions import MAX_STATIONS, ActionType, LeaderActions, component_masks
@@ -130,6 +130,7 @@ class Mission:
                  shield: ShieldFactory | None = None):
         if shield is not None and action_type != "target":
             raise ValueError(f"shield applies to action_type='target', got {action_type!r}")
+        require_one_leader(scenario, "the envs")
         if scenario.n_followers > MAX_FOLLOWERS:
             raise ScenarioError("followers", f"the envs take at most {MAX_FOLLOWERS} (their "
                                 f"spaces are padded to that many), got {scenario.n_followers};"
@@ -181,6 +182,8 @@ class Mission:
         """Per-env region data of a varied batch: every atom's box (an absent region is
         the empty box, margin ``-inf``) and the station boxes."""
         E = self.n_envs
+        for scenario in scenarios:
+            require_one_leader(scenario, "the envs")
         self.observe_leader.configure(E, rows, list(scenarios))
         self.actions.configure(E, rows, list(scenarios))
         atoms = self.monitor.atoms.atoms

@@ -364,9 +364,10 @@ class TargetShield:
             start, points(a, H), points(b, 2 * H), keep_in)
         ld = mission.sim.leader_discrete
         x, positions, clipped = start, np.zeros((N, H, 3)), np.empty((N, 4))
+        bound = np.tile(mission.actions.bound, (N, 1))  # the leader's, for every leg
         arrival = start.copy()
         for s in range(H):  # the simulation's own step: the same positions
-            x = _leader_step(x, ld.Ad, ld.Bd, inputs[:, s], mission.actions.bound, clipped)
+            x = _leader_step(x, ld.Ad, ld.Bd, inputs[:, s], bound, clipped)
             positions[:, s] = x[:, :3]
             arrival[length == s + 1] = x[length == s + 1]
         return _Leg(positions, length, arrival)

@@ -12,17 +12,21 @@ from .scenario import (
     LIMITS,
     MAX_COORDINATE,
     MAX_FOLLOWERS,
+    MAX_LEADERS,
     MAX_SCENARIO_FOLLOWERS,
     RANGES,
     Follower,
+    Leader,
     Scenario,
     ScenarioError,
     TheoremWarning,
+    require_one_leader,
 )
 
 __all__ = [
-    "LIMITS", "MAX_COORDINATE", "MAX_FOLLOWERS", "MAX_SCENARIO_FOLLOWERS", "PRESETS", "RANGES",
-    "Follower", "Scenario", "ScenarioError", "TheoremWarning",
+    "LIMITS", "MAX_COORDINATE", "MAX_FOLLOWERS", "MAX_LEADERS", "MAX_SCENARIO_FOLLOWERS",
+    "PRESETS", "RANGES", "Follower", "Leader", "Scenario", "ScenarioError", "TheoremWarning",
+    "require_one_leader",
     "get_scenario", "load_scenario", "paper_scenario", "perturb", "random_scenario",
     "save_scenario", "scenario_from_dict", "scenario_to_dict",
 ]
@@ -30,8 +34,8 @@ __all__ = [
 
 def get_scenario(spec: Scenario | str | os.PathLike | dict) -> Scenario:
     """A scenario from a :class:`Scenario`, a preset name (``paper-1``, ``paper-2``,
-    ``paper-1-full``, ``paper-2-full``, ``paper-2-e-floor``), a ``.yaml``/``.json`` path, or
-    a dict."""
+    ``paper-1-full``, ``paper-2-full``, ``paper-2-e-floor``; with several leaders
+    ``paper-1-two-leaders`` and ``four-leaders-24``), a ``.yaml``/``.json`` path, or a dict."""
     if isinstance(spec, Scenario):
         return spec
     if isinstance(spec, dict):

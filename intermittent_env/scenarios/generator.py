@@ -2,7 +2,7 @@
 
 Random scenarios keep the paper's structure (a box D to stay in, 1-2 charging stations
 inside it, an optional region E not to linger in, 1-6 followers around the goal) and are
-placed so that the spec can be met: every station and the leader's start lie inside D,
+placed so that the spec can be met: every station and the leaders' starts lie inside D,
 followers start within D's footprint and outside the feedback region, and every follower
 has ``n_i >= 2`` and ``m_i <= n_i``. Feasibility for a given planner is not proven.
 """
@@ -15,7 +15,7 @@ import numpy as np
 
 from ..mtl import Box
 from .presets import PHI_P1
-from .scenario import MAX_FOLLOWERS, Follower, Scenario
+from .scenario import MAX_FOLLOWERS, MAX_LEADERS, Follower, Leader, Scenario
 
 __all__ = ["random_scenario", "perturb", "RANDOM_SPECS"]
 
@@ -33,13 +33,18 @@ def _uniform(rng: np.random.Generator, low: float, high: float,
 
 
 def random_scenario(seed: int | np.random.Generator, n_followers: int | None = None,
-                    half_width: float | None = None) -> Scenario:
+                    half_width: float | None = None, n_leaders: int = 1) -> Scenario:
     """A new random scenario; the same seed gives the same scenario. ``n_followers``
-    (default: 1-6 at random; any number for studies, the envs take at most 6) and
-    ``half_width`` (m, D's half side; default 25-35 at random) fix those draws, the others
-    are drawn as always."""
+    (default: 1-6 per leader at random; any number for studies, the envs take at most 6 per
+    leader) and ``half_width`` (m, D's half side; default 25-35 at random) fix those draws,
+    the others are drawn as always. ``n_leaders`` leaders (1 to :data:`MAX_LEADERS`) start
+    inside D; the first is drawn as a one-leader scenario's, the others after every other
+    draw (so one leader gives the scenarios it always gave)."""
+    if not (isinstance(n_leaders, int) and 1 <= n_leaders <= MAX_LEADERS):
+        raise ValueError(f"n_leaders must be an integer in 1..{MAX_LEADERS}, got {n_leaders!r}")
     rng = np.random.default_rng(seed)
-    q = int(rng.integers(1, MAX_FOLLOWERS + 1)) if n_followers is None else int(n_followers)
+    q = (int(rng.integers(1, MAX_FOLLOWERS * n_leaders + 1)) if n_followers is None
+         else int(n_followers))
     half = float(_uniform(rng, 25.0, 35.0))
     if half_width is not None:
         if not half_width > 10.0:
@@ -66,11 +71,15 @@ def random_scenario(seed: int | np.random.Generator, n_followers: int | None = N
         followers.append(Follower((float(x), float(y), 0.0),
                                   k=float(_uniform(rng, 0.1, 0.2)),
                                   dbar=float(_uniform(rng, 0.02, 0.04))))
-    start = _uniform(rng, -0.9 * half, 0.9 * half, size=2)
+    starts = []
+    for _ in range(n_leaders):
+        start = _uniform(rng, -0.9 * half, 0.9 * half, size=2)
+        starts.append((float(start[0]), float(start[1]), float(_uniform(rng, 3.0, 8.0))))
     return Scenario(
-        name=f"random-{q}",
+        name=f"random-{q}" if n_leaders == 1 else f"random-{n_leaders}-leaders-{q}",
         followers=tuple(followers),
-        leader_start=(float(start[0]), float(start[1]), float(_uniform(rng, 3.0, 8.0))),
+        leader_start=starts[0],
+        leaders=tuple(Leader(start) for start in starts) if n_leaders > 1 else (),
         regions=regions,
         spec=spec,
         stations=tuple(stations),
@@ -95,10 +104,16 @@ def perturb(scenario: Scenario, seed: int | np.random.Generator, shift: float = 
     followers = tuple(
         Follower(tuple(np.asarray(f.position) + offset()), f.k, f.dbar * disturbance_scale)
         for f in scenario.followers)
-    leader = np.array(scenario.leader_start)
-    leader[:3] += offset()
-    if "D" in scenario.regions:
-        D = scenario.regions["D"]
-        leader[:3] = np.clip(leader[:3], D.lo, D.hi)
-    return dataclasses.replace(scenario, followers=followers, leader_start=tuple(leader),
-                               name=f"{scenario.name}-perturbed")
+    starts = []
+    for leader in scenario.team:  # the followers' draws first, then each leader's
+        start = np.array(leader.start)
+        start[:3] += offset()
+        if "D" in scenario.regions:
+            D = scenario.regions["D"]
+            start[:3] = np.clip(start[:3], D.lo, D.hi)
+        starts.append(tuple(start))
+    moved = ({"leaders": tuple(Leader(x, leader.input_bound)
+                               for x, leader in zip(starts, scenario.team, strict=True)),
+              "leader_start": None} if scenario.leaders else {"leader_start": starts[0]})
+    return dataclasses.replace(scenario, followers=followers, name=f"{scenario.name}-perturbed",
+                               **moved)

@@ -18,13 +18,14 @@ import yaml
 
 from ..mtl import Box
 from ..utils import atomic_write
-from .scenario import Follower, Scenario, ScenarioError
+from .scenario import Follower, Leader, Scenario, ScenarioError
 
 __all__ = ["scenario_to_dict", "scenario_from_dict", "load_scenario", "save_scenario"]
 
 _FIELDS = {f.name for f in dataclasses.fields(Scenario)}
 _REQUIRED = [f.name for f in dataclasses.fields(Scenario)
              if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+_ONE_LEADER = ("leader_start", "input_bound")  # the first leader's, when leaders are given
 MAX_FILE_BYTES = 1_000_000  # a scenario is a few kB; refuse to parse anything huge
 
 
@@ -54,10 +55,17 @@ def _unique_json_object(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
 
 
 def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
+    """The scenario's fields as plain data: one leader as ``leader_start`` and
+    ``input_bound`` (no ``leaders``), several as ``leaders`` only."""
     out: dict[str, Any] = {}
     for f in dataclasses.fields(Scenario):
         value = getattr(scenario, f.name)
-        if f.name == "followers":
+        if f.name in (_ONE_LEADER if scenario.leaders else ("leaders",)):
+            continue
+        if f.name == "leaders":
+            value = [{"start": list(x.start), "input_bound": list(x.input_bound)}
+                     for x in value]
+        elif f.name == "followers":
             value = [{"position": list(x.position), "k": x.k, "dbar": x.dbar} for x in value]
         elif f.name == "regions":
             value = {k: {"lo": list(b.lo), "hi": list(b.hi)} for k, b in value.items()}
@@ -91,6 +99,23 @@ def _box(name: str, spec: object) -> Box:
                         f"needs keys lo/hi or center/half_extent, got {sorted(keys)}")
 
 
+def _leaders(leaders: object) -> tuple[Leader, ...]:
+    if not isinstance(leaders, list) or not leaders:
+        raise ScenarioError("leaders", f"must be a non-empty list of {{start, input_bound}}, "
+                                       f"got {leaders!r:.80}")
+    parsed = []
+    for i, spec in enumerate(leaders):
+        if not isinstance(spec, Mapping) or "start" not in spec or not set(spec) <= {
+                "start", "input_bound"}:
+            raise ScenarioError(f"leaders[{i}]", "needs the key start (and may have "
+                                                 f"input_bound), got {spec!r:.80}")
+        try:
+            parsed.append(Leader(**spec))
+        except ScenarioError as err:  # name the leader: leaders[] -> leaders[i]
+            raise ScenarioError(err.field_name.replace("[]", f"[{i}]"), err.rule) from None
+    return tuple(parsed)
+
+
 def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     """A :class:`Scenario` from a mapping of its fields (a parsed file); every problem is a
     :class:`ScenarioError` naming the field."""
@@ -103,7 +128,8 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     unknown = set(data) - _FIELDS
     if unknown:
         raise ScenarioError(sorted(unknown)[0], f"unknown field (known: {sorted(_FIELDS)})")
-    missing = [k for k in _REQUIRED if k not in data]
+    missing = [k for k in _REQUIRED if k not in data
+               and not (k == "leader_start" and "leaders" in data)]
     if missing:
         raise ScenarioError(missing[0], "required field is missing (required: "
                                         f"{', '.join(_REQUIRED)})")
@@ -122,6 +148,9 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
         except ScenarioError as err:  # name the follower: followers[] -> followers[i]
             raise ScenarioError(err.field_name.replace("[]", f"[{i}]"), err.rule) from None
     kw["followers"] = tuple(parsed)
+    if "leaders" in kw:
+        kw["leaders"] = _leaders(kw["leaders"])
+        kw.setdefault("leader_start", None)
     regions = kw.get("regions")
     if not isinstance(regions, Mapping):
         raise ScenarioError("regions", f"must map region names to boxes, got {regions!r:.80}")

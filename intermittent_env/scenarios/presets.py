@@ -9,12 +9,14 @@ reading (the MILP expert then reports the infeasibility).
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Literal
 
 from ..mtl import Box
-from .scenario import Follower, Scenario
+from .scenario import Follower, Leader, Scenario
 
-__all__ = ["paper_scenario", "PRESETS", "PHI_P1", "PHI_P2"]
+__all__ = ["paper_scenario", "two_leader_scenario", "scale_scenario", "PRESETS", "PHI_P1",
+           "PHI_P2"]
 
 Extents = Literal["half", "full"]
 
@@ -74,10 +76,36 @@ def paper_scenario(number: int, extents: Extents = "half", e_to_floor: bool = Fa
     )
 
 
+def two_leader_scenario() -> Scenario:
+    """Scenario 1 with a second leader and three more followers: the paper's followers and
+    leader, and each mirrored through the goal (the same gains and disturbance bounds)."""
+    one = paper_scenario(1)
+    mirrored = tuple(Follower((-f.position[0], -f.position[1], f.position[2]), f.k, f.dbar)
+                     for f in one.followers)
+    start = one.leader_start
+    second = (-start[0], -start[1], start[2])
+    return dataclasses.replace(
+        one, name="paper-1-two-leaders", followers=one.followers + mirrored,
+        leader_start=None, leaders=(Leader(start), Leader(second)),
+        description="Scenario 1 of the paper with a second leader and three more followers, "
+                    "each mirrored through the goal")
+
+
+def scale_scenario() -> Scenario:
+    """Four leaders and 24 followers: a generated scenario (seed 423) in a D of 50 m half side."""
+    from .generator import random_scenario  # the generator reads this module's specs
+
+    drawn = random_scenario(423, n_followers=24, half_width=50.0, n_leaders=4)
+    return dataclasses.replace(drawn, name="four-leaders-24",
+                               description="4 leaders, 24 followers (generated, seed 423)")
+
+
 PRESETS = {
     "paper-1": lambda: paper_scenario(1),
     "paper-2": lambda: paper_scenario(2),
     "paper-1-full": lambda: paper_scenario(1, "full"),
     "paper-2-full": lambda: paper_scenario(2, "full"),
     "paper-2-e-floor": lambda: paper_scenario(2, e_to_floor=True),
+    "paper-1-two-leaders": two_leader_scenario,
+    "four-leaders-24": scale_scenario,
 }

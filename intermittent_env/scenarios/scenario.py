@@ -24,12 +24,15 @@ from ..mtl.predicates import is_atom
 from ..mtl.syntax import Distance, InRegion, Linear, subformulas
 from ..utils import vectors
 
-__all__ = ["Follower", "Scenario", "ScenarioError", "TheoremWarning", "MAX_FOLLOWERS",
-           "MAX_SCENARIO_FOLLOWERS", "MAX_REGIONS", "MAX_STATIONS", "LIMITS", "MAX_COORDINATE",
+__all__ = ["require_one_leader", "Follower", "Leader", "Scenario", "ScenarioError",
+           "TheoremWarning", "MAX_FOLLOWERS", "MAX_LEADERS", "MAX_SCENARIO_FOLLOWERS",
+           "DEFAULT_INPUT_BOUND", "MAX_REGIONS", "MAX_STATIONS", "LIMITS", "MAX_COORDINATE",
            "RANGES"]
 
 MAX_FOLLOWERS = 6  # observation spaces are padded to this many followers (the envs' limit)
-MAX_SCENARIO_FOLLOWERS = 16  # a scenario's limit (the expert and the simulation, for studies)
+MAX_SCENARIO_FOLLOWERS = 24  # a scenario's limit (the expert and the simulation, for studies)
+MAX_LEADERS = 4  # leaders a scenario may have
+DEFAULT_INPUT_BOUND = (100.0, 100.0, 100.0, 100.0)  # the quadrotor's inputs (model units)
 MAX_REGIONS = 6  # ... and to this many regions
 MAX_STATIONS = 6  # the target action's station slots
 LEADER_SIGNAL = "y0"
@@ -121,6 +124,47 @@ def _vt_bound(R: float, Rg: float, eta: float) -> float:
     return vt_upper_bound(R, Rg, eta, np.eye(3))
 
 
+def _leader_state(name: str, value: object) -> tuple[float, ...]:
+    """A leader's start: 3 positions (m, at rest) or the 8 states of the hover model."""
+    state = _vector(name, value)
+    if len(state) == 3:
+        state = state + (0.0,) * 5
+    if len(state) != 8:
+        raise ScenarioError(name, "must have 3 (position) or 8 (state) entries")
+    return state
+
+
+def _input_bound(name: str, value: object) -> tuple[float, ...]:
+    bound = _vector(name, value, 4)
+    if any(not 1e-6 <= b <= 1e4 for b in bound):
+        raise ScenarioError(name, f"entries must lie in [1e-06, 1e4], got {list(bound)}")
+    return bound
+
+
+@dataclass(frozen=True)
+class Leader:
+    """A leader, the paper's quadrotor: its start (3 positions in m, at rest, or the 8
+    states of the hover model) and its input bounds (thrust, roll, pitch and yaw rates, in
+    the model's units)."""
+
+    start: tuple[float, ...]
+    input_bound: tuple[float, ...] = DEFAULT_INPUT_BOUND
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "start", _leader_state("leaders[].start", self.start))
+        object.__setattr__(self, "input_bound",
+                           _input_bound("leaders[].input_bound", self.input_bound))
+
+
+def require_one_leader(scenario: Scenario, user: str) -> None:
+    """Raise a :class:`ScenarioError` when ``scenario`` has several leaders and ``user`` (an
+    env, the expert) flies one: its other leaders would hover at their starts, servicing."""
+    if scenario.n_leaders > 1:
+        raise ScenarioError("leaders", f"{user} flies one leader, and scenario "
+                                       f"{scenario.name!r} has {scenario.n_leaders}; scenarios "
+                                       "with several leaders run in the Simulation so far")
+
+
 @dataclass(frozen=True)
 class Follower:
     """A follower robot: initial state ``x_i(0)`` (m), gain ``k_i`` (1/s) of law (6) and
@@ -162,11 +206,18 @@ class Scenario:
     position ``y0`` and the named ``regions`` (axis-aligned boxes); ``stations`` name the
     charging stations among the regions. The followers' model is ``x' = A x + B u + d`` with
     ``C = I`` (positions are states); the leader is the quadrotor hover model.
+
+    One leader starts at ``leader_start`` with bounds ``input_bound``. Several leaders are
+    given by ``leaders`` instead (at most :data:`MAX_LEADERS`; ``leader_start`` and
+    ``input_bound`` are then the first leader's, and may be left out): each flies ``spec``
+    on its own position (its own ``phi_p``), and any of them within ``eta`` of a follower's
+    estimate and ``R`` of the robot services it (docs/design.md 3.28). :attr:`team` lists
+    the leaders either way; ``leaders`` of one entry is the one-leader scenario itself.
     """
 
     name: str
     followers: tuple[Follower, ...]
-    leader_start: tuple[float, ...]
+    leader_start: tuple[float, ...]  # None when ``leaders`` gives the starts
     regions: Mapping[str, Box]
     spec: str
     stations: tuple[str, ...] = ("G1", "G2")
@@ -187,6 +238,7 @@ class Scenario:
     max_speed: float = 50.0
     service_altitude: float = 1.5
     recharge_period: int = 6
+    leaders: tuple[Leader, ...] = ()
     description: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
@@ -212,12 +264,7 @@ class Scenario:
         if not all(isinstance(f, Follower) for f in followers):
             raise ScenarioError("followers", "must hold Follower entries")
         set_(self, "followers", followers)
-        leader = _vector("leader_start", self.leader_start)
-        if len(leader) == 3:
-            leader = leader + (0.0,) * 5
-        if len(leader) != 8:
-            raise ScenarioError("leader_start", "must have 3 (position) or 8 (state) entries")
-        set_(self, "leader_start", leader)
+        self._normalise_leaders()
         if not isinstance(self.regions, Mapping):
             raise ScenarioError("regions", "must map region names to boxes")
         if not self.regions:
@@ -250,9 +297,37 @@ class Scenario:
             raise ScenarioError("stations", f"at most {MAX_STATIONS} distinct names, got "
                                             f"{list(self.stations)}")
         set_(self, "x_goal", _vector("x_goal", self.x_goal, 3))
-        set_(self, "input_bound", _vector("input_bound", self.input_bound, 4))
         set_(self, "follower_A", _matrix("follower_A", self.follower_A))
         set_(self, "follower_B", _matrix("follower_B", self.follower_B))
+
+    def _normalise_leaders(self) -> None:
+        """``leaders``, ``leader_start`` and ``input_bound`` made consistent: one leader keeps
+        the one-leader fields (``leaders`` empty); several set them from the first."""
+        set_ = object.__setattr__
+        leaders = self.leaders
+        if not isinstance(leaders, (list, tuple)) or not all(
+                isinstance(leader, Leader) for leader in leaders):
+            raise ScenarioError("leaders", f"must be a list of Leader entries, got {leaders!r:.80}")
+        if len(leaders) > MAX_LEADERS:
+            raise ScenarioError("leaders", f"at most {MAX_LEADERS}, got {len(leaders)}")
+        if not leaders:
+            if self.leader_start is None:
+                raise ScenarioError("leader_start", "is required (or give leaders)")
+            set_(self, "leader_start", _leader_state("leader_start", self.leader_start))
+            set_(self, "input_bound", _input_bound("input_bound", self.input_bound))
+            return
+        first = leaders[0]
+        if (self.leader_start is not None
+                and _leader_state("leader_start", self.leader_start) != first.start):
+            raise ScenarioError("leader_start", "is the first leader's start when leaders are "
+                                                "given: set leaders[0].start (or leave it out)")
+        bound = _input_bound("input_bound", self.input_bound)
+        if bound not in (DEFAULT_INPUT_BOUND, first.input_bound):
+            raise ScenarioError("input_bound", "is the first leader's bound when leaders are "
+                                               "given: set leaders[0].input_bound")
+        set_(self, "leader_start", first.start)
+        set_(self, "input_bound", first.input_bound)
+        set_(self, "leaders", () if len(leaders) == 1 else tuple(leaders))
 
     def _validate(self) -> None:
         positive = ("R", "Rg", "V_T", "Ts", "follower_input_bound", "gravity", "max_speed",
@@ -270,9 +345,6 @@ class Scenario:
         if not (_is_number(self.eta) and 0 <= self.eta < self.R):
             raise ScenarioError("eta", f"must satisfy 0 <= eta < R = {self.R}, got {self.eta!r}")
         object.__setattr__(self, "eta", float(self.eta))
-        if any(not 1e-6 <= b <= 1e4 for b in self.input_bound):
-            raise ScenarioError("input_bound", f"entries must lie in [1e-06, 1e4], got "
-                                               f"{list(self.input_bound)}")
         A, B = self.follower_A, self.follower_B  # normalised: rectangular, non-empty
         m = len(A)
         if len(A[0]) != m:
@@ -340,6 +412,15 @@ class Scenario:
         return len(self.followers)
 
     @cached_property
+    def team(self) -> tuple[Leader, ...]:
+        """Every leader: ``leaders``, or the one of ``leader_start`` and ``input_bound``."""
+        return self.leaders or (Leader(self.leader_start, self.input_bound),)
+
+    @property
+    def n_leaders(self) -> int:
+        return len(self.team)
+
+    @cached_property
     def phi_p(self) -> Formula:
         """The practical specification, parsed."""
         return parse(self.spec)
@@ -361,4 +442,4 @@ class Scenario:
                                        f.k, self.Ts) for f in self.followers)
 
     def __hash__(self) -> int:
-        return hash((self.name, self.followers, self.leader_start, self.spec))
+        return hash((self.name, self.followers, self.leader_start, self.leaders, self.spec))

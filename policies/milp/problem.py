@@ -28,7 +28,7 @@ import numpy as np
 
 from intermittent_env.dynamics import quadrotor_hover
 from intermittent_env.mtl import Always, And, necessary_length, satisfaction_signal
-from intermittent_env.scenarios import Scenario
+from intermittent_env.scenarios import Scenario, require_one_leader
 from intermittent_env.state_layout import POSITION
 
 from .encoding import HorizonEncoder, to_nnf
@@ -212,6 +212,7 @@ class LeaderProblem:
 
     def __init__(self, scenario: Scenario, config: MILPConfig | None = None):
         config = config or MILPConfig()
+        require_one_leader(scenario, "the MILP expert")
         self.scenario, self.config = scenario, config
         self.miqp_solver = miqp_solver() if config.objective == "l2" else None
         self.spec: MissionSpec = mission_spec(scenario, config.lock_window)
