@@ -275,7 +275,7 @@ class Simulation:
     fewer followers than the batch's ``width`` slots leave the last slots empty
     (:attr:`active`): an empty slot sits at the goal, is never serviced, never overdue and
     has no disturbance. Leaders have ``leader_width`` slots the same way
-    (:attr:`leader_active`): an empty one holds the first leader's start, its inputs are
+    (``leader_active``): an empty one holds the first leader's start, its inputs are
     zero and it services no one.
 
     Args:
@@ -458,12 +458,12 @@ class Simulation:
 
     @property
     def x0(self) -> np.ndarray:
-        """The first leader's state, ``(E, 8)`` (a view of :attr:`leader_x`, ``(E, K, 8)``)."""
+        """The first leader's state, ``(E, 8)`` (a view of ``leader_x``, ``(E, K, 8)``)."""
         return self.leader_x[:, 0]
 
     @property
     def leader_input(self) -> np.ndarray:
-        """The first leader's last inputs, clipped, ``(E, 4)`` (of :attr:`leader_inputs`)."""
+        """The first leader's last inputs, clipped, ``(E, 4)`` (of ``leader_inputs``)."""
         return self.leader_inputs[:, 0]
 
     @property
@@ -553,7 +553,7 @@ class Simulation:
         Args:
             leader_u: ``(E, K, 4)`` leader inputs in the model's units (``(E, 4)`` for one
                 leader), clipped to each leader's bounds (the clipped inputs:
-                :attr:`leader_inputs`); an empty slot's are taken as zero.
+                ``leader_inputs``); an empty slot's are taken as zero.
             follower_u: ``(E, Q, n_u)`` follower inputs held over the sample; ``None`` runs
                 law (6) in continuous time (the paper's model).
         """

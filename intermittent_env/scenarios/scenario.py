@@ -413,7 +413,7 @@ class Scenario:
 
     @cached_property
     def team(self) -> tuple[Leader, ...]:
-        """Every leader: ``leaders``, or the one of ``leader_start`` and ``input_bound``."""
+        """All the leaders (``leaders``, or the one of ``leader_start`` and ``input_bound``)."""
         return self.leaders or (Leader(self.leader_start, self.input_bound),)
 
     @property
