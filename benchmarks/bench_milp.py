@@ -27,15 +27,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
-import sys
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 from milp_settings import HELD_OUT_SEEDS, SETTINGS
-from worktrees import worktree
+from worktrees import run_in_tree, worktree
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -43,12 +40,8 @@ ROOT = HERE.parent
 
 def run_episode(tree: Path, setting, seed: int, optimum_lps: int, config: str = "{}") -> dict:
     """``milp_episode.py`` with ``tree``'s packages first on the path."""
-    env = {**os.environ, "PYTHONPATH": str(tree)}
-    out = subprocess.run([sys.executable, str(HERE / "milp_episode.py"), setting.name,
-                          setting.disturbance, str(seed), "--optimum-lps", str(optimum_lps),
-                          "--config", config],
-                         check=True, capture_output=True, text=True, env=env)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return run_in_tree(tree, HERE / "milp_episode.py", setting.name, setting.disturbance,
+                       str(seed), "--optimum-lps", str(optimum_lps), "--config", config)
 
 
 def main() -> None:

@@ -18,16 +18,13 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import os
 import pickle
 import statistics
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
 from milp_settings import HELD_OUT_SEEDS, SETTINGS
-from worktrees import worktree
+from worktrees import run_in_tree, worktree
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -66,11 +63,7 @@ def prove(problems: Path, max_lps: int) -> list[dict]:
 
 
 def run_tree(tree: Path, problems: Path, max_lps: int) -> list[dict]:
-    env = {**os.environ, "PYTHONPATH": str(tree)}
-    out = subprocess.run([sys.executable, str(Path(__file__)), "--worker", str(problems),
-                          "--max-lps", str(max_lps)], check=True, capture_output=True,
-                         text=True, env=env)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return run_in_tree(tree, __file__, "--worker", str(problems), "--max-lps", str(max_lps))
 
 
 def summary(label: str, mine: list[dict], ref: list[dict]) -> str:

@@ -22,13 +22,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
-import sys
 import time
 from pathlib import Path
 
-from worktrees import worktree
+from worktrees import run_in_tree, worktree
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -91,11 +88,8 @@ def worker(env_id: str, num_envs: int, steps: int, depth: int, legs: str) -> dic
 
 def run_case(tree: Path, env_id: str, num_envs: int, steps: int, depth: int,
              legs: str) -> dict:
-    env = {**os.environ, "PYTHONPATH": str(tree)}
-    out = subprocess.run([sys.executable, __file__, "--worker", env_id, str(num_envs),
-                          str(steps), str(depth), legs],
-                         check=True, capture_output=True, text=True, env=env)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return run_in_tree(tree, __file__, "--worker", env_id, str(num_envs), str(steps),
+                       str(depth), legs)
 
 
 def main() -> None:

@@ -3,8 +3,12 @@ this tree in the same run (``bench_milp``, ``bench_shield``)."""
 
 from __future__ import annotations
 
+import json
+import os
 import subprocess
+import sys
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -22,3 +26,12 @@ def worktree(commit: str, where: str | Path) -> Path:
     if not (path / "intermittent_env").is_dir():
         raise SystemExit(f"{path} is not a worktree of this project: remove it")
     return path
+
+
+def run_in_tree(tree: Path, script: str | Path, *args: str) -> Any:
+    """Run ``script args`` in a fresh process with ``tree``'s packages first on the path,
+    and return the JSON of its last line of output."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    out = subprocess.run([sys.executable, str(script), *args], check=True,
+                         capture_output=True, text=True, env=env)
+    return json.loads(out.stdout.strip().splitlines()[-1])
