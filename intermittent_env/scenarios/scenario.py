@@ -217,7 +217,7 @@ class Scenario:
 
     name: str
     followers: tuple[Follower, ...]
-    leader_start: tuple[float, ...]  # None when ``leaders`` gives the starts
+    leader_start: tuple[float, ...]  # may be None when ``leaders`` gives the starts
     regions: Mapping[str, Box]
     spec: str
     stations: tuple[str, ...] = ("G1", "G2")
@@ -228,7 +228,7 @@ class Scenario:
     Ts: float = 0.5
     N: int = 20
     x_goal: tuple[float, ...] = (0.0, 0.0, 0.0)
-    input_bound: tuple[float, ...] = (100.0, 100.0, 100.0, 100.0)
+    input_bound: tuple[float, ...] = DEFAULT_INPUT_BOUND
     follower_input_bound: float = 100.0
     follower_A: tuple[tuple[float, ...], ...] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 0.0))
     follower_B: tuple[tuple[float, ...], ...] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 0.0))
