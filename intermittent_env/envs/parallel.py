@@ -17,6 +17,7 @@ from .mission import Mission
 from .observations import follower_observation_space, leader_observation_space
 from .rendering import RenderMixin
 from .rewards import RewardWeights
+from .team import TeamMission, team_observation_space
 
 __all__ = ["IntermittentMASParallelEnv", "parallel_env"]
 
@@ -30,11 +31,17 @@ class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
     Followers choose their own inputs (the paper's law (6) is the policy
     ``policies.FollowerLaw``, or :meth:`follower_law_actions`).
 
+    A scenario with ``K > 1`` leaders (``scenario.leaders``, e.g. ``"paper-1-two-leaders"``)
+    has the agents ``"leader_0"`` ... ``"leader_{K-1}"`` in place of ``"leader"``: each flies
+    its own ``phi_p`` and any of them services a follower (:mod:`~intermittent_env.envs.team`,
+    docs/design.md 3.29). With one leader the env is the one-leader env, unchanged.
+
     ## Action Spaces
 
     | agent | space |
     |-------|-------|
     | leader | by ``action_type``: ``"input"`` ``Box(-1, 1, (4,))`` (default, the paper's model), ``"velocity"`` ``Box(-1, 1, (3,))``, ``"target"`` ``MultiDiscrete([12, 12])`` |
+    | leader_k | ``"input"`` or ``"velocity"``, scaled to leader ``k``'s own input bounds (``"target"`` plans for one leader only) |
     | follower_i | ``Box(-1, 1, (3,))``: its input ``u_i`` scaled to ``follower_input_bound`` (m/s) |
 
     ## Observation Spaces
@@ -42,15 +49,19 @@ class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
     | agent | space |
     |-------|-------|
     | leader | ``Box(-1000, 1000, (107,))``: its state, every estimate, dwell clocks, region margins |
+    | leader_k | ``Box(-1000, 1000, (272,))``: the same for 24 follower slots, then every teammate's relative position, velocity and recharge clock (:data:`~intermittent_env.envs.team.TEAM_OBS_SIZE`) |
     | follower_i | ``Box(-1000, 1000, (12,))``: its estimate, ``x_g - xhat``, the leader's relative position when within R, feedback-region flag, samples since its last service |
 
-    A follower never observes its true position. ``state()`` gives the global true state:
-    leader state (8), true follower positions (Q x 3), estimates (Q x 3) and the time step.
+    A follower never observes its true position; with several leaders it sees the first one
+    within R. ``state()`` gives the global true state: every leader's state (8 each), true
+    follower positions (Q x 3), estimates (Q x 3) and the time step.
 
     ## Rewards
 
     Leader: the weighted terms of :mod:`intermittent_env.envs.rewards`, copied into
     ``infos["leader"]["reward_terms"]``; follower ``i``: the reduction of ``||e2_i||`` (m).
+    With several leaders each has its own ``spec`` and ``effort`` terms, and the team's
+    ``overdue``, ``lockout``, ``service`` and ``consensus`` terms, the same for all.
 
     ## Episode End
 
@@ -73,25 +84,32 @@ class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
         self.scenario = get_scenario(scenario)
-        self.mission = Mission(self.scenario, 1, action_type, disturbance, reward_weights)
-        q = self.scenario.n_followers
-        self.possible_agents = ["leader"] + [f"follower_{i + 1}" for i in range(q)]
+        q, K = self.scenario.n_followers, self.scenario.n_leaders
+        self.mission: Mission | TeamMission = (
+            Mission(self.scenario, 1, action_type, disturbance, reward_weights) if K == 1 else
+            TeamMission(self.scenario, 1, action_type, disturbance, reward_weights))
+        self.leader_agents = ["leader"] if K == 1 else [f"leader_{k}" for k in range(K)]
+        self.possible_agents = self.leader_agents + [f"follower_{i + 1}" for i in range(q)]
         self._agent_names = frozenset(self.possible_agents)
         self.agents: list[str] = []
         self.render_mode = render_mode
         self._rng = np.random.default_rng()
-        self.state_space = spaces.Box(-np.inf, np.inf, (9 + 6 * q,), np.float64)
+        self.state_space = spaces.Box(-np.inf, np.inf, (1 + 8 * K + 6 * q,), np.float64)
 
     @functools.cache  # noqa: B019 - one space object per agent, as the API asks
     def observation_space(self, agent: str) -> spaces.Space:
         self._check_agent(agent)
-        return leader_observation_space() if agent == "leader" else follower_observation_space()
+        if agent not in self.leader_agents:
+            return follower_observation_space()
+        return leader_observation_space() if agent == "leader" else team_observation_space()
 
     @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Space:
         self._check_agent(agent)
         if agent == "leader":
-            return self.mission.actions.space
+            return self.mission.actions.space  # type: ignore[union-attr]
+        if agent in self.leader_agents:
+            return self.mission.actions[self.leader_agents.index(agent)].space  # type: ignore[index]
         return spaces.Box(-1.0, 1.0, (3,), np.float32)
 
     def _check_agent(self, agent: str) -> None:
@@ -130,12 +148,20 @@ class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
             unknown = [a for a in actions if a not in self.possible_agents]
             raise ValueError(f"actions needed for {self.agents}; missing {missing}, "
                              f"unknown {unknown}")
-        leader = self.mission.actions.validate(actions["leader"])
-        result = self.mission.step(leader[None], self._follower_inputs(actions))
+        mission = self.mission
+        if isinstance(mission, TeamMission):
+            leaders = np.stack([mission.validate(k, actions[name])
+                                for k, name in enumerate(self.leader_agents)])
+            result = mission.step(leaders[None], self._follower_inputs(actions))
+            leader_rewards = result.leader_rewards[0].tolist()
+        else:
+            leader = mission.actions.validate(actions["leader"])
+            solo = mission.step(leader[None], self._follower_inputs(actions))
+            result, leader_rewards = solo, [float(solo.leader_reward[0])]
         self._record()
         done = bool(result.success[0])
-        truncated = not done and bool(self.mission.truncated()[0])  # Python bools (AEC API)
-        rewards = dict(zip(self.possible_agents, [float(result.leader_reward[0])]
+        truncated = not done and bool(mission.truncated()[0])  # Python bools (AEC API)
+        rewards = dict(zip(self.possible_agents, leader_rewards
                            + result.follower_rewards[0].tolist(), strict=True))
         observations, infos = self._observations(), self._infos()
         terminations = dict.fromkeys(self.agents, done)
@@ -151,32 +177,38 @@ class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
         and scaled to ``follower_input_bound``, or a ``ValueError`` naming the first
         follower whose action is not 3 finite real numbers."""
         bound = self.scenario.follower_input_bound
-        given = [actions[a] for a in self.possible_agents[1:]]
+        followers = self.possible_agents[len(self.leader_agents):]
+        given = [actions[a] for a in followers]
         u = np.empty((1, len(given), 3))
         if all(type(v) is np.ndarray and v.dtype.kind == "f" and v.shape == (3,)
                for v in given) and clipped_scaled(  # the common case (a policy's samples)
                    np.array(given, dtype=float).reshape(-1), bound, u.reshape(-1)):
             return u
-        for i, a in enumerate(self.possible_agents[1:]):
+        for i, a in enumerate(followers):
             value = real_array(actions[a], f"{a}'s action")
             if value.shape != (3,) or not clipped_scaled(value, bound, u[0, i]):
                 raise ValueError(f"{a}'s action must be 3 finite numbers, got {value.tolist()}")
         return u
 
     def _observations(self) -> dict[str, np.ndarray]:
-        return dict(zip(self.possible_agents, [self.mission.leader_observation()[0],
-                                               *self.mission.follower_observations()[0]],
+        mission = self.mission
+        leaders = (list(mission.leader_observations()[0]) if isinstance(mission, TeamMission)
+                   else [mission.leader_observation()[0]])
+        return dict(zip(self.possible_agents, [*leaders, *mission.follower_observations()[0]],
                         strict=True))
 
     def _infos(self) -> dict[str, dict]:
-        info = self.mission.info(0)
+        mission = self.mission
+        leaders = ([mission.info(0, k) for k in range(mission.K)]
+                   if isinstance(mission, TeamMission) else [mission.info(0)])
+        info = leaders[0]
         followers = [{"e2": e2, "serviced": s}
                      for e2, s in zip(info["e2"].tolist(), info["services"].tolist(), strict=True)]
-        return dict(zip(self.possible_agents, [info, *followers], strict=True))
+        return dict(zip(self.possible_agents, [*leaders, *followers], strict=True))
 
     def state(self) -> np.ndarray:
         sim = self.mission.sim
-        return np.concatenate([sim.x0[0], sim.follower_pos[0].ravel(),
+        return np.concatenate([sim.leader_x[0].ravel(), sim.follower_pos[0].ravel(),
                                sim.follower_est[0].ravel(), [float(sim.t[0])]])
 
 

@@ -162,7 +162,8 @@ def require_one_leader(scenario: Scenario, user: str) -> None:
     if scenario.n_leaders > 1:
         raise ScenarioError("leaders", f"{user} flies one leader, and scenario "
                                        f"{scenario.name!r} has {scenario.n_leaders}; scenarios "
-                                       "with several leaders run in the Simulation so far")
+                                       "with several leaders run in the Simulation and the "
+                                       "PettingZoo parallel env so far")
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,295 @@
+"""One step of a mission with several leaders: each leader's own duties as a row of its own.
+
+Env ``e``'s leader ``k`` is row ``e * K + k`` of every per-leader part: its ``phi_p``
+monitor and invariant windows, its recharge clock, its reward terms. The followers, their
+estimates, counters and lockouts are the team's (docs/design.md 3.29).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from types import SimpleNamespace
+
+import numpy as np
+from gymnasium import spaces
+
+from ..mtl.batch_monitor import BatchMonitor
+from ..scenarios import MAX_FOLLOWERS, MAX_LEADERS, MAX_SCENARIO_FOLLOWERS, Scenario
+from ..simulation import Disturbance, SampleEvents, Simulation
+from ..state_layout import (
+    F_E2,
+    F_IN_FEEDBACK,
+    F_LOCKOUT,
+    F_OFFSET,
+    F_PRESENT,
+    F_SINCE_SERVICE,
+    FOBS_SEEN,
+    FOLLOWER_FEATURES,
+    OBS_FOLLOWERS,
+)
+from ..utils import vectors
+from .actions import ActionType, LeaderActions
+from .mission import DIVERGENCE_BOUND, _ended, _tick_recharge
+from .observations import (
+    LEADER_OBS_SIZE,
+    LENGTH_SCALE,
+    OBS_BOUND,
+    LeaderObserver,
+    follower_observations,
+)
+from .rewards import TERMS, RewardWeights, leader_terms
+from .spec_windows import SpecWindows
+
+__all__ = ["TeamMission", "TeamStepResult", "TEAM_OBS_SIZE", "TEAMMATE_FEATURES",
+           "team_observation_space", "TEAM_ACTION_TYPES"]
+
+TEAM_ACTION_TYPES = ("input", "velocity")  # the target loop flies one leader so far
+TEAM_FOLLOWERS = slice(8, 8 + MAX_SCENARIO_FOLLOWERS * FOLLOWER_FEATURES)  # 8-199
+TEAM_REST = slice(TEAM_FOLLOWERS.stop, TEAM_FOLLOWERS.stop + LEADER_OBS_SIZE - OBS_FOLLOWERS.stop)
+TEAMMATE_FEATURES = 7  # present, position - own (3), velocity (2), since recharge / period
+TEAMMATES = slice(TEAM_REST.stop, TEAM_REST.stop + (MAX_LEADERS - 1) * TEAMMATE_FEATURES)
+TEAM_OBS_SIZE = TEAMMATES.stop
+"""A leader's observation in a team (272 entries):
+
+=========  =======  ==========================================================
+index      count    content
+=========  =======  ==========================================================
+0-7        8        its own state, as in the one-leader layout (:mod:`.observations`)
+8-199      24 x 8   per follower slot, as there (estimate - own position, samples since
+                    service / n_i, lockout left / n_i, in feedback, ``||e2||``)
+200-250    51       entries 56-106 of the one-leader layout: its own recharge clock, the
+                    regions' margins at its own position, elapsed time, the target plan
+                    entries (zeros: the team flies ``input`` or ``velocity`` actions)
+251-271    3 x 7    per teammate slot: present, position - own ``(dx, dy, dz)`` (scaled),
+                    velocity ``(v1, v2)`` (scaled), samples since its recharge / period
+=========  =======  ==========================================================
+
+Teammates come in the order ``k + 1, k + 2, ...`` (mod ``K``), so that a policy shared by
+the leaders reads them alike whatever its index; empty slots are zeros.
+"""
+
+
+def team_observation_space() -> spaces.Box:
+    return spaces.Box(-OBS_BOUND, OBS_BOUND, (TEAM_OBS_SIZE,), np.float32)
+
+
+def alone(scenario: Scenario, k: int) -> Scenario:
+    """``scenario`` as its leader ``k`` would fly it alone (its start and input bounds)."""
+    leader = scenario.team[k]
+    return dataclasses.replace(scenario, leaders=(), leader_start=leader.start,
+                               input_bound=leader.input_bound)
+
+
+@dataclasses.dataclass(frozen=True)
+class TeamStepResult:
+    """What :meth:`TeamMission.step` returns."""
+
+    leader_rewards: np.ndarray  # (E, K)
+    follower_rewards: np.ndarray  # (E, Q)
+    terms: dict[str, np.ndarray]  # weighted terms, each (E, K)
+    cost: np.ndarray  # (E, K)
+    success: np.ndarray  # (E,) every follower in the feedback region
+    events: SampleEvents
+
+
+class TeamMission:
+    """A batch of ``n_envs`` missions of ``scenario``, each with its ``K`` leaders.
+
+    Every leader keeps its own ``phi_p`` (the scenario's spec over its own position: its
+    recharges, D, E) and its own reward terms ``spec`` and ``effort``; the terms
+    ``overdue``, ``lockout``, ``service`` and ``consensus`` are the team's, the same in
+    every leader's reward (a service counts whichever leader made it). A leader's cost is
+    the team's new overdue gaps and lockout breaks plus its own spec violations.
+
+    ``action_type`` ``"input"`` or ``"velocity"`` (:data:`TEAM_ACTION_TYPES`): the
+    ``target`` loop and its shield plan for one leader, not yet for a team.
+    """
+
+    def __init__(self, scenario: Scenario, n_envs: int = 1, action_type: ActionType = "input",
+                 disturbance: Disturbance = "uniform",
+                 reward_weights: RewardWeights | Mapping[str, float] | None = None):
+        if action_type not in TEAM_ACTION_TYPES:
+            raise ValueError(f"a team of leaders flies action_type {TEAM_ACTION_TYPES}, got "
+                             f"{action_type!r} (the target loop plans for one leader)")
+        self.scenario = scenario
+        self.K = K = scenario.n_leaders
+        self.sim = Simulation(scenario, n_envs, disturbance)
+        self.actions = [LeaderActions(alone(scenario, k), action_type) for k in range(K)]
+        self.bounds = [a.bound for a in self.actions]
+        self.observe_leader = LeaderObserver(scenario)
+        self.weights = RewardWeights.coerce(reward_weights)
+        self._weights = self.weights.vector()
+        regions = dict(scenario.regions)
+        rows = n_envs * K
+        self.monitor = BatchMonitor(scenario.phi_p, regions, rows)
+        self.windows = SpecWindows(scenario.phi_p, regions, rows)
+        boxes = [scenario.regions[s] for s in scenario.stations]
+        lo = np.array([[b.lo for b in boxes]], dtype=float)  # (1, stations, 3): every row
+        self._stations = (lo, np.array([[b.hi for b in boxes]], dtype=float),
+                          np.zeros(0, dtype=np.int64))
+
+    @property
+    def n_envs(self) -> int:
+        return self.sim.n_envs
+
+    def reset(self, seeds: list[int | None] | None = None) -> SampleEvents:
+        """Start every env (``seeds`` as :meth:`Simulation.reset`)."""
+        E, K = self.n_envs, self.K
+        events = self.sim.reset(seeds)
+        self.monitor.reset()
+        self.windows.reset()
+        self.since_recharge = np.zeros(E * K, dtype=np.int64)
+        self._spec_penalty = np.zeros(E * K)
+        self._observe_spec()
+        self.last_terms = {t: np.zeros((E, K)) for t in TERMS}
+        self.last_cost = np.zeros((E, K))
+        self.last_events = events
+        self.last_success = vectors.fold(np.logical_and, events.in_feedback)
+        return events
+
+    def validate(self, k: int, action: object) -> np.ndarray:
+        """Leader ``k``'s action, checked (:meth:`LeaderActions.validate`)."""
+        return self.actions[k].validate(action)  # type: ignore[arg-type]
+
+    def inputs(self, actions: np.ndarray) -> np.ndarray:
+        """Quadrotor inputs ``(E, K, 4)`` for validated actions ``(E, K, A)``: each leader's
+        own bounds and autopilot."""
+        u = np.empty((self.n_envs, self.K, 4))
+        for k, act in enumerate(self.actions):
+            u[:, k] = act.inputs(_LeaderView(self.sim, k), actions[:, k])  # type: ignore[arg-type]
+        return u
+
+    def step(self, actions: np.ndarray, follower_u: np.ndarray | None = None
+             ) -> TeamStepResult:
+        """Advance by one sample; ``actions`` ``(E, K, A)`` validated, one per leader."""
+        sim, E, K = self.sim, self.n_envs, self.K
+        u = self.inputs(actions)
+        e2_before = sim.e2
+        events = sim.step(u, follower_u)
+        violations, spec_change = self._observe_spec()
+        table = np.empty((len(TERMS), E, K))
+        reward, cost = np.empty((E, K)), np.empty((E, K))
+        success = np.empty(E, dtype=bool)
+        own_table, own_reward, own_cost = np.empty((len(TERMS), E)), np.empty(E), np.empty(E)
+        change, broken = spec_change.reshape(E, K), violations.reshape(E, K)
+        for k in range(K):  # Mission's terms, each leader with its own spec and effort
+            leader_terms(np.ascontiguousarray(change[:, k]), np.ascontiguousarray(broken[:, k]),
+                         events.overdue, events.lockout_violation, events.serviced,
+                         events.newly_overdue, events.in_feedback,
+                         np.ascontiguousarray(u[:, k]), self.bounds[k],  # as Mission: u asked
+                         self._weights, own_table, own_reward, own_cost, success)
+            table[:, :, k], reward[:, k], cost[:, k] = own_table, own_reward, own_cost
+        terms = dict(zip(TERMS, table, strict=True))
+        self.last_events, self.last_terms, self.last_cost = events, terms, cost
+        self.last_success = success
+        return TeamStepResult(leader_rewards=reward, follower_rewards=e2_before - sim.e2,
+                              terms=terms, cost=cost, success=success, events=events)
+
+    def _observe_spec(self) -> tuple[np.ndarray, np.ndarray]:
+        """Feed every leader's new position to its monitors (Mission's rule, a row per
+        leader): the invariant windows closing violated now and the change of
+        ``min(rho_weak, 0)`` of the other conjuncts, ``(E * K,)`` each."""
+        y0 = self.sim.leader_x[:, :, :3].reshape(-1, 3)
+        margins = self.monitor.atoms({"y0": y0})
+        violations = self.windows.update(y0, None, margins)
+        self.monitor.update(None, None, margins)
+        change = np.zeros(len(y0))
+        if self.windows.rest:
+            penalty = np.minimum(self.monitor.weak_robustness, 0.0)
+            change = penalty - self._spec_penalty
+            self._spec_penalty = penalty
+        _tick_recharge(y0, *self._stations, self.since_recharge)
+        return violations, change
+
+    def truncated(self) -> np.ndarray:
+        """Envs at the end of their episode without success, ``(E,)`` (as :class:`Mission`)."""
+        out = np.empty(self.n_envs, dtype=bool)
+        _ended(self.sim.t, self.scenario.episode_steps, self.sim.e1, self.sim.e2,
+               DIVERGENCE_BOUND, out)
+        return out
+
+    # ------------------------------------------------------------------ views
+    def leader_observations(self) -> np.ndarray:
+        """Every leader's observation ``(E, K, TEAM_OBS_SIZE)`` (:data:`TEAM_OBS_SIZE`'s
+        table)."""
+        E, K, sim = self.n_envs, self.K, self.sim
+        Q, L = sim.Q, LENGTH_SCALE
+        few = min(Q, MAX_FOLLOWERS)  # the one-leader observer's slots (the rest: below)
+        rows = SimpleNamespace(
+            n_envs=E * K, x0=sim.leader_x.reshape(E * K, 8),
+            **{name: np.repeat(getattr(sim, name)[:, :few], K, axis=0) for name in (
+                "follower_est", "last_service", "n_max", "lockout_left", "in_feedback", "e2")},
+            t=np.repeat(sim.t, K))
+        alone = self.observe_leader(rows, self.since_recharge).reshape(E, K, -1)  # type: ignore[arg-type]
+        x = sim.leader_x  # (E, K, 8)
+        rel = np.empty((E, K, Q, FOLLOWER_FEATURES))  # each follower as each leader sees it
+        rel[..., F_PRESENT] = 1.0
+        rel[..., F_OFFSET] = (sim.follower_est[:, None] - x[:, :, None, :3]) / L
+        since = (sim.t[:, None] - sim.last_service) / sim.n_max
+        rel[..., F_SINCE_SERVICE] = since[:, None]
+        rel[..., F_LOCKOUT] = (sim.lockout_left / sim.n_max)[:, None]
+        rel[..., F_IN_FEEDBACK] = sim.in_feedback[:, None]
+        rel[..., F_E2] = (sim.e2 / L)[:, None]
+        out = np.zeros((E, K, TEAM_OBS_SIZE), dtype=np.float32)
+        out[..., :OBS_FOLLOWERS.start] = alone[..., :OBS_FOLLOWERS.start]
+        out[..., TEAM_FOLLOWERS.start:TEAM_FOLLOWERS.start + Q * FOLLOWER_FEATURES] = np.clip(
+            rel.reshape(E, K, -1), -OBS_BOUND, OBS_BOUND)  # then float32: as the kernel rounds
+        out[..., TEAM_REST] = alone[..., OBS_FOLLOWERS.stop:]
+        recharge = self.since_recharge.reshape(E, K) / self.scenario.recharge_period
+        mates = np.zeros((E, K, MAX_LEADERS - 1, TEAMMATE_FEATURES))
+        for k in range(K):
+            others = (k + 1 + np.arange(K - 1)) % K
+            mates[:, k, :K - 1, 0] = 1.0
+            mates[:, k, :K - 1, 1:4] = (x[:, others, :3] - x[:, k, None, :3]) / L
+            mates[:, k, :K - 1, 4:6] = x[:, others, 3:5] / L
+            mates[:, k, :K - 1, 6] = recharge[:, others]
+        out[..., TEAMMATES] = np.clip(mates.reshape(E, K, -1), -OBS_BOUND, OBS_BOUND)
+        return out
+
+    def follower_observations(self) -> np.ndarray:
+        """``(E, Q, 12)``: the one-leader observation, with the first leader within the
+        sensing radius ``R`` as the leader seen (the first leader when none is)."""
+        every = np.stack([follower_observations(_LeaderView(self.sim, k))  # type: ignore[arg-type]
+                          for k in range(self.K)])  # (K, E, Q, 12)
+        first = np.argmax(every[..., FOBS_SEEN] > 0, axis=0)  # (E, Q): 0 when none is
+        return np.take_along_axis(every, first[None, ..., None], axis=0)[0]
+
+    def info(self, e: int, k: int) -> dict:
+        """Leader ``k``'s info in env ``e``: the entries of :meth:`Mission.info`, its own
+        (input, spec monitor, recharge clock, reward terms, cost) and the team's."""
+        sim, ev, r = self.sim, self.last_events, e * self.K + k
+        return {
+            "leader": k,
+            "t": int(sim.t[e]),
+            "services": ev.serviced[e].copy(),
+            "missed_services": ev.missed[e].copy(),
+            "service_count": sim.service_count[e].copy(),
+            "in_feedback": ev.in_feedback[e].copy(),
+            "e1": sim.e1[e].copy(),
+            "e2": sim.e2[e].copy(),
+            "dwell_slack": sim.dwell_slack[e].copy(),
+            "lockout_left": sim.lockout_left[e].copy(),
+            "min_dwell": sim.m[e].copy(),
+            "overdue": ev.overdue[e].copy(),
+            "newly_overdue": ev.newly_overdue[e].copy(),
+            "leader_input": sim.leader_inputs[e, k].copy(),
+            "lockout_violations": ev.lockout_violation[e].copy(),
+            "spec_weak": bool(self.monitor.weak[r]),
+            "spec_strong": bool(self.monitor.strong[r]),
+            "spec_robustness": float(self.monitor.weak_robustness[r]),
+            "since_recharge": int(self.since_recharge[r]),
+            "reward_terms": {t: float(v[e, k]) for t, v in self.last_terms.items()},
+            "cost": float(self.last_cost[e, k]),
+            "is_success": bool(self.last_success[e]),
+        }
+
+
+class _LeaderView:
+    """A simulation with leader ``k`` as its ``x0`` (how the one-leader parts read it)."""
+
+    def __init__(self, sim: Simulation, k: int):
+        self.sim, self.x0 = sim, sim.leader_x[:, k]
+
+    def __getattr__(self, name: str):
+        return getattr(self.sim, name)

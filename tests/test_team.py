@@ -1,0 +1,165 @@
+"""Several leaders in the PettingZoo parallel env: each with its own duties, one team."""
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test
+
+from intermittent_env import parallel_env
+from intermittent_env.envs.mission import Mission
+from intermittent_env.envs.team import (
+    TEAM_FOLLOWERS,
+    TEAM_OBS_SIZE,
+    TEAM_REST,
+    TEAMMATE_FEATURES,
+    TEAMMATES,
+    TeamMission,
+)
+from intermittent_env.scenarios import get_scenario
+
+# a numpy overflow or invalid-value warning reaching the user is a bug
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
+
+
+@pytest.mark.parametrize("scenario", ["paper-1", "paper-2"])
+@pytest.mark.parametrize("action_type", ["input", "velocity"])
+def test_a_team_of_one_is_the_one_leader_mission(scenario, action_type):
+    """The team's rows for K = 1 against :class:`Mission`, sample by sample: rewards, costs,
+    infos, follower observations, and the leader's observation entry for entry (its layout
+    holds the one-leader entries with 24 follower slots in place of 6)."""
+    s = get_scenario(scenario)
+    Q, width = s.n_followers, 4 if action_type == "input" else 3
+    solo, team = Mission(s, 3, action_type), TeamMission(s, 3, action_type)
+    solo.reset([1, 2, 3])
+    team.reset([1, 2, 3])
+    rng = np.random.default_rng(0)
+    for _ in range(120):  # past the first recharge deadlines: spec terms nonzero
+        a = rng.uniform(-1.0, 1.0, (3, width))  # as validated
+        one, many = solo.step(a), team.step(a[:, None])
+        assert np.array_equal(one.leader_reward, many.leader_rewards[:, 0])
+        assert np.array_equal(one.cost, many.cost[:, 0])
+        for term, value in one.terms.items():
+            assert np.array_equal(value, many.terms[term][:, 0]), term
+        assert np.array_equal(solo.follower_observations(), team.follower_observations())
+        alone, ours = solo.leader_observation(), team.leader_observations()[:, 0]
+        assert ours.shape == (3, TEAM_OBS_SIZE) and ours.dtype == np.float32
+        assert np.array_equal(alone[:, :8 + 8 * Q], ours[:, :8 + 8 * Q])
+        assert np.array_equal(alone[:, 56:], ours[:, TEAM_REST])
+        assert not ours[:, 8 + 8 * Q:TEAM_FOLLOWERS.stop].any() and not ours[:, TEAMMATES].any()
+        for e in range(3):
+            mine, theirs = team.info(e, 0), solo.info(e)
+            assert mine.pop("leader") == 0 and mine.keys() == theirs.keys()
+            for key, value in theirs.items():
+                assert np.array_equal(np.asarray(value), np.asarray(mine[key])) if not isinstance(
+                    value, dict) else value == mine[key], key
+    assert (team.last_terms["spec"] != 0).any() or (one.terms["spec"] == 0).all()
+
+
+@pytest.mark.parametrize("scenario", ["paper-1", "paper-1-two-leaders", "four-leaders-24"])
+def test_parallel_api_with_one_two_and_four_leaders(scenario):
+    env = parallel_env(scenario=scenario)
+    K = get_scenario(scenario).n_leaders
+    leaders = ["leader"] if K == 1 else [f"leader_{k}" for k in range(K)]
+    assert env.possible_agents[:K] == leaders
+    assert env.possible_agents[K] == "follower_1"
+    parallel_api_test(env, num_cycles=300 if K < 4 else 60)
+    if K > 1:
+        parallel_api_test(parallel_env(scenario=scenario, action_type="velocity"),
+                          num_cycles=100)
+        assert env.observation_space("leader_1").shape == (TEAM_OBS_SIZE,)
+        assert env.state_space.shape == (1 + 8 * K + 6 * env.scenario.n_followers,)
+
+
+def _hover(env):
+    return {a: np.zeros(env.action_space(a).shape, dtype=np.float32) for a in env.agents}
+
+
+def test_each_leader_has_its_own_duties_and_the_team_shares_the_rest():
+    """Leader 0 held at a station recharges at every sample; leader 1 hovers at its start
+    and breaks its own recharge invariant once its period is up (its own ``spec`` term,
+    cost and monitor); the followers' terms are the team's, the same in both rewards."""
+    env = parallel_env(scenario="paper-1-two-leaders")
+    env.reset(seed=0)
+    station = env.scenario.regions[env.scenario.stations[0]]
+    sim = env.mission.sim
+    spec = {"leader_0": [], "leader_1": []}
+    for _ in range(12):
+        sim.leader_x[0, 0] = 0.0
+        sim.leader_x[0, 0, :3] = (np.array(station.lo) + station.hi) / 2
+        _, rewards, _, _, infos = env.step(_hover(env))
+        for name in spec:
+            spec[name].append(infos[name]["reward_terms"]["spec"])
+        team = [{t: infos[n]["reward_terms"][t] for t in ("overdue", "lockout", "service",
+                                                          "consensus")} for n in spec]
+        assert team[0] == team[1]
+        for name in spec:
+            assert rewards[name] == pytest.approx(sum(infos[name]["reward_terms"].values()))
+    assert spec["leader_0"] == [0.0] * 12 and infos["leader_0"]["spec_weak"]
+    late = [i for i, v in enumerate(spec["leader_1"]) if v < 0]
+    assert late and late[0] == env.scenario.recharge_period - 1, spec["leader_1"]
+    assert not infos["leader_1"]["spec_weak"] and infos["leader_1"]["cost"] >= 1
+    assert infos["leader_0"]["since_recharge"] == 0
+    assert infos["leader_1"]["since_recharge"] == 13  # t = 0 counts, as with one leader
+
+
+def test_a_leader_sees_its_teammates_in_turn_and_a_follower_sees_the_leader_near_it():
+    env = parallel_env(scenario="four-leaders-24")
+    obs, _ = env.reset(seed=1)
+    x = env.mission.sim.leader_x[0]
+    for k in range(4):
+        mates = obs[f"leader_{k}"][TEAMMATES].reshape(3, TEAMMATE_FEATURES)
+        for slot, j in enumerate([(k + 1) % 4, (k + 2) % 4, (k + 3) % 4]):
+            assert mates[slot, 0] == 1.0
+            assert np.allclose(mates[slot, 1:4], (x[j, :3] - x[k, :3]) / 50.0, atol=1e-6)
+    two = parallel_env(scenario="paper-1-two-leaders")
+    two.reset(seed=0)
+    sim = two.mission.sim
+    sim.leader_x[0, 1, :3] = sim.x[0, 4] + [1.0, 0.0, 0.0]  # leader 1 just by follower 5
+    seen = two.mission.follower_observations()[0]
+    assert seen[4, 9] == 1.0 and np.allclose(seen[4, 6:9], [1 / 50, 0, 0])
+    far = np.linalg.norm(sim.leader_x[0, :, None, :3] - sim.x[0, None], axis=-1) > sim.scenario.R
+    assert ((seen[:, 9] == 0) == far.all(axis=0)).all()
+
+
+def test_any_leader_services_and_the_episode_is_deterministic():
+    def run(seed):
+        env = parallel_env(scenario="paper-1-two-leaders")
+        obs, _ = env.reset(seed=seed)
+        for a in env.possible_agents:
+            env.action_space(a).seed(seed)
+        trace = [np.concatenate(list(obs.values()))]
+        serviced = np.zeros(6, dtype=bool)
+        while env.agents:
+            actions = {a: env.action_space(a).sample() for a in env.agents}
+            actions.update(env.follower_law_actions())
+            obs, rewards, *_, infos = env.step(actions)
+            if env.agents:
+                trace.append(np.concatenate(list(obs.values())))
+            serviced |= infos["leader_0"]["services"]
+        return np.array(trace), serviced
+
+    first, _ = run(3)
+    assert np.array_equal(first, run(3)[0])
+    assert not np.array_equal(first, run(4)[0])
+    # leader 1 flies to follower 4's estimate (the mirrored one): it services it
+    env = parallel_env(scenario="paper-1-two-leaders")
+    env.reset(seed=0)
+    sim = env.mission.sim
+    sim.leader_x[0, 1, :3] = sim.predict_estimates(sim.xhat)[0, 3]  # where it will be
+    actions = _hover(env) | env.follower_law_actions()
+    _, _, _, _, infos = env.step(actions)
+    assert infos["leader_0"]["services"][3] and infos["leader_1"]["services"][3]
+
+
+def test_a_team_refuses_the_target_loop_and_a_missing_leader_by_name():
+    with pytest.raises(ValueError, match="team of leaders flies action_type"):
+        parallel_env(scenario="paper-1-two-leaders", action_type="target")
+    env = parallel_env(scenario="paper-1-two-leaders")
+    env.reset(seed=0)
+    actions = _hover(env)
+    del actions["leader_1"]
+    with pytest.raises(ValueError, match=r"missing \['leader_1'\]"):
+        env.step(actions)
+    actions = _hover(env)
+    actions["leader_1"] = np.array([0.0, np.nan, 0.0, 0.0], dtype=np.float32)
+    with pytest.raises(ValueError, match="finite"):
+        env.step(actions)
