@@ -163,3 +163,22 @@ def test_a_team_refuses_the_target_loop_and_a_missing_leader_by_name():
     actions["leader_1"] = np.array([0.0, np.nan, 0.0, 0.0], dtype=np.float32)
     with pytest.raises(ValueError, match="finite"):
         env.step(actions)
+
+
+def test_frames_draw_every_leader_and_where_each_serviced():
+    env = parallel_env(scenario="paper-1-two-leaders", render_mode="rgb_array")
+    env.reset(seed=0)
+    sim = env.mission.sim
+    chased = []
+    for _ in range(5):  # leader 1 chases follower 4's estimate; leader 0 hovers far off
+        sim.leader_x[0, 1, :3] = sim.predict_estimates(sim.xhat)[0, 3]
+        chased.append(sim.leader_x[0, 1, :3].copy())
+        env.step(_hover(env) | env.follower_law_actions())
+    frame = env.render()
+    assert frame.shape == (480, 480, 3) and frame.dtype == np.uint8
+    trail = env._renderer.trail
+    assert trail.leader_arrays().shape == (2, 6, 3)
+    assert np.array_equal(trail.leader_array(), trail.leader_arrays()[0])
+    assert np.allclose(trail.serviced, chased)  # only leader 1 serviced, at every sample
+    red = (frame[..., 0] > 180) & (frame[..., 1] < 80) & (frame[..., 2] < 80)
+    assert red.sum() > 20  # leader 1's own colour (tab:red)

@@ -19,11 +19,13 @@ log = logging.getLogger(__name__)
 __all__ = ["Renderer", "RenderMixin", "draw_top_view"]
 
 FOLLOWER_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink")
+LEADER_COLORS = ("k", "tab:red", "tab:olive", "tab:gray")  # leader 0 black, as with one
 
 
 def draw_top_view(ax, scenario, leader_trail, follower_trails, estimates, serviced_points=(),
                   title: str = "") -> None:
-    """Draw D, stations, E, the feedback region, trails, estimates and the service radius."""
+    """Draw D, stations, E, the feedback region, trails, estimates and the service radius;
+    ``leader_trail`` ``(T, 3)`` for one leader, ``(K, T, 3)`` for a team (a colour each)."""
     from matplotlib.patches import Circle, Rectangle
 
     for name, box in scenario.regions.items():
@@ -40,19 +42,25 @@ def draw_top_view(ax, scenario, leader_trail, follower_trails, estimates, servic
     for i, trail in enumerate(follower_trails):
         c = FOLLOWER_COLORS[i % len(FOLLOWER_COLORS)]
         trail = np.asarray(trail)
-        ax.plot(trail[:, 0], trail[:, 1], color=c, lw=1.5, label=f"follower {i + 1}")
+        label = (f"follower {i + 1}" if len(follower_trails) <= len(FOLLOWER_COLORS)
+                 else "followers" if i == 0 else None)  # a legend line each, up to 6
+        ax.plot(trail[:, 0], trail[:, 1], color=c, lw=1.5, label=label)
         ax.plot(*trail[-1, :2], "o", color=c)
         ax.plot(*np.asarray(estimates[i])[:2], "o", mfc="none", color=c)
-    trail = np.asarray(leader_trail)
-    ax.plot(trail[:, 0], trail[:, 1], "k-", lw=1, label="leader")
-    ax.plot(*trail[-1, :2], "k^", ms=8)
-    ax.add_patch(Circle(trail[-1, :2], scenario.eta, fill=False, ls=":", color="k"))
+    trails = np.asarray(leader_trail)
+    for k, trail in enumerate(trails if trails.ndim == 3 else trails[None]):
+        c = LEADER_COLORS[k % len(LEADER_COLORS)]
+        ax.plot(trail[:, 0], trail[:, 1], "-", color=c, lw=1,
+                label="leader" if trails.ndim == 2 else f"leader {k}")
+        ax.plot(*trail[-1, :2], "^", color=c, ms=8)
+        ax.add_patch(Circle(trail[-1, :2], scenario.eta, fill=False, ls=":", color=c))
     for p in serviced_points:
         ax.plot(p[0], p[1], "k*", ms=7)
     # the map: every region and start, not the trails (a lost follower's drift is unbounded)
     corners = [abs(v) for box in scenario.regions.values() for v in box.lo[:2] + box.hi[:2]]
     starts = [abs(v) for f in scenario.followers for v in f.position[:2]]
-    lim = max(corners + starts + [abs(v) for v in scenario.leader_start[:2]]) + 8.0
+    starts += [abs(v) for leader in scenario.team for v in leader.start[:2]]
+    lim = max(corners + starts) + 8.0
     ax.set_xlim(-lim, lim)
     ax.set_ylim(-lim, lim)
     ax.set_aspect("equal")
@@ -99,7 +107,9 @@ class Renderer:
         self.fig.clear()
         ax = self.fig.add_subplot(111)
         sim = mission.sim
-        draw_top_view(ax, mission.scenario, self.trail.leader_array(),
+        leaders = (self.trail.leader_array() if mission.sim.K == 1
+                   else self.trail.leader_arrays())
+        draw_top_view(ax, mission.scenario, leaders,
                       self.trail.follower_arrays(), sim.follower_est[e], self.trail.serviced,
                       title=f"{mission.scenario.name}  t = {sim.t[e] * mission.scenario.Ts:.1f} s")
         canvas = self.fig.canvas

@@ -17,22 +17,35 @@ class Trail:
         self.clear()
 
     def clear(self) -> None:
-        self.leader: list[np.ndarray] = []
+        self.leader: list[np.ndarray] = []  # the first leader
+        self.leaders: list[np.ndarray] = []  # every leader, (K, 3) a sample
         self.followers: list[np.ndarray] = []
         self.serviced: list[np.ndarray] = []
 
     def record(self, mission: Any, e: int = 0) -> None:
-        """Append env ``e``'s leader and follower positions, and the leader's position if it
-        serviced a follower at this sample."""
+        """Append env ``e``'s leader and follower positions, and the position of each leader
+        within the sensing radius of a follower it serviced at this sample."""
         sim = mission.sim
-        self.leader.append(sim.leader_pos[e].copy())
+        leaders = sim.leader_positions[e].copy()  # (K, 3)
+        self.leader.append(leaders[0].copy())
+        self.leaders.append(leaders)
         self.followers.append(sim.follower_pos[e].copy())
-        if mission.last_events.serviced[e].any():
-            self.serviced.append(sim.leader_pos[e].copy())
+        serviced = mission.last_events.serviced[e]
+        if serviced.any():
+            if len(leaders) == 1:
+                self.serviced.append(leaders[0].copy())
+                return
+            robots = sim.follower_pos[e][serviced]
+            near = np.linalg.norm(leaders[:, None] - robots[None], axis=-1) <= sim.scenario.R
+            self.serviced.extend(p.copy() for p in leaders[near.any(axis=1)])
 
     def leader_array(self) -> np.ndarray:
-        """``(T, 3)``."""
+        """``(T, 3)``: the first leader."""
         return np.array(self.leader)
+
+    def leader_arrays(self) -> np.ndarray:
+        """``(K, T, 3)``: one trail per leader."""
+        return np.stack(self.leaders, axis=1)
 
     def follower_arrays(self) -> np.ndarray:
         """``(Q, T, 3)``: one trail per follower."""
