@@ -12,6 +12,10 @@ ENV_IDS = {
     "IntermittentMAS-Random-v0": {"scenario": "random"},
     "IntermittentMAS-RandomFeasible-v0": {"scenario": "random-feasible"},
 }
+TEAM_ENV_IDS = {  # the centralised view of several leaders (envs.team_env)
+    "IntermittentMAS-TwoLeaders-v0": {"scenario": "paper-1-two-leaders"},
+    "IntermittentMAS-FourLeaders-v0": {"scenario": "four-leaders-24"},
+}
 
 
 def register_envs() -> None:
@@ -19,4 +23,10 @@ def register_envs() -> None:
         if env_id not in registry:
             register(id=env_id, entry_point="intermittent_env.envs.leader:IntermittentMASEnv",
                      vector_entry_point="intermittent_env.envs.vector:IntermittentMASVectorEnv",
+                     max_episode_steps=MAX_EPISODE_STEPS, kwargs=kwargs)
+    for env_id, kwargs in TEAM_ENV_IDS.items():
+        if env_id not in registry:
+            register(id=env_id, entry_point="intermittent_env.envs.team_env:IntermittentMASTeamEnv",
+                     vector_entry_point="intermittent_env.envs.team_env:"
+                                        "IntermittentMASTeamVectorEnv",
                      max_episode_steps=MAX_EPISODE_STEPS, kwargs=kwargs)

@@ -182,3 +182,80 @@ def test_frames_draw_every_leader_and_where_each_serviced():
     assert np.allclose(trail.serviced, chased)  # only leader 1 serviced, at every sample
     red = (frame[..., 0] > 180) & (frame[..., 1] < 80) & (frame[..., 2] < 80)
     assert red.sum() > 20  # leader 1's own colour (tab:red)
+
+
+def test_the_centralised_env_sees_and_rewards_as_the_parallel_env():
+    """Same seed: row k of the centralised observation is leader_k's; the team's reward is
+    the leaders' own rewards with the followers' terms counted once (the parallel env gives
+    each leader those terms; its followers step on held inputs, the centralised env's on
+    law (6) in continuous time, so the trajectories part after the first sample)."""
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    import intermittent_env  # noqa: F401 (registers the ids)
+
+    check_env(gym.make("IntermittentMAS-TwoLeaders-v0").unwrapped, skip_render_check=True)
+    central = gym.make("IntermittentMAS-TwoLeaders-v0", action_type="velocity")
+    obs, info = central.reset(seed=7)
+    each, _ = parallel_env(scenario="paper-1-two-leaders", action_type="velocity").reset(seed=7)
+    assert np.array_equal(obs, np.stack([each["leader_0"], each["leader_1"]]))
+    central.action_space.seed(7)
+    steps, terminated, truncated = 0, False, False
+    while not (terminated or truncated):
+        obs, reward, terminated, truncated, info = central.step(central.action_space.sample())
+        steps += 1
+        shared = sum(info["reward_terms"][t] for t in ("overdue", "lockout", "service",
+                                                      "consensus"))
+        assert reward == pytest.approx(info["leader_rewards"].sum() - shared, abs=1e-9)
+        assert reward == pytest.approx(sum(info["reward_terms"].values()), abs=1e-12)
+    assert steps == 200 and truncated and info["spec_weak"].shape == (2,)
+
+
+@pytest.mark.parametrize("mode", ["next_step", "same_step"])
+def test_the_team_vector_env_is_its_single_envs(mode):
+    """Env i of the batch seeded with 5 + i against single envs seeded alike, past an
+    episode's end (time limit 40) and its autoreset."""
+    from intermittent_env import IntermittentMASTeamEnv, IntermittentMASTeamVectorEnv
+
+    n, limit = 3, 40
+    batch = IntermittentMASTeamVectorEnv(n, max_episode_steps=limit, autoreset_mode=mode)
+    singles = [IntermittentMASTeamEnv() for _ in range(n)]
+    obs, _ = batch.reset(seed=5)
+    single_obs = [env.reset(seed=5 + i)[0] for i, env in enumerate(singles)]
+    rng = np.random.default_rng(0)
+    restarting = np.zeros(n, dtype=bool)
+    for t in range(2 * limit + 3):
+        assert np.array_equal(obs, np.stack(single_obs)), t
+        actions = rng.uniform(-1, 1, batch.action_space.shape).astype(np.float32)
+        obs, reward, terminated, truncated, infos = batch.step(actions)
+        for i, env in enumerate(singles):
+            if restarting[i]:  # next_step: this step resets env i
+                single_obs[i], _ = env.reset()
+                assert reward[i] == 0.0 and not truncated[i]
+                continue
+            o, r, term, trunc, info = env.step(actions[i])
+            trunc = trunc or info["t"] >= limit
+            assert r == reward[i] and (term, trunc) == (terminated[i], truncated[i])
+            single_obs[i] = o
+            if (term or trunc) and mode == "same_step":  # reset in this step
+                assert np.array_equal(infos["final_obs"][i], o)
+                assert np.array_equal(info["e2"], infos["final_info"]["e2"][i])
+                single_obs[i], _ = env.reset()
+            else:
+                assert np.array_equal(info["e2"], infos["e2"][i])
+        restarting = (terminated | truncated) if mode == "next_step" else restarting
+
+
+def test_the_team_envs_refuse_one_leader_and_a_bad_action_shape():
+    from intermittent_env import IntermittentMASTeamEnv, IntermittentMASTeamVectorEnv
+
+    with pytest.raises(ValueError, match="has one leader"):
+        IntermittentMASTeamEnv("paper-1")
+    with pytest.raises(ValueError, match="num_envs"):
+        IntermittentMASTeamVectorEnv(0)
+    env = IntermittentMASTeamEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(1, 2, 4\)"):
+        env.step(np.zeros(4, dtype=np.float32))
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.full((2, 4), np.inf, dtype=np.float32))

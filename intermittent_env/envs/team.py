@@ -30,7 +30,7 @@ from ..state_layout import (
 )
 from ..utils import vectors
 from .actions import ActionType, LeaderActions
-from .mission import DIVERGENCE_BOUND, _ended, _tick_recharge
+from .mission import DIVERGENCE_BOUND, _ended, _replace_rows, _tick_recharge
 from .observations import (
     LEADER_OBS_SIZE,
     LENGTH_SCALE,
@@ -45,6 +45,7 @@ __all__ = ["TeamMission", "TeamStepResult", "TEAM_OBS_SIZE", "TEAMMATE_FEATURES"
            "team_observation_space", "TEAM_ACTION_TYPES"]
 
 TEAM_ACTION_TYPES = ("input", "velocity")  # the target loop flies one leader so far
+OWN_TERMS = ("spec", "effort")  # each leader's own; the other terms are the team's
 TEAM_FOLLOWERS = slice(8, 8 + MAX_SCENARIO_FOLLOWERS * FOLLOWER_FEATURES)  # 8-199
 TEAM_REST = slice(TEAM_FOLLOWERS.stop, TEAM_FOLLOWERS.stop + LEADER_OBS_SIZE - OBS_FOLLOWERS.stop)
 TEAMMATE_FEATURES = 7  # present, position - own (3), velocity (2), since recharge / period
@@ -133,19 +134,45 @@ class TeamMission:
     def n_envs(self) -> int:
         return self.sim.n_envs
 
-    def reset(self, seeds: list[int | None] | None = None) -> SampleEvents:
-        """Start every env (``seeds`` as :meth:`Simulation.reset`)."""
+    def reset(self, seeds: list[int | None] | None = None,
+              envs: np.ndarray | None = None) -> SampleEvents:
+        """Start every env, or only ``envs`` (the others keep their state and their last
+        events, terms and infos, as a vector env's autoreset needs); ``seeds`` as
+        :meth:`Simulation.reset`. Returns the events of the envs started."""
         E, K = self.n_envs, self.K
-        events = self.sim.reset(seeds)
-        self.monitor.reset()
-        self.windows.reset()
-        self.since_recharge = np.zeros(E * K, dtype=np.int64)
-        self._spec_penalty = np.zeros(E * K)
-        self._observe_spec()
-        self.last_terms = {t: np.zeros((E, K)) for t in TERMS}
-        self.last_cost = np.zeros((E, K))
-        self.last_events = events
-        self.last_success = vectors.fold(np.logical_and, events.in_feedback)
+        if envs is None or not hasattr(self, "last_events"):
+            envs = None
+            self.since_recharge = np.zeros(E * K, dtype=np.int64)
+            self._spec_penalty = np.zeros(E * K)
+            self.last_terms = {t: np.zeros((E, K)) for t in TERMS}
+            self.last_cost = np.zeros((E, K))
+        else:
+            envs = np.asarray(envs, dtype=np.int64).reshape(-1)
+        rows = None if envs is None else (envs[:, None] * K + np.arange(K)).reshape(-1)
+        events = self.sim.reset(seeds, envs)
+        self.monitor.reset(rows)
+        self.windows.reset(rows)
+        idx = slice(None) if envs is None else envs
+        row_idx = slice(None) if rows is None else rows
+        self.since_recharge[row_idx] = 0
+        self._spec_penalty[row_idx] = 0.0
+        self._observe_spec(rows)
+        for v in self.last_terms.values():
+            v[idx] = 0.0
+        self.last_cost[idx] = 0.0
+        self.last_team_terms = {t: v.sum(axis=1) if t in OWN_TERMS else v[:, 0]
+                                for t, v in self.last_terms.items()}
+        if envs is None:
+            self.last_team_reward, self.last_team_cost = np.zeros(E), np.zeros(E)
+        self.last_team_reward[idx] = self.last_team_cost[idx] = 0.0
+        success = vectors.fold(np.logical_and, events.in_feedback)
+        if envs is None:
+            self.last_events, self.last_success = events, success
+        else:
+            self.last_events = SampleEvents(*(
+                _replace_rows(old, envs, new)
+                for old, new in zip(self.last_events, events, strict=True)))
+            self.last_success = _replace_rows(self.last_success, envs, success)
         return events
 
     def validate(self, k: int, action: object) -> np.ndarray:
@@ -183,23 +210,34 @@ class TeamMission:
         terms = dict(zip(TERMS, table, strict=True))
         self.last_events, self.last_terms, self.last_cost = events, terms, cost
         self.last_success = success
+        self.last_team_terms = {t: v.sum(axis=1) if t in OWN_TERMS else v[:, 0]
+                                for t, v in terms.items()}
+        self.last_team_reward = sum(self.last_team_terms.values(), np.zeros(E))
+        self.last_team_cost = (events.newly_overdue.sum(axis=1)
+                               + events.lockout_violation.sum(axis=1) + broken.sum(axis=1)
+                               + (change < 0).sum(axis=1)).astype(float)
         return TeamStepResult(leader_rewards=reward, follower_rewards=e2_before - sim.e2,
                               terms=terms, cost=cost, success=success, events=events)
 
-    def _observe_spec(self) -> tuple[np.ndarray, np.ndarray]:
-        """Feed every leader's new position to its monitors (Mission's rule, a row per
-        leader): the invariant windows closing violated now and the change of
-        ``min(rho_weak, 0)`` of the other conjuncts, ``(E * K,)`` each."""
+    def _observe_spec(self, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Feed every leader's new position (or only leader rows ``rows``') to its monitors
+        (Mission's rule, a row per leader): the invariant windows closing violated now and
+        the change of ``min(rho_weak, 0)`` of the other conjuncts, one per row fed."""
         y0 = self.sim.leader_x[:, :, :3].reshape(-1, 3)
+        if rows is not None:
+            y0 = y0[rows]
+        idx = slice(None) if rows is None else rows
         margins = self.monitor.atoms({"y0": y0})
-        violations = self.windows.update(y0, None, margins)
-        self.monitor.update(None, None, margins)
+        violations = self.windows.update(y0, rows, margins)
+        self.monitor.update(None, rows, margins)
         change = np.zeros(len(y0))
         if self.windows.rest:
-            penalty = np.minimum(self.monitor.weak_robustness, 0.0)
-            change = penalty - self._spec_penalty
-            self._spec_penalty = penalty
-        _tick_recharge(y0, *self._stations, self.since_recharge)
+            penalty = np.minimum(self.monitor.weak_robustness[idx], 0.0)
+            change = penalty - self._spec_penalty[idx]
+            self._spec_penalty[idx] = penalty
+        since = self.since_recharge[idx]  # a copy for rows, else the array itself
+        _tick_recharge(y0, *self._stations, since)
+        self.since_recharge[idx] = since
         return violations, change
 
     def truncated(self) -> np.ndarray:
@@ -282,6 +320,38 @@ class TeamMission:
             "reward_terms": {t: float(v[e, k]) for t, v in self.last_terms.items()},
             "cost": float(self.last_cost[e, k]),
             "is_success": bool(self.last_success[e]),
+        }
+
+
+    def team_infos(self) -> dict:
+        """Every env's team info, arrays with a leading env axis: the followers' entries of
+        :meth:`Mission.infos` ``(E, Q)``, each leader's own ``(E, K)`` (``(E, K, 4)`` for its
+        input), the team's ``reward_terms`` (its own terms summed over the leaders, the
+        team's once), ``leader_rewards``, ``cost`` and ``is_success`` ``(E,)``."""
+        sim, ev, m, E, K = self.sim, self.last_events, self.monitor, self.n_envs, self.K
+        return {
+            "t": sim.t.copy(),
+            "services": ev.serviced.copy(),
+            "missed_services": ev.missed.copy(),
+            "service_count": sim.service_count.copy(),
+            "in_feedback": ev.in_feedback.copy(),
+            "e1": sim.e1.copy(),
+            "e2": sim.e2.copy(),
+            "dwell_slack": sim.dwell_slack.copy(),
+            "lockout_left": sim.lockout_left.copy(),
+            "min_dwell": sim.m.copy(),
+            "overdue": ev.overdue.copy(),
+            "newly_overdue": ev.newly_overdue.copy(),
+            "leader_input": sim.leader_inputs.copy(),
+            "lockout_violations": ev.lockout_violation.copy(),
+            "spec_weak": m.weak.reshape(E, K).copy(),
+            "spec_strong": m.strong.reshape(E, K).copy(),
+            "spec_robustness": m.weak_robustness.reshape(E, K).copy(),
+            "since_recharge": self.since_recharge.reshape(E, K).copy(),
+            "leader_rewards": sum(self.last_terms.values(), np.zeros((E, K))),
+            "reward_terms": {t: v.copy() for t, v in self.last_team_terms.items()},
+            "cost": self.last_team_cost.copy(),
+            "is_success": self.last_success.copy(),
         }
 
 

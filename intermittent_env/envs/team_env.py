@@ -1,0 +1,275 @@
+"""Gymnasium's centralised view of a team of leaders: one agent flies them all."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from ..scenarios import Scenario, get_scenario
+from ..simulation import Disturbance
+from .actions import ActionType
+from .mission import _row
+from .rendering import Renderer, RenderMixin
+from .rewards import RewardWeights
+from .team import TEAM_OBS_SIZE, TeamMission
+from .vector import _MODES, _object_rows, _with_masks
+
+__all__ = ["IntermittentMASTeamEnv", "IntermittentMASTeamVectorEnv"]
+
+
+def _spaces(mission: TeamMission) -> tuple[spaces.Box, spaces.Box]:
+    """The centralised observation ``(K, 272)`` and action ``(K, A)`` spaces."""
+    K, one = mission.K, mission.actions[0].space
+    assert isinstance(one, spaces.Box)
+    obs = spaces.Box(-1000.0, 1000.0, (K, TEAM_OBS_SIZE), np.float32)
+    return obs, spaces.Box(-1.0, 1.0, (K, *one.shape), np.float32)
+
+
+def _team_mission(scenario: Scenario | str, num_envs: int, action_type: ActionType,
+                  disturbance: Disturbance, reward_weights: Any) -> TeamMission:
+    scenario = get_scenario(scenario)
+    if scenario.n_leaders < 2:
+        raise ValueError(f"scenario {scenario.name!r} has one leader: the team envs fly "
+                         "several (use IntermittentMAS-v0 and its vector env for one)")
+    return TeamMission(scenario, num_envs, action_type, disturbance, reward_weights)
+
+
+def _validated(mission: TeamMission, actions: np.ndarray, n: int) -> np.ndarray:
+    """Actions ``(n, K, A)`` checked leader by leader (:meth:`LeaderActions.validate_batch`)."""
+    a = np.asarray(actions)
+    K, A = mission.K, mission.actions[0].space.shape[0]  # type: ignore[index]
+    if a.shape != (n, K, A):
+        raise ValueError(f"team actions must have shape {(n, K, A)} (a row per leader), "
+                         f"got {a.shape}")
+    return np.stack([mission.actions[k].validate_batch(a[:, k], n) for k in range(K)], axis=1)
+
+
+class IntermittentMASTeamEnv(RenderMixin, gym.Env):
+    """
+    ## Description
+
+    The mission of a scenario with ``K >= 2`` leaders (``"paper-1-two-leaders"`` by
+    default) as one Gymnasium agent: a centralised controller flies every leader, followers
+    on the paper's law (6). The PettingZoo parallel env gives the same mission with a
+    leader per agent (:mod:`~intermittent_env.envs.team`, docs/design.md 3.29); for the same
+    seed and actions both fly the same trajectory.
+
+    ## Action Space
+
+    ``Box(-1, 1, (K, 4))`` (``action_type="input"``, each leader's rates scaled to its own
+    bounds) or ``Box(-1, 1, (K, 3))`` (``"velocity"``): row ``k`` is leader ``k``'s action.
+
+    ## Observation Space
+
+    ``Box(-1000, 1000, (K, 272), float32)``: row ``k`` is leader ``k``'s observation in the
+    parallel env (:data:`~intermittent_env.envs.team.TEAM_OBS_SIZE`'s table).
+
+    ## Rewards
+
+    The team's: each leader's own terms (``spec``, ``effort``) summed over the leaders, and
+    the followers' terms (``overdue``, ``lockout``, ``service``, ``consensus``) once. Every
+    leader's own reward (as in the parallel env) is in ``info["leader_rewards"]`` ``(K,)``;
+    ``info["cost"]`` counts the team's violations of the step.
+
+    ## Episode End
+
+    Termination (success): every follower is in the feedback region. Truncation: after
+    ``scenario.episode_steps`` samples, or when a state leaves ``1e100`` m.
+
+    ## Arguments
+
+    ``gym.make("IntermittentMAS-TwoLeaders-v0", action_type="input", disturbance="uniform",
+    reward_weights=None, render_mode=None)``, or ``IntermittentMASTeamEnv(scenario=...)``.
+
+    ## Version History
+
+    - v0: initial release.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
+
+    def __init__(self, scenario: Scenario | str = "paper-1-two-leaders",
+                 action_type: ActionType = "input", disturbance: Disturbance = "uniform",
+                 reward_weights: RewardWeights | Mapping[str, float] | None = None,
+                 render_mode: str | None = None):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
+        self.mission = _team_mission(scenario, 1, action_type, disturbance, reward_weights)
+        self.scenario = self.mission.scenario
+        self.observation_space, self.action_space = _spaces(self.mission)
+        self.render_mode = render_mode
+        self._ended = True
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)
+                                 or seed < 0):
+            raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
+        super().reset(seed=seed)
+        self.mission.reset([int(self.np_random.integers(2**63))])
+        self._ended = False
+        if self._renderer is not None:
+            self._renderer.clear()
+        self._record()
+        return self.mission.leader_observations()[0], _row(self.mission.team_infos(), 0)
+
+    def step(self, action):
+        if not hasattr(self.mission, "last_events"):
+            raise RuntimeError("call reset() before step()")
+        if self._ended:
+            raise RuntimeError("the episode has ended (terminated or truncated): call reset() "
+                               "before stepping again")
+        result = self.mission.step(_validated(self.mission, np.asarray(action)[None], 1))
+        terminated = bool(result.success[0])
+        truncated = bool(self.mission.truncated()[0])
+        self._ended = terminated or truncated
+        self._record()
+        if self.render_mode == "human":
+            self.render()
+        return (self.mission.leader_observations()[0], float(self.mission.last_team_reward[0]),
+                terminated, truncated, _row(self.mission.team_infos(), 0))
+
+
+class IntermittentMASTeamVectorEnv(VectorEnv):
+    """
+    ## Description
+
+    ``num_envs`` copies of :class:`IntermittentMASTeamEnv` stepped together: one
+    :class:`~intermittent_env.envs.team.TeamMission` holds the batch. Env ``i`` seeded with
+    ``seed + i`` gives exactly the single env seeded with ``seed + i``.
+
+    ## Spaces, Rewards, Episode End
+
+    As the single env, batched: observations ``(num_envs, K, 272)``, actions
+    ``(num_envs, K, A)``, rewards ``(num_envs,)``; infos in Gymnasium's vector layout
+    (every key with a ``_key`` mask).
+
+    ## Autoreset
+
+    ``autoreset_mode="next_step"`` (default) or ``"same_step"`` (``infos["final_obs"]`` and
+    ``infos["final_info"]``), as :class:`~intermittent_env.envs.vector.IntermittentMASVectorEnv`.
+
+    ## Arguments
+
+    ``gym.make_vec("IntermittentMAS-TwoLeaders-v0", num_envs=N,
+    vectorization_mode="vector_entry_point", **kwargs)`` or
+    ``IntermittentMASTeamVectorEnv(num_envs, scenario="paper-1-two-leaders",
+    action_type="input", disturbance="uniform", reward_weights=None,
+    max_episode_steps=None, autoreset_mode="next_step", render_mode=None)``;
+    ``render_mode="rgb_array"`` draws env 0.
+
+    ## Version History
+
+    - v0: initial release.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4,
+                "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, scenario: Scenario | str = "paper-1-two-leaders",
+                 action_type: ActionType = "input", disturbance: Disturbance = "uniform",
+                 reward_weights: RewardWeights | Mapping[str, float] | None = None,
+                 max_episode_steps: int | None = None,
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+                 render_mode: str | None = None):
+        if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
+        mode = _MODES.get(getattr(autoreset_mode, "value", autoreset_mode))
+        if mode is None:
+            raise ValueError(f"autoreset_mode must be 'next_step' or 'same_step', "
+                             f"got {autoreset_mode!r}")
+        if max_episode_steps is not None and max_episode_steps < 1:
+            raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps!r}")
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
+        self.autoreset_mode, self.num_envs = mode, num_envs
+        self._mission = _team_mission(scenario, num_envs, action_type, disturbance,
+                                      reward_weights)
+        self.max_episode_steps, self.render_mode = max_episode_steps, render_mode
+        self.single_observation_space, self.single_action_space = _spaces(self._mission)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self._rngs = [seeding.np_random()[0] for _ in range(num_envs)]
+        self._ended = np.zeros(num_envs, dtype=bool)
+        self._started = False
+        self._renderer: Renderer | None = None
+
+    def _start(self, envs: np.ndarray) -> None:
+        seeds: list[int | None] = [int(self._rngs[e].integers(2**63)) for e in envs.tolist()]
+        self._mission.reset(seeds, envs)
+        self._ended[envs] = False
+        if self._renderer is not None and 0 in envs:
+            self._renderer.clear()
+
+    def reset(self, *, seed: int | Sequence[int | None] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every env; ``seed`` an int (env ``i`` gets ``seed + i``) or one per env."""
+        if seed is not None:
+            seeds = ([seed + i for i in range(self.num_envs)] if isinstance(seed, int)
+                     else list(seed))
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"need {self.num_envs} seeds, got {len(seeds)}")
+            self._rngs = [self._rngs[e] if s is None else seeding.np_random(s)[0]
+                          for e, s in enumerate(seeds)]
+        self._start(np.arange(self.num_envs))
+        self._started = True
+        self._record()
+        return self._mission.leader_observations(), _with_masks(self._mission.team_infos(),
+                                                                self.num_envs)
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                 np.ndarray, dict[str, Any]]:
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        n, mission = self.num_envs, self._mission
+        next_step = self.autoreset_mode is AutoresetMode.NEXT_STEP
+        restart = np.flatnonzero(self._ended) if next_step else np.empty(0, dtype=np.int64)
+        result = mission.step(_validated(mission, actions, n))
+        reward, terminated = mission.last_team_reward.copy(), result.success.copy()
+        truncated = mission.truncated()
+        if self.max_episode_steps is not None:
+            truncated |= mission.sim.t >= self.max_episode_steps
+        extra: dict[str, Any] = {}
+        if not next_step:
+            restart = np.flatnonzero(terminated | truncated)
+            if len(restart):
+                final = {"final_obs": _object_rows(mission.leader_observations(), restart, n),
+                         "final_info": mission.team_infos()}
+                extra = _with_masks(final, n, restart)
+        else:
+            reward[restart] = 0.0
+            terminated[restart] = truncated[restart] = False
+        if len(restart):
+            self._start(restart)
+        self._ended = terminated | truncated
+        self._record()
+        infos = _with_masks(mission.team_infos(), n)
+        infos.update(extra)
+        return mission.leader_observations(), reward, terminated, truncated, infos
+
+    def render(self) -> np.ndarray | None:
+        """A top view of env 0 (``render_mode="rgb_array"``)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode=")
+            return None
+        if self._renderer is None:
+            self._record()
+        return self._renderer.draw(self._mission, 0)  # type: ignore[union-attr]
+
+    def _record(self) -> None:
+        if self.render_mode is not None and self._started:
+            if self._renderer is None:
+                self._renderer = Renderer(self.render_mode)
+            self._renderer.record(self._mission, 0)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
