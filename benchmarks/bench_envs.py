@@ -7,7 +7,8 @@ actions), measured in the same run.
 Single envs: random actions, drawn before the timed loop for every env alike (the figure is
 the env's, not the action space's sampling); resets are counted inside the timed loop.
 Native vector env (``gym.make_vec(..., vectorization_mode="vector_entry_point")``):
-env-steps per second (``num_envs`` x steps / wall time) from the first step after a reset,
+env-steps per second (``num_envs`` x steps / wall time; for the team's vector env a step
+moves every leader of a mission) from the first step after a reset,
 autoresets included; the long runs (``--long-steps``) last past the episodes' ends, so that
 every env resets (a new random scenario each) as in training. Rounds are
 interleaved so that load changes hit every case alike; the best round is kept.
@@ -69,6 +70,19 @@ def vector_env_steps_per_second(env_id: str, num_envs: int, steps: int,
     return num_envs * steps / (time.perf_counter() - t)
 
 
+def team_vector_steps_per_second(env_id: str, num_envs: int, steps: int) -> float:
+    """The team's native vector env (one agent flies every leader): missions stepped per
+    second, each a step of all its leaders."""
+    env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point")
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(min(steps, 50))]
+    t = time.perf_counter()
+    for k in range(steps):
+        env.step(actions[k % len(actions)])
+    return num_envs * steps / (time.perf_counter() - t)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=5000, help="steps of each single env")
@@ -94,6 +108,10 @@ def main() -> None:
             "IntermittentMAS-Scenario2-v0", n, "input"),
         "intermittent parallel_env (4 agents, input)": lambda: parallel_steps_per_second(
             lambda: parallel_env(), n),
+        "parallel_env, 2 leaders + 6 followers, input": lambda: parallel_steps_per_second(
+            lambda: parallel_env(scenario="paper-1-two-leaders"), n),
+        "parallel_env, 4 leaders + 24 followers, input": lambda: parallel_steps_per_second(
+            lambda: parallel_env(scenario="four-leaders-24"), n),
         f"native vector, {E} envs, paper-1, input": lambda: vector_env_steps_per_second(
             "IntermittentMAS-v0", E, V, "input"),
         f"native vector, {E} envs, paper-1, target": lambda: vector_env_steps_per_second(
@@ -108,6 +126,10 @@ def main() -> None:
         f"native vector, {E} envs, random, input, {args.long_steps} steps":
             lambda: vector_env_steps_per_second("IntermittentMAS-Random-v0", E, args.long_steps,
                                                 "input"),
+        f"native team vector, {E} envs, 2 leaders, input": lambda: team_vector_steps_per_second(
+            "IntermittentMAS-TwoLeaders-v0", E, V),
+        f"native team vector, {E} envs, 4 leaders, input": lambda: team_vector_steps_per_second(
+            "IntermittentMAS-FourLeaders-v0", E, V),
         "native vector, 16 envs, paper-1, target + shield": lambda: vector_env_steps_per_second(
             "IntermittentMAS-v0", 16, args.shield_steps, "target", shield=True),
         "native vector, 16 envs, random, target + shield": lambda: vector_env_steps_per_second(

@@ -11,6 +11,7 @@ import dataclasses
 from collections.abc import Mapping
 from types import SimpleNamespace
 
+import numba
 import numpy as np
 from gymnasium import spaces
 
@@ -36,6 +37,7 @@ from .observations import (
     LENGTH_SCALE,
     OBS_BOUND,
     LeaderObserver,
+    _clipped32,
     follower_observations,
 )
 from .rewards import TERMS, RewardWeights, leader_terms
@@ -51,6 +53,7 @@ TEAM_REST = slice(TEAM_FOLLOWERS.stop, TEAM_FOLLOWERS.stop + LEADER_OBS_SIZE - O
 TEAMMATE_FEATURES = 7  # present, position - own (3), velocity (2), since recharge / period
 TEAMMATES = slice(TEAM_REST.stop, TEAM_REST.stop + (MAX_LEADERS - 1) * TEAMMATE_FEATURES)
 TEAM_OBS_SIZE = TEAMMATES.stop
+_F_OFFSET = F_OFFSET.start
 """A leader's observation in a team (272 entries):
 
 =========  =======  ==========================================================
@@ -252,37 +255,19 @@ class TeamMission:
         """Every leader's observation ``(E, K, TEAM_OBS_SIZE)`` (:data:`TEAM_OBS_SIZE`'s
         table)."""
         E, K, sim = self.n_envs, self.K, self.sim
-        Q, L = sim.Q, LENGTH_SCALE
-        few = min(Q, MAX_FOLLOWERS)  # the one-leader observer's slots (the rest: below)
+        few = min(sim.Q, MAX_FOLLOWERS)  # the one-leader observer's slots (the rest: below)
         rows = SimpleNamespace(
             n_envs=E * K, x0=sim.leader_x.reshape(E * K, 8),
             **{name: np.repeat(getattr(sim, name)[:, :few], K, axis=0) for name in (
                 "follower_est", "last_service", "n_max", "lockout_left", "in_feedback", "e2")},
             t=np.repeat(sim.t, K))
         alone = self.observe_leader(rows, self.since_recharge).reshape(E, K, -1)  # type: ignore[arg-type]
-        x = sim.leader_x  # (E, K, 8)
-        rel = np.empty((E, K, Q, FOLLOWER_FEATURES))  # each follower as each leader sees it
-        rel[..., F_PRESENT] = 1.0
-        rel[..., F_OFFSET] = (sim.follower_est[:, None] - x[:, :, None, :3]) / L
-        since = (sim.t[:, None] - sim.last_service) / sim.n_max
-        rel[..., F_SINCE_SERVICE] = since[:, None]
-        rel[..., F_LOCKOUT] = (sim.lockout_left / sim.n_max)[:, None]
-        rel[..., F_IN_FEEDBACK] = sim.in_feedback[:, None]
-        rel[..., F_E2] = (sim.e2 / L)[:, None]
-        out = np.zeros((E, K, TEAM_OBS_SIZE), dtype=np.float32)
+        out = np.empty((E, K, TEAM_OBS_SIZE), dtype=np.float32)
         out[..., :OBS_FOLLOWERS.start] = alone[..., :OBS_FOLLOWERS.start]
-        out[..., TEAM_FOLLOWERS.start:TEAM_FOLLOWERS.start + Q * FOLLOWER_FEATURES] = np.clip(
-            rel.reshape(E, K, -1), -OBS_BOUND, OBS_BOUND)  # then float32: as the kernel rounds
         out[..., TEAM_REST] = alone[..., OBS_FOLLOWERS.stop:]
-        recharge = self.since_recharge.reshape(E, K) / self.scenario.recharge_period
-        mates = np.zeros((E, K, MAX_LEADERS - 1, TEAMMATE_FEATURES))
-        for k in range(K):
-            others = (k + 1 + np.arange(K - 1)) % K
-            mates[:, k, :K - 1, 0] = 1.0
-            mates[:, k, :K - 1, 1:4] = (x[:, others, :3] - x[:, k, None, :3]) / L
-            mates[:, k, :K - 1, 4:6] = x[:, others, 3:5] / L
-            mates[:, k, :K - 1, 6] = recharge[:, others]
-        out[..., TEAMMATES] = np.clip(mates.reshape(E, K, -1), -OBS_BOUND, OBS_BOUND)
+        _team_entries(sim.leader_x, sim.follower_est, sim.t, sim.last_service, sim.n_max,
+                      sim.lockout_left, sim.in_feedback, sim.e2,
+                      self.since_recharge / self.scenario.recharge_period, out)
         return out
 
     def follower_observations(self) -> np.ndarray:
@@ -353,6 +338,41 @@ class TeamMission:
             "cost": self.last_team_cost.copy(),
             "is_success": self.last_success.copy(),
         }
+
+
+@numba.njit(cache=True, nogil=True)
+def _team_entries(x: np.ndarray, xhat: np.ndarray, t: np.ndarray, last_service: np.ndarray,
+                  n_max: np.ndarray, lockout_left: np.ndarray, in_feedback: np.ndarray,
+                  e2: np.ndarray, recharge: np.ndarray, out: np.ndarray) -> None:
+    """Every leader's follower and teammate slots of ``out`` ``(E, K, TEAM_OBS_SIZE)``
+    (float32; the other entries are left as they are), from the leaders' states ``x``
+    ``(E, K, 8)``, the team's follower arrays ``(E, Q, ...)`` and each leader row's
+    ``recharge`` clock over its period ``(E * K,)``: each value as the one-leader observer
+    computes it, clipped to ``OBS_BOUND``, then float32; the slots past ``Q`` zero."""
+    E, K, Q, L = x.shape[0], x.shape[1], xhat.shape[1], LENGTH_SCALE
+    for e in range(E):
+        for k in range(K):
+            row = out[e, k]
+            row[TEAM_FOLLOWERS.start + Q * FOLLOWER_FEATURES:TEAM_FOLLOWERS.stop] = 0.0
+            for i in range(Q):
+                f = TEAM_FOLLOWERS.start + i * FOLLOWER_FEATURES
+                row[f + F_PRESENT] = 1.0
+                for j in range(3):
+                    row[f + _F_OFFSET + j] = _clipped32((xhat[e, i, j] - x[e, k, j]) / L)
+                row[f + F_SINCE_SERVICE] = _clipped32((t[e] - last_service[e, i]) / n_max[e, i])
+                row[f + F_LOCKOUT] = _clipped32(lockout_left[e, i] / n_max[e, i])
+                row[f + F_IN_FEEDBACK] = 1.0 if in_feedback[e, i] else 0.0
+                row[f + F_E2] = _clipped32(e2[e, i] / L)
+            row[TEAMMATES.start:TEAMMATES.stop] = 0.0
+            for slot in range(K - 1):
+                j = (k + 1 + slot) % K
+                g = TEAMMATES.start + slot * TEAMMATE_FEATURES
+                row[g] = 1.0
+                for d in range(3):
+                    row[g + 1 + d] = _clipped32((x[e, j, d] - x[e, k, d]) / L)
+                for d in range(2):
+                    row[g + 4 + d] = _clipped32(x[e, j, 3 + d] / L)
+                row[g + 6] = _clipped32(recharge[e * K + j])
 
 
 class _LeaderView:
