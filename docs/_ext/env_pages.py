@@ -21,6 +21,8 @@ ENV_CLASSES = {
     "intermittent_env.envs.leader.IntermittentMASEnv": "environments/leader",
     "intermittent_env.envs.parallel.IntermittentMASParallelEnv": "environments/parallel",
     "intermittent_env.envs.vector.IntermittentMASVectorEnv": "environments/vector",
+    "intermittent_env.envs.team_env.IntermittentMASTeamEnv": "environments/team",
+    "intermittent_env.envs.team_env.IntermittentMASTeamVectorEnv": "environments/team",
 }
 _ROLE = re.compile(r":(?:py:)?(mod|class|func|meth|attr|data|obj|exc):`([^`]+)`")
 
