@@ -259,3 +259,10 @@ def test_the_team_envs_refuse_one_leader_and_a_bad_action_shape():
         env.step(np.zeros(4, dtype=np.float32))
     with pytest.raises(ValueError, match="finite"):
         env.step(np.full((2, 4), np.inf, dtype=np.float32))
+
+
+def test_a_team_converts_to_the_aec_api():
+    from pettingzoo.test import api_test
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    api_test(parallel_to_aec(parallel_env(scenario="paper-1-two-leaders")), num_cycles=100)

@@ -17,7 +17,7 @@ from .problem import MILPConfig, SolveRecord
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Episode", "run_expert"]
+__all__ = ["Episode", "run_expert", "service_gaps_ok"]
 
 
 @dataclass(frozen=True)
@@ -64,15 +64,7 @@ class Episode:
     def service_gaps_ok(self) -> list[bool]:
         """Every gap between consecutive services (``t_0 = 0`` included) of a follower
         outside the feedback region is at most ``n_i`` samples."""
-        out = []
-        for i, n in enumerate(self.scenario.max_dwell):
-            resets = np.flatnonzero(self.serviced[:, i] | self.in_feedback[:, i])
-            times = np.concatenate([[0], resets])
-            first_free = np.flatnonzero(self.in_feedback[:, i])
-            end = first_free[0] if len(first_free) else len(self.t) - 1
-            times = np.append(times[times <= end], end)
-            out.append(bool(np.all(np.diff(times) <= n)))
-        return out
+        return service_gaps_ok(self.scenario.max_dwell, self.serviced, self.in_feedback)
 
     def spec_satisfied_weak(self) -> bool:
         """``phi_p`` on the realised leader trajectory, weak view (the MTL library)."""
@@ -85,6 +77,23 @@ class Episode:
             return {"median": float("nan"), "max": float("nan"), "count": 0}
         return {"median": float(np.median(walls)), "max": float(walls.max()),
                 "count": int(len(walls))}
+
+
+def service_gaps_ok(max_dwell: tuple[int, ...], serviced: np.ndarray,
+                    in_feedback: np.ndarray) -> list[bool]:
+    """Per follower: every gap between its consecutive services (``t_0 = 0`` included),
+    until it reaches the feedback region, is at most ``n_i`` samples (Theorem 1's dwell;
+    ``serviced``, ``in_feedback`` ``(T + 1, Q)``)."""
+    out = []
+    last = len(serviced) - 1
+    for i, n in enumerate(max_dwell):
+        resets = np.flatnonzero(serviced[:, i] | in_feedback[:, i])
+        times = np.concatenate([[0], resets])
+        first_free = np.flatnonzero(in_feedback[:, i])
+        end = first_free[0] if len(first_free) else last
+        times = np.append(times[times <= end], end)
+        out.append(bool(np.all(np.diff(times) <= n)))
+    return out
 
 
 def run_expert(scenario: Scenario, config: MILPConfig | None = None, seed: int = 0,

@@ -1,0 +1,204 @@
+"""Algorithm 1 for a team of leaders, by a static partition of the followers.
+
+Each follower is assigned to one leader for the whole episode (:func:`assign_followers`:
+the balanced assignment nearest the leaders' starts), and each leader runs the one-leader
+expert (:class:`~.planner.MILPExpert`, the schedule search at ``N = 20``) on its share:
+its own start and bounds, its own ``phi_p``, its followers' ``phi_1`` and ``phi_2``
+(docs/design.md 3.30). The shares' problems are independent, so each leader's plan is
+optimal for its share; the joint search, which could hand a service to whichever leader is
+near, is not built. A leader that passes another's follower may service it: its owner's
+expert sees the reset as a service, and the closed loop counts any lockout it breaks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from intermittent_env.mtl import satisfies
+from intermittent_env.scenarios import Scenario
+from intermittent_env.simulation import SampleEvents, Simulation
+from intermittent_env.state_layout import POSITION
+
+from .closed_loop import service_gaps_ok
+from .feasibility import PROOF_LPS, StartProof, prove_start
+from .planner import LeaderKnowledge, MILPExpert
+from .problem import MILPConfig, SolveRecord
+
+log = logging.getLogger(__name__)
+
+__all__ = ["assign_followers", "leader_share", "prove_team_start", "TeamExpert",
+           "TeamEpisode", "run_team_expert"]
+
+Assignment = tuple[tuple[int, ...], ...]  # the followers of each leader, by index
+
+
+def assign_followers(scenario: Scenario) -> Assignment:
+    """Each follower to one leader: at most ``ceil(Q / K)`` each, the sum of the distances
+    (m) from each leader's start to its followers' starts least (scipy's
+    ``linear_sum_assignment``, deterministic)."""
+    K, Q = scenario.n_leaders, scenario.n_followers
+    per_leader = -(-Q // K)
+    starts = np.array([leader.start[:3] for leader in scenario.team])
+    robots = np.array([f.position for f in scenario.followers])
+    slots = np.repeat(starts, per_leader, axis=0)  # leader k's slots: rows k * per_leader ...
+    rows, cols = linear_sum_assignment(np.linalg.norm(slots[:, None] - robots[None], axis=-1))
+    owner = np.empty(Q, dtype=np.int64)
+    owner[cols] = rows // per_leader
+    return tuple(tuple(np.flatnonzero(owner == k).tolist()) for k in range(K))
+
+
+def leader_share(scenario: Scenario, k: int, followers: tuple[int, ...]) -> Scenario:
+    """The one-leader scenario leader ``k`` flies: its start and bounds, ``followers`` (by
+    index; their gains, disturbance bounds and dwell times unchanged) and the scenario's
+    regions and ``phi_p``."""
+    if not followers:
+        raise ValueError(f"leader {k} has no followers: a share needs at least one")
+    leader = scenario.team[k]
+    return dataclasses.replace(
+        scenario, name=f"{scenario.name}[leader {k}]", leaders=(), leader_start=leader.start,
+        input_bound=leader.input_bound,
+        followers=tuple(scenario.followers[i] for i in followers))
+
+
+def prove_team_start(scenario: Scenario, assignment: Assignment | None = None,
+                     max_lps: int = PROOF_LPS) -> list[StartProof]:
+    """Each leader's share proved at ``t = 0`` (:func:`~.feasibility.prove_start`), in
+    leader order; a share not ``feasible`` is logged with its leader and followers."""
+    assignment = assign_followers(scenario) if assignment is None else assignment
+    proofs = []
+    for k, share in enumerate(assignment):
+        proof = prove_start(leader_share(scenario, k, share), max_lps)
+        if proof.verdict != "feasible":
+            log.warning("leader %d's share (followers %s) is %s at t = 0", k,
+                        [i + 1 for i in share], proof.verdict)
+        proofs.append(proof)
+    return proofs
+
+
+class TeamExpert:
+    """One :class:`~.planner.MILPExpert` per leader, each over its share of the followers
+    (``assignment``; default :func:`assign_followers`)."""
+
+    def __init__(self, scenario: Scenario, config: MILPConfig | None = None,
+                 assignment: Assignment | None = None):
+        self.scenario = scenario
+        self.assignment = assign_followers(scenario) if assignment is None else assignment
+        owned = sorted(i for share in self.assignment for i in share)
+        if len(self.assignment) != scenario.n_leaders or owned != list(
+                range(scenario.n_followers)):
+            raise ValueError(f"an assignment gives each of the {scenario.n_leaders} leaders "
+                             f"its followers, every one of the {scenario.n_followers} once; "
+                             f"got {self.assignment}")
+        self.experts = [MILPExpert(leader_share(scenario, k, share), config)
+                        for k, share in enumerate(self.assignment)]
+
+    def _knowledge(self, k: int, x0: np.ndarray, events: SampleEvents,
+                   estimates: np.ndarray) -> LeaderKnowledge:
+        share = list(self.assignment[k])
+        return LeaderKnowledge(x0[k].copy(), estimates[share].copy(),
+                               events.serviced[0, share].copy(),
+                               events.in_feedback[0, share].copy())
+
+    def reset(self, x0: np.ndarray, events: SampleEvents, estimates: np.ndarray) -> None:
+        """Start an episode: the leaders' states ``(K, 8)``, the events of the first sample
+        (a batch of one) and the estimates ``(Q, 3)``."""
+        for k, expert in enumerate(self.experts):
+            expert.reset(self._knowledge(k, x0, events, estimates))
+
+    def observe(self, x0: np.ndarray, events: SampleEvents, estimates: np.ndarray) -> None:
+        """The next sample, as :meth:`reset` takes it (whichever leader serviced)."""
+        for k, expert in enumerate(self.experts):
+            expert.observe(self._knowledge(k, x0, events, estimates))
+
+    def act(self) -> np.ndarray:
+        """Every leader's input for this sample, ``(K, 4)``."""
+        return np.stack([expert.act() for expert in self.experts])
+
+
+@dataclass(frozen=True)
+class TeamEpisode:
+    """One closed-loop episode of a team at samples ``0..T``."""
+
+    scenario: Scenario
+    seed: int
+    disturbance: str
+    assignment: Assignment
+    leader_state: np.ndarray  # (T+1, K, 8)
+    follower_pos: np.ndarray  # (T+1, Q, 3) true
+    serviced: np.ndarray  # (T+1, Q) by some leader
+    in_feedback: np.ndarray  # (T+1, Q)
+    lockout_breaks: np.ndarray  # (T+1, Q) a service inside the follower's m_i lockout
+    e1: np.ndarray  # (T+1, Q) at the samples, after resets
+    e1_pre: np.ndarray  # (T+1, Q) at the samples, before resets
+    records: tuple[tuple[SolveRecord, ...], ...]  # per leader
+    fallback_steps: tuple[tuple[int, ...], ...]  # per leader
+    act_wall_s: tuple[float, ...]  # wall time of every leader's solving at each sample (s)
+    consensus: bool
+
+    @property
+    def steps(self) -> int:
+        return len(self.serviced) - 1
+
+    @property
+    def max_e1(self) -> np.ndarray:
+        """The largest ``||e1_i||`` at the samples (before and after resets), per follower."""
+        return np.maximum(self.e1_pre.max(axis=0), self.e1.max(axis=0))
+
+    def service_gaps_ok(self) -> list[bool]:
+        """Theorem 1's dwell per follower, over every leader's services."""
+        return service_gaps_ok(self.scenario.max_dwell, self.serviced, self.in_feedback)
+
+    def spec_satisfied_weak(self, k: int) -> bool:
+        """Leader ``k``'s ``phi_p`` on its realised trajectory, weak view (the MTL library)."""
+        return satisfies(self.scenario.phi_p, {"y0": self.leader_state[:, k, POSITION]}, 0,
+                         "weak", dict(self.scenario.regions))
+
+
+def run_team_expert(scenario: Scenario, config: MILPConfig | None = None, seed: int = 0,
+                    disturbance: str = "uniform", max_steps: int | None = None,
+                    expert: TeamExpert | None = None) -> TeamEpisode:
+    """The team's Algorithm 1 until every follower is in the feedback region (or
+    ``max_steps``, default the scenario's ``episode_steps``)."""
+    max_steps = scenario.episode_steps if max_steps is None else max_steps
+    sim = Simulation(scenario, disturbance=disturbance)
+    events = sim.reset([seed])
+    expert = expert or TeamExpert(scenario, config)
+    expert.reset(sim.leader_x[0], events, sim.follower_est[0])
+    rows: dict[str, list] = {k: [] for k in ("x0", "x", "serv", "fb", "lock", "e1")}
+    e1_pre = [np.zeros(sim.Q)]
+
+    def record(ev: SampleEvents) -> None:
+        rows["x0"].append(sim.leader_x[0].copy())
+        rows["x"].append(sim.follower_pos[0].copy())
+        rows["serv"].append(ev.serviced[0].copy())
+        rows["fb"].append(ev.in_feedback[0].copy())
+        rows["lock"].append(ev.lockout_violation[0].copy())
+        rows["e1"].append(sim.e1[0].copy())
+
+    record(events)
+    consensus = bool(events.in_feedback[0].all())
+    step = 0
+    while not consensus and step < max_steps:
+        u = expert.act()
+        before = sim.xhat.copy()
+        events = sim.step(u[None])
+        predicted = sim.predict_estimates(before)[0]  # ||e1|| just before the resets
+        e1_pre.append(np.linalg.norm(sim.x[0] - predicted, axis=1))
+        record(events)
+        expert.observe(sim.leader_x[0], events, sim.follower_est[0])
+        consensus = bool(events.in_feedback[0].all())
+        step += 1
+    walls = np.sum([e.act_wall_s for e in expert.experts], axis=0)
+    return TeamEpisode(
+        scenario=scenario, seed=seed, disturbance=disturbance, assignment=expert.assignment,
+        leader_state=np.array(rows["x0"]), follower_pos=np.array(rows["x"]),
+        serviced=np.array(rows["serv"], dtype=bool), in_feedback=np.array(rows["fb"], dtype=bool),
+        lockout_breaks=np.array(rows["lock"], dtype=bool), e1=np.array(rows["e1"]),
+        e1_pre=np.array(e1_pre), records=tuple(tuple(e.records) for e in expert.experts),
+        fallback_steps=tuple(tuple(e.fallback_steps) for e in expert.experts),
+        act_wall_s=tuple(np.atleast_1d(walls).tolist()), consensus=consensus)

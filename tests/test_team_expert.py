@@ -1,0 +1,118 @@
+"""The team's expert: a static partition of the followers, each leader Algorithm 1 on its
+share; the paper's guarantees on the realised trajectories of every leader."""
+
+import itertools
+import logging
+
+import numpy as np
+import pytest
+
+from intermittent_env.scenarios import get_scenario, random_scenario
+from policies.milp.team import (
+    TeamExpert,
+    assign_followers,
+    leader_share,
+    prove_team_start,
+    run_team_expert,
+)
+
+
+def _cost(scenario, assignment):
+    starts = [np.array(leader.start[:3]) for leader in scenario.team]
+    return sum(np.linalg.norm(np.array(scenario.followers[i].position) - starts[k])
+               for k, share in enumerate(assignment) for i in share)
+
+
+def test_the_assignment_is_the_nearest_balanced_partition():
+    """Against every balanced partition of paper-1-two-leaders' six followers."""
+    s = get_scenario("paper-1-two-leaders")
+    assignment = assign_followers(s)
+    assert sorted(i for share in assignment for i in share) == list(range(6))
+    assert [len(share) for share in assignment] == [3, 3]
+    every = [(first, tuple(sorted(set(range(6)) - set(first))))
+             for first in itertools.combinations(range(6), 3)]
+    assert _cost(s, assignment) == pytest.approx(min(_cost(s, a) for a in every))
+    four = get_scenario("four-leaders-24")
+    assert [len(share) for share in assign_followers(four)] == [6, 6, 6, 6]
+
+
+def test_a_share_is_the_one_leader_mission_of_its_followers():
+    s = get_scenario("paper-1-two-leaders")
+    share = leader_share(s, 1, (1, 3, 5))
+    assert share.n_leaders == 1 and share.leader_start == s.team[1].start
+    assert share.followers == tuple(s.followers[i] for i in (1, 3, 5))
+    assert share.max_dwell == tuple(s.max_dwell[i] for i in (1, 3, 5))  # per follower
+    assert share.phi_p == s.phi_p and share.regions == s.regions
+    with pytest.raises(ValueError, match="leader 0 has no followers"):
+        leader_share(s, 0, ())
+    with pytest.raises(ValueError, match="every one of the 6 once"):
+        TeamExpert(s, assignment=((0, 1, 2), (3, 4)))
+
+
+def test_a_share_that_cannot_be_flown_is_named(caplog):
+    s = random_scenario(202, n_followers=12, n_leaders=2)  # leader 0's six: no schedule
+    with caplog.at_level(logging.WARNING):
+        proofs = prove_team_start(s)
+    assert [p.verdict for p in proofs] == ["infeasible", "feasible"]
+    assert "leader 0's share (followers [1, 2, 4, 7, 8, 12]) is infeasible" in caplog.text
+
+
+def test_the_team_flies_its_first_samples_on_verified_plans():
+    s = get_scenario("paper-1-two-leaders")
+    expert = _verified(TeamExpert(s))
+    ep = run_team_expert(s, seed=0, max_steps=4, expert=expert)
+    assert ep.steps == 4 and ep.leader_state.shape == (5, 2, 8)
+    assert all(records and records[0].planner == "search" for records in ep.records)
+    assert expert.broken_plans == [] and ep.fallback_steps == ((), ())
+    assert not np.allclose(ep.leader_state[-1, 0], ep.leader_state[0, 0])  # both fly
+    assert not np.allclose(ep.leader_state[-1, 1], ep.leader_state[0, 1])
+
+
+def _verified(team):
+    """Every leader's plans re-checked by the MTL library's exact semantics."""
+    team.broken_plans = []
+    for k, expert in enumerate(team.experts):
+        problem = expert.problem
+
+        def checked(x0, past, future, now, reason="", _solve=problem.solve,
+                    _problem=problem, _k=k, **options):
+            plan = _solve(x0, past, future, now, reason, **options)
+            if plan is not None and not options.get("relaxed"):
+                broken = _problem.verify(plan.positions, past, future, now)
+                if broken:
+                    team.broken_plans.append((_k, now, broken))
+            return plan
+
+        problem.solve = checked
+    return team
+
+
+def check_team_episode(ep):
+    s = ep.scenario
+    assert ep.consensus, "no consensus"
+    assert np.all(ep.max_e1 <= s.V_T), ep.max_e1  # Theorem 1, every follower
+    assert all(ep.service_gaps_ok())  # phi_1 over every leader's services
+    assert not ep.lockout_breaks.any()  # phi_2 over every leader's services
+    for k in range(s.n_leaders):
+        pos = ep.leader_state[:, k, :3]
+        assert s.regions["D"].contains(pos).all(), f"leader {k} left D"
+        assert ep.spec_satisfied_weak(k), f"leader {k}'s phi_p"
+    assert ep.fallback_steps == ((),) * s.n_leaders
+    assert not any(r.relaxed for records in ep.records for r in records)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["paper-1-two-leaders", "random-201-10", "random-200-12"])
+def test_two_leaders_keep_every_guarantee_under_worst_case_disturbance(scenario):
+    """Two leaders with 6, 10 and 12 followers (the generator's draws held out from the
+    partition's design), worst-case disturbance: every plan verified, every guarantee on
+    the realised trajectories."""
+    if scenario.startswith("random"):
+        _, seed, q = scenario.split("-")
+        s = random_scenario(int(seed), n_followers=int(q), n_leaders=2)
+    else:
+        s = get_scenario(scenario)
+    expert = _verified(TeamExpert(s))
+    ep = run_team_expert(s, seed=1, disturbance="worst-case", expert=expert)
+    check_team_episode(ep)
+    assert expert.broken_plans == []
