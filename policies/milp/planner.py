@@ -38,6 +38,11 @@ class LeaderKnowledge:
     estimates: np.ndarray  # (Q, 3) the estimates after this sample's resets
     serviced: np.ndarray  # (Q,) the leader serviced follower i at this sample
     in_feedback: np.ndarray  # (Q,) follower i is in the feedback region
+    # a team's other followers (MILPExpert's keep_out_gains), not to be passed within eta
+    # in their lockouts:
+    others: np.ndarray | None = None  # (F, 3) their estimates after this sample's resets
+    others_serviced: np.ndarray | None = None  # (F,) serviced (by a teammate) at this sample
+    others_free: np.ndarray | None = None  # (F,) in the feedback region (released)
 
 
 @dataclass
@@ -64,9 +69,18 @@ class _History:
 
 
 class MILPExpert:
-    """The paper's controller for one episode at a time."""
+    """The paper's controller for one episode at a time.
 
-    def __init__(self, scenario: Scenario, config: MILPConfig | None = None):
+    ``keep_out_gains`` (a team's share, :mod:`.team`): the gains ``k`` of other leaders'
+    followers, whose estimates and services the leader learns with every sample
+    (``LeaderKnowledge.others``) and which it must not pass within ``eta`` in their
+    lockouts (Theorem 2's ``m_i`` after each service, as for its own followers): the
+    schedule search keeps them out (docs/design.md 3.30). The generic MILP does not see
+    them, so a team's expert goes from the search to its relaxed search directly.
+    """
+
+    def __init__(self, scenario: Scenario, config: MILPConfig | None = None,
+                 keep_out_gains: np.ndarray | None = None):
         config = config or MILPConfig()
         self.scenario, self.config = scenario, config
         self.problem = LeaderProblem(scenario, config)
@@ -78,6 +92,9 @@ class MILPExpert:
         # the observers' closed loop under law (6), exact over one sample: [xhat, 1] -> xhat
         self._estimate_map = closed_loop_propagator(self.A, self.B, self.k, self.x_goal,
                                                     s.Ts)[:, m:2 * m, m:]
+        self._others_k = np.asarray([] if keep_out_gains is None else keep_out_gains, float)
+        self._others_map = None if not len(self._others_k) else closed_loop_propagator(
+            self.A, self.B, self._others_k, self.x_goal, s.Ts)[:, m:2 * m, m:]
         self.autopilot = Autopilot(s.gravity, s.Ts, np.array(s.input_bound), s.max_speed)
         self.records: list[SolveRecord] = []
         self.fallback_steps: list[int] = []
@@ -106,7 +123,33 @@ class MILPExpert:
         self.history.push(knowledge.x0[POSITION], knowledge.estimates, reset,
                           knowledge.in_feedback, self.m)
         self.x0 = knowledge.x0.copy()
+        self._see_others(knowledge, start=True)
         self._replan_reason: ReplanReason | None = ReplanReason.START
+
+    def _see_others(self, knowledge: LeaderKnowledge, start: bool = False) -> None:
+        """The kept-out followers' estimates, release flags and lockouts at this sample
+        (``start``: ``t = 0``, which counts as a service, as for the leader's own)."""
+        if self._others_map is None:
+            return
+        F = len(self._others_k)
+        if knowledge.others is None or len(knowledge.others) != F:
+            raise ValueError(f"the expert keeps {F} other followers out: their estimates "
+                             "must come with every sample (LeaderKnowledge.others)")
+        self.others = np.array(knowledge.others, dtype=float)
+        free = knowledge.others_free
+        self.others_free = np.zeros(F, dtype=bool) if free is None else np.array(free, bool)
+        served = knowledge.others_serviced
+        served = np.ones(F, bool) if start else (
+            np.zeros(F, bool) if served is None else np.array(served, bool))
+        if start:
+            self.others_lock_left = np.zeros(F, dtype=np.int64)
+        else:
+            self.others_lock_left = np.maximum(self.others_lock_left - 1, 0)
+        for j in np.flatnonzero(served):  # Theorem 2's m_j from ||e2|| after the reset
+            e2 = float(np.linalg.norm(self.x_goal - self.others[j]))
+            self.others_lock_left[j] = min_dwell_samples(e2, self.scenario.V_T,
+                                                         float(self._others_k[j]),
+                                                         self.scenario.Ts)
 
     def observe(self, knowledge: LeaderKnowledge) -> None:
         """The next sample's knowledge (call after each env step)."""
@@ -124,8 +167,12 @@ class MILPExpert:
         self.xhat = knowledge.estimates.copy()
         self.x0 = knowledge.x0.copy()
         self.plan_step += 1
+        self._see_others(knowledge)
         if knowledge.serviced.any():
             self._replan_reason = ReplanReason.SERVICE
+        elif (self._others_map is not None and knowledge.others_serviced is not None
+              and np.any(knowledge.others_serviced) and not self._clear_of_others()):
+            self._replan_reason = ReplanReason.SERVICE  # a teammate's service: a new lockout
         elif self.plan is None or self.plan_step >= len(self.plan.inputs):
             self._replan_reason = ReplanReason.PLAN_EXHAUSTED
         elif self.config.replan_every_step:
@@ -167,9 +214,50 @@ class MILPExpert:
         w = np.concatenate([xhat, np.ones((len(xhat), 1))], axis=1)
         return np.einsum("qab,qb->qa", self._estimate_map, w)
 
+    def _predict_others(self, others: np.ndarray, samples: int) -> np.ndarray:
+        """The kept-out followers' estimates ``samples`` samples on, one by one,
+        ``(samples, F, 3)`` (no resets)."""
+        assert self._others_map is not None
+        out = []
+        for _ in range(samples):
+            w = np.concatenate([others, np.ones((len(others), 1))], axis=1)
+            others = np.einsum("qab,qb->qa", self._others_map, w)
+            out.append(others)
+        return np.array(out).reshape(samples, len(others), -1)
+
+    def _clear_of_others(self, positions: np.ndarray | None = None) -> bool:
+        """Whether ``positions`` (default: the rest of the plan, from the next sample) keep
+        the search's far radius from every kept-out follower in its lockout."""
+        if positions is None:
+            if self.plan is None or self.plan_step >= len(self.plan.inputs):
+                return False
+            positions = self.plan.positions[self.plan_step:]
+        search = self.problem.search
+        if search is None:
+            return False
+        future = self._keep_out(len(positions))
+        if future is None:
+            return True
+        preds, locked = future
+        return bool((np.linalg.norm(positions[:, None] - preds, axis=2)
+                     > search.far_radius)[locked].all())
+
+    def _keep_out(self, samples: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """The kept-out followers in a lockout over the next ``samples`` samples: their
+        predicted estimates ``(samples, F', 3)`` and where they are locked ``(samples,
+        F')``; ``None`` when none is."""
+        held = np.flatnonzero(~self.others_free & (self.others_lock_left > 0))
+        if not len(held):
+            return None
+        preds = self._predict_others(self.others, samples)[:, held]
+        locked = np.arange(1, samples + 1)[:, None] <= self.others_lock_left[held][None]
+        return preds, locked
+
     def future_data(self, in_feedback: np.ndarray) -> dict[str, np.ndarray]:
         """The data signals at positions 1..N: predicted estimates, no resets, the current
-        release flags and ``m_i``."""
+        release flags and ``m_i``; with kept-out followers in a lockout, ``keep_out``
+        ``(N, F, 3)``, their predicted estimates, and ``keep_out_locked`` ``(N, F)``, the
+        samples of their lockouts."""
         N = self.problem.N
         xhat = self.xhat.copy()
         out: dict[str, np.ndarray] = {}
@@ -183,6 +271,9 @@ class MILPExpert:
             out[f"reset{i + 1}"] = np.zeros(N)
             out[f"free{i + 1}"] = np.full(N, float(in_feedback[i]))
             out[f"lock{i + 1}"] = np.full(N, float(self.m[i]))
+        keep_out = None if self._others_map is None else self._keep_out(N)
+        if keep_out is not None:
+            out["keep_out"], out["keep_out_locked"] = keep_out
         return out
 
     def past_data(self) -> dict[str, np.ndarray]:
@@ -216,7 +307,8 @@ class MILPExpert:
         if plan is None and self._remainder_valid(past, future):
             self.kept_steps.append(self.t)  # no new plan; the old one still holds
         elif plan is None:
-            if searched and problem.records[-1].status != SolveStatus.INFEASIBLE:
+            if (searched and problem.records[-1].status != SolveStatus.INFEASIBLE
+                    and self._others_map is None):  # the MILP cannot keep others out
                 plan = problem.solve(self.x0, past, future, self.t,
                                      f"{reason} (generic MILP)", planner="milp")
             if plan is None:
@@ -285,12 +377,19 @@ class MILPExpert:
                 break
         saved = (self.history, self.xhat, self.m)
         self.history, self.xhat, self.m = hist, xhat, m
+        if self._others_map is not None:  # the kept-out followers as far on, no resets
+            others, lock_left = self.others, self.others_lock_left
+            self.others = self._predict_others(others, flown)[-1]
+            self.others_lock_left = np.maximum(lock_left - flown, 0)
         past, future = self.past_data(), self.future_data(free)
         self.history, self.xhat, self.m = saved
+        if self._others_map is not None:
+            self.others, self.others_lock_left = others, lock_left
         return self.t + flown, np.asarray(state), past, future
 
     def _remainder_valid(self, past, future) -> bool:
         if self.plan is None or self.plan_step >= len(self.plan.inputs):
             return False
         rest = self.plan.positions[self.plan_step:]
-        return not self.problem.verify(rest, past, future, self.t)
+        return not self.problem.verify(rest, past, future, self.t) and (
+            self._others_map is None or self._clear_of_others(rest))

@@ -333,7 +333,8 @@ class LeaderProblem:
         past the plan's end)."""
         L = len(positions)
         trace = {k: np.concatenate([np.asarray(past[k], float),
-                                    np.asarray(future[k], float)[:L]]) for k in future}
+                                    np.asarray(future[k], float)[:L]])
+                 for k in future if k in past}  # the spec's signals (not "keep_out")
         trace["y0"] = np.concatenate([np.asarray(past["y0"], float), positions])
         regions = dict(self.scenario.regions)
         broken = []

@@ -171,6 +171,14 @@ class _Instance:
         exists = now + rel >= 0  # padded samples before the start count as satisfied
         self.centres = np.stack([np.asarray(future[f"yhat{i + 1}"], float)
                                  for i in range(Q)])  # (Q, N, 3)
+        # other leaders' followers in their lockouts (a team's shares, docs/design.md 3.30):
+        # rows Q.. of the centres, far at the samples of ``keep_out_locked``
+        keep_out = future.get("keep_out")
+        self.n_keep_out = 0 if keep_out is None else int(np.shape(keep_out)[1])
+        if self.n_keep_out:
+            self.centres = np.concatenate(
+                [self.centres, np.asarray(keep_out, float).transpose(1, 0, 2)])
+            self.keep_locked = np.asarray(future["keep_out_locked"], bool).T  # (F, N)
         self.active = np.array([float(np.asarray(future[f"free{i + 1}"])[0]) < 0.5
                                 for i in range(Q)])
         self.lock = np.array([min(int(round(float(np.asarray(future[f"lock{i + 1}"])[0]))),
@@ -199,7 +207,8 @@ class _Instance:
         act = np.concatenate([self.active, np.ones(len(last) - Q, bool)])
         self.key = (now, slack, self.active.tobytes(), (self.lock * self.active).tobytes(),
                     tuple(np.where(act, last, 0)), tuple(np.where(self.active, near, 0)),
-                    tuple(p.tobytes() for p in self.past_out))
+                    tuple(p.tobytes() for p in self.past_out),
+                    self.keep_locked.tobytes() if self.n_keep_out else b"")
 
     def same_problem(self, other: _Instance, atol: float = 1e-7) -> bool:
         """The same problem up to rounding (a plan followed exactly reaches its planned state
@@ -466,9 +475,13 @@ class ScheduleSearch:
         this child its optimum could be above the MILP's, docs/design.md 3.23)."""
         F = len(self.H)
         act = np.flatnonzero(inst.active)
+        if inst.n_keep_out:  # and from every kept-out follower in its lockout
+            act = np.concatenate([act, self.Q + np.arange(inst.n_keep_out)])
         if len(act):  # far from every follower not served at the sample
             dist = np.linalg.norm(y[None] - inst.centres[act], axis=2)  # (A, N)
             bad = dist <= self.far_radius
+            if inst.n_keep_out:  # a kept-out follower only in its lockout
+                bad[len(bad) - inst.n_keep_out:] &= inst.keep_locked
             for s, t in node.events:
                 if t < self.Q and inst.active[t]:
                     bad[np.searchsorted(act, t), s - 1] = False
@@ -482,7 +495,7 @@ class ScheduleSearch:
                               node.last, node.near)
                         for f in range(F) if support[f] >= self.g_out[f] + self.H[f] @ c]
                 s = k + 1
-                if (s > node.last[i] and s > node.near[i] + inst.lock[i]
+                if (i < self.Q and s > node.last[i] and s > node.near[i] + inst.lock[i]
                         and self._compatible(inst, node, s, i)):
                     last, near = list(node.last), list(node.near)
                     last[i] = near[i] = s

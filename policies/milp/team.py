@@ -94,15 +94,22 @@ class TeamExpert:
             raise ValueError(f"an assignment gives each of the {scenario.n_leaders} leaders "
                              f"its followers, every one of the {scenario.n_followers} once; "
                              f"got {self.assignment}")
-        self.experts = [MILPExpert(leader_share(scenario, k, share), config)
+        gains = np.array([f.k for f in scenario.followers])
+        self.others = [tuple(sorted(set(range(scenario.n_followers)) - set(share)))
+                       for share in self.assignment]
+        self.experts = [MILPExpert(leader_share(scenario, k, share), config,
+                                   keep_out_gains=gains[list(self.others[k])])
                         for k, share in enumerate(self.assignment)]
 
     def _knowledge(self, k: int, x0: np.ndarray, events: SampleEvents,
                    estimates: np.ndarray) -> LeaderKnowledge:
-        share = list(self.assignment[k])
+        share, others = list(self.assignment[k]), list(self.others[k])
         return LeaderKnowledge(x0[k].copy(), estimates[share].copy(),
                                events.serviced[0, share].copy(),
-                               events.in_feedback[0, share].copy())
+                               events.in_feedback[0, share].copy(),
+                               others=estimates[others].copy(),
+                               others_serviced=events.serviced[0, others].copy(),
+                               others_free=events.in_feedback[0, others].copy())
 
     def reset(self, x0: np.ndarray, events: SampleEvents, estimates: np.ndarray) -> None:
         """Start an episode: the leaders' states ``(K, 8)``, the events of the first sample
