@@ -75,8 +75,10 @@ class MILPExpert:
     followers, whose estimates and services the leader learns with every sample
     (``LeaderKnowledge.others``) and which it must not pass within ``eta`` in their
     lockouts (Theorem 2's ``m_i`` after each service, as for its own followers): the
-    schedule search keeps them out (docs/design.md 3.30). The generic MILP does not see
-    them, so a team's expert goes from the search to its relaxed search directly.
+    schedule search keeps them out (docs/design.md 3.30). When no plan does, the leader's
+    own deadlines come first: it searches again without them (``unkept_steps``), then
+    falls back as a lone leader does (the generic MILP and the relaxed search do not see
+    them).
     """
 
     def __init__(self, scenario: Scenario, config: MILPConfig | None = None,
@@ -100,6 +102,7 @@ class MILPExpert:
         self.fallback_steps: list[int] = []
         self.kept_steps: list[int] = []
         self.relaxed_steps: list[int] = []
+        self.unkept_steps: list[int] = []
 
     # ------------------------------------------------------------------ episode
     def reset(self, knowledge: LeaderKnowledge) -> None:
@@ -110,6 +113,7 @@ class MILPExpert:
         self.act_wall_s: list[float] = []
         self.kept_steps = []
         self.relaxed_steps = []
+        self.unkept_steps: list[int] = []  # plans that may pass a teammate's locked follower
         self.plan: Plan | None = None
         self._anticipated: Plan | None = None
         self.plan_step = 0
@@ -304,16 +308,22 @@ class MILPExpert:
         searched = problem.search is not None
         plan = problem.solve(self.x0, past, future, self.t, reason,
                              planner="search" if searched else None)
+        if plan is None and "keep_out" in future:  # own deadlines before others' lockouts
+            plan = problem.solve(self.x0, past, _without_keep_out(future), self.t,
+                                 f"{reason} (no keep-out)", planner="search")
+            if plan is not None:
+                self.unkept_steps.append(self.t)
+                log.info("sample %d: no plan keeps out of the teammates' followers in their "
+                         "lockouts; flying one that may pass them", self.t)
         if plan is None and self._remainder_valid(past, future):
             self.kept_steps.append(self.t)  # no new plan; the old one still holds
         elif plan is None:
-            if (searched and problem.records[-1].status != SolveStatus.INFEASIBLE
-                    and self._others_map is None):  # the MILP cannot keep others out
+            if searched and problem.records[-1].status != SolveStatus.INFEASIBLE:
                 plan = problem.solve(self.x0, past, future, self.t,
                                      f"{reason} (generic MILP)", planner="milp")
             if plan is None:
-                plan = problem.solve(self.x0, past, future, self.t, f"{reason} (relaxed)",
-                                     relaxed=True)
+                plan = problem.solve(self.x0, past, _without_keep_out(future), self.t,
+                                     f"{reason} (relaxed)", relaxed=True)
                 if plan is not None:
                     self.relaxed_steps.append(self.t)
                     log.warning("sample %d: the spec could not be met; slack needed by %s",
@@ -393,3 +403,8 @@ class MILPExpert:
         rest = self.plan.positions[self.plan_step:]
         return not self.problem.verify(rest, past, future, self.t) and (
             self._others_map is None or self._clear_of_others(rest))
+
+
+def _without_keep_out(future: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``future`` without the teammates' followers to keep out of (docs/design.md 3.30)."""
+    return {k: v for k, v in future.items() if not k.startswith("keep_out")}
