@@ -68,6 +68,39 @@ def test_the_team_flies_its_first_samples_on_verified_plans():
     assert not np.allclose(ep.leader_state[-1, 1], ep.leader_state[0, 1])
 
 
+def test_a_leader_plans_clear_of_its_teammates_followers_in_their_lockouts():
+    """A teammate's follower (locked from t = 0, which counts as a service) placed on the
+    path leader 1 would fly alone: the team's leader plans around it, keeping the search's
+    far radius from its predicted estimate at every sample of its lockout."""
+    from intermittent_env.simulation import Simulation
+    from policies.milp.planner import MILPExpert
+
+    s = get_scenario("paper-1-two-leaders")
+    team = TeamExpert(s)
+    sim = Simulation(s)
+    events = sim.reset([0])
+    knowledge = team._knowledge(1, sim.leader_x[0], events, sim.follower_est[0])
+    lone = MILPExpert(leader_share(s, 1, team.assignment[1]))
+    lone.reset(knowledge)
+    lone.act()
+    knowledge.others[0] = lone.plan.positions[0]  # where it flies at sample 1
+    kept = team.experts[1]
+    kept.reset(knowledge)
+    kept.act()
+    future = kept.future_data(np.zeros(3, dtype=bool))
+    locked = future["keep_out_locked"]
+    assert locked.shape == (20, 3) and locked[0].all()
+    radius = kept.problem.search.far_radius
+
+    def nearest(plan):
+        return np.linalg.norm(plan.positions[:, None] - future["keep_out"], axis=2)[locked].min()
+
+    assert nearest(lone.plan) <= radius  # alone it would pass the locked follower
+    assert nearest(kept.plan) > radius
+    assert kept.plan.record.planner == "search" and kept.unkept_steps == []
+    assert "keep_out" not in kept.past_data()
+
+
 def _verified(team):
     """Every leader's plans re-checked by the MTL library's exact semantics."""
     team.broken_plans = []
