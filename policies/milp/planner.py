@@ -53,10 +53,11 @@ class _History:
     reset: deque = field(default_factory=deque)
     free: deque = field(default_factory=deque)
     lock: deque = field(default_factory=deque)
+    mate: deque = field(default_factory=deque)  # a teammate serviced the follower (a team)
 
-    def push(self, y0, yhat, reset, free, lock) -> None:
+    def push(self, y0, yhat, reset, free, lock, mate) -> None:
         for buf, v in ((self.y0, y0), (self.yhat, yhat), (self.reset, reset),
-                       (self.free, free), (self.lock, lock)):
+                       (self.free, free), (self.lock, lock), (self.mate, mate)):
             buf.append(np.array(v, dtype=float))
             while len(buf) > self.length:
                 buf.popleft()
@@ -75,10 +76,10 @@ class MILPExpert:
     followers, whose estimates and services the leader learns with every sample
     (``LeaderKnowledge.others``) and which it must not pass within ``eta`` in their
     lockouts (Theorem 2's ``m_i`` after each service, as for its own followers): the
-    schedule search keeps them out (docs/design.md 3.30). When no plan does, the leader's
-    own deadlines come first: it searches again without them (``unkept_steps``), then
-    falls back as a lone leader does (the generic MILP and the relaxed search do not see
-    them).
+    schedule search keeps them out (docs/design.md 3.30), and a teammate's service of one
+    of its own followers starts that follower's lockout. With no plan in budget, a team's
+    leader searches longer, then without keeping out (its own deadlines first,
+    ``unkept_steps``), then falls back as a lone leader does (:meth:`_team_fallback`).
     """
 
     def __init__(self, scenario: Scenario, config: MILPConfig | None = None,
@@ -113,7 +114,7 @@ class MILPExpert:
         self.act_wall_s: list[float] = []
         self.kept_steps = []
         self.relaxed_steps = []
-        self.unkept_steps: list[int] = []  # plans that may pass a teammate's locked follower
+        self.unkept_steps = []  # plans that may pass a teammate's locked follower
         self.plan: Plan | None = None
         self._anticipated: Plan | None = None
         self.plan_step = 0
@@ -125,7 +126,7 @@ class MILPExpert:
         self.xhat = knowledge.estimates.copy()
         reset = np.ones(Q)  # t_0 = 0 counts as a service
         self.history.push(knowledge.x0[POSITION], knowledge.estimates, reset,
-                          knowledge.in_feedback, self.m)
+                          knowledge.in_feedback, self.m, np.zeros(Q))
         self.x0 = knowledge.x0.copy()
         self._see_others(knowledge, start=True)
         self._replan_reason: ReplanReason | None = ReplanReason.START
@@ -160,10 +161,17 @@ class MILPExpert:
         self.t += 1
         predicted = self.predict_estimates(self.xhat)  # the estimate before this sample's resets
         region_reset = knowledge.in_feedback & ~knowledge.serviced
+        # in a team, a teammate may service one of this leader's followers: a reset, and a
+        # pass that starts its lockout as the leader's own would (docs/design.md 3.30)
+        mate = np.zeros(len(predicted), dtype=bool)
+        if self._others_map is not None:
+            own = np.linalg.norm(knowledge.x0[POSITION] - predicted, axis=1) <= self.scenario.eta
+            mate = knowledge.serviced & ~own
+            region_reset = region_reset | mate
         # lock<i> at a sample is the m_i of the last service *before* it: the lockout that a
         # pass at this sample is judged against; this sample's service sets the next one
         self.history.push(knowledge.x0[POSITION], predicted, region_reset.astype(float),
-                          knowledge.in_feedback, self.m)
+                          knowledge.in_feedback, self.m, mate.astype(float))
         for i in np.flatnonzero(knowledge.serviced):
             e2 = float(np.linalg.norm(self.x_goal - knowledge.estimates[i]))
             self.m[i] = min_dwell_samples(e2, self.scenario.V_T, float(self.k[i]),
@@ -289,6 +297,10 @@ class MILPExpert:
             out[f"reset{i + 1}"] = reset[:, i]
             out[f"free{i + 1}"] = free[:, i]
             out[f"lock{i + 1}"] = lock[:, i]
+        if self._others_map is not None:  # a team: the teammates' services (the search's)
+            mate = h.padded(h.mate)
+            for i in range(self.scenario.n_followers):
+                out[f"mate{i + 1}"] = mate[:, i]
         return out
 
     def _replan(self, reason: ReplanReason) -> None:
@@ -308,19 +320,17 @@ class MILPExpert:
         searched = problem.search is not None
         plan = problem.solve(self.x0, past, future, self.t, reason,
                              planner="search" if searched else None)
-        if plan is None and "keep_out" in future:  # own deadlines before others' lockouts
-            plan = problem.solve(self.x0, past, _without_keep_out(future), self.t,
-                                 f"{reason} (no keep-out)", planner="search")
-            if plan is not None:
-                self.unkept_steps.append(self.t)
-                log.info("sample %d: no plan keeps out of the teammates' followers in their "
-                         "lockouts; flying one that may pass them", self.t)
-        if plan is None and self._remainder_valid(past, future):
+        team = self._others_map is not None
+        if plan is None and team:
+            plan = self._team_fallback(past, future, reason)
+        if plan is None and not team and self._remainder_valid(past, future):
             self.kept_steps.append(self.t)  # no new plan; the old one still holds
         elif plan is None:
             if searched and problem.records[-1].status != SolveStatus.INFEASIBLE:
                 plan = problem.solve(self.x0, past, future, self.t,
                                      f"{reason} (generic MILP)", planner="milp")
+                if plan is not None and team:  # it knows no teammate
+                    self.unkept_steps.append(self.t)
             if plan is None:
                 plan = problem.solve(self.x0, past, _without_keep_out(future), self.t,
                                      f"{reason} (relaxed)", relaxed=True)
@@ -332,6 +342,31 @@ class MILPExpert:
         self.records.extend(problem.records[start:])
         if plan is not None:
             self.plan, self.plan_step = plan, 0
+
+    def _team_fallback(self, past: dict, future: dict, reason: ReplanReason) -> Plan | None:
+        """A team's leader with no plan in the search's budget: the search once more with
+        the first solve's budget, then, its own deadlines before the lockouts its teammates
+        bring (Theorem 1's bound before Theorem 2's condition), the search as if alone:
+        neither keeping out of their followers nor counting their services of its own as
+        passes (``unkept_steps``). After it the generic MILP, which knows neither
+        (docs/design.md 3.30; its plans count in ``unkept_steps``), then the relaxed
+        search."""
+        problem, work = self.problem, self.config.initial_search_lps
+        if problem.records[-1].status != SolveStatus.INFEASIBLE:
+            plan = problem.solve(self.x0, past, future, self.t, f"{reason} (longer search)",
+                                 planner="search", work=work)
+            if plan is not None:
+                return plan
+        alone_past = {k: v for k, v in past.items() if not k.startswith("mate")}
+        if "keep_out" not in future and alone_past.keys() == past.keys():
+            return None
+        plan = problem.solve(self.x0, alone_past, _without_keep_out(future), self.t,
+                             f"{reason} (as if alone)", planner="search", work=work)
+        if plan is not None:
+            self.unkept_steps.append(self.t)
+            log.info("sample %d: no plan keeps the teammates' lockouts; flying one that "
+                     "keeps its own deadlines", self.t)
+        return plan
 
     def _anticipate(self, work: int) -> None:
         """Solve now, with ``work`` LPs (search only), the problem expected at the plan's next
@@ -368,7 +403,7 @@ class MILPExpert:
             return None
         s = self.scenario
         xhat, hist = self.xhat.copy(), _History(self.history.length)
-        for name in ("y0", "yhat", "reset", "free", "lock"):
+        for name in ("y0", "yhat", "reset", "free", "lock", "mate"):
             getattr(hist, name).extend(getattr(self.history, name))
         free = np.array(self.history.free[-1], dtype=bool)
         m = self.m.copy()
@@ -379,7 +414,7 @@ class MILPExpert:
             if release:
                 free = free | (np.linalg.norm(xhat - self.x_goal, axis=1) <= s.Rg)
             near = (np.linalg.norm(state[POSITION] - xhat, axis=1) <= s.eta) & ~free
-            hist.push(state[POSITION], xhat, np.zeros(len(m)), free, m)
+            hist.push(state[POSITION], xhat, np.zeros(len(m)), free, m, np.zeros(len(m)))
             for i in np.flatnonzero(near):
                 m[i] = min_dwell_samples(float(np.linalg.norm(self.x_goal - xhat[i])), s.V_T,
                                          float(self.k[i]), s.Ts)
@@ -401,8 +436,7 @@ class MILPExpert:
         if self.plan is None or self.plan_step >= len(self.plan.inputs):
             return False
         rest = self.plan.positions[self.plan_step:]
-        return not self.problem.verify(rest, past, future, self.t) and (
-            self._others_map is None or self._clear_of_others(rest))
+        return not self.problem.verify(rest, past, future, self.t)
 
 
 def _without_keep_out(future: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

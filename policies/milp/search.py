@@ -186,7 +186,11 @@ class _Instance:
         last, near = [], []
         for i in range(Q):
             d = np.linalg.norm(y_past - np.asarray(past[f"yhat{i + 1}"], float), axis=1)
-            hit = (d <= s.eta) & exists
+            hit = d <= s.eta
+            mate = past.get(f"mate{i + 1}")  # a teammate's service starts a lockout too
+            if mate is not None:
+                hit = hit | (np.asarray(mate, float) > 0.5)
+            hit = hit & exists
             reset = (np.asarray(past[f"reset{i + 1}"], float) > 0.5) & exists
             serv = np.flatnonzero(hit | reset)
             last.append(int(rel[serv[-1]]) if len(serv) else -P - 1)
