@@ -139,8 +139,8 @@ def check_team_episode(ep):
 def test_two_leaders_keep_every_guarantee_under_worst_case_disturbance(scenario):
     """Two leaders with 6, 10 and 12 followers, worst-case disturbance: every plan
     verified, every guarantee on the realised trajectories, no lockout broken by a
-    teammate (generator draw 203 broke two before the keep-out rule, docs/design.md 3.30;
-    about 30 s each)."""
+    teammate (generator draw 203 broke two before the keep-out rule, docs/design.md 3.30).
+    About 30 s each, draw 204 about 3 min (its longer searches)."""
     if scenario.startswith("random"):
         _, seed, q = scenario.split("-")
         s = random_scenario(int(seed), n_followers=int(q), n_leaders=2)
