@@ -34,6 +34,11 @@ def test_the_assignment_is_the_nearest_balanced_partition():
     assert _cost(s, assignment) == pytest.approx(min(_cost(s, a) for a in every))
     four = get_scenario("four-leaders-24")
     assert [len(share) for share in assign_followers(four)] == [6, 6, 6, 6]
+    for seed in range(20):  # 6 followers, 4 leaders: slots of 2, none left without one
+        shares = assign_followers(random_scenario(seed, n_followers=6, n_leaders=4))
+        assert sorted(len(share) for share in shares) == [1, 1, 2, 2]
+    with pytest.raises(ValueError, match="each of the 4 leaders a follower"):
+        assign_followers(random_scenario(0, n_followers=3, n_leaders=4))
 
 
 def test_a_share_is_the_one_leader_mission_of_its_followers():

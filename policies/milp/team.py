@@ -38,15 +38,21 @@ Assignment = tuple[tuple[int, ...], ...]  # the followers of each leader, by ind
 
 
 def assign_followers(scenario: Scenario) -> Assignment:
-    """Each follower to one leader: at most ``ceil(Q / K)`` each, the sum of the distances
-    (m) from each leader's start to its followers' starts least (scipy's
-    ``linear_sum_assignment``, deterministic)."""
+    """Each follower to one leader: at least one and at most ``ceil(Q / K)`` each, the sum
+    of the distances (m) from each leader's start to its followers' starts least (scipy's
+    ``linear_sum_assignment``, deterministic). Needs ``Q >= K``."""
     K, Q = scenario.n_leaders, scenario.n_followers
+    if Q < K:
+        raise ValueError(f"the team's expert gives each of the {K} leaders a follower; "
+                         f"scenario {scenario.name!r} has {Q}")
     per_leader = -(-Q // K)
     starts = np.array([leader.start[:3] for leader in scenario.team])
     robots = np.array([f.position for f in scenario.followers])
     slots = np.repeat(starts, per_leader, axis=0)  # leader k's slots: rows k * per_leader ...
-    rows, cols = linear_sum_assignment(np.linalg.norm(slots[:, None] - robots[None], axis=-1))
+    cost = np.linalg.norm(slots[:, None] - robots[None], axis=-1)
+    # every leader's first slot filled: cheaper than any distance by more than all of them
+    cost[::per_leader] -= 1.0 + cost.sum()
+    rows, cols = linear_sum_assignment(cost)
     owner = np.empty(Q, dtype=np.int64)
     owner[cols] = rows // per_leader
     return tuple(tuple(np.flatnonzero(owner == k).tolist()) for k in range(K))
