@@ -78,8 +78,8 @@ class MILPExpert:
     lockouts (Theorem 2's ``m_i`` after each service, as for its own followers): the
     schedule search keeps them out (docs/design.md 3.30), and a teammate's service of one
     of its own followers starts that follower's lockout. With no plan in budget, a team's
-    leader searches longer, then without keeping out (its own deadlines first,
-    ``unkept_steps``), then falls back as a lone leader does (:meth:`_team_fallback`).
+    leader searches longer, then as if alone (its own deadlines first, ``unkept_steps``),
+    then falls back as a lone leader does (:meth:`_team_fallback`).
     """
 
     def __init__(self, scenario: Scenario, config: MILPConfig | None = None,
