@@ -72,8 +72,8 @@ class _History:
 class MILPExpert:
     """The paper's controller for one episode at a time.
 
-    ``keep_out_gains`` (a team's share, :mod:`.team`): the gains ``k`` of other leaders'
-    followers, whose estimates and services the leader learns with every sample
+    ``keep_out_gains`` (a team's share, :mod:`policies.milp.team`): the gains ``k`` of
+    other leaders' followers, whose estimates and services the leader learns every sample
     (``LeaderKnowledge.others``) and which it must not pass within ``eta`` in their
     lockouts (Theorem 2's ``m_i`` after each service, as for its own followers): the
     schedule search keeps them out (docs/design.md 3.30), and a teammate's service of one
