@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from intermittent_env.envs.team import alone
 from intermittent_env.mtl import satisfies
 from intermittent_env.scenarios import Scenario
 from intermittent_env.simulation import SampleEvents, Simulation
@@ -64,11 +65,8 @@ def leader_share(scenario: Scenario, k: int, followers: tuple[int, ...]) -> Scen
     regions and ``phi_p``."""
     if not followers:
         raise ValueError(f"leader {k} has no followers: a share needs at least one")
-    leader = scenario.team[k]
-    return dataclasses.replace(
-        scenario, name=f"{scenario.name}[leader {k}]", leaders=(), leader_start=leader.start,
-        input_bound=leader.input_bound,
-        followers=tuple(scenario.followers[i] for i in followers))
+    return dataclasses.replace(alone(scenario, k), name=f"{scenario.name}[leader {k}]",
+                               followers=tuple(scenario.followers[i] for i in followers))
 
 
 def prove_team_start(scenario: Scenario, assignment: Assignment | None = None,
