@@ -58,22 +58,11 @@ def parallel_steps_per_second(make, steps: int) -> float:
 
 
 def vector_env_steps_per_second(env_id: str, num_envs: int, steps: int,
-                                action_type: str, shield: bool = False) -> float:
+                                **make_kwargs) -> float:
+    """Env-steps a second of ``gym.make_vec(env_id, ...)`` (the team's vector env: missions,
+    each a step of all its leaders), ``make_kwargs`` passed on."""
     env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
-                       action_type=action_type, shield=shield)
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    actions = [env.action_space.sample() for _ in range(min(steps, 50))]
-    t = time.perf_counter()
-    for k in range(steps):
-        env.step(actions[k % len(actions)])
-    return num_envs * steps / (time.perf_counter() - t)
-
-
-def team_vector_steps_per_second(env_id: str, num_envs: int, steps: int) -> float:
-    """The team's native vector env (one agent flies every leader): missions stepped per
-    second, each a step of all its leaders."""
-    env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point")
+                       **make_kwargs)
     env.reset(seed=0)
     env.action_space.seed(0)
     actions = [env.action_space.sample() for _ in range(min(steps, 50))]
@@ -97,6 +86,13 @@ def main() -> None:
     from mpe2 import simple_spread_v4
 
     n, E, V = args.steps, args.num_envs, args.vec_steps
+
+    def vec(env_id: str, envs: int, steps: int, action_type: str | None = None, **kwargs):
+        """A vector env's case (the team's ids take no ``action_type``: their default)."""
+        if action_type is not None:
+            kwargs["action_type"] = action_type
+        return lambda: vector_env_steps_per_second(env_id, envs, steps, **kwargs)
+
     cases = {
         PEER: lambda: parallel_steps_per_second(
             lambda: simple_spread_v4.parallel_env(N=3, continuous_actions=True), n),
@@ -112,28 +108,24 @@ def main() -> None:
             lambda: parallel_env(scenario="paper-1-two-leaders"), n),
         "parallel_env, 4 leaders + 24 followers, input": lambda: parallel_steps_per_second(
             lambda: parallel_env(scenario="four-leaders-24"), n),
-        f"native vector, {E} envs, paper-1, input": lambda: vector_env_steps_per_second(
-            "IntermittentMAS-v0", E, V, "input"),
-        f"native vector, {E} envs, paper-1, target": lambda: vector_env_steps_per_second(
-            "IntermittentMAS-v0", E, V, "target"),
-        f"native vector, {E} envs, random, input": lambda: vector_env_steps_per_second(
-            "IntermittentMAS-Random-v0", E, V, "input"),
-        f"native vector, {E} envs, random, target": lambda: vector_env_steps_per_second(
-            "IntermittentMAS-Random-v0", E, V, "target"),
+        f"native vector, {E} envs, paper-1, input": vec("IntermittentMAS-v0", E, V, "input"),
+        f"native vector, {E} envs, paper-1, target": vec("IntermittentMAS-v0", E, V, "target"),
+        f"native vector, {E} envs, random, input": vec("IntermittentMAS-Random-v0", E, V,
+                                                      "input"),
+        f"native vector, {E} envs, random, target": vec("IntermittentMAS-Random-v0", E, V,
+                                                       "target"),
         f"native vector, {E} envs, paper-1, input, {args.long_steps} steps":
-            lambda: vector_env_steps_per_second("IntermittentMAS-v0", E, args.long_steps,
-                                                "input"),
+            vec("IntermittentMAS-v0", E, args.long_steps, "input"),
         f"native vector, {E} envs, random, input, {args.long_steps} steps":
-            lambda: vector_env_steps_per_second("IntermittentMAS-Random-v0", E, args.long_steps,
-                                                "input"),
-        f"native team vector, {E} envs, 2 leaders, input": lambda: team_vector_steps_per_second(
-            "IntermittentMAS-TwoLeaders-v0", E, V),
-        f"native team vector, {E} envs, 4 leaders, input": lambda: team_vector_steps_per_second(
-            "IntermittentMAS-FourLeaders-v0", E, V),
-        "native vector, 16 envs, paper-1, target + shield": lambda: vector_env_steps_per_second(
-            "IntermittentMAS-v0", 16, args.shield_steps, "target", shield=True),
-        "native vector, 16 envs, random, target + shield": lambda: vector_env_steps_per_second(
-            "IntermittentMAS-Random-v0", 16, args.shield_steps, "target", shield=True),
+            vec("IntermittentMAS-Random-v0", E, args.long_steps, "input"),
+        f"native team vector, {E} envs, 2 leaders, input":
+            vec("IntermittentMAS-TwoLeaders-v0", E, V),
+        f"native team vector, {E} envs, 4 leaders, input":
+            vec("IntermittentMAS-FourLeaders-v0", E, V),
+        "native vector, 16 envs, paper-1, target + shield":
+            vec("IntermittentMAS-v0", 16, args.shield_steps, "target", shield=True),
+        "native vector, 16 envs, random, target + shield":
+            vec("IntermittentMAS-Random-v0", 16, args.shield_steps, "target", shield=True),
     }
     best = dict.fromkeys(cases, 0.0)
     for _ in range(args.repeats):  # interleaved, so load changes hit every case alike

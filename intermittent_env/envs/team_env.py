@@ -19,7 +19,7 @@ from .mission import _row
 from .rendering import Renderer, RenderMixin
 from .rewards import RewardWeights
 from .team import TEAM_OBS_SIZE, TeamMission
-from .vector import _MODES, _object_rows, _with_masks
+from .vector import VectorRendering, _object_rows, _with_masks, checked_settings, seeded_rngs
 
 __all__ = ["IntermittentMASTeamEnv", "IntermittentMASTeamVectorEnv"]
 
@@ -136,7 +136,7 @@ class IntermittentMASTeamEnv(RenderMixin, gym.Env):
                 terminated, truncated, _row(self.mission.team_infos(), 0))
 
 
-class IntermittentMASTeamVectorEnv(VectorEnv):
+class IntermittentMASTeamVectorEnv(VectorRendering, VectorEnv):
     """
     ## Description
 
@@ -178,16 +178,8 @@ class IntermittentMASTeamVectorEnv(VectorEnv):
                  max_episode_steps: int | None = None,
                  autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
                  render_mode: str | None = None):
-        if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
-        mode = _MODES.get(getattr(autoreset_mode, "value", autoreset_mode))
-        if mode is None:
-            raise ValueError(f"autoreset_mode must be 'next_step' or 'same_step', "
-                             f"got {autoreset_mode!r}")
-        if max_episode_steps is not None and max_episode_steps < 1:
-            raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps!r}")
+        mode = checked_settings(self.metadata["render_modes"], num_envs, render_mode,
+                                autoreset_mode, max_episode_steps)
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.autoreset_mode, self.num_envs = mode, num_envs
         self._mission = _team_mission(scenario, num_envs, action_type, disturbance,
@@ -212,12 +204,7 @@ class IntermittentMASTeamVectorEnv(VectorEnv):
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset every env; ``seed`` an int (env ``i`` gets ``seed + i``) or one per env."""
         if seed is not None:
-            seeds = ([seed + i for i in range(self.num_envs)] if isinstance(seed, int)
-                     else list(seed))
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"need {self.num_envs} seeds, got {len(seeds)}")
-            self._rngs = [self._rngs[e] if s is None else seeding.np_random(s)[0]
-                          for e, s in enumerate(seeds)]
+            self._rngs = seeded_rngs(seed, self._rngs)
         self._start(np.arange(self.num_envs))
         self._started = True
         self._record()
@@ -253,23 +240,3 @@ class IntermittentMASTeamVectorEnv(VectorEnv):
         infos = _with_masks(mission.team_infos(), n)
         infos.update(extra)
         return mission.leader_observations(), reward, terminated, truncated, infos
-
-    def render(self) -> np.ndarray | None:
-        """A top view of env 0 (``render_mode="rgb_array"``)."""
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode=")
-            return None
-        if self._renderer is None:
-            self._record()
-        return self._renderer.draw(self._mission, 0)  # type: ignore[union-attr]
-
-    def _record(self) -> None:
-        if self.render_mode is not None and self._started:
-            if self._renderer is None:
-                self._renderer = Renderer(self.render_mode)
-            self._renderer.record(self._mission, 0)
-
-    def close_extras(self, **kwargs: Any) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None

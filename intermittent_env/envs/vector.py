@@ -20,13 +20,74 @@ from .rendering import Renderer
 from .rewards import RewardWeights
 from .shield import DEPTH, LegChoice, shield_factory
 
-__all__ = ["IntermittentMASVectorEnv"]
+__all__ = ["IntermittentMASVectorEnv", "VectorRendering", "checked_settings", "seeded_rngs"]
 
 _MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP,
           **{m.value: m for m in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)}}
 
 
-class IntermittentMASVectorEnv(VectorEnv):
+class VectorRendering:
+    """``render``, ``close_extras`` and ``_record`` (call it after every reset and step) of
+    a vector env holding ``_mission``, ``render_mode`` and ``_started``: a top view of env
+    0."""
+
+    _renderer: Renderer | None = None
+    render_mode: str | None
+    _started: bool
+
+    def render(self) -> np.ndarray | None:
+        """A top view of env 0 (``render_mode="rgb_array"``)."""
+        if self.render_mode is None:
+            import gymnasium as gym
+
+            gym.logger.warn("render() called without a render_mode; pass render_mode=")
+            return None
+        if self._renderer is None:
+            self._record()
+        return self._renderer.draw(self._mission, 0)  # type: ignore[union-attr,attr-defined]
+
+    def _record(self) -> None:
+        if self.render_mode is not None and self._started:
+            if self._renderer is None:
+                self._renderer = Renderer(self.render_mode)
+            self._renderer.record(self._mission, 0)  # type: ignore[attr-defined]
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def checked_settings(render_modes: Sequence[str], num_envs: object, render_mode: str | None,
+                     autoreset_mode: str | AutoresetMode,
+                     max_episode_steps: int | None) -> AutoresetMode:
+    """A vector env's arguments checked (a ``ValueError`` naming the bad one); returns the
+    autoreset mode."""
+    if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
+        raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+    if render_mode is not None and render_mode not in render_modes:
+        raise ValueError(f"render_mode must be one of {render_modes}")
+    mode = _MODES.get(getattr(autoreset_mode, "value", autoreset_mode))
+    if mode is None:
+        raise ValueError(f"autoreset_mode must be 'next_step' or 'same_step', "
+                         f"got {autoreset_mode!r}")
+    if max_episode_steps is not None and max_episode_steps < 1:
+        raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps!r}")
+    return mode
+
+
+def seeded_rngs(seed: int | Sequence[int | None],
+                rngs: list[np.random.Generator]) -> list[np.random.Generator]:
+    """Every env's generator after ``reset(seed=...)``: env ``i`` seeded ``seed + i`` (an
+    int) or its own entry (a sequence; ``None`` keeps the env's generator)."""
+    n = len(rngs)
+    seeds = [seed + i for i in range(n)] if isinstance(seed, int) else list(seed)
+    if len(seeds) != n:
+        raise ValueError(f"need {n} seeds, got {len(seeds)}")
+    return [rngs[e] if s is None else seeding.np_random(s)[0] for e, s in enumerate(seeds)]
+
+
+class IntermittentMASVectorEnv(VectorRendering, VectorEnv):
     """
     ## Description
 
@@ -119,16 +180,8 @@ class IntermittentMASVectorEnv(VectorEnv):
         shield_depth: int = DEPTH,
         target_legs: LegChoice = "earliest",
     ):
-        if not isinstance(num_envs, int) or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
-        mode = _MODES.get(getattr(autoreset_mode, "value", autoreset_mode))
-        if mode is None:
-            raise ValueError(f"autoreset_mode must be 'next_step' or 'same_step', "
-                             f"got {autoreset_mode!r}")
-        if max_episode_steps is not None and max_episode_steps < 1:
-            raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps!r}")
+        mode = checked_settings(self.metadata["render_modes"], num_envs, render_mode,
+                                autoreset_mode, max_episode_steps)
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.autoreset_mode = mode
         self.num_envs = num_envs
@@ -196,12 +249,7 @@ class IntermittentMASVectorEnv(VectorEnv):
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset every env; ``seed`` an int (env ``i`` gets ``seed + i``) or one per env."""
         if seed is not None:
-            seeds = ([seed + i for i in range(self.num_envs)] if isinstance(seed, int)
-                     else list(seed))
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"need {self.num_envs} seeds, got {len(seeds)}")
-            self._rngs = [self._rngs[e] if s is None else seeding.np_random(s)[0]
-                          for e, s in enumerate(seeds)]
+            self._rngs = seeded_rngs(seed, self._rngs)
         self._start(np.arange(self.num_envs))
         self._started = True
         self._record()
@@ -241,29 +289,6 @@ class IntermittentMASVectorEnv(VectorEnv):
         infos = self._infos()
         infos.update(extra)
         return self._observations(), reward, terminated, truncated, infos
-
-    def render(self) -> np.ndarray | None:
-        """A top view of env 0 (``render_mode="rgb_array"``)."""
-        if self.render_mode is None:
-            import gymnasium as gym
-
-            gym.logger.warn("render() called without a render_mode; pass render_mode=")
-            return None
-        if self._renderer is None:
-            self._record()
-        return self._renderer.draw(self._mission, 0)  # type: ignore[union-attr]
-
-    def _record(self) -> None:
-        if self.render_mode is not None and self._started:
-            if self._renderer is None:
-                self._renderer = Renderer(self.render_mode)
-            self._renderer.record(self._mission, 0)
-
-    def close_extras(self, **kwargs: Any) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-
 
 # ---------------------------------------------------------------------- infos
 def _with_masks(infos: dict, n: int, rows: np.ndarray | None = None) -> dict:
