@@ -7,8 +7,11 @@ from pettingzoo.test import parallel_api_test
 from intermittent_env import parallel_env
 from intermittent_env.envs.mission import Mission
 from intermittent_env.envs.team import (
+    TEAM_FOLLOWER_FEATURES,
     TEAM_FOLLOWERS,
     TEAM_OBS_SIZE,
+    TEAM_PLAN,
+    TEAM_PLAN_TARGET,
     TEAM_REST,
     TEAMMATE_FEATURES,
     TEAMMATES,
@@ -20,21 +23,31 @@ from intermittent_env.scenarios import get_scenario
 pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
 
 
+def _team_target(a: np.ndarray) -> np.ndarray:
+    """One leader's target slots (6 followers, then stations) as the team's (24, then)."""
+    return np.where(a < 6, a, a + 18)
+
+
 @pytest.mark.parametrize("scenario", ["paper-1", "paper-2"])
-@pytest.mark.parametrize("action_type", ["input", "velocity"])
+@pytest.mark.parametrize("action_type", ["input", "velocity", "target"])
 def test_a_team_of_one_is_the_one_leader_mission(scenario, action_type):
     """The team's rows for K = 1 against :class:`Mission`, sample by sample: rewards, costs,
     infos, follower observations, and the leader's observation entry for entry (its layout
-    holds the one-leader entries with 24 follower slots in place of 6)."""
+    holds the one-leader entries with 24 follower slots in place of 6, and 30 targets in
+    place of 12)."""
     s = get_scenario(scenario)
-    Q, width = s.n_followers, 4 if action_type == "input" else 3
+    Q = s.n_followers
     solo, team = Mission(s, 3, action_type), TeamMission(s, 3, action_type)
     solo.reset([1, 2, 3])
     team.reset([1, 2, 3])
     rng = np.random.default_rng(0)
     for _ in range(120):  # past the first recharge deadlines: spec terms nonzero
-        a = rng.uniform(-1.0, 1.0, (3, width))  # as validated
-        one, many = solo.step(a), team.step(a[:, None])
+        if action_type == "target":
+            a = rng.integers(0, 12, (3, 2))
+            ours_a = _team_target(a)
+        else:
+            a = ours_a = rng.uniform(-1.0, 1.0, (3, 4 if action_type == "input" else 3))
+        one, many = solo.step(a), team.step(ours_a[:, None])
         assert np.array_equal(one.leader_reward, many.leader_rewards[:, 0])
         assert np.array_equal(one.cost, many.cost[:, 0])
         for term, value in one.terms.items():
@@ -42,9 +55,14 @@ def test_a_team_of_one_is_the_one_leader_mission(scenario, action_type):
         assert np.array_equal(solo.follower_observations(), team.follower_observations())
         alone, ours = solo.leader_observation(), team.leader_observations()[:, 0]
         assert ours.shape == (3, TEAM_OBS_SIZE) and ours.dtype == np.float32
-        assert np.array_equal(alone[:, :8 + 8 * Q], ours[:, :8 + 8 * Q])
-        assert np.array_equal(alone[:, 56:], ours[:, TEAM_REST])
-        assert not ours[:, 8 + 8 * Q:TEAM_FOLLOWERS.stop].any() and not ours[:, TEAMMATES].any()
+        assert np.array_equal(alone[:, :8], ours[:, :8])
+        slots = ours[:, TEAM_FOLLOWERS].reshape(3, 24, TEAM_FOLLOWER_FEATURES)
+        assert np.array_equal(alone[:, 8:8 + 8 * Q].reshape(3, Q, 8), slots[:, :Q, :8])
+        assert not slots[:, Q:].any() and not slots[:, :, 8].any()  # no teammate to claim
+        assert np.array_equal(alone[:, 56:95], ours[:, TEAM_REST])
+        plan = np.zeros((3, 30), dtype=np.float32)
+        plan[:, _team_target(np.arange(12))] = alone[:, 95:]
+        assert np.array_equal(plan, ours[:, TEAM_PLAN_TARGET]) and not ours[:, TEAMMATES].any()
         for e in range(3):
             mine, theirs = team.info(e, 0), solo.info(e)
             assert mine.pop("leader") == 0 and mine.keys() == theirs.keys()
@@ -52,6 +70,34 @@ def test_a_team_of_one_is_the_one_leader_mission(scenario, action_type):
                 assert np.array_equal(np.asarray(value), np.asarray(mine[key])) if not isinstance(
                     value, dict) else value == mine[key], key
     assert (team.last_terms["spec"] != 0).any() or (one.terms["spec"] == 0).all()
+    if action_type == "target":
+        assert (alone[:, 95:] > 0).any()  # plans were in flight
+
+
+def test_each_leader_flies_its_own_target_loop_and_sees_what_its_teammates_claimed():
+    """Two leaders, each sent to a follower of its own by ``target`` actions: each plan is
+    its leader's (one-hot, arrival), each teammate sees the follower as claimed while the
+    plan flies, and both followers are serviced (their estimates reset)."""
+    env = parallel_env(scenario="paper-1-two-leaders", action_type="target")
+    env.reset(seed=0)
+    pairs = {"leader_0": np.array([0, 1]), "leader_1": np.array([3, 4])}
+    seen = {"leader_0": set(), "leader_1": set()}
+    for _ in range(4):
+        obs, _, _, _, infos = env.step(pairs | env.follower_law_actions())
+        for name, mate in (("leader_0", "leader_1"), ("leader_1", "leader_0")):
+            o = obs[name]
+            slots = o[TEAM_FOLLOWERS].reshape(24, TEAM_FOLLOWER_FEATURES)
+            mine = np.flatnonzero(o[TEAM_PLAN_TARGET])
+            if o[TEAM_PLAN] > 0:
+                assert mine.tolist() == [pairs[name][0]]
+            else:
+                assert not len(mine)
+            mate_flies = obs[mate][TEAM_PLAN] > 0
+            assert np.flatnonzero(slots[:, 8]).tolist() == ([pairs[mate][0]] if mate_flies
+                                                           else [])
+            seen[name].update(np.flatnonzero(slots[:, 8]).tolist())
+    assert seen == {"leader_0": {3}, "leader_1": {0}}
+    assert infos["leader_0"]["service_count"][[0, 3]].min() >= 1
 
 
 @pytest.mark.parametrize("scenario", ["paper-1", "paper-1-two-leaders", "four-leaders-24"])
@@ -63,8 +109,9 @@ def test_parallel_api_with_one_two_and_four_leaders(scenario):
     assert env.possible_agents[K] == "follower_1"
     parallel_api_test(env, num_cycles=300 if K < 4 else 60)
     if K > 1:
-        parallel_api_test(parallel_env(scenario=scenario, action_type="velocity"),
-                          num_cycles=100)
+        for action_type in ("velocity", "target"):
+            parallel_api_test(parallel_env(scenario=scenario, action_type=action_type),
+                              num_cycles=100)
         assert env.observation_space("leader_1").shape == (TEAM_OBS_SIZE,)
         assert env.state_space.shape == (1 + 8 * K + 6 * env.scenario.n_followers,)
 
@@ -150,9 +197,14 @@ def test_any_leader_services_and_the_episode_is_deterministic():
     assert infos["leader_0"]["services"][3] and infos["leader_1"]["services"][3]
 
 
-def test_a_team_refuses_the_target_loop_and_a_missing_leader_by_name():
+def test_a_team_refuses_an_unknown_action_type_and_a_missing_leader_by_name():
     with pytest.raises(ValueError, match="team of leaders flies action_type"):
-        parallel_env(scenario="paper-1-two-leaders", action_type="target")
+        parallel_env(scenario="paper-1-two-leaders", action_type="targets")
+    target = parallel_env(scenario="paper-1-two-leaders", action_type="target")
+    target.reset(seed=0)
+    with pytest.raises(ValueError, match=r"outside \[0, 30\)"):
+        target.step({"leader_0": np.array([30, 0]), "leader_1": np.array([0, 0])}
+                    | target.follower_law_actions())
     env = parallel_env(scenario="paper-1-two-leaders")
     env.reset(seed=0)
     actions = _hover(env)
@@ -194,7 +246,9 @@ def test_the_centralised_env_sees_and_rewards_as_the_parallel_env():
 
     import intermittent_env  # noqa: F401 (registers the ids)
 
-    check_env(gym.make("IntermittentMAS-TwoLeaders-v0").unwrapped, skip_render_check=True)
+    for action_type in ("input", "target"):
+        check_env(gym.make("IntermittentMAS-TwoLeaders-v0", action_type=action_type).unwrapped,
+                  skip_render_check=True)
     central = gym.make("IntermittentMAS-TwoLeaders-v0", action_type="velocity")
     obs, info = central.reset(seed=7)
     each, _ = parallel_env(scenario="paper-1-two-leaders", action_type="velocity").reset(seed=7)
@@ -211,22 +265,26 @@ def test_the_centralised_env_sees_and_rewards_as_the_parallel_env():
     assert steps == 200 and truncated and info["spec_weak"].shape == (2,)
 
 
-@pytest.mark.parametrize("mode", ["next_step", "same_step"])
-def test_the_team_vector_env_is_its_single_envs(mode):
+@pytest.mark.parametrize(("mode", "action_type"), [("next_step", "input"),
+                                                   ("same_step", "input"),
+                                                   ("next_step", "target")])
+def test_the_team_vector_env_is_its_single_envs(mode, action_type):
     """Env i of the batch seeded with 5 + i against single envs seeded alike, past an
-    episode's end (time limit 40) and its autoreset."""
+    episode's end (time limit 40) and its autoreset (each env's target plans forgotten
+    at its reset)."""
     from intermittent_env import IntermittentMASTeamEnv, IntermittentMASTeamVectorEnv
 
     n, limit = 3, 40
-    batch = IntermittentMASTeamVectorEnv(n, max_episode_steps=limit, autoreset_mode=mode)
-    singles = [IntermittentMASTeamEnv() for _ in range(n)]
+    batch = IntermittentMASTeamVectorEnv(n, max_episode_steps=limit, autoreset_mode=mode,
+                                         action_type=action_type)
+    singles = [IntermittentMASTeamEnv(action_type=action_type) for _ in range(n)]
     obs, _ = batch.reset(seed=5)
     single_obs = [env.reset(seed=5 + i)[0] for i, env in enumerate(singles)]
-    rng = np.random.default_rng(0)
+    batch.action_space.seed(0)
     restarting = np.zeros(n, dtype=bool)
     for t in range(2 * limit + 3):
         assert np.array_equal(obs, np.stack(single_obs)), t
-        actions = rng.uniform(-1, 1, batch.action_space.shape).astype(np.float32)
+        actions = batch.action_space.sample()
         obs, reward, terminated, truncated, infos = batch.step(actions)
         for i, env in enumerate(singles):
             if restarting[i]:  # next_step: this step resets env i

@@ -12,7 +12,9 @@ target      ``MultiDiscrete``           ``(a, b)`` in ``[12, 12]``: fly through 
                                         follower ``i``'s estimate at ``service_altitude``
                                         (``0..5``) or charging station ``s``'s centre
                                         (``6..11``, by name); a slot with no follower or
-                                        station is the leader's position
+                                        station is the leader's position. In a team of
+                                        leaders: ``[30, 30]``, followers ``0..23``,
+                                        stations ``24..29``
 ==========  ==========================  ===================================================
 
 The ``target`` inner loop (:class:`~intermittent_env.dynamics.Interceptor`) plans, when a
@@ -39,7 +41,6 @@ from ..dynamics import NO_REGION, Autopilot, Interceptor, first_plans
 from ..scenarios import MAX_FOLLOWERS, Scenario
 from ..simulation import Simulation, pull3
 from ..utils.numpy_order import clip
-from .observations import N_TARGETS
 
 __all__ = ["ActionType", "ACTION_TYPES", "MAX_STATIONS", "LeaderActions", "clipped_scaled",
            "real_array", "component_masks"]
@@ -92,10 +93,14 @@ def component_masks(pairs: np.ndarray) -> np.ndarray:
 class LeaderActions:
     """Maps a batch of leader actions to quadrotor inputs ``(E, 4)``."""
 
-    def __init__(self, scenario: Scenario, action_type: ActionType):
+    def __init__(self, scenario: Scenario, action_type: ActionType,
+                 follower_slots: int = MAX_FOLLOWERS):
         if action_type not in ACTION_TYPES:
             raise ValueError(f"action_type must be one of {ACTION_TYPES}, got {action_type!r}")
         self.scenario, self.action_type = scenario, action_type
+        # target slots: follower_slots followers, then MAX_STATIONS stations (a team: 24)
+        self.follower_slots = follower_slots
+        self.n_targets = follower_slots + MAX_STATIONS
         self.bound = np.array(scenario.input_bound)
         self.autopilot = Autopilot(scenario.gravity, scenario.Ts, self.bound,
                                    scenario.max_speed)
@@ -111,7 +116,7 @@ class LeaderActions:
         elif action_type == "velocity":
             self.space = spaces.Box(-1.0, 1.0, (3,), np.float32)
         else:
-            self.space = spaces.MultiDiscrete([N_TARGETS, N_TARGETS])
+            self.space = spaces.MultiDiscrete([self.n_targets, self.n_targets])
 
     def reset(self, n_envs: int, envs: np.ndarray | None = None) -> None:
         """Forget the target plans (at an episode's start): of all ``n_envs`` envs, or only
@@ -183,7 +188,7 @@ class LeaderActions:
             if self.action_type == "target":
                 if action.dtype.kind in "iu" and action.shape == (2,):
                     a, b = action.tolist()
-                    if 0 <= a < N_TARGETS and 0 <= b < N_TARGETS:
+                    if 0 <= a < self.n_targets and 0 <= b < self.n_targets:
                         return np.array((a, b), dtype=np.int64)
             elif action.dtype.char in "fd" and action.shape == self.space.shape:
                 out = np.empty(action.shape)
@@ -212,11 +217,12 @@ class LeaderActions:
                 and bool(np.all(np.mod(a, 1) == 0)))
             if a.shape != (n_envs, *shape) or not whole:
                 got = actions[0] if single else actions
-                raise ValueError(f"a target action is two integers (a, b) in [0, {N_TARGETS})"
-                                 f"{what}, got {got!r}")
-            if not ((a >= 0) & (a < N_TARGETS)).all():  # before the cast: no overflow
+                raise ValueError(f"a target action is two integers (a, b) in [0, "
+                                 f"{self.n_targets}){what}, got {got!r}")
+            if not ((a >= 0) & (a < self.n_targets)).all():  # before the cast: no overflow
                 bad = a[0] if single else a
-                raise ValueError(f"target action {bad.tolist()} is outside [0, {N_TARGETS})")
+                raise ValueError(f"target action {bad.tolist()} is outside [0, "
+                                 f"{self.n_targets})")
             return a.astype(np.int64)
         a = real_array(actions[0] if single else actions, "leader action" + what)
         if single:
@@ -262,7 +268,7 @@ class LeaderActions:
                      keep_lo, keep_hi, self.keep_in is not None, it._rate_maps,
                      it._position_maps, it._speed_maps, it._legs, it._rate_bound[:, 0],
                      it.max_speed, it.dt, it.stop_gain, it.input_bound, it.horizon,
-                     leg_range, u)
+                     leg_range, self.follower_slots, u)
         return u
 
     def target_points(self, sim: Simulation, choice: np.ndarray, horizon: int = 1) -> np.ndarray:
@@ -282,19 +288,19 @@ class LeaderActions:
         forecast; the followers' forecasts are independent)."""
         _target_points(sim.xhat, sim._gain_T, sim._P, sim.x_goal, rows, choice,
                        sim.n_followers, self._station_rows, self._station_counts, sim.x0,
-                       self.scenario.service_altitude, out)
+                       self.scenario.service_altitude, self.follower_slots, out)
 
 
 @numba.njit(cache=True, nogil=True)
 def _target_points(xhat: np.ndarray, gain: np.ndarray, P: np.ndarray, x_goal: np.ndarray,
                    rows: np.ndarray, choice: np.ndarray, n_followers: np.ndarray,
                    stations: np.ndarray, n_stations: np.ndarray, x0: np.ndarray,
-                   altitude: float, out: np.ndarray) -> None:
+                   altitude: float, first_station: int, out: np.ndarray) -> None:
     """For env ``rows[k]`` choosing ``choice[k]``: where the target point is ``1..len(out)``
     samples on, into ``out[:, k]`` (m): the follower's estimate as law (6) moves it
     (:func:`..simulation.pull3`, before any reset) at ``altitude``, a station's centre
-    (``stations`` and ``n_stations`` one row for every env, or one per env), or the
-    leader's position."""
+    (slots from ``first_station`` on; ``stations`` and ``n_stations`` one row for every
+    env, or one per env), or the leader's position."""
     for k in range(rows.shape[0]):
         e, c = rows[k], choice[k]
         table = e if stations.shape[0] > 1 else 0
@@ -303,9 +309,9 @@ def _target_points(xhat: np.ndarray, gain: np.ndarray, P: np.ndarray, x_goal: np
             for h in range(out.shape[0]):
                 y0, y1, y2 = pull3(y0, y1, y2, g, P, x_goal)
                 out[h, k, 0], out[h, k, 1], out[h, k, 2] = y0, y1, altitude
-        elif MAX_FOLLOWERS <= c < MAX_FOLLOWERS + n_stations[table]:
+        elif first_station <= c < first_station + n_stations[table]:
             for h in range(out.shape[0]):
-                out[h, k, :] = stations[table, c - MAX_FOLLOWERS]
+                out[h, k, :] = stations[table, c - first_station]
         else:
             for h in range(out.shape[0]):
                 out[h, k, :] = x0[e, :3]
@@ -320,7 +326,7 @@ def _fly_targets(choice: np.ndarray, plan: np.ndarray, step: np.ndarray, length:
                  rate_maps: np.ndarray, position_maps: np.ndarray, speed_maps: np.ndarray,
                  legs: np.ndarray, rate_bound: np.ndarray, max_speed: float, dt: float,
                  stop_gain: np.ndarray, input_bound: np.ndarray, horizon: int,
-                 leg_range: np.ndarray, u: np.ndarray) -> None:
+                 leg_range: np.ndarray, first_station: int, u: np.ndarray) -> None:
     """Every env whose plan has flown (``step >= length``) plans for its choice ``(a,
     b)``: the target points (:func:`_target_points`, ``horizon`` and ``2 horizon`` samples
     on) and the search (:func:`..dynamics.first_plans`; the region to keep to one row, or
@@ -333,9 +339,9 @@ def _fly_targets(choice: np.ndarray, plan: np.ndarray, step: np.ndarray, length:
         a, b = choice[new, 0], choice[new, 1]
         first, then = np.empty((horizon, n, 3)), np.empty((2 * horizon, n, 3))
         _target_points(xhat, gain, P, x_goal, new, a, n_followers, stations, n_stations, x0,
-                       altitude, first)
+                       altitude, first_station, first)
         _target_points(xhat, gain, P, x_goal, new, b, n_followers, stations, n_stations, x0,
-                       altitude, then)
+                       altitude, first_station, then)
         per_env = keep_lo.shape[0] > 1
         lo = keep_lo[new] if per_env else keep_lo
         hi = keep_hi[new] if per_env else keep_hi

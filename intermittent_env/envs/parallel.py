@@ -41,7 +41,7 @@ class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
     | agent | space |
     |-------|-------|
     | leader | by ``action_type``: ``"input"`` ``Box(-1, 1, (4,))`` (default, the paper's model), ``"velocity"`` ``Box(-1, 1, (3,))``, ``"target"`` ``MultiDiscrete([12, 12])`` |
-    | leader_k | ``"input"`` or ``"velocity"``, scaled to leader ``k``'s own input bounds (``"target"`` plans for one leader only) |
+    | leader_k | ``"input"`` or ``"velocity"``, scaled to leader ``k``'s own input bounds, or ``"target"`` ``MultiDiscrete([30, 30])`` (its own target loop over the team's 24 follower slots and 6 stations; no shield) |
     | follower_i | ``Box(-1, 1, (3,))``: its input ``u_i`` scaled to ``follower_input_bound`` (m/s) |
 
     ## Observation Spaces
@@ -49,7 +49,7 @@ class IntermittentMASParallelEnv(RenderMixin, ParallelEnv):
     | agent | space |
     |-------|-------|
     | leader | ``Box(-1000, 1000, (107,))``: its state, every estimate, dwell clocks, region margins |
-    | leader_k | ``Box(-1000, 1000, (272,))``: the same for 24 follower slots, then every teammate's relative position, velocity and recharge clock (:data:`~intermittent_env.envs.team.TEAM_OBS_SIZE`) |
+    | leader_k | ``Box(-1000, 1000, (314,))``: the same for 24 follower slots (each also *claimed*: a teammate's target plan flies to it), its target plan over 30 targets, then every teammate's relative position, velocity and recharge clock (:data:`~intermittent_env.envs.team.TEAM_OBS_SIZE`) |
     | follower_i | ``Box(-1000, 1000, (12,))``: its estimate, ``x_g - xhat``, the leader's relative position when within R, feedback-region flag, samples since its last service |
 
     A follower never observes its true position; with several leaders it sees the first one

@@ -28,12 +28,12 @@ from ..state_layout import (
     FOBS_SEEN,
     FOLLOWER_FEATURES,
     OBS_FOLLOWERS,
+    OBS_PLAN_TARGET,
 )
 from ..utils import vectors
-from .actions import ActionType, LeaderActions
+from .actions import MAX_STATIONS, ActionType, LeaderActions
 from .mission import DIVERGENCE_BOUND, _ended, _replace_rows, _tick_recharge
 from .observations import (
-    LEADER_OBS_SIZE,
     LENGTH_SCALE,
     OBS_BOUND,
     LeaderObserver,
@@ -44,33 +44,45 @@ from .rewards import TERMS, RewardWeights, leader_terms
 from .spec_windows import SpecWindows
 
 __all__ = ["TeamMission", "TeamStepResult", "TEAM_OBS_SIZE", "TEAMMATE_FEATURES",
-           "team_observation_space", "TEAM_ACTION_TYPES"]
+           "TEAM_FOLLOWER_FEATURES", "TEAM_TARGETS", "team_observation_space",
+           "TEAM_ACTION_TYPES"]
 
-TEAM_ACTION_TYPES = ("input", "velocity")  # the target loop flies one leader so far
+TEAM_ACTION_TYPES = ("input", "velocity", "target")
+TEAM_TARGETS = MAX_SCENARIO_FOLLOWERS + MAX_STATIONS  # target slots: 24 followers, 6 stations
 OWN_TERMS = ("spec", "effort")  # each leader's own; the other terms are the team's
-TEAM_FOLLOWERS = slice(8, 8 + MAX_SCENARIO_FOLLOWERS * FOLLOWER_FEATURES)  # 8-199
-TEAM_REST = slice(TEAM_FOLLOWERS.stop, TEAM_FOLLOWERS.stop + LEADER_OBS_SIZE - OBS_FOLLOWERS.stop)
+TEAM_FOLLOWER_FEATURES = FOLLOWER_FEATURES + 1  # the one-leader features, then "claimed"
+F_CLAIMED = FOLLOWER_FEATURES  # a teammate's target plan flies to this follower
+TEAM_FOLLOWERS = slice(8, 8 + MAX_SCENARIO_FOLLOWERS * TEAM_FOLLOWER_FEATURES)  # 8-223
+_ALONE_REST = slice(OBS_FOLLOWERS.stop, OBS_PLAN_TARGET.start)  # one-leader entries 56-94
+TEAM_REST = slice(TEAM_FOLLOWERS.stop, TEAM_FOLLOWERS.stop + _ALONE_REST.stop - _ALONE_REST.start)
+TEAM_PLAN = TEAM_REST.stop - 1  # samples to the target plan's arrival / 4 (as PLAN)
+TEAM_PLAN_TARGET = slice(TEAM_REST.stop, TEAM_REST.stop + TEAM_TARGETS)  # one-hot
 TEAMMATE_FEATURES = 7  # present, position - own (3), velocity (2), since recharge / period
-TEAMMATES = slice(TEAM_REST.stop, TEAM_REST.stop + (MAX_LEADERS - 1) * TEAMMATE_FEATURES)
+TEAMMATES = slice(TEAM_PLAN_TARGET.stop,
+                  TEAM_PLAN_TARGET.stop + (MAX_LEADERS - 1) * TEAMMATE_FEATURES)
 TEAM_OBS_SIZE = TEAMMATES.stop
 _F_OFFSET = F_OFFSET.start
-"""A leader's observation in a team (272 entries):
+"""A leader's observation in a team (314 entries):
 
 =========  =======  ==========================================================
 index      count    content
 =========  =======  ==========================================================
 0-7        8        its own state, as in the one-leader layout (:mod:`.observations`)
-8-199      24 x 8   per follower slot, as there (estimate - own position, samples since
-                    service / n_i, lockout left / n_i, in feedback, ``||e2||``)
-200-250    51       entries 56-106 of the one-leader layout: its own recharge clock, the
-                    regions' margins at its own position, elapsed time, the target plan
-                    entries (zeros: the team flies ``input`` or ``velocity`` actions)
-251-271    3 x 7    per teammate slot: present, position - own ``(dx, dy, dz)`` (scaled),
+8-223      24 x 9   per follower slot, as there (present, estimate - own position, samples
+                    since service / n_i, lockout left / n_i, in feedback, ``||e2||``), then
+                    *claimed*: 1 when a teammate's ``target`` plan in flight flies to it
+224-262    39       entries 56-94 of the one-leader layout: its own recharge clock, the
+                    regions' margins at its own position, elapsed time, samples to its
+                    target plan's arrival / 4 (0 without one)
+263-292    30       its target plan's ``a``, one-hot over the 30 team targets (24 follower
+                    slots, then 6 stations; zeros without a plan)
+293-313    3 x 7    per teammate slot: present, position - own ``(dx, dy, dz)`` (scaled),
                     velocity ``(v1, v2)`` (scaled), samples since its recharge / period
 =========  =======  ==========================================================
 
 Teammates come in the order ``k + 1, k + 2, ...`` (mod ``K``), so that a policy shared by
-the leaders reads them alike whatever its index; empty slots are zeros.
+the leaders reads them alike whatever its index; empty slots are zeros. With ``input`` and
+``velocity`` actions the plan entries and *claimed* are zeros.
 """
 
 
@@ -106,8 +118,10 @@ class TeamMission:
     every leader's reward (a service counts whichever leader made it). A leader's cost is
     the team's new overdue gaps and lockout breaks plus its own spec violations.
 
-    ``action_type`` ``"input"`` or ``"velocity"`` (:data:`TEAM_ACTION_TYPES`): the
-    ``target`` loop and its shield plan for one leader, not yet for a team.
+    ``action_type`` ``"input"``, ``"velocity"`` or ``"target"``: each leader flies its
+    own inputs, autopilot or target loop (:class:`~.actions.LeaderActions`, its targets
+    the team's 24 follower slots and 6 stations, :data:`TEAM_TARGETS`). The spec shield
+    plans for one leader: a team has none yet.
     """
 
     def __init__(self, scenario: Scenario, n_envs: int = 1, action_type: ActionType = "input",
@@ -115,11 +129,13 @@ class TeamMission:
                  reward_weights: RewardWeights | Mapping[str, float] | None = None):
         if action_type not in TEAM_ACTION_TYPES:
             raise ValueError(f"a team of leaders flies action_type {TEAM_ACTION_TYPES}, got "
-                             f"{action_type!r} (the target loop plans for one leader)")
+                             f"{action_type!r}")
         self.scenario = scenario
         self.K = K = scenario.n_leaders
         self.sim = Simulation(scenario, n_envs, disturbance)
-        self.actions = [LeaderActions(alone(scenario, k), action_type) for k in range(K)]
+        self.action_type = action_type
+        self.actions = [LeaderActions(alone(scenario, k), action_type, MAX_SCENARIO_FOLLOWERS)
+                        for k in range(K)]
         self.bounds = [a.bound for a in self.actions]
         self.observe_leader = LeaderObserver(scenario)
         self.weights = RewardWeights.coerce(reward_weights)
@@ -153,6 +169,8 @@ class TeamMission:
             envs = np.asarray(envs, dtype=np.int64).reshape(-1)
         rows = None if envs is None else (envs[:, None] * K + np.arange(K)).reshape(-1)
         events = self.sim.reset(seeds, envs)
+        for act in self.actions:
+            act.reset(E, envs)
         self.monitor.reset(rows)
         self.windows.reset(rows)
         idx = slice(None) if envs is None else envs
@@ -261,14 +279,26 @@ class TeamMission:
             **{name: np.repeat(getattr(sim, name)[:, :few], K, axis=0) for name in (
                 "follower_est", "last_service", "n_max", "lockout_left", "in_feedback", "e2")},
             t=np.repeat(sim.t, K))
-        alone = self.observe_leader(rows, self.since_recharge).reshape(E, K, -1)  # type: ignore[arg-type]
+        arrival, target = self.plans()
+        alone = self.observe_leader(rows, self.since_recharge, arrival.reshape(-1),  # type: ignore[arg-type]
+                                    np.zeros(E * K, dtype=np.int64)).reshape(E, K, -1)
         out = np.empty((E, K, TEAM_OBS_SIZE), dtype=np.float32)
         out[..., :OBS_FOLLOWERS.start] = alone[..., :OBS_FOLLOWERS.start]
-        out[..., TEAM_REST] = alone[..., OBS_FOLLOWERS.stop:]
+        out[..., TEAM_REST] = alone[..., _ALONE_REST]
         _team_entries(sim.leader_x, sim.follower_est, sim.t, sim.last_service, sim.n_max,
                       sim.lockout_left, sim.in_feedback, sim.e2,
-                      self.since_recharge / self.scenario.recharge_period, out)
+                      self.since_recharge / self.scenario.recharge_period, arrival, target,
+                      out)
         return out
+
+    def plans(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each leader's target plan: samples to its arrival and its target ``a``, each
+        ``(E, K)`` (0 and -1 without one: ``input`` and ``velocity`` actions)."""
+        if self.action_type != "target":
+            return (np.zeros((self.n_envs, self.K), dtype=np.int64),
+                    np.full((self.n_envs, self.K), -1, dtype=np.int64))
+        return (np.stack([a.samples_to_arrival() for a in self.actions], axis=1),
+                np.stack([a.plan_target() for a in self.actions], axis=1))
 
     def follower_observations(self) -> np.ndarray:
         """``(E, Q, 12)``: the one-leader observation, with the first leader within the
@@ -343,19 +373,22 @@ class TeamMission:
 @numba.njit(cache=True, nogil=True)
 def _team_entries(x: np.ndarray, xhat: np.ndarray, t: np.ndarray, last_service: np.ndarray,
                   n_max: np.ndarray, lockout_left: np.ndarray, in_feedback: np.ndarray,
-                  e2: np.ndarray, recharge: np.ndarray, out: np.ndarray) -> None:
-    """Every leader's follower and teammate slots of ``out`` ``(E, K, TEAM_OBS_SIZE)``
-    (float32; the other entries are left as they are), from the leaders' states ``x``
-    ``(E, K, 8)``, the team's follower arrays ``(E, Q, ...)`` and each leader row's
-    ``recharge`` clock over its period ``(E * K,)``: each value as the one-leader observer
-    computes it, clipped to ``OBS_BOUND``, then float32; the slots past ``Q`` zero."""
+                  e2: np.ndarray, recharge: np.ndarray, arrival: np.ndarray,
+                  target: np.ndarray, out: np.ndarray) -> None:
+    """Every leader's follower, plan-target and teammate slots of ``out`` ``(E, K,
+    TEAM_OBS_SIZE)`` (float32; the other entries are left as they are), from the leaders'
+    states ``x`` ``(E, K, 8)``, the team's follower arrays ``(E, Q, ...)``, each leader
+    row's ``recharge`` clock over its period ``(E * K,)`` and each leader's target plan
+    (samples to ``arrival`` and ``target``, ``(E, K)``): each value as the one-leader
+    observer computes it, clipped to ``OBS_BOUND``, then float32; the slots past ``Q``
+    zero."""
     E, K, Q, L = x.shape[0], x.shape[1], xhat.shape[1], LENGTH_SCALE
     for e in range(E):
         for k in range(K):
             row = out[e, k]
-            row[TEAM_FOLLOWERS.start + Q * FOLLOWER_FEATURES:TEAM_FOLLOWERS.stop] = 0.0
+            row[TEAM_FOLLOWERS.start + Q * TEAM_FOLLOWER_FEATURES:TEAM_FOLLOWERS.stop] = 0.0
             for i in range(Q):
-                f = TEAM_FOLLOWERS.start + i * FOLLOWER_FEATURES
+                f = TEAM_FOLLOWERS.start + i * TEAM_FOLLOWER_FEATURES
                 row[f + F_PRESENT] = 1.0
                 for j in range(3):
                     row[f + _F_OFFSET + j] = _clipped32((xhat[e, i, j] - x[e, k, j]) / L)
@@ -363,6 +396,14 @@ def _team_entries(x: np.ndarray, xhat: np.ndarray, t: np.ndarray, last_service: 
                 row[f + F_LOCKOUT] = _clipped32(lockout_left[e, i] / n_max[e, i])
                 row[f + F_IN_FEEDBACK] = 1.0 if in_feedback[e, i] else 0.0
                 row[f + F_E2] = _clipped32(e2[e, i] / L)
+                row[f + F_CLAIMED] = 0.0
+            row[TEAM_PLAN_TARGET.start:TEAM_PLAN_TARGET.stop] = 0.0
+            if arrival[e, k] > 0:
+                row[TEAM_PLAN_TARGET.start + target[e, k]] = 1.0
+            for j in range(K):
+                if j != k and arrival[e, j] > 0 and target[e, j] < Q:
+                    row[TEAM_FOLLOWERS.start + target[e, j] * TEAM_FOLLOWER_FEATURES
+                        + F_CLAIMED] = 1.0
             row[TEAMMATES.start:TEAMMATES.stop] = 0.0
             for slot in range(K - 1):
                 j = (k + 1 + slot) % K

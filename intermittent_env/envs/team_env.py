@@ -24,11 +24,13 @@ from .vector import VectorRendering, _object_rows, _with_masks, checked_settings
 __all__ = ["IntermittentMASTeamEnv", "IntermittentMASTeamVectorEnv"]
 
 
-def _spaces(mission: TeamMission) -> tuple[spaces.Box, spaces.Box]:
-    """The centralised observation ``(K, 272)`` and action ``(K, A)`` spaces."""
+def _spaces(mission: TeamMission) -> tuple[spaces.Box, spaces.Space]:
+    """The centralised observation ``(K, 314)`` and action ``(K, A)`` spaces."""
     K, one = mission.K, mission.actions[0].space
-    assert isinstance(one, spaces.Box)
     obs = spaces.Box(-1000.0, 1000.0, (K, TEAM_OBS_SIZE), np.float32)
+    if isinstance(one, spaces.MultiDiscrete):
+        return obs, spaces.MultiDiscrete(np.tile(one.nvec, (K, 1)))
+    assert isinstance(one, spaces.Box)
     return obs, spaces.Box(-1.0, 1.0, (K, *one.shape), np.float32)
 
 
@@ -64,11 +66,14 @@ class IntermittentMASTeamEnv(RenderMixin, gym.Env):
     ## Action Space
 
     ``Box(-1, 1, (K, 4))`` (``action_type="input"``, each leader's rates scaled to its own
-    bounds) or ``Box(-1, 1, (K, 3))`` (``"velocity"``): row ``k`` is leader ``k``'s action.
+    bounds), ``Box(-1, 1, (K, 3))`` (``"velocity"``) or ``MultiDiscrete`` ``(K, 2)`` of
+    30 (``"target"``: each leader's own target loop, the pair ``(a, b)`` over the team's
+    24 follower slots and 6 stations, :mod:`~intermittent_env.envs.actions`): row ``k`` is
+    leader ``k``'s action.
 
     ## Observation Space
 
-    ``Box(-1000, 1000, (K, 272), float32)``: row ``k`` is leader ``k``'s observation in the
+    ``Box(-1000, 1000, (K, 314), float32)``: row ``k`` is leader ``k``'s observation in the
     parallel env (:data:`~intermittent_env.envs.team.TEAM_OBS_SIZE`'s table).
 
     ## Rewards
@@ -146,7 +151,7 @@ class IntermittentMASTeamVectorEnv(VectorRendering, VectorEnv):
 
     ## Spaces, Rewards, Episode End
 
-    As the single env, batched: observations ``(num_envs, K, 272)``, actions
+    As the single env, batched: observations ``(num_envs, K, 314)``, actions
     ``(num_envs, K, A)``, rewards ``(num_envs,)``; infos in Gymnasium's vector layout
     (every key with a ``_key`` mask).
 
