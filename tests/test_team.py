@@ -324,3 +324,85 @@ def test_a_team_converts_to_the_aec_api():
     from pettingzoo.utils.conversions import parallel_to_aec
 
     api_test(parallel_to_aec(parallel_env(scenario="paper-1-two-leaders")), num_cycles=100)
+
+
+def _team_heuristic_episode(env_id, seed, disturbance="uniform"):
+    import gymnasium as gym
+
+    from policies import TeamEarliestDeadlineFirst
+    from training.episodes import run_episode
+
+    env = gym.make(env_id, action_type="target", disturbance=disturbance)
+    policy, mission = TeamEarliestDeadlineFirst(), env.unwrapped.mission
+    chosen = []
+
+    class Watch:  # records each sample's plans in flight, then acts as the policy
+        def predict(self, obs, *args, **kwargs):
+            arrival, target = mission.plans()
+            chosen.append(target[0][arrival[0] > 0].tolist())
+            return policy.predict(obs)
+
+    return run_episode(Watch(), env, seed), chosen, mission
+
+
+def test_the_team_heuristic_spreads_the_followers_over_the_leaders():
+    """Two leaders on paper-1-two-leaders: consensus with each leader's phi_p; no follower is
+    flown to by two plans at once; each leader services followers; the same seed flies the
+    same episode."""
+    episode, chosen, mission = _team_heuristic_episode("IntermittentMAS-TwoLeaders-v0", 3)
+    assert episode.success and episode.spec_satisfied
+    followers = mission.scenario.n_followers
+    for plans in chosen:
+        mine = [a for a in plans if a < followers]
+        assert len(mine) == len(set(mine)), plans
+    starred = np.array(episode.trail.serviced)
+    leaders = episode.trail.leader_arrays()
+    for k in range(2):  # each leader was where some service happened
+        assert (np.linalg.norm(leaders[k][:, None] - starred[None], axis=-1) < 1e-9).any()
+    again, _, _ = _team_heuristic_episode("IntermittentMAS-TwoLeaders-v0", 3)
+    assert np.array_equal(again.trail.leader_arrays(), leaders)
+    assert again.total_reward == episode.total_reward and episode.decisions > episode.steps
+
+
+def test_frames_draw_each_leaders_target_plan():
+    import gymnasium as gym
+
+    from intermittent_env.envs.rendering import plan_points
+    from policies import TeamEarliestDeadlineFirst
+
+    env = gym.make("IntermittentMAS-TwoLeaders-v0", action_type="target",
+                   render_mode="rgb_array")
+    obs, _ = env.reset(seed=0)
+    policy, mission = TeamEarliestDeadlineFirst(), env.unwrapped.mission
+    drawn = 0
+    for _ in range(8):
+        obs, *_ = env.step(policy.predict(obs)[0])
+        arrival, target = mission.plans()
+        points = plan_points(mission, 0)
+        for k in range(2):
+            if arrival[0, k] <= 0:
+                assert points[k] is None
+                continue
+            drawn += 1
+            a = target[0, k]
+            want = (mission.sim.follower_est[0, a, :2] if a < 24 else
+                    np.mean([mission.scenario.regions[mission.scenario.stations[a - 24]].lo,
+                             mission.scenario.regions[mission.scenario.stations[a - 24]].hi],
+                            axis=0)[:2])
+            assert np.allclose(points[k][:2], want)
+    assert drawn >= 4 and env.render().shape == (480, 480, 3)
+    assert plan_points(parallel_env(scenario="paper-1-two-leaders").mission, 0) == [None, None]
+
+
+def test_rollout_flies_a_team_and_writes_its_video(tmp_path, capsys):
+    from training.cli import main
+
+    video = tmp_path / "team.gif"
+    assert main(["rollout", "--env", "IntermittentMAS-TwoLeaders-v0", "--seed", "1",
+                 "--max-steps", "6", "--video", str(video), "--out", str(tmp_path)]) == 0
+    import imageio.v3 as iio
+
+    assert iio.imread(video, index=None).shape[0] == 7  # after the reset and 6 steps
+    assert (tmp_path / "rollout.png").is_file()
+    assert main(["rollout", "--env", "IntermittentMAS-TwoLeaders-v0", "--policy", "milp"]) == 2
+    assert "takes heuristic or random, got 'milp'" in capsys.readouterr().err

@@ -83,11 +83,13 @@ def default_config(algo: str) -> Path:
     return Path(str(resources.files("training") / "configs" / f"{algo}.yaml"))
 
 
-def _check_env(env_id: str) -> None:
-    from intermittent_env.registration import ENV_IDS
+def _check_env(env_id: str, team: bool = False) -> None:
+    """``env_id`` is one of ours: a one-leader id, or with ``team`` also a team's."""
+    from intermittent_env.registration import ENV_IDS, TEAM_ENV_IDS
 
-    if env_id.removeprefix("intermittent_env:") not in ENV_IDS:
-        raise UsageError("--env", f"unknown env id {env_id!r}; choose from {', '.join(ENV_IDS)}")
+    known = [*ENV_IDS, *TEAM_ENV_IDS] if team else list(ENV_IDS)
+    if env_id.removeprefix("intermittent_env:") not in known:
+        raise UsageError("--env", f"unknown env id {env_id!r}; choose from {', '.join(known)}")
 
 
 def _check_out(out: str) -> None:
@@ -185,7 +187,7 @@ def _check_export(args: argparse.Namespace) -> None:
 def _check(args: argparse.Namespace) -> None:
     """Every argument that needs more than its type: env ids, scenarios, models, folders."""
     if getattr(args, "env", None) is not None:
-        _check_env(args.env)
+        _check_env(args.env, team=args.command == "rollout")
     if args.command in ("evaluate", "imitate") or (args.command == "reproduce"
                                                    and not args.all):
         _check_scenario(args.scenario)
@@ -199,6 +201,14 @@ def _check(args: argparse.Namespace) -> None:
             _check_policy(spec)
     if args.command == "rollout":
         _check_policy(args.policy)
+        from intermittent_env.registration import TEAM_ENV_IDS
+
+        from .policy_registry import TEAM_BASELINES
+
+        team = args.env.removeprefix("intermittent_env:") in TEAM_ENV_IDS
+        if team and args.policy not in TEAM_BASELINES:
+            raise UsageError("--policy", f"a team's env ({args.env}) takes "
+                                         f"{' or '.join(TEAM_BASELINES)}, got {args.policy!r}")
         if args.video is not None:
             from .video import check_video_path
 
@@ -350,7 +360,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("rollout", help="run one episode of a leader, save a figure (and a "
                                        "video with --video)")
-    p.add_argument("--env", default="IntermittentMAS-v0", help="a registered Gymnasium id")
+    p.add_argument("--env", default="IntermittentMAS-v0",
+                   help="a registered Gymnasium id (a team's, such as "
+                        "IntermittentMAS-TwoLeaders-v0, takes --policy heuristic or random)")
     p.add_argument("--policy", default="heuristic", help=SPEC_HELP)
     p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--disturbance", default="uniform", choices=["uniform", "worst-case", "zero"])

@@ -1,4 +1,6 @@
-"""The one episode runner: a leader policy on a single Gymnasium env, one seed, to the end.
+"""The one episode runner: a leader policy on a single Gymnasium env, one seed, to the end
+(``IntermittentMAS-v0``, or a team's centralised env: its leaders' figures summed, each
+leader's ``phi_p`` needed).
 
 ``evaluate``, ``rollout`` and the imitation of the expert (demonstrations and DAgger labels)
 all run their episodes here; what differs between them is the policy they pass (the
@@ -36,18 +38,19 @@ class Episode:
         seed: the env's reset seed.
         steps: samples stepped.
         success: consensus (the last step's ``is_success``).
-        spec_satisfied: ``phi_p`` weakly satisfied (the last step's ``spec_weak``).
+        spec_satisfied: ``phi_p`` weakly satisfied (the last step's ``spec_weak``; every
+            leader's, in a team).
         dwell_violations: late services plus lockout breaks, over the episode.
         max_e1: per follower, the largest ``||e1||`` (the reset's included).
         followers_lost: followers whose ``||e1||`` is above ``V_T`` at the end (Theorem 1
             keeps it within ``V_T`` while every deadline holds).
-        effort_l1: L1 norm of the applied leader inputs.
+        effort_l1: L1 norm of the applied leader inputs (every leader's).
         total_reward: sum of the rewards.
         total_cost: sum of ``info["cost"]``.
         service_count: services per follower at the end.
         latency_ms: wall time of every ``predict`` call.
-        decisions: samples at which a ``target`` leader's choice was flown (0 for the other
-            action types: every sample is one).
+        decisions: samples at which a ``target`` leader's choice was flown, summed over a
+            team's leaders (0 for the other action types: every sample is one).
         shield_s: wall time in the spec shield over the episode (its reset's masks
             included; 0 without a shield), s.
         trail: positions after the reset and every step.
@@ -91,10 +94,11 @@ def run_episode(policy: PredictPolicy, env: Any, seed: int,
     max_e1 = np.asarray(info["e1"], dtype=float).copy()
     start, done, steps = True, False, 0
     masked = bool(getattr(policy, "shield", False))
-    target = mission.actions.action_type == "target"
+    leaders = mission.actions if isinstance(mission.actions, list) else [mission.actions]
+    target = leaders[0].action_type == "target"
     decisions = 0
     while not done and (max_steps is None or steps < max_steps):
-        decisions += int(target and mission.actions.samples_to_arrival()[0] <= 0)
+        decisions += sum(int(target and a.samples_to_arrival()[0] <= 0) for a in leaders)
         t = time.perf_counter()
         if masked:
             action, _ = policy.predict(obs, None, np.array([start]), True,
@@ -112,9 +116,9 @@ def run_episode(policy: PredictPolicy, env: Any, seed: int,
         trail.record(mission, 0)
     return Episode(
         seed=seed, steps=steps, success=bool(info["is_success"]),
-        spec_satisfied=bool(info["spec_weak"]), dwell_violations=dwell, max_e1=max_e1,
+        spec_satisfied=bool(np.all(info["spec_weak"])), dwell_violations=dwell, max_e1=max_e1,
         followers_lost=int((np.asarray(info["e1"]) > mission.scenario.V_T).sum()),
         effort_l1=effort, total_reward=reward_sum, total_cost=cost_sum,
         service_count=[int(c) for c in info["service_count"]], latency_ms=latency,
-        decisions=decisions, shield_s=mission.shield_s, trail=trail,
+        decisions=decisions, shield_s=getattr(mission, "shield_s", 0.0), trail=trail,
         estimates=mission.sim.follower_est[0].copy(), scenario=mission.scenario)

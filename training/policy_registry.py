@@ -18,14 +18,15 @@ from typing import Any
 
 from .train import ALGOS
 
-__all__ = ["EXPERT", "EXPERTS", "BASELINES", "LEARNED", "SPEC_HELP", "split_spec", "make_policy",
-           "LearnedLeader"]
+__all__ = ["EXPERT", "EXPERTS", "BASELINES", "LEARNED", "SPEC_HELP", "TEAM_BASELINES",
+           "split_spec", "make_policy", "make_team_policy", "LearnedLeader"]
 
 EXPERT = "milp"
 EXPERTS = (EXPERT, "milp-targets", "milp-targets+shield")  # built anew for every episode
 BASELINES = ("heuristic", "random", "heuristic+shield", "random+shield")
 LEARNED = ALGOS  # ppo, maskable-ppo, sac, td3: ALGO:PATH
 SPEC_HELP = f"{', '.join(EXPERTS)}, {', '.join(BASELINES)} or {'|'.join(LEARNED)}:PATH"
+TEAM_BASELINES = ("heuristic", "random")  # what flies a team's centralised env
 
 
 def split_spec(spec: str) -> tuple[str, Path | None]:
@@ -63,6 +64,21 @@ def make_policy(spec: str, scenario: str = "paper-1", seed: int = 0,
         return RandomTargets(seed, shield=name.endswith("+shield"))
     assert path is not None
     return LearnedLeader(name, path)
+
+
+def make_team_policy(spec: str, seed: int = 0) -> Any:
+    """A fresh policy for a team's centralised env (:data:`TEAM_BASELINES`); a
+    ``ValueError`` for any other spec (the expert and the learned leaders fly one leader
+    in these envs; the team's expert runs with ``policies.milp.team.run_team_expert``)."""
+    from policies import TeamEarliestDeadlineFirst, TeamRandomTargets
+
+    if spec == "heuristic":
+        return TeamEarliestDeadlineFirst()
+    if spec == "random":
+        return TeamRandomTargets(seed)
+    raise ValueError(f"policy {spec!r} does not fly a team of leaders: a team env takes "
+                     f"{' or '.join(TEAM_BASELINES)} (the team's expert runs with "
+                     "benchmarks/team_expert_episodes.py)")
 
 
 class LearnedLeader:

@@ -17,7 +17,7 @@ from intermittent_env.scenarios.bank import RANDOM_SOURCES
 from intermittent_env.utils import atomic_write
 
 from .episodes import run_episode
-from .policy_registry import BASELINES, make_policy, split_spec
+from .policy_registry import BASELINES, make_policy, make_team_policy, split_spec
 from .video import check_video_path, write_video
 
 log = logging.getLogger(__name__)
@@ -47,20 +47,29 @@ def rollout(env_id: str, policy_name: str, seed: int, out: Path,
 
     ``policy_name`` is any policy the command line names (``milp``, a baseline,
     ``ALGO:PATH``); the expert plans for the id's scenario (or the episode's, on random
-    scenarios). ``max_steps``: stop after that many samples."""
-    from intermittent_env.registration import ENV_IDS
+    scenarios). On a team's id (``IntermittentMAS-TwoLeaders-v0``, ...) ``heuristic`` or
+    ``random`` flies every leader (:func:`.policy_registry.make_team_policy`), each leader
+    drawn in its own colour with its target plan. ``max_steps``: stop after that many
+    samples."""
+    from intermittent_env.registration import ENV_IDS, TEAM_ENV_IDS
 
     split_spec(policy_name)  # a ValueError naming the accepted forms
     if video is not None:
         check_video_path(video)
-    scenario = ENV_IDS.get(env_id.removeprefix("intermittent_env:"), {}).get("scenario",
-                                                                            "paper-1")
-    if scenario in RANDOM_SOURCES:
-        scenario = "paper-1"  # the expert plans for each episode's own scenario
-    policy = make_policy(policy_name, scenario=scenario, seed=seed)
-    env = gym.make(env_id, action_type=policy.action_type, disturbance=disturbance,
-                   shield=getattr(policy, "shield", False),
-                   render_mode=None if video is None else "rgb_array")
+    bare = env_id.removeprefix("intermittent_env:")
+    render_mode = None if video is None else "rgb_array"
+    team = bare in TEAM_ENV_IDS
+    if team:
+        policy = make_team_policy(policy_name, seed=seed)
+        env = gym.make(env_id, action_type=policy.action_type, disturbance=disturbance,
+                       render_mode=render_mode)
+    else:
+        scenario = ENV_IDS.get(bare, {}).get("scenario", "paper-1")
+        if scenario in RANDOM_SOURCES:
+            scenario = "paper-1"  # the expert plans for each episode's own scenario
+        policy = make_policy(policy_name, scenario=scenario, seed=seed)
+        env = gym.make(env_id, action_type=policy.action_type, disturbance=disturbance,
+                       shield=getattr(policy, "shield", False), render_mode=render_mode)
     if video is not None:
         env = RenderCollection(env)
     ep = run_episode(policy, env, seed, max_steps=max_steps)
@@ -81,9 +90,9 @@ def rollout(env_id: str, policy_name: str, seed: int, out: Path,
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 7))
-    draw_top_view(ax, ep.scenario, ep.trail.leader_array(), ep.trail.follower_arrays(),
-                  ep.estimates, ep.trail.serviced,
-                  title=f"{env_id}, {policy_name} leader, seed {seed}: "
+    draw_top_view(ax, ep.scenario, ep.trail.leader_arrays() if team else ep.trail.leader_array(),
+                  ep.trail.follower_arrays(), ep.estimates, ep.trail.serviced,
+                  title=f"{env_id}, {policy_name} leader{'s' if team else ''}, seed {seed}: "
                         f"{'consensus' if result.success else 'no consensus'} after {steps} steps")
     fig.savefig(out / "rollout.png", dpi=100, bbox_inches="tight")
     plt.close(fig)

@@ -176,6 +176,22 @@ class LeaderActions:
         """The target ``a`` the current plan flies to, ``(E,)`` (-1: none)."""
         return self._choice
 
+    def plan_point(self, sim: Simulation, e: int) -> np.ndarray | None:
+        """Where env ``e``'s plan in flight flies to now, ``(3,)`` (m): its follower's
+        estimate at ``service_altitude`` or its station's centre; ``None`` without a plan
+        (or for an empty slot)."""
+        a = int(self._choice[e]) if self._choice.shape[0] > e else -1
+        if a < 0 or self._length[e] - self._step[e] <= 0:
+            return None
+        if a < sim.n_followers[e]:
+            point = sim.follower_est[e, a].copy()
+            point[2] = self.scenario.service_altitude
+            return point
+        s = a - self.follower_slots
+        if 0 <= s < int(self._station_counts[e if len(self._station_counts) > 1 else 0]):
+            return self._station_rows[e if len(self._station_rows) > 1 else 0, s].copy()
+        return None
+
     def validate(self, action: np.ndarray) -> np.ndarray:
         """One environment's action, checked, or a ``ValueError`` naming the problem.
 

@@ -16,16 +16,18 @@ from .trail import Trail
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Renderer", "RenderMixin", "draw_top_view"]
+__all__ = ["Renderer", "RenderMixin", "draw_top_view", "plan_points"]
 
 FOLLOWER_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink")
 LEADER_COLORS = ("k", "tab:red", "tab:olive", "tab:gray")  # leader 0 black, as with one
 
 
 def draw_top_view(ax, scenario, leader_trail, follower_trails, estimates, serviced_points=(),
-                  title: str = "") -> None:
+                  title: str = "", plans=()) -> None:
     """Draw D, stations, E, the feedback region, trails, estimates and the service radius;
-    ``leader_trail`` ``(T, 3)`` for one leader, ``(K, T, 3)`` for a team (a colour each)."""
+    ``leader_trail`` ``(T, 3)`` for one leader, ``(K, T, 3)`` for a team (a colour each);
+    ``plans``: per leader, the point its ``target`` plan in flight flies to (``None``
+    without one), drawn as a dashed line in its colour."""
     from matplotlib.patches import Circle, Rectangle
 
     for name, box in scenario.regions.items():
@@ -54,6 +56,10 @@ def draw_top_view(ax, scenario, leader_trail, follower_trails, estimates, servic
                 label="leader" if trails.ndim == 2 else f"leader {k}")
         ax.plot(*trail[-1, :2], "^", color=c, ms=8)
         ax.add_patch(Circle(trail[-1, :2], scenario.eta, fill=False, ls=":", color=c))
+        if k < len(plans) and plans[k] is not None:
+            first = all(p is None for p in plans[:k])  # one legend line for the plans
+            ax.plot([trail[-1, 0], plans[k][0]], [trail[-1, 1], plans[k][1]], "--", color=c,
+                    lw=1, alpha=0.8, label="target plan" if first else None)
     for p in serviced_points:
         ax.plot(p[0], p[1], "k*", ms=7)
     # the map: every region and start, not the trails (a lost follower's drift is unbounded)
@@ -69,6 +75,15 @@ def draw_top_view(ax, scenario, leader_trail, follower_trails, estimates, servic
     ax.legend(loc="upper right", fontsize=7)
     if title:
         ax.set_title(title, fontsize=9)
+
+
+def plan_points(mission, e: int) -> list:
+    """Per leader of env ``e``, where its ``target`` plan in flight flies to (``(3,)``, m)
+    or ``None`` (no plan, or ``input`` and ``velocity`` actions)."""
+    actions = mission.actions if isinstance(mission.actions, list) else [mission.actions]
+    if actions[0].action_type != "target":
+        return [None] * len(actions)
+    return [a.plan_point(mission.sim, e) for a in actions]
 
 
 class Renderer:
@@ -111,7 +126,8 @@ class Renderer:
                    else self.trail.leader_arrays())
         draw_top_view(ax, mission.scenario, leaders,
                       self.trail.follower_arrays(), sim.follower_est[e], self.trail.serviced,
-                      title=f"{mission.scenario.name}  t = {sim.t[e] * mission.scenario.Ts:.1f} s")
+                      title=f"{mission.scenario.name}  t = {sim.t[e] * mission.scenario.Ts:.1f} s",
+                      plans=plan_points(mission, e))
         canvas = self.fig.canvas
         canvas.draw()
         if self.mode == "human" and matplotlib.get_backend().lower() != "agg":

@@ -29,6 +29,8 @@ from ..state_layout import (
     FOLLOWER_FEATURES,
     OBS_FOLLOWERS,
     OBS_PLAN_TARGET,
+    OBS_REGIONS,
+    OBS_SINCE_RECHARGE,
 )
 from ..utils import vectors
 from .actions import MAX_STATIONS, ActionType, LeaderActions
@@ -44,7 +46,9 @@ from .rewards import TERMS, RewardWeights, leader_terms
 from .spec_windows import SpecWindows
 
 __all__ = ["TeamMission", "TeamStepResult", "TEAM_OBS_SIZE", "TEAMMATE_FEATURES",
-           "TEAM_FOLLOWER_FEATURES", "TEAM_TARGETS", "team_observation_space",
+           "TEAM_FOLLOWER_FEATURES", "TEAM_TARGETS", "TEAM_FOLLOWERS", "TEAM_PLAN",
+           "TEAM_PLAN_TARGET", "TEAM_SINCE_RECHARGE", "TEAM_REGIONS", "F_CLAIMED",
+           "team_observation_space",
            "TEAM_ACTION_TYPES"]
 
 TEAM_ACTION_TYPES = ("input", "velocity", "target")
@@ -56,6 +60,10 @@ TEAM_FOLLOWERS = slice(8, 8 + MAX_SCENARIO_FOLLOWERS * TEAM_FOLLOWER_FEATURES)  
 _ALONE_REST = slice(OBS_FOLLOWERS.stop, OBS_PLAN_TARGET.start)  # one-leader entries 56-94
 TEAM_REST = slice(TEAM_FOLLOWERS.stop, TEAM_FOLLOWERS.stop + _ALONE_REST.stop - _ALONE_REST.start)
 TEAM_PLAN = TEAM_REST.stop - 1  # samples to the target plan's arrival / 4 (as PLAN)
+# the one-leader entries of TEAM_REST where they are in the team's layout
+TEAM_SINCE_RECHARGE = TEAM_REST.start + OBS_SINCE_RECHARGE - _ALONE_REST.start
+TEAM_REGIONS = slice(TEAM_REST.start + OBS_REGIONS.start - _ALONE_REST.start,
+                     TEAM_REST.start + OBS_REGIONS.stop - _ALONE_REST.start)
 TEAM_PLAN_TARGET = slice(TEAM_REST.stop, TEAM_REST.stop + TEAM_TARGETS)  # one-hot
 TEAMMATE_FEATURES = 7  # present, position - own (3), velocity (2), since recharge / period
 TEAMMATES = slice(TEAM_PLAN_TARGET.stop,
