@@ -406,3 +406,29 @@ def test_rollout_flies_a_team_and_writes_its_video(tmp_path, capsys):
     assert (tmp_path / "rollout.png").is_file()
     assert main(["rollout", "--env", "IntermittentMAS-TwoLeaders-v0", "--policy", "milp"]) == 2
     assert "takes heuristic or random, got 'milp'" in capsys.readouterr().err
+
+
+def test_evaluate_runs_a_teams_baselines_and_refuses_what_a_team_cannot_fly(tmp_path, capsys):
+    import json
+
+    from training.cli import main
+
+    out = tmp_path / "eval"
+    assert main(["evaluate", "--env", "IntermittentMAS-TwoLeaders-v0", "--policy", "heuristic",
+                 "--policy", "random", "--episodes", "2", "--disturbance", "worst-case",
+                 "--max-steps", "12", "--out", str(out)]) == 0
+    results = json.loads((out / "results.json").read_text())
+    assert [r["policy"] for r in results["results"]] == ["heuristic", "random"]
+    assert results["scenario"] == "paper-1-two-leaders"
+    assert (out / "results.md").read_text().startswith(
+        "IntermittentMAS-TwoLeaders-v0 (paper-1-two-leaders, disturbance worst-case), 2 "
+        "episodes from seed 1000")
+    record = json.loads((out / "episodes" / "heuristic" / "seed_1000.json").read_text())
+    assert np.array(record["trail"]["leader"]).shape == (2, 13, 3)
+    assert record["metrics"]["steps"] == 12
+    assert (out / "trajectory_heuristic.png").stat().st_size > 1000
+    for bad, why in ((["--policy", "milp"], "takes the policies heuristic and random"),
+                     (["--start-shift", "5"], "takes only --disturbance")):
+        assert main(["evaluate", "--env", "IntermittentMAS-TwoLeaders-v0", *bad,
+                     "--out", str(tmp_path / "bad")]) == 2
+        assert why in capsys.readouterr().err

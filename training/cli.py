@@ -187,7 +187,7 @@ def _check_export(args: argparse.Namespace) -> None:
 def _check(args: argparse.Namespace) -> None:
     """Every argument that needs more than its type: env ids, scenarios, models, folders."""
     if getattr(args, "env", None) is not None:
-        _check_env(args.env, team=args.command == "rollout")
+        _check_env(args.env, team=args.command in ("rollout", "evaluate"))
     if args.command in ("evaluate", "imitate") or (args.command == "reproduce"
                                                    and not args.all):
         _check_scenario(args.scenario)
@@ -199,6 +199,17 @@ def _check(args: argparse.Namespace) -> None:
     if args.command == "evaluate":
         for spec in args.policy or []:
             _check_policy(spec)
+        from intermittent_env.registration import TEAM_ENV_IDS
+
+        if args.env.removeprefix("intermittent_env:") in TEAM_ENV_IDS:
+            from .evaluate import _checked_team_run
+
+            try:
+                _checked_team_run(args.policy or ["heuristic"], args.env,
+                                  {"start_shift": args.start_shift,
+                                   "disturbance_scale": args.disturbance_scale}, args.certified)
+            except ValueError as err:
+                raise UsageError("--env", str(err)) from None
     if args.command == "rollout":
         _check_policy(args.policy)
         from intermittent_env.registration import TEAM_ENV_IDS
@@ -415,7 +426,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("evaluate", help="evaluate policies on the same held-out seeds")
     p.add_argument("--policy", action="append",
                    help=f"{SPEC_HELP} (repeat the option)")
-    p.add_argument("--env", default="IntermittentMAS-v0")
+    p.add_argument("--env", default="IntermittentMAS-v0",
+                   help="a registered Gymnasium id (a team's flies its own scenario, with "
+                        "--policy heuristic or random)")
     p.add_argument("--scenario", default="paper-1")
     p.add_argument("--episodes", type=positive_int, default=50)
     p.add_argument("--seed", type=non_negative_int, default=1000)

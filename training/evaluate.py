@@ -1,5 +1,9 @@
 """``intermittent-mas evaluate``: every policy on the same held-out seeds, side by side.
 
+On a team's id (``IntermittentMAS-TwoLeaders-v0``, ``-FourLeaders-v0``) the policies are the
+team's baselines, ``heuristic`` and ``random`` (:func:`.policy_registry.make_team_policy`),
+their figures summed over the leaders (spec: every leader's ``phi_p``).
+
 Policies: ``milp`` (the expert, raw inputs), ``heuristic`` (earliest deadline first,
 ``target`` actions), ``random`` (``target``), either with the spec shield
 (``heuristic+shield``, ``random+shield``), ``ppo:PATH`` / ``maskable-ppo:PATH`` /
@@ -38,7 +42,14 @@ from intermittent_env.scenarios import scenario_from_dict
 from intermittent_env.utils import atomic_write
 
 from .episodes import run_episode
-from .policy_registry import EXPERT, EXPERTS, make_policy, split_spec
+from .policy_registry import (
+    EXPERT,
+    EXPERTS,
+    TEAM_BASELINES,
+    make_policy,
+    make_team_policy,
+    split_spec,
+)
 from .ray_support import require_ray
 from .tasks import Task, run_tasks
 
@@ -138,6 +149,8 @@ def _policy_for(task: EpisodeTask):
     """A policy that starts ``task``'s episode fresh: the expert is built anew (its search
     keeps state across samples), the random leader draws from the episode's seed, the
     stateless ones (heuristic, SB3 models) are loaded once per process."""
+    if _team(task.env_id):
+        return make_team_policy(task.policy, task.seed)
     if task.policy in EXPERTS:
         return make_policy(task.policy, task.scenario, task.seed, task.real_time,
                            task.horizon)
@@ -152,9 +165,9 @@ def _policy_for(task: EpisodeTask):
 def evaluate_episode(task: EpisodeTask) -> dict:
     """Run one evaluation episode; returns its record (JSON data): ``task``, ``metrics``
     (an :class:`EpisodeMetrics`), ``trail`` and ``scenario``."""
-    from intermittent_env.scenarios import scenario_to_dict
-
     policy = _policy_for(task)
+    if _team(task.env_id):
+        return _team_episode(task, policy)
     kwargs = dict(task.env_kwargs) | {"action_type": policy.action_type,
                                       "shield": bool(getattr(policy, "shield", False))}
     # the legs and look-ahead a learned leader trained with, else the run's (shielded only)
@@ -185,12 +198,61 @@ def evaluate_episode(task: EpisodeTask) -> dict:
     metrics = EpisodeMetrics(task.seed, ep.success, ep.spec_satisfied, ep.dwell_violations,
                              float(np.max(ep.max_e1)), ep.steps, ep.effort_l1, ep.latency_ms,
                              ep.followers_lost, share, filter_ms, shield_share, shield_ms)
-    trail = {"leader": ep.trail.leader_array().tolist(),
+    return _record(task, metrics, ep, ep.trail.leader_array())
+
+
+def _record(task: EpisodeTask, metrics: EpisodeMetrics, ep: Any, leader: np.ndarray) -> dict:
+    """An episode's record (JSON data): its task, metrics, trail (``leader`` ``(T, 3)``, or
+    ``(K, T, 3)`` for a team) and scenario."""
+    from intermittent_env.scenarios import scenario_to_dict
+
+    trail = {"leader": leader.tolist(),
              "followers": np.array(ep.trail.followers).tolist(),
              "serviced": np.array(ep.trail.serviced).tolist(),
              "estimates": ep.estimates.tolist()}
     return {"task": task.identity(), "metrics": asdict(metrics), "trail": trail,
             "scenario": scenario_to_dict(ep.scenario)}
+
+
+def _team_episode(task: EpisodeTask, policy: Any) -> dict:
+    """One episode of a team's baseline on its centralised env (the id's scenario; the
+    settings a team's env takes: ``disturbance``)."""
+    kwargs = dict(task.env_kwargs)
+    env = gym.make(task.env_id, action_type=policy.action_type,
+                   disturbance=kwargs.get("disturbance", "uniform"))
+    try:
+        ep = run_episode(policy, env, task.seed, task.max_steps)
+    finally:
+        env.close()
+    metrics = EpisodeMetrics(task.seed, ep.success, ep.spec_satisfied, ep.dwell_violations,
+                             float(np.max(ep.max_e1)), ep.steps, ep.effort_l1, ep.latency_ms,
+                             ep.followers_lost)
+    return _record(task, metrics, ep, ep.trail.leader_arrays())
+
+
+def _team(env_id: str) -> bool:
+    """Whether ``env_id`` is a team's centralised env."""
+    from intermittent_env.registration import TEAM_ENV_IDS
+
+    return env_id.removeprefix("intermittent_env:") in TEAM_ENV_IDS
+
+
+def _checked_team_run(policies: list[str], env_id: str, env_kwargs: dict | None,
+                      certified: bool) -> str:
+    """The scenario of a team's id, or a ``ValueError`` naming what a team's env does not
+    take (other policies, perturbed starts, a scaled disturbance, the certified filter)."""
+    from intermittent_env.registration import TEAM_ENV_IDS
+
+    others = [p for p in policies if p not in TEAM_BASELINES]
+    if others:
+        raise ValueError(f"a team's env ({env_id}) takes the policies "
+                         f"{' and '.join(TEAM_BASELINES)}, got {others}")
+    extra = {k: v for k, v in (env_kwargs or {}).items()
+             if k != "disturbance" and v not in (0.0, 1.0, "earliest")}
+    if extra or certified:
+        raise ValueError(f"a team's env ({env_id}) takes only --disturbance; got "
+                         f"{sorted(extra) + (['certified'] if certified else [])}")
+    return TEAM_ENV_IDS[env_id.removeprefix("intermittent_env:")]["scenario"]
 
 
 def _episode_file(out: Path, task: EpisodeTask) -> Path:
@@ -236,6 +298,9 @@ def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, see
         require_ray()
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if _team(env_id):
+        scenario = _checked_team_run(policies, env_id, env_kwargs, certified)
+        env_kwargs = {k: v for k, v in (env_kwargs or {}).items() if k == "disturbance"}
     shas = {spec: _model_sha(spec) for spec in policies}
     for spec in policies:  # a bad model or folder is an error before anything is written
         if split_spec(spec)[1] is not None:
