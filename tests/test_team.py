@@ -405,7 +405,8 @@ def test_rollout_flies_a_team_and_writes_its_video(tmp_path, capsys):
     assert iio.imread(video, index=None).shape[0] == 7  # after the reset and 6 steps
     assert (tmp_path / "rollout.png").is_file()
     assert main(["rollout", "--env", "IntermittentMAS-TwoLeaders-v0", "--policy", "milp"]) == 2
-    assert "takes heuristic or random, got 'milp'" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "takes heuristic or random or ALGO:PATH of a team's run, got 'milp'" in err
 
 
 def test_evaluate_runs_a_teams_baselines_and_refuses_what_a_team_cannot_fly(tmp_path, capsys):

@@ -187,7 +187,7 @@ def _check_export(args: argparse.Namespace) -> None:
 def _check(args: argparse.Namespace) -> None:
     """Every argument that needs more than its type: env ids, scenarios, models, folders."""
     if getattr(args, "env", None) is not None:
-        _check_env(args.env, team=args.command in ("rollout", "evaluate"))
+        _check_env(args.env, team=args.command in ("rollout", "evaluate", "train"))
     if args.command in ("evaluate", "imitate") or (args.command == "reproduce"
                                                    and not args.all):
         _check_scenario(args.scenario)
@@ -217,9 +217,10 @@ def _check(args: argparse.Namespace) -> None:
         from .policy_registry import TEAM_BASELINES
 
         team = args.env.removeprefix("intermittent_env:") in TEAM_ENV_IDS
-        if team and args.policy not in TEAM_BASELINES:
+        if team and args.policy not in TEAM_BASELINES and split_spec(args.policy)[1] is None:
             raise UsageError("--policy", f"a team's env ({args.env}) takes "
-                                         f"{' or '.join(TEAM_BASELINES)}, got {args.policy!r}")
+                                         f"{' or '.join(TEAM_BASELINES)} or ALGO:PATH of a "
+                                         f"team's run, got {args.policy!r}")
         if args.video is not None:
             from .video import check_video_path
 

@@ -82,7 +82,8 @@ def run_episode(policy: PredictPolicy, env: Any, seed: int,
     """Reset ``env`` with ``seed`` and step ``policy`` until the episode ends (or after
     ``max_steps`` samples). A policy with ``use_scenario`` is told the episode's scenario
     first (random or perturbed scenarios change at every reset); a policy with ``shield``
-    gets the env's shield masks (``info["action_mask"]``) as ``action_masks``."""
+    or ``masked`` gets the env's masks (``info["action_mask"]``: the shield's, or a team's
+    targets that exist) as ``action_masks``."""
     obs, info = env.reset(seed=seed)
     mission = env.unwrapped.mission
     if hasattr(policy, "use_scenario"):
@@ -93,7 +94,7 @@ def run_episode(policy: PredictPolicy, env: Any, seed: int,
     dwell, effort, reward_sum, cost_sum = 0, 0.0, 0.0, 0.0
     max_e1 = np.asarray(info["e1"], dtype=float).copy()
     start, done, steps = True, False, 0
-    masked = bool(getattr(policy, "shield", False))
+    masked = bool(getattr(policy, "shield", False) or getattr(policy, "masked", False))
     leaders = mission.actions if isinstance(mission.actions, list) else [mission.actions]
     target = leaders[0].action_type == "target"
     decisions = 0

@@ -1,8 +1,9 @@
 """``intermittent-mas evaluate``: every policy on the same held-out seeds, side by side.
 
 On a team's id (``IntermittentMAS-TwoLeaders-v0``, ``-FourLeaders-v0``) the policies are the
-team's baselines, ``heuristic`` and ``random`` (:func:`.policy_registry.make_team_policy`),
-their figures summed over the leaders (spec: every leader's ``phi_p``).
+team's baselines, ``heuristic`` and ``random``, and ``ALGO:PATH`` of a team's run (one policy
+shared by the leaders; :func:`.policy_registry.make_team_policy`), their figures summed over
+the leaders (spec: every leader's ``phi_p``).
 
 Policies: ``milp`` (the expert, raw inputs), ``heuristic`` (earliest deadline first,
 ``target`` actions), ``random`` (``target``), either with the spec shield
@@ -150,7 +151,12 @@ def _policy_for(task: EpisodeTask):
     keeps state across samples), the random leader draws from the episode's seed, the
     stateless ones (heuristic, SB3 models) are loaded once per process."""
     if _team(task.env_id):
-        return make_team_policy(task.policy, task.seed)
+        if task.policy in TEAM_BASELINES:
+            return make_team_policy(task.policy, task.seed)
+        key = (task.policy, task.model_sha)
+        if key not in _CACHE:
+            _CACHE[key] = make_team_policy(task.policy)
+        return _CACHE[key]
     if task.policy in EXPERTS:
         return make_policy(task.policy, task.scenario, task.seed, task.real_time,
                            task.horizon)
@@ -243,10 +249,11 @@ def _checked_team_run(policies: list[str], env_id: str, env_kwargs: dict | None,
     take (other policies, perturbed starts, a scaled disturbance, the certified filter)."""
     from intermittent_env.registration import TEAM_ENV_IDS
 
-    others = [p for p in policies if p not in TEAM_BASELINES]
+    others = [p for p in policies if p not in TEAM_BASELINES and split_spec(p)[1] is None]
     if others:
         raise ValueError(f"a team's env ({env_id}) takes the policies "
-                         f"{' and '.join(TEAM_BASELINES)}, got {others}")
+                         f"{' and '.join(TEAM_BASELINES)} and ALGO:PATH of a team's run, got "
+                         f"{others}")
     extra = {k: v for k, v in (env_kwargs or {}).items()
              if k != "disturbance" and v not in (0.0, 1.0, "earliest")}
     if extra or certified:
@@ -304,7 +311,8 @@ def evaluate(policies: list[str], env_id: str, scenario: str, episodes: int, see
     shas = {spec: _model_sha(spec) for spec in policies}
     for spec in policies:  # a bad model or folder is an error before anything is written
         if split_spec(spec)[1] is not None:
-            _CACHE[(spec, shas[spec])] = load_policy(spec, scenario, real_time)
+            _CACHE[(spec, shas[spec])] = (make_team_policy(spec) if _team(env_id) else
+                                          load_policy(spec, scenario, real_time))
     out.mkdir(parents=True, exist_ok=True)
     kwargs = tuple(sorted((env_kwargs or {}).items()))
     arms = [(spec, False) for spec in policies]

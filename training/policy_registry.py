@@ -67,18 +67,28 @@ def make_policy(spec: str, scenario: str = "paper-1", seed: int = 0,
 
 
 def make_team_policy(spec: str, seed: int = 0) -> Any:
-    """A fresh policy for a team's centralised env (:data:`TEAM_BASELINES`); a
-    ``ValueError`` for any other spec (the expert and the learned leaders fly one leader
-    in these envs; the team's expert runs with ``policies.milp.team.run_team_expert``)."""
+    """A fresh policy for a team's centralised env: a baseline (:data:`TEAM_BASELINES`) or
+    ``ALGO:PATH``, a policy trained on a team's env and shared by its leaders (one row
+    each: :mod:`.team_vec`); a ``ValueError`` for any other spec (the expert flies one
+    leader in these envs; the team's expert runs with ``policies.milp.team.run_team_expert``)."""
+    from intermittent_env.registration import TEAM_ENV_IDS
     from policies import TeamEarliestDeadlineFirst, TeamRandomTargets
 
     if spec == "heuristic":
         return TeamEarliestDeadlineFirst()
     if spec == "random":
         return TeamRandomTargets(seed)
+    if spec not in EXPERTS and spec not in BASELINES and ":" in spec:
+        name, path = split_spec(spec)
+        assert path is not None
+        leader = LearnedLeader(name, path)
+        if leader.env_id.removeprefix("intermittent_env:") not in TEAM_ENV_IDS:
+            raise ValueError(f"{path} was trained on {leader.env_id}, one leader: a team's "
+                             "env takes a policy trained on a team's env")
+        return leader
     raise ValueError(f"policy {spec!r} does not fly a team of leaders: a team env takes "
-                     f"{' or '.join(TEAM_BASELINES)} (the team's expert runs with "
-                     "benchmarks/team_expert_episodes.py)")
+                     f"{' or '.join(TEAM_BASELINES)} or ALGO:PATH of a team's run (the "
+                     "team's expert runs with benchmarks/team_expert_episodes.py)")
 
 
 class LearnedLeader:
@@ -105,6 +115,8 @@ class LearnedLeader:
             info = facts.info
         self.model = self.fast.model
         self.action_type, self.shield = info.action_type, info.shield
+        self.env_id = info.env_id  # a team's id: the policy shared by a team's leaders
+        self.masked = algo == "maskable-ppo"  # acts on its env's action masks
         self.target_legs = info.target_legs  # the legs its env flew in training
         self.shield_depth = info.shield_depth  # and its shield's look-ahead
 

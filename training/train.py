@@ -61,8 +61,14 @@ class TrainConfig:
             raise ValueError(f"algo must be one of {ALGOS}, got {self.algo!r}")
         if self.n_envs < 1 or self.eval_freq < 1 or self.checkpoint_freq < 1:
             raise ValueError("n_envs, eval_freq and checkpoint_freq must be >= 1")
-        if self.masked and not (self.env_kwargs.get("shield")
-                                and self.env_kwargs.get("action_type") == "target"):
+        if self.team:
+            if self.masked and self.env_kwargs.get("action_type") != "target":
+                raise ValueError("maskable-ppo on a team trains on its target masks: its "
+                                 "env_kwargs need action_type: target")
+            if "shield" in self.env_kwargs:
+                raise ValueError("a team has no spec shield: drop shield from env_kwargs")
+        elif self.masked and not (self.env_kwargs.get("shield")
+                                  and self.env_kwargs.get("action_type") == "target"):
             raise ValueError("maskable-ppo trains on the spec shield's masks: its env_kwargs "
                              "need shield: true and action_type: target")
         if self.lagrangian:
@@ -75,6 +81,14 @@ class TrainConfig:
         from .lagrangian import LagrangianConfig
 
         return LagrangianConfig.coerce(self.lagrangian or None)
+
+    @property
+    def team(self) -> bool:
+        """Whether the env is a team's: every leader a row of one shared policy
+        (:mod:`.team_vec`)."""
+        from intermittent_env.registration import TEAM_ENV_IDS
+
+        return self.env_id.removeprefix("intermittent_env:") in TEAM_ENV_IDS
 
     @property
     def masked(self) -> bool:
@@ -131,6 +145,16 @@ def _make_vec(config: TrainConfig, n_envs: int, seed: int, vec: str):
 
     if vec not in VEC_KINDS:
         raise ValueError(f"vec must be one of {VEC_KINDS}, got {vec!r}")
+    if config.team:  # every leader a row of the team's native vector env
+        if vec != "native":
+            raise ValueError(f"a team trains on its native vector env (vec='native'), got "
+                             f"{vec!r}")
+        from .curves import CURVE_INFO_KEYS
+        from .team_vec import DEFAULT_INFO_KEYS as TEAM_KEYS
+        from .team_vec import make_team_rows_vec
+
+        return make_team_rows_vec(config.env_id, n_envs, seed, config.env_kwargs,
+                                  info_keys=TEAM_KEYS + CURVE_INFO_KEYS)
     if vec == "native":
         from .curves import CURVE_INFO_KEYS
         from .native_vec import DEFAULT_INFO_KEYS, make_native_vec
@@ -207,7 +231,7 @@ def train(config: TrainConfig, timesteps: int, seed: int, out: str | os.PathLike
     else:
         model = algo(config.policy, env, seed=seed, verbose=0, tensorboard_log=str(out / "tb"),
                      **config.hyperparams)
-    per_env = max(1, config.n_envs)
+    per_env = max(1, env.num_envs)  # rows: a team has K a mission
     callbacks = CallbackList([
         CheckpointCallback(save_freq=max(1, config.checkpoint_freq // per_env),
                            save_path=str(out / "checkpoints"),

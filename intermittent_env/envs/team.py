@@ -299,6 +299,20 @@ class TeamMission:
                       out)
         return out
 
+    def action_masks(self) -> np.ndarray:
+        """sb3-contrib's ``MultiDiscrete`` masks ``(E, K, 60)`` of ``target`` actions: ``a``
+        (the first 30) and ``b`` (the last 30) may name a follower of the mission or one of
+        its stations, not an empty slot. Validity only: a team has no spec shield
+        (docs/design.md 3.31)."""
+        if self.action_type != "target":
+            raise RuntimeError(f"action masks are for action_type='target', got "
+                               f"{self.action_type!r}")
+        one = np.zeros(TEAM_TARGETS, dtype=bool)
+        one[:self.scenario.n_followers] = True
+        one[MAX_SCENARIO_FOLLOWERS:MAX_SCENARIO_FOLLOWERS + len(self.scenario.stations)] = True
+        return np.broadcast_to(np.concatenate([one, one]),
+                               (self.n_envs, self.K, 2 * TEAM_TARGETS)).copy()
+
     def plans(self) -> tuple[np.ndarray, np.ndarray]:
         """Each leader's target plan: samples to its arrival and its target ``a``, each
         ``(E, K)`` (0 and -1 without one: ``input`` and ``velocity`` actions)."""

@@ -76,6 +76,10 @@ class IntermittentMASTeamEnv(RenderMixin, gym.Env):
     ``Box(-1000, 1000, (K, 314), float32)``: row ``k`` is leader ``k``'s observation in the
     parallel env (:data:`~intermittent_env.envs.team.TEAM_OBS_SIZE`'s table).
 
+    With ``"target"`` actions, :meth:`action_masks` ``(K, 60)`` (sb3-contrib's layout per
+    leader) allows the targets that exist (the mission's followers and stations, not the
+    empty slots); it is in ``info["action_mask"]`` too. A team has no spec shield yet.
+
     ## Rewards
 
     The team's: each leader's own terms (``spec``, ``effort``) summed over the leaders, and
@@ -112,6 +116,18 @@ class IntermittentMASTeamEnv(RenderMixin, gym.Env):
         self.render_mode = render_mode
         self._ended = True
 
+    def action_masks(self) -> np.ndarray:
+        """Each leader's ``target`` mask ``(K, 60)``: :meth:`.TeamMission.action_masks`."""
+        if not hasattr(self.mission, "last_events"):
+            raise RuntimeError("call reset() before action_masks()")
+        return self.mission.action_masks()[0]
+
+    def _info(self) -> dict[str, Any]:
+        info = _row(self.mission.team_infos(), 0)
+        if self.mission.action_type == "target":
+            info["action_mask"] = self.mission.action_masks()[0]
+        return info
+
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)
                                  or seed < 0):
@@ -122,7 +138,7 @@ class IntermittentMASTeamEnv(RenderMixin, gym.Env):
         if self._renderer is not None:
             self._renderer.clear()
         self._record()
-        return self.mission.leader_observations()[0], _row(self.mission.team_infos(), 0)
+        return self.mission.leader_observations()[0], self._info()
 
     def step(self, action):
         if not hasattr(self.mission, "last_events"):
@@ -138,7 +154,7 @@ class IntermittentMASTeamEnv(RenderMixin, gym.Env):
         if self.render_mode == "human":
             self.render()
         return (self.mission.leader_observations()[0], float(self.mission.last_team_reward[0]),
-                terminated, truncated, _row(self.mission.team_infos(), 0))
+                terminated, truncated, self._info())
 
 
 class IntermittentMASTeamVectorEnv(VectorRendering, VectorEnv):
@@ -159,6 +175,10 @@ class IntermittentMASTeamVectorEnv(VectorRendering, VectorEnv):
 
     ``autoreset_mode="next_step"`` (default) or ``"same_step"`` (``infos["final_obs"]`` and
     ``infos["final_info"]``), as :class:`~intermittent_env.envs.vector.IntermittentMASVectorEnv`.
+
+    ## Action masks
+
+    ``action_masks()`` ``(num_envs, K, 60)`` with ``"target"`` actions, as the single env's.
 
     ## Arguments
 
@@ -197,6 +217,13 @@ class IntermittentMASTeamVectorEnv(VectorRendering, VectorEnv):
         self._ended = np.zeros(num_envs, dtype=bool)
         self._started = False
         self._renderer: Renderer | None = None
+
+    def action_masks(self, e: int | None = None) -> np.ndarray:
+        """Every env's leaders' ``target`` masks ``(num_envs, K, 60)``, or env ``e``'s."""
+        if not self._started:
+            raise RuntimeError("call reset() before action_masks()")
+        masks = self._mission.action_masks()
+        return masks if e is None else masks[e]
 
     def _start(self, envs: np.ndarray) -> None:
         seeds: list[int | None] = [int(self._rngs[e].integers(2**63)) for e in envs.tolist()]

@@ -1,0 +1,100 @@
+"""One policy shared by a team's leaders: every leader a row of SB3's vector env."""
+
+import numpy as np
+import pytest
+
+from intermittent_env.envs.team import TEAM_OBS_SIZE
+
+
+def test_the_rows_are_the_team_envs_leaders():
+    """Row e K + k is env e's leader k: its observation, its own reward (the parallel env's
+    leader reward), the env's end on each of its rows with the last observation, and its
+    masks; env e seeded seed + e flies as the single env seeded alike."""
+    import gymnasium as gym
+
+    import intermittent_env  # noqa: F401
+    from intermittent_env import IntermittentMASTeamEnv
+    from training.team_vec import TeamRowsVecEnv
+
+    n, K, limit = 2, 2, 30
+    vec = gym.make_vec("IntermittentMAS-TwoLeaders-v0", num_envs=n,
+                       vectorization_mode="vector_entry_point", autoreset_mode="same_step",
+                       action_type="target", max_episode_steps=limit)
+    rows = TeamRowsVecEnv(vec.unwrapped, info_keys=("is_success", "spec_weak", "cost"))
+    assert rows.num_envs == n * K and rows.observation_space.shape == (TEAM_OBS_SIZE,)
+    rows.seed(3)
+    obs = rows.reset()
+    singles = [IntermittentMASTeamEnv(action_type="target") for _ in range(n)]
+    single_obs = [env.reset(seed=3 + e)[0] for e, env in enumerate(singles)]
+    rng = np.random.default_rng(0)
+    ended = 0
+    for t in range(limit + 2):
+        assert np.array_equal(obs, np.concatenate(single_obs)), t
+        masks = rows.action_masks()
+        assert masks.shape == (n * K, 60) and masks[:, :6].all() and not masks[:, 6:24].any()
+        assert masks[:, 24:26].all() and not masks[:, 26:30].any()  # the 2 stations
+        actions = rng.integers(0, 6, (n * K, 2))
+        rows.step_async(actions)
+        obs, reward, done, infos = rows.step_wait()
+        for e, env in enumerate(singles):
+            o, _, term, trunc, info = env.step(actions[e * K:(e + 1) * K])
+            trunc = trunc or info["t"] >= limit
+            for k in range(K):
+                r = e * K + k
+                assert reward[r] == np.float32(info["leader_rewards"][k])
+                assert done[r] == (term or trunc)
+                assert infos[r]["spec_weak"] == info["spec_weak"][k]
+                assert infos[r]["cost"] == info["cost"]
+                if term or trunc:
+                    assert np.array_equal(infos[r]["terminal_observation"], o[k])
+                    assert infos[r]["TimeLimit.truncated"] == (trunc and not term)
+            single_obs[e] = env.reset()[0] if (term or trunc) else o
+        ended += int(done.sum())
+    assert ended == n * K  # the time limit ended each env's episode once
+    assert rows.env_method("action_masks", indices=[3])[0].shape == (60,)
+
+
+def test_maskable_ppo_trains_one_policy_for_the_leaders_and_evaluates_it(tmp_path):
+    """A short run on a team's env: the shared policy's file and zip act alike on the
+    centralised env's (K, 314) observation with its masks (every action a target that
+    exists), and the same command trains the same weights."""
+    import gymnasium as gym
+    from safetensors.numpy import load_file
+
+    from training.policy_registry import make_team_policy
+    from training.train import TrainConfig, train
+
+    config = TrainConfig("maskable-ppo", "IntermittentMAS-TwoLeaders-v0", n_envs=4,
+                         normalize={"norm_obs": True, "norm_reward": False},
+                         env_kwargs={"action_type": "target"}, eval_freq=10**6,
+                         eval_episodes=1, checkpoint_freq=10**6,
+                         hyperparams={"n_steps": 16, "batch_size": 64, "n_epochs": 1,
+                                      "policy_kwargs": {"net_arch": [32]}})
+    for run in ("a", "b"):
+        train(config, 256, seed=5, out=tmp_path / run, progress_bar=False)
+    a, b = (load_file(str(tmp_path / run / "model.safetensors")) for run in ("a", "b"))
+    assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+    zipped = make_team_policy(f"maskable-ppo:{tmp_path / 'a' / 'model.zip'}")
+    plain = make_team_policy(f"maskable-ppo:{tmp_path / 'a' / 'model.safetensors'}")
+    env = gym.make("IntermittentMAS-TwoLeaders-v0", action_type="target")
+    obs, info = env.reset(seed=0)
+    for _ in range(20):
+        action, _ = zipped.predict(obs, action_masks=info["action_mask"])
+        same, _ = plain.predict(obs, action_masks=info["action_mask"])
+        assert np.array_equal(action, same) and action.shape == (2, 2)
+        assert ((action < 6) | ((action >= 24) & (action < 26))).all()  # masked
+        obs, _, terminated, truncated, info = env.step(action)
+        assert not (terminated or truncated)
+
+
+def test_a_team_refuses_a_one_leader_policy_and_the_shield_in_training(tmp_path):
+    from training.policy_registry import make_team_policy
+    from training.train import TrainConfig
+
+    with pytest.raises(ValueError, match="no spec shield"):
+        TrainConfig("maskable-ppo", "IntermittentMAS-TwoLeaders-v0",
+                    env_kwargs={"action_type": "target", "shield": True})
+    with pytest.raises(ValueError, match="action_type: target"):
+        TrainConfig("maskable-ppo", "IntermittentMAS-TwoLeaders-v0")
+    with pytest.raises(ValueError, match="trained on IntermittentMAS-Random-v0, one leader"):
+        make_team_policy("maskable-ppo:docs/models/maskable-ppo-fast/model.safetensors")
