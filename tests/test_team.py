@@ -404,9 +404,10 @@ def test_rollout_flies_a_team_and_writes_its_video(tmp_path, capsys):
 
     assert iio.imread(video, index=None).shape[0] == 7  # after the reset and 6 steps
     assert (tmp_path / "rollout.png").is_file()
-    assert main(["rollout", "--env", "IntermittentMAS-TwoLeaders-v0", "--policy", "milp"]) == 2
+    assert main(["rollout", "--env", "IntermittentMAS-TwoLeaders-v0", "--policy",
+                 "heuristic+shield"]) == 2
     err = capsys.readouterr().err
-    assert "takes heuristic or random or ALGO:PATH of a team's run, got 'milp'" in err
+    assert "takes milp or heuristic or random or ALGO:PATH of a team's run" in err
 
 
 def test_evaluate_runs_a_teams_baselines_and_refuses_what_a_team_cannot_fly(tmp_path, capsys):
@@ -415,11 +416,14 @@ def test_evaluate_runs_a_teams_baselines_and_refuses_what_a_team_cannot_fly(tmp_
     from training.cli import main
 
     out = tmp_path / "eval"
-    assert main(["evaluate", "--env", "IntermittentMAS-TwoLeaders-v0", "--policy", "heuristic",
-                 "--policy", "random", "--episodes", "2", "--disturbance", "worst-case",
-                 "--max-steps", "12", "--out", str(out)]) == 0
+    assert main(["evaluate", "--env", "IntermittentMAS-TwoLeaders-v0", "--policy", "milp",
+                 "--policy", "heuristic", "--policy", "random", "--episodes", "2",
+                 "--disturbance", "worst-case", "--max-steps", "12", "--out", str(out)]) == 0
     results = json.loads((out / "results.json").read_text())
-    assert [r["policy"] for r in results["results"]] == ["heuristic", "random"]
+    assert [r["policy"] for r in results["results"]] == ["milp", "heuristic", "random"]
+    expert = results["per_episode"]["milp"]
+    assert [e["dwell_violations"] for e in expert] == [0, 0] and all(
+        e["spec_satisfied"] and e["steps"] == 12 for e in expert)
     assert results["scenario"] == "paper-1-two-leaders"
     assert (out / "results.md").read_text().startswith(
         "IntermittentMAS-TwoLeaders-v0 (paper-1-two-leaders, disturbance worst-case), 2 "
@@ -428,7 +432,7 @@ def test_evaluate_runs_a_teams_baselines_and_refuses_what_a_team_cannot_fly(tmp_
     assert np.array(record["trail"]["leader"]).shape == (2, 13, 3)
     assert record["metrics"]["steps"] == 12
     assert (out / "trajectory_heuristic.png").stat().st_size > 1000
-    for bad, why in ((["--policy", "milp"], "takes the policies heuristic and random"),
+    for bad, why in ((["--policy", "milp-targets"], "takes the policies milp, heuristic, random"),
                      (["--start-shift", "5"], "takes only --disturbance")):
         assert main(["evaluate", "--env", "IntermittentMAS-TwoLeaders-v0", *bad,
                      "--out", str(tmp_path / "bad")]) == 2

@@ -214,12 +214,12 @@ def _check(args: argparse.Namespace) -> None:
         _check_policy(args.policy)
         from intermittent_env.registration import TEAM_ENV_IDS
 
-        from .policy_registry import TEAM_BASELINES
+        from .policy_registry import TEAM_POLICIES
 
         team = args.env.removeprefix("intermittent_env:") in TEAM_ENV_IDS
-        if team and args.policy not in TEAM_BASELINES and split_spec(args.policy)[1] is None:
+        if team and args.policy not in TEAM_POLICIES and split_spec(args.policy)[1] is None:
             raise UsageError("--policy", f"a team's env ({args.env}) takes "
-                                         f"{' or '.join(TEAM_BASELINES)} or ALGO:PATH of a "
+                                         f"{' or '.join(TEAM_POLICIES)} or ALGO:PATH of a "
                                          f"team's run, got {args.policy!r}")
         if args.video is not None:
             from .video import check_video_path

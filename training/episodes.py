@@ -81,13 +81,16 @@ def run_episode(policy: PredictPolicy, env: Any, seed: int,
                 max_steps: int | None = None) -> Episode:
     """Reset ``env`` with ``seed`` and step ``policy`` until the episode ends (or after
     ``max_steps`` samples). A policy with ``use_scenario`` is told the episode's scenario
-    first (random or perturbed scenarios change at every reset); a policy with ``shield``
+    first (random or perturbed scenarios change at every reset), one with ``use_mission``
+    gets the env's mission (the team's expert); a policy with ``shield``
     or ``masked`` gets the env's masks (``info["action_mask"]``: the shield's, or a team's
     targets that exist) as ``action_masks``."""
     obs, info = env.reset(seed=seed)
     mission = env.unwrapped.mission
     if hasattr(policy, "use_scenario"):
         policy.use_scenario(mission.scenario)
+    if hasattr(policy, "use_mission"):  # the team's expert reads the leaders' knowledge
+        policy.use_mission(mission)
     trail = Trail()
     trail.record(mission, 0)
     latency: list[float] = []

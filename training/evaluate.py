@@ -1,7 +1,8 @@
 """``intermittent-mas evaluate``: every policy on the same held-out seeds, side by side.
 
 On a team's id (``IntermittentMAS-TwoLeaders-v0``, ``-FourLeaders-v0``) the policies are the
-team's baselines, ``heuristic`` and ``random``, and ``ALGO:PATH`` of a team's run (one policy
+team's expert ``milp`` (the partition, :class:`policies.milp.team.TeamMILPPolicy`), the
+team's baselines ``heuristic`` and ``random``, and ``ALGO:PATH`` of a team's run (one policy
 shared by the leaders; :func:`.policy_registry.make_team_policy`), their figures summed over
 the leaders (spec: every leader's ``phi_p``).
 
@@ -46,7 +47,7 @@ from .episodes import run_episode
 from .policy_registry import (
     EXPERT,
     EXPERTS,
-    TEAM_BASELINES,
+    TEAM_POLICIES,
     make_policy,
     make_team_policy,
     split_spec,
@@ -151,8 +152,8 @@ def _policy_for(task: EpisodeTask):
     keeps state across samples), the random leader draws from the episode's seed, the
     stateless ones (heuristic, SB3 models) are loaded once per process."""
     if _team(task.env_id):
-        if task.policy in TEAM_BASELINES:
-            return make_team_policy(task.policy, task.seed)
+        if task.policy in TEAM_POLICIES:  # built anew: the expert keeps state
+            return make_team_policy(task.policy, task.seed, task.real_time, task.horizon)
         key = (task.policy, task.model_sha)
         if key not in _CACHE:
             _CACHE[key] = make_team_policy(task.policy)
@@ -249,10 +250,10 @@ def _checked_team_run(policies: list[str], env_id: str, env_kwargs: dict | None,
     take (other policies, perturbed starts, a scaled disturbance, the certified filter)."""
     from intermittent_env.registration import TEAM_ENV_IDS
 
-    others = [p for p in policies if p not in TEAM_BASELINES and split_spec(p)[1] is None]
+    others = [p for p in policies if p not in TEAM_POLICIES and split_spec(p)[1] is None]
     if others:
         raise ValueError(f"a team's env ({env_id}) takes the policies "
-                         f"{' and '.join(TEAM_BASELINES)} and ALGO:PATH of a team's run, got "
+                         f"{', '.join(TEAM_POLICIES)} and ALGO:PATH of a team's run, got "
                          f"{others}")
     extra = {k: v for k, v in (env_kwargs or {}).items()
              if k != "disturbance" and v not in (0.0, 1.0, "earliest")}

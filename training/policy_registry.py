@@ -19,6 +19,7 @@ from typing import Any
 from .train import ALGOS
 
 __all__ = ["EXPERT", "EXPERTS", "BASELINES", "LEARNED", "SPEC_HELP", "TEAM_BASELINES",
+           "TEAM_POLICIES",
            "split_spec", "make_policy", "make_team_policy", "LearnedLeader"]
 
 EXPERT = "milp"
@@ -27,6 +28,7 @@ BASELINES = ("heuristic", "random", "heuristic+shield", "random+shield")
 LEARNED = ALGOS  # ppo, maskable-ppo, sac, td3: ALGO:PATH
 SPEC_HELP = f"{', '.join(EXPERTS)}, {', '.join(BASELINES)} or {'|'.join(LEARNED)}:PATH"
 TEAM_BASELINES = ("heuristic", "random")  # what flies a team's centralised env
+TEAM_POLICIES = (EXPERT, *TEAM_BASELINES)  # and the team's expert (and ALGO:PATH)
 
 
 def split_spec(spec: str) -> tuple[str, Path | None]:
@@ -66,14 +68,24 @@ def make_policy(spec: str, scenario: str = "paper-1", seed: int = 0,
     return LearnedLeader(name, path)
 
 
-def make_team_policy(spec: str, seed: int = 0) -> Any:
-    """A fresh policy for a team's centralised env: a baseline (:data:`TEAM_BASELINES`) or
-    ``ALGO:PATH``, a policy trained on a team's env and shared by its leaders (one row
-    each: :mod:`.team_vec`); a ``ValueError`` for any other spec (the expert flies one
-    leader in these envs; the team's expert runs with ``policies.milp.team.run_team_expert``)."""
+def make_team_policy(spec: str, seed: int = 0, real_time: bool = False,
+                     horizon: int | None = None) -> Any:
+    """A fresh policy for a team's centralised env: ``milp`` (the team's expert,
+    :class:`policies.milp.team.TeamMILPPolicy`; ``real_time``: wall-clock limits,
+    ``horizon``: its N, ``None`` for the default), a
+    baseline (:data:`TEAM_BASELINES`) or ``ALGO:PATH``, a policy trained on a team's env and
+    shared by its leaders (one row each: :mod:`.team_vec`); a ``ValueError`` for any other
+    spec."""
     from intermittent_env.registration import TEAM_ENV_IDS
-    from policies import TeamEarliestDeadlineFirst, TeamRandomTargets
+    from policies import MILPConfig, TeamEarliestDeadlineFirst, TeamRandomTargets
 
+    if spec == EXPERT:
+        from policies.milp.team import TeamMILPPolicy
+
+        config = MILPConfig(real_time=real_time)
+        if horizon is not None:
+            config = dataclasses.replace(config, horizon=horizon)
+        return TeamMILPPolicy(config)
     if spec == "heuristic":
         return TeamEarliestDeadlineFirst()
     if spec == "random":
@@ -87,8 +99,7 @@ def make_team_policy(spec: str, seed: int = 0) -> Any:
                              "env takes a policy trained on a team's env")
         return leader
     raise ValueError(f"policy {spec!r} does not fly a team of leaders: a team env takes "
-                     f"{' or '.join(TEAM_BASELINES)} or ALGO:PATH of a team's run (the "
-                     "team's expert runs with benchmarks/team_expert_episodes.py)")
+                     f"{' or '.join(TEAM_POLICIES)} or ALGO:PATH of a team's run")
 
 
 class LearnedLeader:

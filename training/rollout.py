@@ -47,9 +47,10 @@ def rollout(env_id: str, policy_name: str, seed: int, out: Path,
 
     ``policy_name`` is any policy the command line names (``milp``, a baseline,
     ``ALGO:PATH``); the expert plans for the id's scenario (or the episode's, on random
-    scenarios). On a team's id (``IntermittentMAS-TwoLeaders-v0``, ...) ``heuristic`` or
-    ``random`` flies every leader (:func:`.policy_registry.make_team_policy`), each leader
-    drawn in its own colour with its target plan. ``max_steps``: stop after that many
+    scenarios). On a team's id (``IntermittentMAS-TwoLeaders-v0``, ...) ``milp`` (the team's
+    expert), ``heuristic``, ``random`` or a team's run flies every leader
+    (:func:`.policy_registry.make_team_policy`), each leader drawn in its own colour with
+    its target plan. ``max_steps``: stop after that many
     samples."""
     from intermittent_env.registration import ENV_IDS, TEAM_ENV_IDS
 

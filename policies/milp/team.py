@@ -33,7 +33,7 @@ from .problem import MILPConfig, SolveRecord
 log = logging.getLogger(__name__)
 
 __all__ = ["assign_followers", "leader_share", "prove_team_start", "TeamExpert",
-           "TeamEpisode", "run_team_expert"]
+           "TeamEpisode", "TeamMILPPolicy", "run_team_expert"]
 
 Assignment = tuple[tuple[int, ...], ...]  # the followers of each leader, by index
 
@@ -129,6 +129,49 @@ class TeamExpert:
     def act(self) -> np.ndarray:
         """Every leader's input for this sample, ``(K, 4)``."""
         return np.stack([expert.act() for expert in self.experts])
+
+
+class TeamMILPPolicy:
+    """The team's expert as a policy of a team's centralised env (``action_type="input"``):
+    every leader's input from :class:`TeamExpert`, normalised to ``[-1, 1]`` by its own
+    bounds.
+
+    The expert reads what the leaders know (their states, every estimate, the sample's
+    services: docs/design.md 3.29) from the env's mission, exactly (float64), not from the
+    float32 observation: the episode runner binds it with :meth:`use_mission` after each
+    reset (:func:`training.episodes.run_episode`). A fresh expert each episode.
+    """
+
+    action_type = "input"
+
+    def __init__(self, config: MILPConfig | None = None):
+        self.config = config
+        self.mission = None
+        self.expert: TeamExpert | None = None
+
+    def use_mission(self, mission) -> None:
+        """Fly ``mission`` (a :class:`~intermittent_env.envs.team.TeamMission` of one env)
+        from its current sample, the first of an episode."""
+        self.mission = mission
+        self.expert = TeamExpert(mission.scenario, self.config)
+        self._started = False
+
+    def predict(self, observation: np.ndarray, state=None, episode_start=None,
+                deterministic: bool = True, action_masks=None) -> tuple[np.ndarray, object]:
+        """Every leader's action ``(K, 4)`` for the mission's current sample."""
+        if self.mission is None or self.expert is None:
+            raise RuntimeError("TeamMILPPolicy flies a mission: call use_mission(env.unwrapped"
+                               ".mission) after the reset")
+        sim, events = self.mission.sim, self.mission.last_events
+        if sim.n_envs != 1:
+            raise ValueError("TeamMILPPolicy drives one environment at a time (n_envs = 1)")
+        if not self._started:
+            self.expert.reset(sim.leader_x[0], events, sim.follower_est[0])
+            self._started = True
+        else:
+            self.expert.observe(sim.leader_x[0], events, sim.follower_est[0])
+        bounds = np.array([leader.input_bound for leader in self.mission.scenario.team])
+        return np.clip(self.expert.act() / bounds, -1, 1).astype(np.float32), state
 
 
 @dataclass(frozen=True)
