@@ -15,6 +15,10 @@ ENV_IDS = {
 TEAM_ENV_IDS = {  # the centralised view of several leaders (envs.team_env)
     "IntermittentMAS-TwoLeaders-v0": {"scenario": "paper-1-two-leaders"},
     "IntermittentMAS-FourLeaders-v0": {"scenario": "four-leaders-24"},
+    # random team missions, a new one at each reset: K leaders, 1 to 6 K followers
+    "IntermittentMAS-RandomTeams-v0": {"scenario": "random", "leaders": (2, 3, 4)},
+    "IntermittentMAS-RandomTwoLeaders-v0": {"scenario": "random", "leaders": (2,)},
+    "IntermittentMAS-RandomFourLeaders-v0": {"scenario": "random", "leaders": (4,)},
 }
 
 

@@ -437,3 +437,61 @@ def test_evaluate_runs_a_teams_baselines_and_refuses_what_a_team_cannot_fly(tmp_
         assert main(["evaluate", "--env", "IntermittentMAS-TwoLeaders-v0", *bad,
                      "--out", str(tmp_path / "bad")]) == 2
         assert why in capsys.readouterr().err
+
+
+def test_random_teams_batch_missions_of_several_leader_counts_with_masked_slots():
+    """IntermittentMAS-RandomTeams-v0: each env draws its mission (2 to 4 leaders, 1 to 6 K
+    followers) at each reset, in one batch of 4 leader slots and 24 follower slots; env i
+    seeded 5 + i is the single env seeded alike (observations, rewards, ends, across
+    resets); an empty leader slot observes nothing, earns nothing, keeps its spec and may
+    take any target; the follower slots past a mission's followers are absent."""
+    import gymnasium as gym
+
+    import intermittent_env  # noqa: F401
+    from intermittent_env import IntermittentMASTeamEnv
+
+    n, limit = 3, 25
+    vec = gym.make_vec("IntermittentMAS-RandomTeams-v0", num_envs=n,
+                       vectorization_mode="vector_entry_point", autoreset_mode="same_step",
+                       action_type="target", max_episode_steps=limit).unwrapped
+    singles = [IntermittentMASTeamEnv(scenario="random", leaders=(2, 3, 4),
+                                      action_type="target") for _ in range(n)]
+    obs, infos = vec.reset(seed=5)
+    single_obs = [env.reset(seed=5 + i)[0] for i, env in enumerate(singles)]
+    counts, rng = set(), np.random.default_rng(1)
+    for t in range(3 * limit):
+        assert obs.shape == (n, 4, TEAM_OBS_SIZE)
+        assert np.array_equal(obs, np.stack(single_obs)), t
+        empty = ~infos["leader_mask"]
+        counts.update(infos["leader_mask"].sum(axis=1).tolist())
+        assert not obs[empty].any() and infos["spec_weak"][empty].all()
+        masks = vec.action_masks()
+        assert masks[empty].all()
+        for e, env in enumerate(singles):
+            q = env.scenario.n_followers
+            assert infos["follower_mask"][e].sum() == q and env.scenario.n_leaders >= 2
+            slots = obs[e][~empty[e]][:, TEAM_FOLLOWERS].reshape(-1, 24, TEAM_FOLLOWER_FEATURES)
+            assert (slots[:, :q, 0] == 1).all() and not slots[:, q:].any()
+            assert masks[e][~empty[e]][:, :24].sum(axis=1).tolist() == [q] * (~empty[e]).sum()
+        actions = rng.integers(0, 24, (n, 4, 2))
+        obs, reward, terminated, truncated, infos = vec.step(actions)
+        assert not infos["leader_rewards"][~infos["leader_mask"]].any()
+        for e, env in enumerate(singles):
+            o, r, term, trunc, info = env.step(actions[e])
+            trunc = trunc or info["t"] >= limit
+            assert r == reward[e] and (term, trunc) == (terminated[e], truncated[e]), (t, e)
+            if term or trunc:
+                assert np.array_equal(infos["final_obs"][e], o)
+                single_obs[e] = env.reset()[0]
+            else:
+                single_obs[e] = o
+    assert len(counts) >= 2  # missions of different leader counts in one batch
+
+
+def test_random_teams_refuse_a_preset_and_bad_counts():
+    from intermittent_env import IntermittentMASTeamVectorEnv
+
+    with pytest.raises(ValueError, match="scenario must be 'random'"):
+        IntermittentMASTeamVectorEnv(2, scenario="paper-1-two-leaders", leaders=(2,))
+    with pytest.raises(ValueError, match="counts of 1 to 4"):
+        IntermittentMASTeamVectorEnv(2, scenario="random", leaders=(2, 5))

@@ -380,11 +380,11 @@ def _target_actions(spec: str, sha: str | None) -> bool:
 
 def _random_scenarios(env_id: str) -> bool:
     """Whether the registered id draws a random scenario per episode (no preset to pass)."""
-    from intermittent_env.registration import ENV_IDS
+    from intermittent_env.registration import ENV_IDS, TEAM_ENV_IDS
     from intermittent_env.scenarios.bank import RANDOM_SOURCES
 
-    return ENV_IDS.get(env_id.removeprefix("intermittent_env:"), {}).get(
-        "scenario") in RANDOM_SOURCES
+    bare = env_id.removeprefix("intermittent_env:")
+    return (ENV_IDS | TEAM_ENV_IDS).get(bare, {}).get("scenario") in RANDOM_SOURCES
 
 
 def _setting(env_id: str, scenario: str | None, env_kwargs: dict | None) -> str:

@@ -14,7 +14,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..mtl import Formula, parse
-from ..scenarios import Scenario, TheoremWarning, get_scenario, perturb, random_scenario
+from ..scenarios import (
+    MAX_LEADERS,
+    Scenario,
+    TheoremWarning,
+    get_scenario,
+    perturb,
+    random_scenario,
+)
 from ..scenarios.bank import RANDOM_SOURCES, feasible_seeds
 from ..scenarios.generator import RANDOM_SPECS
 
@@ -34,6 +41,9 @@ class EpisodeSource:
             (:mod:`intermittent_env.scenarios.bank`), one drawn at each reset.
         start_shift: starts shifted by up to this many metres at each reset (``perturb``).
         disturbance_scale: every ``dbar_i`` scaled by this at each reset.
+        leaders: for a random team, the leader counts a drawn mission may have (one drawn
+            uniformly at each reset, then the mission with that many leaders); ``()``: one
+            leader.
     """
 
     base: Scenario
@@ -41,12 +51,20 @@ class EpisodeSource:
     start_shift: float = 0.0
     disturbance_scale: float = 1.0
     bank: tuple[int, ...] = ()
+    leaders: tuple[int, ...] = ()
 
     @classmethod
     def of(cls, scenario: Scenario | str, start_shift: float = 0.0,
-           disturbance_scale: float = 1.0) -> EpisodeSource:
+           disturbance_scale: float = 1.0, leaders: tuple[int, ...] = ()) -> EpisodeSource:
         """From an env's arguments: a preset name, a file, a ``Scenario``, ``"random"`` or
-        ``"random-feasible"``."""
+        ``"random-feasible"``; ``leaders``: the leader counts of random team missions."""
+        leaders = tuple(leaders)
+        if leaders and not (scenario == "random" and all(
+                isinstance(k, int) and not isinstance(k, bool) and 1 <= k <= MAX_LEADERS
+                for k in leaders)):
+            raise ValueError(f"leaders (counts of 1 to {MAX_LEADERS}) draws random team "
+                             f"missions: scenario must be 'random', got {scenario!r} and "
+                             f"leaders {leaders!r}")
         for name, value, rule, ok in (
                 ("start_shift", start_shift, ">= 0 (metres)", lambda v: v >= 0),
                 ("disturbance_scale", disturbance_scale, "> 0", lambda v: v > 0)):
@@ -57,8 +75,12 @@ class EpisodeSource:
                                  f"got {value!r}")
         random = isinstance(scenario, str) and scenario in RANDOM_SOURCES
         bank = feasible_seeds() if random and scenario == "random-feasible" else ()
-        base = random_scenario(bank[0] if bank else 0) if random else get_scenario(scenario)
-        return cls(base, random, float(start_shift), float(disturbance_scale), bank)
+        if leaders:  # the most leaders: the spaces' slots
+            base = random_scenario(0, n_leaders=max(leaders))
+        else:
+            base = (random_scenario(bank[0] if bank else 0) if random
+                    else get_scenario(scenario))
+        return cls(base, random, float(start_shift), float(disturbance_scale), bank, leaders)
 
     @property
     def proven_feasible(self) -> bool:
@@ -86,6 +108,9 @@ class EpisodeSource:
             warnings.simplefilter("always", TheoremWarning)
             if self.bank:
                 scenario = random_scenario(self.bank[int(rng.integers(len(self.bank)))])
+            elif self.leaders:
+                K = self.leaders[int(rng.integers(len(self.leaders)))]
+                scenario = random_scenario(rng, n_leaders=K)
             else:
                 scenario = random_scenario(rng) if self.random else self.base
             if self.start_shift > 0 or self.disturbance_scale != 1.0:

@@ -70,6 +70,30 @@ def _tick_recharge(points: np.ndarray, lo: np.ndarray, hi: np.ndarray, rows: np.
         since[k] = 0 if inside[k] else since[k] + 1
 
 
+def set_region_boxes(atoms: Sequence, scenarios: Sequence[Scenario], rows: np.ndarray,
+                     atom_boxes: np.ndarray, station_boxes: np.ndarray) -> None:
+    """Rows ``rows[j]`` of the box tables ``(2, rows, slots, 3)`` (``lo``, ``hi``) take
+    ``scenarios[j]``'s: every atom's box (an absent region is the empty box, margin
+    ``-inf``; the atoms must be ``in(...)``) and its station boxes (padded to
+    ``MAX_STATIONS`` with empty boxes)."""
+    for atom in atoms:
+        if not isinstance(atom, InRegion):
+            raise ValueError(f"a batch of varied scenarios monitors in(...) atoms only, "
+                             f"got {atom}")
+    empty = ((np.inf,) * 3, (-np.inf,) * 3)
+    atom_rows, station_rows = [], []  # per scenario: (lo, hi) of every slot
+    for scenario in scenarios:
+        boxes = [scenario.regions.get(a.region) for a in atoms]
+        atom_rows.append([empty if b is None else (b.lo, b.hi) for b in boxes])
+        stations = [(scenario.regions[n].lo, scenario.regions[n].hi)
+                    for n in scenario.stations]
+        station_rows.append(stations + [empty] * (MAX_STATIONS - len(stations)))
+    for table, values in ((atom_boxes, atom_rows), (station_boxes, station_rows)):
+        # (n, slots, lo/hi, 3)
+        corners = np.array(values, dtype=float).reshape(len(rows), table.shape[2], 2, 3)
+        table[0, rows], table[1, rows] = corners[:, :, 0], corners[:, :, 1]
+
+
 def _batch_major(shape: tuple[int, ...]) -> np.ndarray:
     """Zeros of ``shape`` ``(2, E, K, 3)`` (lower and upper corners of K boxes per env),
     stored coordinate-major with the env axis innermost (the view's transpose is
@@ -186,24 +210,8 @@ class Mission:
             require_one_leader(scenario, "the envs")
         self.observe_leader.configure(E, rows, list(scenarios))
         self.actions.configure(E, rows, list(scenarios))
-        atoms = self.monitor.atoms.atoms
-        for atom in atoms:
-            if not isinstance(atom, InRegion):
-                raise ValueError(f"a batch of varied scenarios monitors in(...) atoms only, "
-                                 f"got {atom}")
-        empty = ((np.inf,) * 3, (-np.inf,) * 3)
-        atom_boxes, station_boxes = [], []  # per env: (lo, hi) of every slot
-        for scenario in scenarios:
-            boxes = [scenario.regions.get(a.region) for a in atoms]  # type: ignore[attr-defined]
-            atom_boxes.append([empty if b is None else (b.lo, b.hi) for b in boxes])
-            stations = [(scenario.regions[n].lo, scenario.regions[n].hi)
-                        for n in scenario.stations]
-            station_boxes.append(stations + [empty] * (MAX_STATIONS - len(stations)))
-        for table, values in ((self._atom_boxes, atom_boxes),
-                              (self._station_boxes, station_boxes)):
-            # (n, slots, lo/hi, 3)
-            corners = np.array(values, dtype=float).reshape(len(rows), table.shape[2], 2, 3)
-            table[0, rows], table[1, rows] = corners[:, :, 0], corners[:, :, 1]
+        set_region_boxes(self.monitor.atoms.atoms, scenarios, rows, self._atom_boxes,
+                         self._station_boxes)
 
     def reset(self, seeds: list[int | None] | None = None,
               envs: np.ndarray | None = None,

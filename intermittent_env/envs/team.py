@@ -8,14 +8,16 @@ estimates, counters and lockouts are the team's (docs/design.md 3.29).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from types import SimpleNamespace
 
 import numba
 import numpy as np
 from gymnasium import spaces
 
-from ..mtl.batch_monitor import BatchMonitor
+from ..mtl import Formula
+from ..mtl.batch_monitor import AtomTable, BatchMonitor
+from ..mtl.predicates import box_margins_of_rows
 from ..scenarios import MAX_FOLLOWERS, MAX_LEADERS, MAX_SCENARIO_FOLLOWERS, Scenario
 from ..simulation import Disturbance, SampleEvents, Simulation
 from ..state_layout import (
@@ -34,7 +36,14 @@ from ..state_layout import (
 )
 from ..utils import vectors
 from .actions import MAX_STATIONS, ActionType, LeaderActions
-from .mission import DIVERGENCE_BOUND, _ended, _replace_rows, _tick_recharge
+from .mission import (
+    DIVERGENCE_BOUND,
+    _batch_major,
+    _ended,
+    _replace_rows,
+    _tick_recharge,
+    set_region_boxes,
+)
 from .observations import (
     LENGTH_SCALE,
     OBS_BOUND,
@@ -70,6 +79,7 @@ TEAMMATES = slice(TEAM_PLAN_TARGET.stop,
                   TEAM_PLAN_TARGET.stop + (MAX_LEADERS - 1) * TEAMMATE_FEATURES)
 TEAM_OBS_SIZE = TEAMMATES.stop
 _F_OFFSET = F_OFFSET.start
+_EVERY_ROW = np.zeros(0, dtype=np.int64)  # one box table for every row
 """A leader's observation in a team (314 entries):
 
 =========  =======  ==========================================================
@@ -134,38 +144,70 @@ class TeamMission:
 
     def __init__(self, scenario: Scenario, n_envs: int = 1, action_type: ActionType = "input",
                  disturbance: Disturbance = "uniform",
-                 reward_weights: RewardWeights | Mapping[str, float] | None = None):
+                 reward_weights: RewardWeights | Mapping[str, float] | None = None,
+                 specs: Sequence[Formula] | None = None, leader_width: int | None = None):
         if action_type not in TEAM_ACTION_TYPES:
             raise ValueError(f"a team of leaders flies action_type {TEAM_ACTION_TYPES}, got "
                              f"{action_type!r}")
         self.scenario = scenario
-        self.K = K = scenario.n_leaders
-        self.sim = Simulation(scenario, n_envs, disturbance)
+        self.varied = specs is not None
+        width = MAX_SCENARIO_FOLLOWERS if self.varied else None
+        self.sim = Simulation(scenario, n_envs, disturbance, width, leader_width)
+        self.K = K = self.sim.K
         self.action_type = action_type
-        self.actions = [LeaderActions(alone(scenario, k), action_type, MAX_SCENARIO_FOLLOWERS)
-                        for k in range(K)]
+        # a slot past the scenario's leaders flies as its first leader would (bounds)
+        self.actions = [LeaderActions(alone(scenario, min(k, scenario.n_leaders - 1)),
+                                      action_type, MAX_SCENARIO_FOLLOWERS) for k in range(K)]
         self.bounds = [a.bound for a in self.actions]
         self.observe_leader = LeaderObserver(scenario)
         self.weights = RewardWeights.coerce(reward_weights)
         self._weights = self.weights.vector()
-        regions = dict(scenario.regions)
         rows = n_envs * K
-        self.monitor = BatchMonitor(scenario.phi_p, regions, rows)
-        self.windows = SpecWindows(scenario.phi_p, regions, rows)
-        boxes = [scenario.regions[s] for s in scenario.stations]
-        lo = np.array([[b.lo for b in boxes]], dtype=float)  # (1, stations, 3): every row
-        self._stations = (lo, np.array([[b.hi for b in boxes]], dtype=float),
-                          np.zeros(0, dtype=np.int64))
+        if self.varied:  # each row its own env's regions and phi_p (as a varied Mission)
+            atoms = AtomTable([scenario.phi_p, *(specs or ())], None)
+            self.monitor = BatchMonitor(scenario.phi_p, None, rows, atoms)
+            self.windows = SpecWindows(scenario.phi_p, None, rows, atoms)
+            self._atom_boxes = _batch_major((2, rows, len(atoms.atoms), 3))
+            self._station_boxes = _batch_major((2, rows, MAX_STATIONS, 3))
+            self._configure(np.arange(n_envs), [scenario] * n_envs)
+        else:
+            regions = dict(scenario.regions)
+            self.monitor = BatchMonitor(scenario.phi_p, regions, rows)
+            self.windows = SpecWindows(scenario.phi_p, regions, rows)
+            boxes = [scenario.regions[s] for s in scenario.stations]
+            lo = np.array([[b.lo for b in boxes]], dtype=float)  # (1, stations, 3): every row
+            self._station_boxes = np.stack([lo, np.array([[b.hi for b in boxes]], dtype=float)])
+
+    def _rows(self, envs: np.ndarray) -> np.ndarray:
+        """The leader rows ``e K + k`` of ``envs``, env by env."""
+        return (np.asarray(envs)[:, None] * self.K + np.arange(self.K)).reshape(-1)
+
+    def _configure(self, envs: np.ndarray, scenarios: Sequence[Scenario]) -> None:
+        """Envs ``envs[j]`` of a varied batch fly ``scenarios[j]`` from now on: the regions
+        every leader row observes and monitors, each leader's stations and ``D``."""
+        per_row = [s for s in scenarios for _ in range(self.K)]
+        rows = self._rows(envs)
+        self.observe_leader.configure(self.n_envs * self.K, rows, per_row)
+        for act in self.actions:
+            act.configure(self.n_envs, np.asarray(envs), list(scenarios))
+        set_region_boxes(self.monitor.atoms.atoms, per_row, rows, self._atom_boxes,
+                         self._station_boxes)
+
+    def scenario_of(self, e: int) -> Scenario:
+        """The scenario env ``e`` runs."""
+        return self.sim.scenarios[e]
 
     @property
     def n_envs(self) -> int:
         return self.sim.n_envs
 
     def reset(self, seeds: list[int | None] | None = None,
-              envs: np.ndarray | None = None) -> SampleEvents:
+              envs: np.ndarray | None = None,
+              scenarios: Sequence[Scenario] | None = None) -> SampleEvents:
         """Start every env, or only ``envs`` (the others keep their state and their last
         events, terms and infos, as a vector env's autoreset needs); ``seeds`` as
-        :meth:`Simulation.reset`. Returns the events of the envs started."""
+        :meth:`Simulation.reset`; ``scenarios`` (a varied batch only), one per env started,
+        their missions from now on. Returns the events of the envs started."""
         E, K = self.n_envs, self.K
         if envs is None or not hasattr(self, "last_events"):
             envs = None
@@ -175,12 +217,20 @@ class TeamMission:
             self.last_cost = np.zeros((E, K))
         else:
             envs = np.asarray(envs, dtype=np.int64).reshape(-1)
-        rows = None if envs is None else (envs[:, None] * K + np.arange(K)).reshape(-1)
-        events = self.sim.reset(seeds, envs)
+        rows = None if envs is None else self._rows(envs)
+        phis = None
+        if scenarios is not None:
+            if not self.varied:
+                raise ValueError("only a varied batch (TeamMission(..., specs=...)) changes "
+                                 "scenarios at reset")
+            self._configure(np.arange(E) if envs is None else envs, scenarios)
+            phis = [s.phi_p for s in scenarios for _ in range(K)]
+        events = self.sim.reset(seeds, envs, scenarios)
         for act in self.actions:
             act.reset(E, envs)
-        self.monitor.reset(rows)
-        self.windows.reset(rows)
+        self.monitor.reset(rows, phis)
+        self.windows.reset(rows, phis)
+        self._active = self.sim.leader_active.reshape(-1)  # the rows of present leaders
         idx = slice(None) if envs is None else envs
         row_idx = slice(None) if rows is None else rows
         self.since_recharge[row_idx] = 0
@@ -236,6 +286,10 @@ class TeamMission:
                          np.ascontiguousarray(u[:, k]), self.bounds[k],  # as Mission: u asked
                          self._weights, own_table, own_reward, own_cost, success)
             table[:, :, k], reward[:, k], cost[:, k] = own_table, own_reward, own_cost
+        active = sim.leader_active
+        if not sim._all_leaders:  # an empty leader slot has no terms, no cost
+            table[:, ~active], reward[~active], cost[~active] = 0.0, 0.0, 0.0
+            broken, change = np.where(active, broken, 0), np.where(active, change, 0.0)
         terms = dict(zip(TERMS, table, strict=True))
         self.last_events, self.last_terms, self.last_cost = events, terms, cost
         self.last_success = success
@@ -256,16 +310,26 @@ class TeamMission:
         if rows is not None:
             y0 = y0[rows]
         idx = slice(None) if rows is None else rows
-        margins = self.monitor.atoms({"y0": y0})
+        fed = np.arange(len(y0)) if rows is None else rows  # each row's box tables
+        if self.varied:
+            lo, hi = self._atom_boxes
+            margins = np.empty((len(y0), lo.shape[1]))
+            if not box_margins_of_rows(y0, lo, hi, fed, margins):
+                raise ValueError("sample values of 'y0' must be finite")
+            rest = self.windows.has_rest(rows)
+        else:
+            margins = self.monitor.atoms({"y0": y0})
+            rest = np.full(len(y0), bool(self.windows.rest))
         violations = self.windows.update(y0, rows, margins)
         self.monitor.update(None, rows, margins)
         change = np.zeros(len(y0))
-        if self.windows.rest:
+        if rest.any():
             penalty = np.minimum(self.monitor.weak_robustness[idx], 0.0)
-            change = penalty - self._spec_penalty[idx]
-            self._spec_penalty[idx] = penalty
+            change = np.where(rest, penalty - self._spec_penalty[idx], 0.0)
+            self._spec_penalty[idx] = np.where(rest, penalty, self._spec_penalty[idx])
         since = self.since_recharge[idx]  # a copy for rows, else the array itself
-        _tick_recharge(y0, *self._stations, since)
+        lo, hi = self._station_boxes
+        _tick_recharge(y0, lo, hi, fed if self.varied else _EVERY_ROW, since)
         self.since_recharge[idx] = since
         return violations, change
 
@@ -296,22 +360,26 @@ class TeamMission:
         _team_entries(sim.leader_x, sim.follower_est, sim.t, sim.last_service, sim.n_max,
                       sim.lockout_left, sim.in_feedback, sim.e2,
                       self.since_recharge / self.scenario.recharge_period, arrival, target,
-                      out)
+                      sim.n_followers, sim.leader_active, out)
+        if not sim._all_leaders:
+            out[~sim.leader_active] = 0.0  # an empty leader slot observes nothing
         return out
 
     def action_masks(self) -> np.ndarray:
         """sb3-contrib's ``MultiDiscrete`` masks ``(E, K, 60)`` of ``target`` actions: ``a``
         (the first 30) and ``b`` (the last 30) may name a follower of the mission or one of
-        its stations, not an empty slot. Validity only: a team has no spec shield
-        (docs/design.md 3.31)."""
+        its stations, not an empty slot (an empty leader slot: every target, ignored).
+        Validity only: a team has no spec shield (docs/design.md 3.31)."""
         if self.action_type != "target":
             raise RuntimeError(f"action masks are for action_type='target', got "
                                f"{self.action_type!r}")
-        one = np.zeros(TEAM_TARGETS, dtype=bool)
-        one[:self.scenario.n_followers] = True
-        one[MAX_SCENARIO_FOLLOWERS:MAX_SCENARIO_FOLLOWERS + len(self.scenario.stations)] = True
-        return np.broadcast_to(np.concatenate([one, one]),
-                               (self.n_envs, self.K, 2 * TEAM_TARGETS)).copy()
+        sim, slots = self.sim, np.arange(TEAM_TARGETS)
+        stations = np.array([len(s.stations) for s in sim.scenarios])[:, None]
+        one = (slots < sim.n_followers[:, None]) | (
+            (slots >= MAX_SCENARIO_FOLLOWERS) & (slots < MAX_SCENARIO_FOLLOWERS + stations))
+        masks = np.repeat(np.concatenate([one, one], axis=1)[:, None], self.K, axis=1)
+        masks[~sim.leader_active] = True  # an empty slot's action is ignored: any will do
+        return masks
 
     def plans(self) -> tuple[np.ndarray, np.ndarray]:
         """Each leader's target plan: samples to its arrival and its target ``a``, each
@@ -381,31 +449,35 @@ class TeamMission:
             "newly_overdue": ev.newly_overdue.copy(),
             "leader_input": sim.leader_inputs.copy(),
             "lockout_violations": ev.lockout_violation.copy(),
-            "spec_weak": m.weak.reshape(E, K).copy(),
-            "spec_strong": m.strong.reshape(E, K).copy(),
+            "spec_weak": m.weak.reshape(E, K) | ~sim.leader_active,
+            "spec_strong": m.strong.reshape(E, K) | ~sim.leader_active,
             "spec_robustness": m.weak_robustness.reshape(E, K).copy(),
             "since_recharge": self.since_recharge.reshape(E, K).copy(),
             "leader_rewards": sum(self.last_terms.values(), np.zeros((E, K))),
             "reward_terms": {t: v.copy() for t, v in self.last_team_terms.items()},
             "cost": self.last_team_cost.copy(),
             "is_success": self.last_success.copy(),
-        }
+        } | ({"follower_mask": sim.active.copy(), "leader_mask": sim.leader_active.copy()}
+             if self.varied else {})
 
 
 @numba.njit(cache=True, nogil=True)
 def _team_entries(x: np.ndarray, xhat: np.ndarray, t: np.ndarray, last_service: np.ndarray,
                   n_max: np.ndarray, lockout_left: np.ndarray, in_feedback: np.ndarray,
                   e2: np.ndarray, recharge: np.ndarray, arrival: np.ndarray,
-                  target: np.ndarray, out: np.ndarray) -> None:
+                  target: np.ndarray, n_followers: np.ndarray, leader_active: np.ndarray,
+                  out: np.ndarray) -> None:
     """Every leader's follower, plan-target and teammate slots of ``out`` ``(E, K,
     TEAM_OBS_SIZE)`` (float32; the other entries are left as they are), from the leaders'
     states ``x`` ``(E, K, 8)``, the team's follower arrays ``(E, Q, ...)``, each leader
     row's ``recharge`` clock over its period ``(E * K,)`` and each leader's target plan
     (samples to ``arrival`` and ``target``, ``(E, K)``): each value as the one-leader
-    observer computes it, clipped to ``OBS_BOUND``, then float32; the slots past ``Q``
-    zero."""
-    E, K, Q, L = x.shape[0], x.shape[1], xhat.shape[1], LENGTH_SCALE
+    observer computes it, clipped to ``OBS_BOUND``, then float32; the follower slots past
+    each env's ``n_followers`` zero, and the teammate slots of empty leader slots
+    (``leader_active``)."""
+    E, K, L = x.shape[0], x.shape[1], LENGTH_SCALE
     for e in range(E):
+        Q = n_followers[e]
         for k in range(K):
             row = out[e, k]
             row[TEAM_FOLLOWERS.start + Q * TEAM_FOLLOWER_FEATURES:TEAM_FOLLOWERS.stop] = 0.0
@@ -423,12 +495,14 @@ def _team_entries(x: np.ndarray, xhat: np.ndarray, t: np.ndarray, last_service: 
             if arrival[e, k] > 0:
                 row[TEAM_PLAN_TARGET.start + target[e, k]] = 1.0
             for j in range(K):
-                if j != k and arrival[e, j] > 0 and target[e, j] < Q:
+                if j != k and leader_active[e, j] and arrival[e, j] > 0 and target[e, j] < Q:
                     row[TEAM_FOLLOWERS.start + target[e, j] * TEAM_FOLLOWER_FEATURES
                         + F_CLAIMED] = 1.0
             row[TEAMMATES.start:TEAMMATES.stop] = 0.0
             for slot in range(K - 1):
                 j = (k + 1 + slot) % K
+                if not leader_active[e, j]:
+                    continue
                 g = TEAMMATES.start + slot * TEAMMATE_FEATURES
                 row[g] = 1.0
                 for d in range(3):

@@ -12,9 +12,10 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..scenarios import Scenario, get_scenario
+from ..scenarios import Scenario
 from ..simulation import Disturbance
 from .actions import ActionType
+from .episodes import EpisodeSource
 from .mission import _row
 from .rendering import Renderer, RenderMixin
 from .rewards import RewardWeights
@@ -34,13 +35,26 @@ def _spaces(mission: TeamMission) -> tuple[spaces.Box, spaces.Space]:
     return obs, spaces.Box(-1.0, 1.0, (K, *one.shape), np.float32)
 
 
-def _team_mission(scenario: Scenario | str, num_envs: int, action_type: ActionType,
-                  disturbance: Disturbance, reward_weights: Any) -> TeamMission:
-    scenario = get_scenario(scenario)
-    if scenario.n_leaders < 2:
-        raise ValueError(f"scenario {scenario.name!r} has one leader: the team envs fly "
+def _episodes(scenario: Scenario | str, leaders: Sequence[int]) -> EpisodeSource:
+    """Where a team env's episodes come from: ``scenario`` (of ``K >= 2`` leaders), or with
+    ``leaders`` random team missions of those leader counts (``scenario="random"``)."""
+    source = EpisodeSource.of(scenario, leaders=tuple(leaders))
+    if not source.leaders and source.base.n_leaders < 2:
+        raise ValueError(f"scenario {source.base.name!r} has one leader: the team envs fly "
                          "several (use IntermittentMAS-v0 and its vector env for one)")
-    return TeamMission(scenario, num_envs, action_type, disturbance, reward_weights)
+    return source
+
+
+def _team_mission(episodes: EpisodeSource, num_envs: int, action_type: ActionType,
+                  disturbance: Disturbance, reward_weights: Any,
+                  scenario: Scenario | None = None) -> TeamMission:
+    """The mission of a batch of ``episodes`` (varied for random teams: 24 follower slots,
+    leader slots for the most leaders), or of one ``scenario`` of theirs in its slots."""
+    if episodes.leaders and scenario is None:
+        return TeamMission(episodes.base, num_envs, action_type, disturbance, reward_weights,
+                           specs=episodes.specs, leader_width=max(episodes.leaders))
+    return TeamMission(scenario or episodes.base, num_envs, action_type, disturbance,
+                       reward_weights, leader_width=max(episodes.leaders, default=None))
 
 
 def _validated(mission: TeamMission, actions: np.ndarray, n: int) -> np.ndarray:
@@ -107,10 +121,13 @@ class IntermittentMASTeamEnv(RenderMixin, gym.Env):
     def __init__(self, scenario: Scenario | str = "paper-1-two-leaders",
                  action_type: ActionType = "input", disturbance: Disturbance = "uniform",
                  reward_weights: RewardWeights | Mapping[str, float] | None = None,
-                 render_mode: str | None = None):
+                 render_mode: str | None = None, leaders: Sequence[int] = ()):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
-        self.mission = _team_mission(scenario, 1, action_type, disturbance, reward_weights)
+        self.episodes = _episodes(scenario, leaders)
+        self._settings = (action_type, disturbance, reward_weights)
+        self.mission = _team_mission(self.episodes, 1, *self._settings,
+                                     scenario=self.episodes.base)
         self.scenario = self.mission.scenario
         self.observation_space, self.action_space = _spaces(self.mission)
         self.render_mode = render_mode
@@ -133,7 +150,11 @@ class IntermittentMASTeamEnv(RenderMixin, gym.Env):
                                  or seed < 0):
             raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
         super().reset(seed=seed)
-        self.mission.reset([int(self.np_random.integers(2**63))])
+        scenario, sim_seed = self.episodes.draw(self.np_random)
+        if scenario is not self.mission.scenario:  # a random team's next mission
+            self.mission = _team_mission(self.episodes, 1, *self._settings, scenario=scenario)
+            self.scenario = scenario
+        self.mission.reset([sim_seed])
         self._ended = False
         if self._renderer is not None:
             self._renderer.clear()
@@ -202,12 +223,13 @@ class IntermittentMASTeamVectorEnv(VectorRendering, VectorEnv):
                  reward_weights: RewardWeights | Mapping[str, float] | None = None,
                  max_episode_steps: int | None = None,
                  autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
-                 render_mode: str | None = None):
+                 render_mode: str | None = None, leaders: Sequence[int] = ()):
         mode = checked_settings(self.metadata["render_modes"], num_envs, render_mode,
                                 autoreset_mode, max_episode_steps)
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.autoreset_mode, self.num_envs = mode, num_envs
-        self._mission = _team_mission(scenario, num_envs, action_type, disturbance,
+        self.episodes = _episodes(scenario, leaders)
+        self._mission = _team_mission(self.episodes, num_envs, action_type, disturbance,
                                       reward_weights)
         self.max_episode_steps, self.render_mode = max_episode_steps, render_mode
         self.single_observation_space, self.single_action_space = _spaces(self._mission)
@@ -226,8 +248,11 @@ class IntermittentMASTeamVectorEnv(VectorRendering, VectorEnv):
         return masks if e is None else masks[e]
 
     def _start(self, envs: np.ndarray) -> None:
-        seeds: list[int | None] = [int(self._rngs[e].integers(2**63)) for e in envs.tolist()]
-        self._mission.reset(seeds, envs)
+        """Reset ``envs`` (each draws its scenario and its simulation seed)."""
+        draws = [self.episodes.draw(self._rngs[e]) for e in envs.tolist()]
+        seeds: list[int | None] = [seed for _, seed in draws]
+        self._mission.reset(seeds, envs, [scenario for scenario, _ in draws]
+                            if self._mission.varied else None)
         self._ended[envs] = False
         if self._renderer is not None and 0 in envs:
             self._renderer.clear()
