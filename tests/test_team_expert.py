@@ -73,6 +73,33 @@ def test_the_team_flies_its_first_samples_on_verified_plans():
     assert not np.allclose(ep.leader_state[-1, 1], ep.leader_state[0, 1])
 
 
+def test_the_team_spec_holds_on_the_experts_samples_and_fails_where_a_duty_is_broken():
+    """The whole team's phi (every follower's phi_1 and phi_2 over both leaders, each
+    leader's phi_p), by the MTL library on the expert's first 10 samples; then the same
+    trajectory with leader 1 back over a follower inside its lockout (phi_2), or leader 0
+    outside D (its phi_p), fails it."""
+    import dataclasses
+
+    from policies.milp.spec import team_spec
+
+    s = get_scenario("paper-1-two-leaders")
+    ep = run_team_expert(s, seed=0, max_steps=10)
+    assert ep.team_spec_satisfied_weak() and not ep.lockout_breaks.any()
+    assert [name for name, _ in team_spec(s, 3).parts][-1] == "phi_p of leader 1: G in(y0, D)"
+    t, i = next((t, i) for t, i in zip(*np.nonzero(ep.serviced[1:-1]), strict=True)
+                if ep.lock[t + 2, i] >= 1)
+    t += 1  # follower i serviced at sample t, its lockout m_i >= 1 after it
+    state = ep.leader_state.copy()
+    state[t + 1, 1, :2] = ep.estimates_pre[t + 1, i, :2]  # leader 1 back over it at t + 1
+    state[t + 1, 1, 2] = s.service_altitude
+    moved = dataclasses.replace(ep, leader_state=state)
+    assert moved.spec_satisfied_weak(1)  # its own phi_p still kept: what fails is phi_2
+    assert not moved.team_spec_satisfied_weak()
+    state = ep.leader_state.copy()
+    state[3, 0, :3] = [1e3, 0.0, 2.0]  # leader 0 far outside D
+    assert not dataclasses.replace(ep, leader_state=state).team_spec_satisfied_weak()
+
+
 def test_a_leader_plans_clear_of_its_teammates_followers_in_their_lockouts():
     """A teammate's follower (locked from t = 0, which counts as a service) placed on the
     path leader 1 would fly alone: the team's leader plans around it, keeping the search's
@@ -137,6 +164,7 @@ def check_team_episode(ep):
         assert ep.spec_satisfied_weak(k), f"leader {k}'s phi_p"
     assert ep.fallback_steps == ((),) * s.n_leaders
     assert not any(r.relaxed for records in ep.records for r in records)
+    assert ep.team_spec_satisfied_weak()  # the whole team's phi, by the MTL library
 
 
 @pytest.mark.slow

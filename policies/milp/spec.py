@@ -21,12 +21,13 @@ encoder enforces whenever the leader is not planned near, so an unplanned pass w
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 from intermittent_env.mtl import And, Formula, parse
 from intermittent_env.scenarios import Scenario
 
-__all__ = ["MissionSpec", "mission_spec"]
+__all__ = ["MissionSpec", "mission_spec", "team_spec", "leader_signal"]
 
 
 @dataclass(frozen=True)
@@ -64,5 +65,43 @@ def mission_spec(scenario: Scenario, lock_window: int) -> MissionSpec:
     conjuncts = phi_p.args if isinstance(phi_p, And) else (phi_p,)
     for c in conjuncts:
         parts.append((f"phi_p: {c}", str(c)))
+    formula = parse(" & ".join(f"({t})" for _, t in parts))
+    return MissionSpec(formula, tuple(parts), tuple(data), lock_window)
+
+
+def leader_signal(k: int) -> str:
+    """The position signal of a team's leader ``k`` in :func:`team_spec` (``y0_k``)."""
+    return f"y0_{k}"
+
+
+def team_spec(scenario: Scenario, lock_window: int) -> MissionSpec:
+    """``phi`` for a team of ``K`` leaders (docs/design.md 3.34): ``phi_1`` and ``phi_2`` of
+    every follower over every leader's passes (``near_i`` is some leader within ``eta`` of
+    ``yhat_i``, ``far_i`` every leader beyond it), then each leader's own ``phi_p`` over its
+    own position ``y0_k`` (:func:`leader_signal`). The data signals are those of
+    :func:`mission_spec`; ``reset<i>`` counts only resets that are no leader's pass (``t_0``,
+    feedback-region resets). With one leader it is :func:`mission_spec` with ``y0`` named
+    ``y0_0``."""
+    if lock_window < 1:
+        raise ValueError(f"lock_window must be >= 1, got {lock_window}")
+    eta, K = scenario.eta, scenario.n_leaders
+    parts: list[tuple[str, str]] = []
+    data: list[str] = []
+    for i, n in enumerate(scenario.max_dwell, start=1):
+        near = " | ".join(f"dist({leader_signal(k)}, yhat{i}) <= {eta!r}" for k in range(K))
+        far = " & ".join(f"dist({leader_signal(k)}, yhat{i}) > {eta!r}" for k in range(K))
+        parts.append((f"phi_1 (follower {i}: next service within n_{i} = {n})",
+                      f"G (({near} | reset{i} > 0.5) -> F[1,{n}] ({near} | free{i} > 0.5))"))
+        lockout = " & ".join(f"G[{k},{k}] (({far}) | free{i} > 0.5 | lock{i} < {k})"
+                             for k in range(1, lock_window + 1))
+        parts.append((f"phi_2 (follower {i}: no service within m_{i})",
+                      f"G (({near}) -> ({lockout}))"))
+        data += [f"yhat{i}", f"reset{i}", f"free{i}", f"lock{i}"]
+    phi_p = scenario.phi_p
+    conjuncts = phi_p.args if isinstance(phi_p, And) else (phi_p,)
+    for k in range(K):
+        for c in conjuncts:  # the leader's own duties, over its own position
+            text = re.sub(r"\by0\b", leader_signal(k), str(c))
+            parts.append((f"phi_p of leader {k}: {c}", text))
     formula = parse(" & ".join(f"({t})" for _, t in parts))
     return MissionSpec(formula, tuple(parts), tuple(data), lock_window)

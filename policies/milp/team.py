@@ -189,6 +189,8 @@ class TeamEpisode:
     lockout_breaks: np.ndarray  # (T+1, Q) a service inside the follower's m_i lockout
     e1: np.ndarray  # (T+1, Q) at the samples, after resets
     e1_pre: np.ndarray  # (T+1, Q) at the samples, before resets
+    estimates_pre: np.ndarray  # (T+1, Q, 3) yhat at the samples, before resets (t = 0: the start)
+    lock: np.ndarray  # (T+1, Q) m_i of the last service before the sample (t_0 = 0 counts)
     records: tuple[tuple[SolveRecord, ...], ...]  # per leader
     fallback_steps: tuple[tuple[int, ...], ...]  # per leader
     act_wall_s: tuple[float, ...]  # wall time of every leader's solving at each sample (s)
@@ -206,6 +208,27 @@ class TeamEpisode:
     def service_gaps_ok(self) -> list[bool]:
         """Theorem 1's dwell per follower, over every leader's services."""
         return service_gaps_ok(self.scenario.max_dwell, self.serviced, self.in_feedback)
+
+    def team_spec_satisfied_weak(self) -> bool:
+        """The whole team's ``phi`` (:func:`~.spec.team_spec`: every follower's ``phi_1``
+        and ``phi_2`` over every leader's passes, each leader's ``phi_p``) on the realised
+        trajectory, weak view (the MTL library), with the data signals the leaders knew:
+        the estimates before each sample's resets, the resets no leader's pass made
+        (``t_0``, feedback-region entries), the release flags and ``m_i``."""
+        from .spec import leader_signal, team_spec
+
+        s = self.scenario
+        spec = team_spec(s, max(1, int(self.lock.max())))
+        reset = self.in_feedback & ~self.serviced
+        reset[0] = True  # t_0 = 0 counts as a service
+        trace: dict[str, np.ndarray] = {
+            leader_signal(k): self.leader_state[:, k, POSITION] for k in range(s.n_leaders)}
+        for i in range(s.n_followers):
+            trace[f"yhat{i + 1}"] = self.estimates_pre[:, i]
+            trace[f"reset{i + 1}"] = reset[:, i].astype(float)
+            trace[f"free{i + 1}"] = self.in_feedback[:, i].astype(float)
+            trace[f"lock{i + 1}"] = self.lock[:, i].astype(float)
+        return satisfies(spec.formula, trace, 0, "weak", dict(s.regions))
 
     def spec_satisfied_weak(self, k: int) -> bool:
         """Leader ``k``'s ``phi_p`` on its realised trajectory, weak view (the MTL library)."""
@@ -225,6 +248,7 @@ def run_team_expert(scenario: Scenario, config: MILPConfig | None = None, seed: 
     expert.reset(sim.leader_x[0], events, sim.follower_est[0])
     rows: dict[str, list] = {k: [] for k in ("x0", "x", "serv", "fb", "lock", "e1")}
     e1_pre = [np.zeros(sim.Q)]
+    estimates_pre, min_dwell = [sim.follower_est[0].copy()], [sim.m[0].copy()]
 
     def record(ev: SampleEvents) -> None:
         rows["x0"].append(sim.leader_x[0].copy())
@@ -239,10 +263,12 @@ def run_team_expert(scenario: Scenario, config: MILPConfig | None = None, seed: 
     step = 0
     while not consensus and step < max_steps:
         u = expert.act()
-        before = sim.xhat.copy()
+        before, lock = sim.xhat.copy(), sim.m[0].copy()  # m_i before this sample's services
         events = sim.step(u[None])
         predicted = sim.predict_estimates(before)[0]  # ||e1|| just before the resets
         e1_pre.append(np.linalg.norm(sim.x[0] - predicted, axis=1))
+        estimates_pre.append(predicted)
+        min_dwell.append(lock)
         record(events)
         expert.observe(sim.leader_x[0], events, sim.follower_est[0])
         consensus = bool(events.in_feedback[0].all())
@@ -253,6 +279,7 @@ def run_team_expert(scenario: Scenario, config: MILPConfig | None = None, seed: 
         leader_state=np.array(rows["x0"]), follower_pos=np.array(rows["x"]),
         serviced=np.array(rows["serv"], dtype=bool), in_feedback=np.array(rows["fb"], dtype=bool),
         lockout_breaks=np.array(rows["lock"], dtype=bool), e1=np.array(rows["e1"]),
-        e1_pre=np.array(e1_pre), records=tuple(tuple(e.records) for e in expert.experts),
+        e1_pre=np.array(e1_pre), estimates_pre=np.array(estimates_pre),
+        lock=np.array(min_dwell), records=tuple(tuple(e.records) for e in expert.experts),
         fallback_steps=tuple(tuple(e.fallback_steps) for e in expert.experts),
         act_wall_s=tuple(np.atleast_1d(walls).tolist()), consensus=consensus)
