@@ -122,6 +122,10 @@ def main() -> None:
             vec("IntermittentMAS-TwoLeaders-v0", E, V),
         f"native team vector, {E} envs, 4 leaders, input":
             vec("IntermittentMAS-FourLeaders-v0", E, V),
+        f"native team vector, {E} envs, 2 leaders, target":
+            vec("IntermittentMAS-TwoLeaders-v0", E, V, "target"),
+        f"native team vector, {E} envs, random 2-4 leaders, target":
+            vec("IntermittentMAS-RandomTeams-v0", E, V, "target"),
         "native vector, 16 envs, paper-1, target + shield":
             vec("IntermittentMAS-v0", 16, args.shield_steps, "target", shield=True),
         "native vector, 16 envs, random, target + shield":

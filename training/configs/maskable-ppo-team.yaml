@@ -3,7 +3,7 @@
 # (its own terms and the team's), target actions masked to the targets that exist (a team
 # has no spec shield). 64 missions of 2 leaders are 128 rows; random teams have 4 leader
 # slots a mission (empty slots: zero observation, zero reward).
-#   intermittent-mas train --algo maskable-ppo --config training/configs/maskable-ppo-team.yaml --env IntermittentMAS-RandomTeams-v0 --timesteps 2000000 --seed 0 --out runs/team-random
+#   intermittent-mas train --algo maskable-ppo --config training/configs/maskable-ppo-team.yaml --env IntermittentMAS-RandomTeams-v0 --timesteps 1000000 --seed 0 --out runs/team-random
 IntermittentMAS-RandomTeams-v0:
   policy: MlpPolicy
   n_envs: 32
