@@ -109,13 +109,14 @@ class TeamEarliestDeadlineFirst(_TeamPolicy):
         obs = np.asarray(observation, dtype=np.float64)
         K = len(obs)
         out = np.full((K, 2), _NO_TARGET, dtype=np.int64)
-        flying = obs[:, TEAM_PLAN] > 0
+        present = obs.any(axis=1)  # an empty leader slot observes zeros (its action: ignored)
+        flying = present & (obs[:, TEAM_PLAN] > 0)
         claimed = set()
         for k in np.flatnonzero(flying).tolist():
             a = int(np.argmax(obs[k, TEAM_PLAN_TARGET]))
             out[k] = a
             claimed.add(a)
-        free = np.flatnonzero(~flying).tolist()
+        free = np.flatnonzero(present & ~flying).tolist()
         if not free:
             return out
         slots = [obs[k, TEAM_FOLLOWERS].reshape(MAX_SCENARIO_FOLLOWERS, TEAM_FOLLOWER_FEATURES)

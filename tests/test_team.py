@@ -65,7 +65,8 @@ def test_a_team_of_one_is_the_one_leader_mission(scenario, action_type):
         assert np.array_equal(plan, ours[:, TEAM_PLAN_TARGET]) and not ours[:, TEAMMATES].any()
         for e in range(3):
             mine, theirs = team.info(e, 0), solo.info(e)
-            assert mine.pop("leader") == 0 and mine.keys() == theirs.keys()
+            assert mine.pop("leader") == 0 and mine.pop("present")
+            assert mine.keys() == theirs.keys()
             for key, value in theirs.items():
                 assert np.array_equal(np.asarray(value), np.asarray(mine[key])) if not isinstance(
                     value, dict) else value == mine[key], key
@@ -433,7 +434,8 @@ def test_evaluate_runs_a_teams_baselines_and_refuses_what_a_team_cannot_fly(tmp_
     assert record["metrics"]["steps"] == 12
     assert (out / "trajectory_heuristic.png").stat().st_size > 1000
     for bad, why in ((["--policy", "milp-targets"], "takes the policies milp, heuristic, random"),
-                     (["--start-shift", "5"], "takes only --disturbance")):
+                     (["--start-shift", "1"], "takes only --disturbance"),
+                     (["--target-legs", "least-effort"], "takes only --disturbance")):
         assert main(["evaluate", "--env", "IntermittentMAS-TwoLeaders-v0", *bad,
                      "--out", str(tmp_path / "bad")]) == 2
         assert why in capsys.readouterr().err
@@ -467,9 +469,17 @@ def test_random_teams_batch_missions_of_several_leader_counts_with_masked_slots(
         assert not obs[empty].any() and infos["spec_weak"][empty].all()
         masks = vec.action_masks()
         assert masks[empty].all()
+        x = vec._mission.sim.leader_x
         for e, env in enumerate(singles):
-            q = env.scenario.n_followers
-            assert infos["follower_mask"][e].sum() == q and env.scenario.n_leaders >= 2
+            q, K = env.scenario.n_followers, env.scenario.n_leaders
+            assert infos["follower_mask"][e].sum() == q and K >= 2
+            for k in range(K):  # teammates in the order k + 1, k + 2, ... among the K
+                mates = obs[e, k, TEAMMATES].reshape(3, TEAMMATE_FEATURES)
+                assert mates[:, 0].tolist() == [1.0] * (K - 1) + [0.0] * (4 - K)
+                for slot in range(K - 1):
+                    j = (k + 1 + slot) % K
+                    assert np.allclose(mates[slot, 1:4], (x[e, j, :3] - x[e, k, :3]) / 50.0,
+                                       atol=1e-6)
             slots = obs[e][~empty[e]][:, TEAM_FOLLOWERS].reshape(-1, 24, TEAM_FOLLOWER_FEATURES)
             assert (slots[:, :q, 0] == 1).all() and not slots[:, q:].any()
             assert masks[e][~empty[e]][:, :24].sum(axis=1).tolist() == [q] * (~empty[e]).sum()
@@ -495,3 +505,33 @@ def test_random_teams_refuse_a_preset_and_bad_counts():
         IntermittentMASTeamVectorEnv(2, scenario="paper-1-two-leaders", leaders=(2,))
     with pytest.raises(ValueError, match="counts of 1 to 4"):
         IntermittentMASTeamVectorEnv(2, scenario="random", leaders=(2, 5))
+
+
+def test_the_team_baselines_and_expert_fly_the_filled_slots_of_a_random_team():
+    """On random teams of 2 to 4 leaders in 4 slots: the heuristic gives followers only to
+    leaders that exist (an empty slot's action is its default), the expert's action has a
+    row per slot (zeros for the empty ones), and the trail and decisions count the filled
+    slots only."""
+    import gymnasium as gym
+
+    from policies import TeamEarliestDeadlineFirst
+    from training.episodes import run_episode
+    from training.policy_registry import make_team_policy
+
+    env = gym.make("IntermittentMAS-RandomTeams-v0", action_type="target")
+    policy = TeamEarliestDeadlineFirst()
+    for seed in range(6):
+        obs, info = env.reset(seed=seed)
+        K = int(info["leader_mask"].sum())
+        if K == 4:
+            continue
+        action, _ = policy.predict(obs)
+        assert (action[K:] == 29).all() and (action[:K] != 29).any(), (seed, action)
+        episode = run_episode(policy, env, seed, max_steps=5)
+        assert episode.trail.leader_arrays().shape == (K, 6, 3)
+        break
+    else:
+        raise AssertionError("no mission of fewer than 4 leaders drawn")
+    expert = gym.make("IntermittentMAS-RandomTeams-v0", action_type="input")
+    episode = run_episode(make_team_policy("milp"), expert, seed, max_steps=2)
+    assert episode.steps == 2 and episode.trail.leader_arrays().shape[0] == K

@@ -207,7 +207,8 @@ def _check(args: argparse.Namespace) -> None:
             try:
                 _checked_team_run(args.policy or ["heuristic"], args.env,
                                   {"start_shift": args.start_shift,
-                                   "disturbance_scale": args.disturbance_scale}, args.certified)
+                                   "disturbance_scale": args.disturbance_scale,
+                                   "target_legs": args.target_legs}, args.certified)
             except ValueError as err:
                 raise UsageError("--env", str(err)) from None
     if args.command == "rollout":
@@ -374,7 +375,8 @@ def build_parser() -> argparse.ArgumentParser:
                                        "video with --video)")
     p.add_argument("--env", default="IntermittentMAS-v0",
                    help="a registered Gymnasium id (a team's, such as "
-                        "IntermittentMAS-TwoLeaders-v0, takes --policy heuristic or random)")
+                        "IntermittentMAS-TwoLeaders-v0, takes --policy milp, heuristic, random "
+                        "or ALGO:PATH of a team's run)")
     p.add_argument("--policy", default="heuristic", help=SPEC_HELP)
     p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument("--disturbance", default="uniform", choices=["uniform", "worst-case", "zero"])
@@ -429,7 +431,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"{SPEC_HELP} (repeat the option)")
     p.add_argument("--env", default="IntermittentMAS-v0",
                    help="a registered Gymnasium id (a team's flies its own scenario, with "
-                        "--policy heuristic or random)")
+                        "--policy milp, heuristic, random or ALGO:PATH of a team's run)")
     p.add_argument("--scenario", default="paper-1")
     p.add_argument("--episodes", type=positive_int, default=50)
     p.add_argument("--seed", type=non_negative_int, default=1000)

@@ -61,9 +61,10 @@ class LearningCurves(BaseCallback):
             self._dwell[e] += int(late)
             self._effort[e] += float(np.abs(info["leader_input"]).sum())
             if dones[e]:
-                ended.append((self.num_timesteps, int(bool(info["is_success"])),
-                              int(bool(info["spec_weak"])), int(self._dwell[e]),
-                              round(float(self._effort[e]), 3)))
+                if info.get("leader_present", True):  # a team's empty leader slot: no episode
+                    ended.append((self.num_timesteps, int(bool(info["is_success"])),
+                                  int(bool(info["spec_weak"])), int(self._dwell[e]),
+                                  round(float(self._effort[e]), 3)))
                 self._dwell[e], self._effort[e] = 0, 0.0
         if ended:
             with self.path.open("a", newline="") as f:

@@ -99,6 +99,8 @@ def run_episode(policy: PredictPolicy, env: Any, seed: int,
     start, done, steps = True, False, 0
     masked = bool(getattr(policy, "shield", False) or getattr(policy, "masked", False))
     leaders = mission.actions if isinstance(mission.actions, list) else [mission.actions]
+    leaders = [a for a, present in zip(leaders, mission.sim.leader_active[0], strict=True)
+               if present]  # a team's filled slots
     target = leaders[0].action_type == "target"
     decisions = 0
     while not done and (max_steps is None or steps < max_steps):
@@ -106,7 +108,7 @@ def run_episode(policy: PredictPolicy, env: Any, seed: int,
         t = time.perf_counter()
         if masked:
             action, _ = policy.predict(obs, None, np.array([start]), True,
-                                       action_masks=info["action_mask"])
+                                       action_masks=info.get("action_mask"))
         else:
             action, _ = policy.predict(obs, None, np.array([start]), True)
         latency.append((time.perf_counter() - t) * 1e3)

@@ -1,6 +1,6 @@
 """``intermittent-mas evaluate``: every policy on the same held-out seeds, side by side.
 
-On a team's id (``IntermittentMAS-TwoLeaders-v0``, ``-FourLeaders-v0``) the policies are the
+On a team's id (``IntermittentMAS-TwoLeaders-v0``, ``-RandomTeams-v0``, ...) the policies are the
 team's expert ``milp`` (the partition, :class:`policies.milp.team.TeamMILPPolicy`), the
 team's baselines ``heuristic`` and ``random``, and ``ALGO:PATH`` of a team's run (one policy
 shared by the leaders; :func:`.policy_registry.make_team_policy`), their figures summed over
@@ -222,7 +222,7 @@ def _record(task: EpisodeTask, metrics: EpisodeMetrics, ep: Any, leader: np.ndar
 
 
 def _team_episode(task: EpisodeTask, policy: Any) -> dict:
-    """One episode of a team's baseline on its centralised env (the id's scenario; the
+    """One episode of a team's policy on its centralised env (the id's scenario; the
     settings a team's env takes: ``disturbance``)."""
     kwargs = dict(task.env_kwargs)
     env = gym.make(task.env_id, action_type=policy.action_type,
@@ -255,8 +255,9 @@ def _checked_team_run(policies: list[str], env_id: str, env_kwargs: dict | None,
         raise ValueError(f"a team's env ({env_id}) takes the policies "
                          f"{', '.join(TEAM_POLICIES)} and ALGO:PATH of a team's run, got "
                          f"{others}")
+    defaults = {"start_shift": 0.0, "disturbance_scale": 1.0, "target_legs": "earliest"}
     extra = {k: v for k, v in (env_kwargs or {}).items()
-             if k != "disturbance" and v not in (0.0, 1.0, "earliest")}
+             if k != "disturbance" and defaults.get(k, object()) != v}
     if extra or certified:
         raise ValueError(f"a team's env ({env_id}) takes only --disturbance; got "
                          f"{sorted(extra) + (['certified'] if certified else [])}")

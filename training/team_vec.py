@@ -3,7 +3,10 @@ policy shared by the leaders (parameter sharing), trained as SB3 trains on many 
 
 Env ``e``'s leader ``k`` is row ``e K + k``: its observation (the team layout of
 :mod:`intermittent_env.envs.team`), its own action, its own reward (its own terms and the
-team's, as the parallel env gives it), the env's end. With ``target`` actions
+team's, as the parallel env gives it), the env's end; ``info["leader_present"]`` is false
+on the row of an empty leader slot (random teams: zero observation, zero reward). SB3's
+episode statistics (``VecMonitor``, the evaluation callback) count rows, empty ones
+included; :class:`training.curves.LearningCurves` skips the empty rows. With ``target`` actions
 :meth:`TeamRowsVecEnv.action_masks` gives each row its targets that exist (MaskablePPO).
 This is the route SuperSuit's ``pettingzoo_env_to_vec_env_v1`` takes for PettingZoo envs
 (agents as envs), here on the batched mission itself: no copies of the parallel env.
@@ -75,9 +78,10 @@ class TeamRowsVecEnv(VecEnv):
         self._actions = None
         obs, _, terminated, truncated, infos = self.env.step(actions)
         ended = terminated | truncated
-        leader_rewards = infos["leader_rewards"].copy()  # (E, K); an ended env's: its last
-        leader_rewards[ended] = np.asarray(infos["final_info"]["leader_rewards"])[ended] \
-            if ended.any() else leader_rewards[ended]
+        leader_rewards = infos["leader_rewards"]  # (E, K); an ended env's: its last step's
+        if ended.any():
+            leader_rewards = np.where(ended[:, None], infos["final_info"]["leader_rewards"],
+                                      leader_rewards)
         rewards = leader_rewards.reshape(-1).astype(np.float32)
         cut = truncated & ~terminated
         out = self._split(infos, np.arange(E))
@@ -95,6 +99,10 @@ class TeamRowsVecEnv(VecEnv):
         dicts."""
         K = self.K
         out: list[dict] = [{} for _ in range(len(envs) * K)]
+        present = np.asarray(infos["leader_mask"])[envs]  # a filled leader slot's row
+        for j in range(len(envs)):
+            for k in range(K):
+                out[j * K + k]["leader_present"] = bool(present[j, k])
         for key in self.info_keys:
             if key not in infos:
                 continue
@@ -128,13 +136,13 @@ class TeamRowsVecEnv(VecEnv):
     def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None,
                    **method_kwargs) -> list[Any]:
         """``action_masks``: each row's mask (what sb3-contrib's ``get_action_masks``
-        asks); any other method of the vector env, once per row."""
+        asks); any other method of the vector env, called once, its result for each row."""
         idx = list(self._get_indices(indices))
         if method_name == "action_masks":
             masks = self.action_masks()
             return [masks[i] for i in idx]
-        method = getattr(self.env, method_name)
-        return [method(*method_args, **method_kwargs) for _ in idx]
+        result = getattr(self.env, method_name)(*method_args, **method_kwargs)
+        return [result for _ in idx]  # once: the rows share the vector env
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]

@@ -154,7 +154,7 @@ def _make_vec(config: TrainConfig, n_envs: int, seed: int, vec: str):
         from .team_vec import make_team_rows_vec
 
         return make_team_rows_vec(config.env_id, n_envs, seed, config.env_kwargs,
-                                  info_keys=TEAM_KEYS + CURVE_INFO_KEYS)
+                                  info_keys=tuple(dict.fromkeys(TEAM_KEYS + CURVE_INFO_KEYS)))
     if vec == "native":
         from .curves import CURVE_INFO_KEYS
         from .native_vec import DEFAULT_INFO_KEYS, make_native_vec

@@ -195,7 +195,8 @@ class LeaderActions:
     def validate(self, action: np.ndarray) -> np.ndarray:
         """One environment's action, checked, or a ``ValueError`` naming the problem.
 
-        ``target`` actions must be two whole numbers in ``[0, 12)``. ``input`` and
+        ``target`` actions must be two whole numbers in ``[0, n_targets)`` (12 for one
+        leader, 30 in a team). ``input`` and
         ``velocity`` actions must be real (not strings, complex or booleans), finite and of
         the space's shape; values outside ``[-1, 1]`` are **clipped** to it (the convention
         of Gymnasium's ``ClipAction`` and SB3: a policy's Gaussian samples overshoot), not

@@ -59,12 +59,13 @@ class EpisodeSource:
         """From an env's arguments: a preset name, a file, a ``Scenario``, ``"random"`` or
         ``"random-feasible"``; ``leaders``: the leader counts of random team missions."""
         leaders = tuple(leaders)
-        if leaders and not (scenario == "random" and all(
-                isinstance(k, int) and not isinstance(k, bool) and 1 <= k <= MAX_LEADERS
-                for k in leaders)):
-            raise ValueError(f"leaders (counts of 1 to {MAX_LEADERS}) draws random team "
-                             f"missions: scenario must be 'random', got {scenario!r} and "
-                             f"leaders {leaders!r}")
+        if leaders and scenario != "random":
+            raise ValueError(f"leaders draws random team missions: scenario must be "
+                             f"'random', got {scenario!r}")
+        if not all(isinstance(k, int) and not isinstance(k, bool) and 1 <= k <= MAX_LEADERS
+                   for k in leaders):
+            raise ValueError(f"leaders must be leader counts of 1 to {MAX_LEADERS}, got "
+                             f"{leaders!r}")
         for name, value, rule, ok in (
                 ("start_shift", start_shift, ">= 0 (metres)", lambda v: v >= 0),
                 ("disturbance_scale", disturbance_scale, "> 0", lambda v: v > 0)):

@@ -155,7 +155,8 @@ class TeamMission:
         self.sim = Simulation(scenario, n_envs, disturbance, width, leader_width)
         self.K = K = self.sim.K
         self.action_type = action_type
-        # a slot past the scenario's leaders flies as its first leader would (bounds)
+        # a slot past the scenario's leaders takes its last leader's bounds (its inputs
+        # are zeroed: the simulation parks an empty slot)
         self.actions = [LeaderActions(alone(scenario, min(k, scenario.n_leaders - 1)),
                                       action_type, MAX_SCENARIO_FOLLOWERS) for k in range(K)]
         self.bounds = [a.bound for a in self.actions]
@@ -402,8 +403,10 @@ class TeamMission:
         """Leader ``k``'s info in env ``e``: the entries of :meth:`Mission.info`, its own
         (input, spec monitor, recharge clock, reward terms, cost) and the team's."""
         sim, ev, r = self.sim, self.last_events, e * self.K + k
+        present = bool(sim.leader_active[e, k])
         return {
             "leader": k,
+            "present": present,
             "t": int(sim.t[e]),
             "services": ev.serviced[e].copy(),
             "missed_services": ev.missed[e].copy(),
@@ -418,10 +421,10 @@ class TeamMission:
             "newly_overdue": ev.newly_overdue[e].copy(),
             "leader_input": sim.leader_inputs[e, k].copy(),
             "lockout_violations": ev.lockout_violation[e].copy(),
-            "spec_weak": bool(self.monitor.weak[r]),
-            "spec_strong": bool(self.monitor.strong[r]),
-            "spec_robustness": float(self.monitor.weak_robustness[r]),
-            "since_recharge": int(self.since_recharge[r]),
+            "spec_weak": bool(self.monitor.weak[r]) or not present,
+            "spec_strong": bool(self.monitor.strong[r]) or not present,
+            "spec_robustness": float(self.monitor.weak_robustness[r]) if present else 0.0,
+            "since_recharge": int(self.since_recharge[r]) if present else 0,
             "reward_terms": {t: float(v[e, k]) for t, v in self.last_terms.items()},
             "cost": float(self.last_cost[e, k]),
             "is_success": bool(self.last_success[e]),
@@ -432,8 +435,11 @@ class TeamMission:
         """Every env's team info, arrays with a leading env axis: the followers' entries of
         :meth:`Mission.infos` ``(E, Q)``, each leader's own ``(E, K)`` (``(E, K, 4)`` for its
         input), the team's ``reward_terms`` (its own terms summed over the leaders, the
-        team's once), ``leader_rewards``, ``cost`` and ``is_success`` ``(E,)``."""
+        team's once), ``leader_rewards``, ``cost`` and ``is_success`` ``(E,)``;
+        ``follower_mask`` ``(E, Q)`` and ``leader_mask`` ``(E, K)`` the filled slots (an
+        empty leader slot's entries: its spec kept, no robustness, no clock, no reward)."""
         sim, ev, m, E, K = self.sim, self.last_events, self.monitor, self.n_envs, self.K
+        active = sim.leader_active
         return {
             "t": sim.t.copy(),
             "services": ev.serviced.copy(),
@@ -449,16 +455,17 @@ class TeamMission:
             "newly_overdue": ev.newly_overdue.copy(),
             "leader_input": sim.leader_inputs.copy(),
             "lockout_violations": ev.lockout_violation.copy(),
-            "spec_weak": m.weak.reshape(E, K) | ~sim.leader_active,
-            "spec_strong": m.strong.reshape(E, K) | ~sim.leader_active,
-            "spec_robustness": m.weak_robustness.reshape(E, K).copy(),
-            "since_recharge": self.since_recharge.reshape(E, K).copy(),
+            "spec_weak": m.weak.reshape(E, K) | ~active,
+            "spec_strong": m.strong.reshape(E, K) | ~active,
+            "spec_robustness": np.where(active, m.weak_robustness.reshape(E, K), 0.0),
+            "since_recharge": np.where(active, self.since_recharge.reshape(E, K), 0),
             "leader_rewards": sum(self.last_terms.values(), np.zeros((E, K))),
             "reward_terms": {t: v.copy() for t, v in self.last_team_terms.items()},
             "cost": self.last_team_cost.copy(),
             "is_success": self.last_success.copy(),
-        } | ({"follower_mask": sim.active.copy(), "leader_mask": sim.leader_active.copy()}
-             if self.varied else {})
+            "follower_mask": sim.active.copy(),
+            "leader_mask": active.copy(),
+        }
 
 
 @numba.njit(cache=True, nogil=True)
@@ -492,17 +499,18 @@ def _team_entries(x: np.ndarray, xhat: np.ndarray, t: np.ndarray, last_service: 
                 row[f + F_E2] = _clipped32(e2[e, i] / L)
                 row[f + F_CLAIMED] = 0.0
             row[TEAM_PLAN_TARGET.start:TEAM_PLAN_TARGET.stop] = 0.0
-            if arrival[e, k] > 0:
+            if arrival[e, k] > 0 and target[e, k] >= 0:
                 row[TEAM_PLAN_TARGET.start + target[e, k]] = 1.0
             for j in range(K):
                 if j != k and leader_active[e, j] and arrival[e, j] > 0 and target[e, j] < Q:
                     row[TEAM_FOLLOWERS.start + target[e, j] * TEAM_FOLLOWER_FEATURES
                         + F_CLAIMED] = 1.0
             row[TEAMMATES.start:TEAMMATES.stop] = 0.0
-            for slot in range(K - 1):
-                j = (k + 1 + slot) % K
-                if not leader_active[e, j]:
-                    continue
+            n = 0  # the filled leader slots come first
+            while n < K and leader_active[e, n]:
+                n += 1
+            for slot in range(n - 1):
+                j = (k + 1 + slot) % n
                 g = TEAMMATES.start + slot * TEAMMATE_FEATURES
                 row[g] = 1.0
                 for d in range(3):

@@ -26,7 +26,7 @@ class Trail:
         """Append env ``e``'s leader and follower positions, and the position of each leader
         within the sensing radius of a follower it serviced at this sample."""
         sim = mission.sim
-        leaders = sim.leader_positions[e].copy()  # (K, 3)
+        leaders = sim.leader_positions[e][sim.leader_active[e]]  # (K, 3): the filled slots
         self.leader.append(leaders[0].copy())
         self.leaders.append(leaders)
         self.followers.append(sim.follower_pos[e].copy())

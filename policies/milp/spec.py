@@ -80,8 +80,8 @@ def team_spec(scenario: Scenario, lock_window: int) -> MissionSpec:
     ``yhat_i``, ``far_i`` every leader beyond it), then each leader's own ``phi_p`` over its
     own position ``y0_k`` (:func:`leader_signal`). The data signals are those of
     :func:`mission_spec`; ``reset<i>`` counts only resets that are no leader's pass (``t_0``,
-    feedback-region resets). With one leader it is :func:`mission_spec` with ``y0`` named
-    ``y0_0``."""
+    feedback-region resets). With one leader it parses to :func:`mission_spec`'s formula
+    with ``y0`` named ``y0_0``."""
     if lock_window < 1:
         raise ValueError(f"lock_window must be >= 1, got {lock_window}")
     eta, K = scenario.eta, scenario.n_leaders

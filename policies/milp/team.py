@@ -158,7 +158,8 @@ class TeamMILPPolicy:
 
     def predict(self, observation: np.ndarray, state=None, episode_start=None,
                 deterministic: bool = True, action_masks=None) -> tuple[np.ndarray, object]:
-        """Every leader's action ``(K, 4)`` for the mission's current sample."""
+        """Every leader slot's action ``(K, 4)`` for the mission's current sample (zeros for
+        the empty slots of a random team's mission)."""
         if self.mission is None or self.expert is None:
             raise RuntimeError("TeamMILPPolicy flies a mission: call use_mission(env.unwrapped"
                                ".mission) after the reset")
@@ -171,7 +172,9 @@ class TeamMILPPolicy:
         else:
             self.expert.observe(sim.leader_x[0], events, sim.follower_est[0])
         bounds = np.array([leader.input_bound for leader in self.mission.scenario.team])
-        return np.clip(self.expert.act() / bounds, -1, 1).astype(np.float32), state
+        action = np.zeros((self.mission.K, 4), dtype=np.float32)  # empty slots: ignored
+        action[:len(bounds)] = np.clip(self.expert.act() / bounds, -1, 1)
+        return action, state
 
 
 @dataclass(frozen=True)
