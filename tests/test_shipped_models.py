@@ -30,3 +30,26 @@ def test_a_shipped_model_runs_an_evaluation_episode(folder):
     assert 1 <= metrics["steps"] <= 40 and np.isfinite(metrics["effort_l1"])
     policy = make_policy(f"{algo}:{path}")
     assert policy.action_type == action_type and policy.shield == shield
+
+
+def test_the_shipped_team_policy_flies_two_and_four_leaders():
+    """The policy shared by a team's leaders (trained on random teams of 2 to 4) flies a
+    random two-leader and four-leader mission from its zip and its policy file alike."""
+    from training.policy_registry import make_team_policy
+
+    folder = MODELS / "maskable-ppo-team-random"
+    steps = {}
+    for name in ("model.zip", "model.safetensors"):
+        spec = f"maskable-ppo:{folder / name}"
+        policy = make_team_policy(spec)
+        assert policy.action_type == "target" and not policy.shield and policy.masked
+        for env_id in ("IntermittentMAS-RandomTwoLeaders-v0",
+                       "IntermittentMAS-RandomFourLeaders-v0"):
+            record = evaluate_episode(EpisodeTask(spec, env_id, "random", (), seed=1000,
+                                                  max_steps=30))
+            steps[name, env_id] = record["metrics"]["steps"], record["metrics"]["effort_l1"]
+            K = 2 if "Two" in env_id else 4
+            assert np.array(record["trail"]["leader"]).shape[0] == K  # a trail per leader
+    for env_id in ("IntermittentMAS-RandomTwoLeaders-v0",
+                   "IntermittentMAS-RandomFourLeaders-v0"):
+        assert steps["model.zip", env_id] == steps["model.safetensors", env_id]
