@@ -84,8 +84,8 @@ class TrainConfig:
 
     @property
     def team(self) -> bool:
-        """Whether the env is a team's: every leader a row of one shared policy
-        (:mod:`.team_vec`)."""
+        """True on a team's env (every leader a row of one shared policy, as
+        ``training.team_vec`` batches them)."""
         from intermittent_env.registration import TEAM_ENV_IDS
 
         return self.env_id.removeprefix("intermittent_env:") in TEAM_ENV_IDS
