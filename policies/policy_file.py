@@ -44,6 +44,7 @@ from torch import nn
 
 from intermittent_env.envs.observations import LEADER_OBS_VERSION
 from intermittent_env.envs.shield import DEPTH, LEG_CHOICES, checked_depth
+from intermittent_env.envs.team import TARGET_MASKS
 from intermittent_env.utils.atomic import atomic_write
 
 from .learned import LearnedPolicy, ObsNormalizer
@@ -63,8 +64,8 @@ class PolicyFileError(ValueError):
 class PolicyInfo:
     """What a policy file says about its run: the SB3 ``algo`` it was trained with, the env's
     ``action_type`` and ``shield``, the ``env_id``, the ``observation_layout`` version, and
-    the shield's ``shield_depth`` and ``target_legs`` its env ran (each stored only when not
-    the default)."""
+    the shield's ``shield_depth`` and ``target_legs`` its env ran, and a team's
+    ``target_masks`` (each stored only when not the default)."""
 
     algo: str
     action_type: str
@@ -73,6 +74,7 @@ class PolicyInfo:
     observation_layout: int = LEADER_OBS_VERSION
     target_legs: str = "earliest"
     shield_depth: int = DEPTH
+    target_masks: str = "exist"
 
 
 def _digest(tensors: Mapping[str, np.ndarray]) -> str:
@@ -127,7 +129,8 @@ def write_policy_file(policy: LearnedPolicy, path: str | Path, info: PolicyInfo)
         "shield": json.dumps(info.shield), "env_id": info.env_id,
         "sha256": _digest(tensors),
     } | ({} if info.target_legs == "earliest" else {"target_legs": info.target_legs}) | (
-        {} if info.shield_depth == DEPTH else {"shield_depth": str(info.shield_depth)})
+        {} if info.shield_depth == DEPTH else {"shield_depth": str(info.shield_depth)}) | (
+        {} if info.target_masks == "exist" else {"target_masks": info.target_masks})
     return atomic_write(path, safetensors_bytes(tensors, metadata))
 
 
@@ -163,9 +166,12 @@ def _info(path: Path, meta: Mapping[str, str]) -> PolicyInfo:
     except ValueError:
         raise PolicyFileError(f"{path}: shield_depth {meta.get('shield_depth')!r} is not a "
                               "number of legs >= 1") from None
+    masks = meta.get("target_masks", "exist")
+    if masks not in TARGET_MASKS:
+        raise PolicyFileError(f"{path}: target_masks {masks!r} is not one of {TARGET_MASKS}")
     try:
         return PolicyInfo(meta["algo"], meta["action_type"], bool(json.loads(meta["shield"])),
-                          meta["env_id"], int(layout), legs, depth)
+                          meta["env_id"], int(layout), legs, depth, masks)
     except (KeyError, ValueError) as err:
         raise PolicyFileError(f"{path}: metadata field {err} missing or invalid") from None
 

@@ -32,17 +32,21 @@ def test_a_shipped_model_runs_an_evaluation_episode(folder):
     assert policy.action_type == action_type and policy.shield == shield
 
 
-def test_the_shipped_team_policy_flies_two_and_four_leaders():
-    """The policy shared by a team's leaders (trained on random teams of 2 to 4) flies a
-    random two-leader and four-leader mission from its zip and its policy file alike."""
+@pytest.mark.parametrize(("folder", "masks"), [("maskable-ppo-team-random", "exist"),
+                                               ("maskable-ppo-team-duties", "duties")])
+def test_the_shipped_team_policy_flies_two_and_four_leaders(folder, masks):
+    """A policy shared by a team's leaders (trained on random teams of 2 to 4) flies a
+    random two-leader and four-leader mission from its zip and its policy file alike, on
+    the masks it trained with."""
     from training.policy_registry import make_team_policy
 
-    folder = MODELS / "maskable-ppo-team-random"
+    folder = MODELS / folder
     steps = {}
     for name in ("model.zip", "model.safetensors"):
         spec = f"maskable-ppo:{folder / name}"
         policy = make_team_policy(spec)
         assert policy.action_type == "target" and not policy.shield and policy.masked
+        assert policy.target_masks == masks
         for env_id in ("IntermittentMAS-RandomTwoLeaders-v0",
                        "IntermittentMAS-RandomFourLeaders-v0"):
             record = evaluate_episode(EpisodeTask(spec, env_id, "random", (), seed=1000,

@@ -535,3 +535,30 @@ def test_the_team_baselines_and_expert_fly_the_filled_slots_of_a_random_team():
     expert = gym.make("IntermittentMAS-RandomTeams-v0", action_type="input")
     episode = run_episode(make_team_policy("milp"), expert, seed, max_steps=2)
     assert episode.steps == 2 and episode.trail.leader_arrays().shape[0] == K
+
+
+def test_the_duty_masks_rule_out_what_a_leaders_duties_forbid():
+    """target_masks="duties": a follower in its lockout past the leader's arrival, one a
+    teammate's plan flies to, and every follower once the recharge is due are masked for
+    ``a``; the stations never are; "exist" masks none of them."""
+    from intermittent_env import IntermittentMASTeamEnv
+
+    duties = IntermittentMASTeamEnv(action_type="target", target_masks="duties")
+    duties.reset(seed=0)
+    mission, sim = duties.mission, duties.mission.sim
+    free = duties.action_masks()
+    assert free[:, 24:26].all() and free[:, :6].any()
+    sim.lockout_until[0, 2] = sim.t[0] + 50  # follower 3 locked for 50 samples
+    sim._memo.clear()
+    mission.actions[1].fly(0, np.zeros((3, 4)))  # leader 1 in flight ...
+    mission.actions[1]._choice[0] = 4  # ... to follower 5
+    masks = duties.action_masks()
+    assert not masks[:, 2].any() and not masks[0, 4] and masks[:, 24:26].all()
+    mission.since_recharge[:] = 6  # the recharge is due: stations only
+    masks = duties.action_masks()
+    assert not masks[:, :24].any() and masks[:, 24:26].all() and masks[:, 30:36].all()
+    exist = IntermittentMASTeamEnv(action_type="target")
+    exist.reset(seed=0)
+    assert exist.action_masks()[:, :6].all()
+    with pytest.raises(ValueError, match="target_masks must be one of"):
+        IntermittentMASTeamEnv(action_type="target", target_masks="shield")

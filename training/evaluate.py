@@ -226,7 +226,8 @@ def _team_episode(task: EpisodeTask, policy: Any) -> dict:
     settings a team's env takes: ``disturbance``)."""
     kwargs = dict(task.env_kwargs)
     env = gym.make(task.env_id, action_type=policy.action_type,
-                   disturbance=kwargs.get("disturbance", "uniform"))
+                   disturbance=kwargs.get("disturbance", "uniform"),
+                   target_masks=getattr(policy, "target_masks", "exist"))  # as it trained
     try:
         ep = run_episode(policy, env, task.seed, task.max_steps)
     finally:

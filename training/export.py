@@ -17,6 +17,7 @@ import yaml
 
 from intermittent_env.envs.observations import LEADER_OBS_VERSION
 from intermittent_env.envs.shield import DEPTH, checked_depth, checked_legs
+from intermittent_env.envs.team import TARGET_MASKS
 from policies.policy_file import PolicyInfo, write_policy_file
 
 __all__ = ["RunFacts", "run_facts", "load_zip_policy", "export_policy", "policy_file_for"]
@@ -72,11 +73,14 @@ def run_facts(model: str | Path, algo: str) -> RunFacts:
         depth = checked_depth(env_kwargs.get("shield_depth", DEPTH))
     except ValueError as err:
         raise ValueError(f"{model.parent / 'config.yaml'}: {err}") from None
+    masks = env_kwargs.get("target_masks", "exist")
+    if masks not in TARGET_MASKS:
+        raise ValueError(f"{model.parent / 'config.yaml'}: target_masks must be one of "
+                         f"{TARGET_MASKS}, got {masks!r}")
     info = PolicyInfo(algo, str(env_kwargs.get("action_type", "input")),
                       bool(env_kwargs.get("shield", False)),
                       str(config.get("env_id", "IntermittentMAS-v0")), layout,
-                      legs,
-                      depth)
+                      legs, depth, masks)
     return RunFacts(info, vecnormalize)
 
 

@@ -128,6 +128,7 @@ class LearnedLeader:
         self.action_type, self.shield = info.action_type, info.shield
         self.env_id = info.env_id  # a team's id: the policy shared by a team's leaders
         self.masked = algo == "maskable-ppo"  # acts on its env's action masks
+        self.target_masks = info.target_masks  # a team's masks in training
         self.target_legs = info.target_legs  # the legs its env flew in training
         self.shield_depth = info.shield_depth  # and its shield's look-ahead
 

@@ -63,7 +63,8 @@ def rollout(env_id: str, policy_name: str, seed: int, out: Path,
     if team:
         policy = make_team_policy(policy_name, seed=seed)
         env = gym.make(env_id, action_type=policy.action_type, disturbance=disturbance,
-                       render_mode=render_mode)
+                       render_mode=render_mode,
+                       target_masks=getattr(policy, "target_masks", "exist"))
     else:
         scenario = ENV_IDS.get(bare, {}).get("scenario", "paper-1")
         if scenario in RANDOM_SOURCES:

@@ -57,10 +57,12 @@ from .spec_windows import SpecWindows
 __all__ = ["TeamMission", "TeamStepResult", "TEAM_OBS_SIZE", "TEAMMATE_FEATURES",
            "TEAM_FOLLOWER_FEATURES", "TEAM_TARGETS", "TEAM_FOLLOWERS", "TEAM_PLAN",
            "TEAM_PLAN_TARGET", "TEAM_SINCE_RECHARGE", "TEAM_REGIONS", "F_CLAIMED",
-           "team_observation_space",
-           "TEAM_ACTION_TYPES"]
+           "team_observation_space", "TEAM_ACTION_TYPES", "TARGET_MASKS"]
 
 TEAM_ACTION_TYPES = ("input", "velocity", "target")
+# a team's target masks: the targets that exist, or also each leader's duties (design 3.35)
+TARGET_MASKS = ("exist", "duties")
+DUTY_HOP = 15.0  # metres the target loop typically covers in a sample (the duty masks)
 TEAM_TARGETS = MAX_SCENARIO_FOLLOWERS + MAX_STATIONS  # target slots: 24 followers, 6 stations
 OWN_TERMS = ("spec", "effort")  # each leader's own; the other terms are the team's
 TEAM_FOLLOWER_FEATURES = FOLLOWER_FEATURES + 1  # the one-leader features, then "claimed"
@@ -145,10 +147,15 @@ class TeamMission:
     def __init__(self, scenario: Scenario, n_envs: int = 1, action_type: ActionType = "input",
                  disturbance: Disturbance = "uniform",
                  reward_weights: RewardWeights | Mapping[str, float] | None = None,
-                 specs: Sequence[Formula] | None = None, leader_width: int | None = None):
+                 specs: Sequence[Formula] | None = None, leader_width: int | None = None,
+                 target_masks: str = "exist"):
         if action_type not in TEAM_ACTION_TYPES:
             raise ValueError(f"a team of leaders flies action_type {TEAM_ACTION_TYPES}, got "
                              f"{action_type!r}")
+        if target_masks not in TARGET_MASKS:
+            raise ValueError(f"target_masks must be one of {TARGET_MASKS}, got "
+                             f"{target_masks!r}")
+        self.target_masks = target_masks
         self.scenario = scenario
         self.varied = specs is not None
         width = MAX_SCENARIO_FOLLOWERS if self.varied else None
@@ -231,7 +238,6 @@ class TeamMission:
             act.reset(E, envs)
         self.monitor.reset(rows, phis)
         self.windows.reset(rows, phis)
-        self._active = self.sim.leader_active.reshape(-1)  # the rows of present leaders
         idx = slice(None) if envs is None else envs
         row_idx = slice(None) if rows is None else rows
         self.since_recharge[row_idx] = 0
@@ -379,8 +385,42 @@ class TeamMission:
         one = (slots < sim.n_followers[:, None]) | (
             (slots >= MAX_SCENARIO_FOLLOWERS) & (slots < MAX_SCENARIO_FOLLOWERS + stations))
         masks = np.repeat(np.concatenate([one, one], axis=1)[:, None], self.K, axis=1)
+        if self.target_masks == "duties":
+            masks[:, :, :MAX_SCENARIO_FOLLOWERS] &= self._duty_followers()
         masks[~sim.leader_active] = True  # an empty slot's action is ignored: any will do
         return masks
+
+    def _duty_followers(self) -> np.ndarray:
+        """``(E, K, 24)``: the followers each leader may fly to by its duties' estimate
+        (``target_masks="duties"``, docs/design.md 3.35): not in the feedback region, not
+        flown to by a teammate's plan in flight, out of its lockout when the leader would
+        arrive, and a station still reachable in time after it. Arrivals are estimated at
+        :data:`DUTY_HOP` metres a sample: a heuristic, not a guarantee."""
+        sim, E, K = self.sim, self.n_envs, self.K
+        hop = DUTY_HOP
+        gap = sim.leader_x[:, :, None, :2] - sim.follower_est[:, None, :, :2]  # (E, K, Q, 2)
+        travel = np.maximum(1, np.ceil(np.linalg.norm(gap, axis=-1) / hop))
+        centres = np.full((E, MAX_STATIONS, 2), np.inf)
+        for e, scenario in enumerate(sim.scenarios):
+            for j, name in enumerate(sorted(scenario.stations)):
+                box = scenario.regions[name]
+                centres[e, j] = [(box.lo[0] + box.hi[0]) / 2, (box.lo[1] + box.hi[1]) / 2]
+        to_station = np.linalg.norm(sim.follower_est[:, :, None, :2] - centres[:, None],
+                                    axis=-1).min(axis=-1)  # (E, Q)
+        back = np.maximum(1, np.ceil(to_station / hop))[:, None]
+        since = self.since_recharge.reshape(E, K)[:, :, None]
+        in_time = since + travel + back <= self.scenario.recharge_period
+        arrival, target = self.plans()
+        claimed = np.zeros((E, K, sim.Q), dtype=bool)
+        for j in range(K):
+            flying = (arrival[:, j] > 0) & (target[:, j] >= 0) & (target[:, j] < sim.Q)
+            for e in np.flatnonzero(flying).tolist():
+                claimed[e, np.arange(K) != j, target[e, j]] = True
+        locked = sim.lockout_left[:, None, :] > travel
+        allowed = in_time & ~locked & ~claimed & ~sim.in_feedback[:, None, :]
+        out = np.ones((E, K, MAX_SCENARIO_FOLLOWERS), dtype=bool)
+        out[:, :, :sim.Q] = allowed
+        return out
 
     def plans(self) -> tuple[np.ndarray, np.ndarray]:
         """Each leader's target plan: samples to its arrival and its target ``a``, each

@@ -46,15 +46,17 @@ def _episodes(scenario: Scenario | str, leaders: Sequence[int]) -> EpisodeSource
 
 
 def _team_mission(episodes: EpisodeSource, num_envs: int, action_type: ActionType,
-                  disturbance: Disturbance, reward_weights: Any,
+                  disturbance: Disturbance, reward_weights: Any, target_masks: str,
                   scenario: Scenario | None = None) -> TeamMission:
     """The mission of a batch of ``episodes`` (varied for random teams: 24 follower slots,
     leader slots for the most leaders), or of one ``scenario`` of theirs in its slots."""
     if episodes.leaders and scenario is None:
         return TeamMission(episodes.base, num_envs, action_type, disturbance, reward_weights,
-                           specs=episodes.specs, leader_width=max(episodes.leaders))
+                           specs=episodes.specs, leader_width=max(episodes.leaders),
+                           target_masks=target_masks)
     return TeamMission(scenario or episodes.base, num_envs, action_type, disturbance,
-                       reward_weights, leader_width=max(episodes.leaders, default=None))
+                       reward_weights, leader_width=max(episodes.leaders, default=None),
+                       target_masks=target_masks)
 
 
 def _validated(mission: TeamMission, actions: np.ndarray, n: int) -> np.ndarray:
@@ -92,7 +94,11 @@ class IntermittentMASTeamEnv(RenderMixin, gym.Env):
 
     With ``"target"`` actions, :meth:`action_masks` ``(K, 60)`` (sb3-contrib's layout per
     leader) allows the targets that exist (the mission's followers and stations, not the
-    empty slots); it is in ``info["action_mask"]`` too. A team has no spec shield yet.
+    empty slots); with ``target_masks="duties"`` ``a`` also skips the followers a leader's
+    duties rule out by an estimate (in the feedback region, flown to by a teammate, in
+    their lockout at its arrival, or leaving no time to recharge: a heuristic, not a
+    guarantee; docs/design.md 3.35). It is in ``info["action_mask"]`` too. A team has no
+    spec shield yet.
 
     ## Rewards
 
@@ -109,7 +115,9 @@ class IntermittentMASTeamEnv(RenderMixin, gym.Env):
     ## Arguments
 
     ``gym.make("IntermittentMAS-TwoLeaders-v0", action_type="input", disturbance="uniform",
-    reward_weights=None, render_mode=None)``, or ``IntermittentMASTeamEnv(scenario=...)``.
+    reward_weights=None, render_mode=None, target_masks="exist")``, or
+    ``IntermittentMASTeamEnv(scenario=..., leaders=())`` (``scenario="random"`` with
+    ``leaders``: random team missions of those leader counts).
 
     ## Version History
 
@@ -121,11 +129,12 @@ class IntermittentMASTeamEnv(RenderMixin, gym.Env):
     def __init__(self, scenario: Scenario | str = "paper-1-two-leaders",
                  action_type: ActionType = "input", disturbance: Disturbance = "uniform",
                  reward_weights: RewardWeights | Mapping[str, float] | None = None,
-                 render_mode: str | None = None, leaders: Sequence[int] = ()):
+                 render_mode: str | None = None, leaders: Sequence[int] = (),
+                 target_masks: str = "exist"):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
         self.episodes = _episodes(scenario, leaders)
-        self._settings = (action_type, disturbance, reward_weights)
+        self._settings = (action_type, disturbance, reward_weights, target_masks)
         self.mission = _team_mission(self.episodes, 1, *self._settings,
                                      scenario=self.episodes.base)
         self.scenario = self.mission.scenario
@@ -223,14 +232,15 @@ class IntermittentMASTeamVectorEnv(VectorRendering, VectorEnv):
                  reward_weights: RewardWeights | Mapping[str, float] | None = None,
                  max_episode_steps: int | None = None,
                  autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
-                 render_mode: str | None = None, leaders: Sequence[int] = ()):
+                 render_mode: str | None = None, leaders: Sequence[int] = (),
+                 target_masks: str = "exist"):
         mode = checked_settings(self.metadata["render_modes"], num_envs, render_mode,
                                 autoreset_mode, max_episode_steps)
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.autoreset_mode, self.num_envs = mode, num_envs
         self.episodes = _episodes(scenario, leaders)
         self._mission = _team_mission(self.episodes, num_envs, action_type, disturbance,
-                                      reward_weights)
+                                      reward_weights, target_masks)
         self.max_episode_steps, self.render_mode = max_episode_steps, render_mode
         self.single_observation_space, self.single_action_space = _spaces(self._mission)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
