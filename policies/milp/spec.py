@@ -44,16 +44,21 @@ class MissionSpec:
         return " & ".join(f"({t})" for _, t in self.parts)
 
 
-def mission_spec(scenario: Scenario, lock_window: int) -> MissionSpec:
-    """``phi`` for ``scenario``; ``lock_window`` = ``M``, the largest ``m_i`` encoded."""
+def _follower_parts(scenario: Scenario, lock_window: int, leaders: list[str]
+                    ) -> tuple[list[tuple[str, str]], list[str]]:
+    """Every follower's ``phi_1`` and ``phi_2`` (named parts) over the passes of the leaders
+    whose position signals are ``leaders`` (``near_i``: some leader within ``eta``,
+    ``far_i``: every leader beyond it), and their data signals."""
     if lock_window < 1:
         raise ValueError(f"lock_window must be >= 1, got {lock_window}")
     eta = scenario.eta
     parts: list[tuple[str, str]] = []
     data: list[str] = []
     for i, n in enumerate(scenario.max_dwell, start=1):
-        near = f"dist(y0, yhat{i}) <= {eta!r}"
-        far = f"dist(y0, yhat{i}) > {eta!r}"
+        near = " | ".join(f"dist({y}, yhat{i}) <= {eta!r}" for y in leaders)
+        far = " & ".join(f"dist({y}, yhat{i}) > {eta!r}" for y in leaders)
+        if len(leaders) > 1:
+            near, far = f"({near})", f"({far})"
         parts.append((f"phi_1 (follower {i}: next service within n_{i} = {n})",
                       f"G (({near} | reset{i} > 0.5) -> F[1,{n}] ({near} | free{i} > 0.5))"))
         lockout = " & ".join(f"G[{k},{k}] ({far} | free{i} > 0.5 | lock{i} < {k})"
@@ -61,9 +66,19 @@ def mission_spec(scenario: Scenario, lock_window: int) -> MissionSpec:
         parts.append((f"phi_2 (follower {i}: no service within m_{i})",
                       f"G ({near} -> ({lockout}))"))
         data += [f"yhat{i}", f"reset{i}", f"free{i}", f"lock{i}"]
+    return parts, data
+
+
+def _conjuncts(scenario: Scenario) -> tuple:
+    """The top-level conjuncts of the scenario's ``phi_p``."""
     phi_p = scenario.phi_p
-    conjuncts = phi_p.args if isinstance(phi_p, And) else (phi_p,)
-    for c in conjuncts:
+    return phi_p.args if isinstance(phi_p, And) else (phi_p,)
+
+
+def mission_spec(scenario: Scenario, lock_window: int) -> MissionSpec:
+    """``phi`` for ``scenario``; ``lock_window`` = ``M``, the largest ``m_i`` encoded."""
+    parts, data = _follower_parts(scenario, lock_window, ["y0"])
+    for c in _conjuncts(scenario):
         parts.append((f"phi_p: {c}", str(c)))
     formula = parse(" & ".join(f"({t})" for _, t in parts))
     return MissionSpec(formula, tuple(parts), tuple(data), lock_window)
@@ -82,25 +97,10 @@ def team_spec(scenario: Scenario, lock_window: int) -> MissionSpec:
     :func:`mission_spec`; ``reset<i>`` counts only resets that are no leader's pass (``t_0``,
     feedback-region resets). With one leader it parses to :func:`mission_spec`'s formula
     with ``y0`` named ``y0_0``."""
-    if lock_window < 1:
-        raise ValueError(f"lock_window must be >= 1, got {lock_window}")
-    eta, K = scenario.eta, scenario.n_leaders
-    parts: list[tuple[str, str]] = []
-    data: list[str] = []
-    for i, n in enumerate(scenario.max_dwell, start=1):
-        near = " | ".join(f"dist({leader_signal(k)}, yhat{i}) <= {eta!r}" for k in range(K))
-        far = " & ".join(f"dist({leader_signal(k)}, yhat{i}) > {eta!r}" for k in range(K))
-        parts.append((f"phi_1 (follower {i}: next service within n_{i} = {n})",
-                      f"G (({near} | reset{i} > 0.5) -> F[1,{n}] ({near} | free{i} > 0.5))"))
-        lockout = " & ".join(f"G[{k},{k}] (({far}) | free{i} > 0.5 | lock{i} < {k})"
-                             for k in range(1, lock_window + 1))
-        parts.append((f"phi_2 (follower {i}: no service within m_{i})",
-                      f"G (({near}) -> ({lockout}))"))
-        data += [f"yhat{i}", f"reset{i}", f"free{i}", f"lock{i}"]
-    phi_p = scenario.phi_p
-    conjuncts = phi_p.args if isinstance(phi_p, And) else (phi_p,)
+    K = scenario.n_leaders
+    parts, data = _follower_parts(scenario, lock_window, [leader_signal(k) for k in range(K)])
     for k in range(K):
-        for c in conjuncts:  # the leader's own duties, over its own position
+        for c in _conjuncts(scenario):  # the leader's own duties, over its own position
             text = re.sub(r"\by0\b", leader_signal(k), str(c))
             parts.append((f"phi_p of leader {k}: {c}", text))
     formula = parse(" & ".join(f"({t})" for _, t in parts))
