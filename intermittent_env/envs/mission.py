@@ -94,6 +94,36 @@ def set_region_boxes(atoms: Sequence, scenarios: Sequence[Scenario], rows: np.nd
         table[0, rows], table[1, rows] = corners[:, :, 0], corners[:, :, 1]
 
 
+def box_rows(table: np.ndarray, envs: np.ndarray | None, n: int
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``lo``, ``hi`` ``(tables, K, 3)`` and the table of each of ``n`` rows (empty: one
+    table for all) for :func:`box_margins_of_rows`, from boxes ``(2, E, K, 3)`` per env
+    (or per trace; ``envs``: the rows fed, ``None`` every one) or ``(2, K, 3)`` shared."""
+    if table.ndim == 3:
+        return table[0][None], table[1][None], _NO_ROWS
+    return table[0], table[1], np.arange(n) if envs is None else np.asarray(envs)
+
+
+def spec_monitors(scenario: Scenario, traces: int, specs: Sequence[Formula] | None
+                  ) -> tuple[BatchMonitor, SpecWindows, np.ndarray | None, np.ndarray]:
+    """``phi_p``'s monitor and invariant windows over ``traces`` traces, and their box
+    tables. With ``specs`` (a varied batch: every ``phi_p`` a trace may get, one atom table)
+    the atom boxes ``(2, traces, atoms, 3)`` and the station boxes ``(2, traces,
+    MAX_STATIONS, 3)``, to be filled per trace (:func:`set_region_boxes`); else the
+    scenario's regions, no atom boxes, and its station boxes ``(2, stations, 3)``."""
+    phi = scenario.phi_p
+    if specs is not None:
+        atoms = AtomTable([phi, *specs], None)
+        return (BatchMonitor(phi, None, traces, atoms), SpecWindows(phi, None, traces, atoms),
+                _batch_major((2, traces, len(atoms.atoms), 3)),
+                _batch_major((2, traces, MAX_STATIONS, 3)))
+    regions = dict(scenario.regions)
+    boxes = [scenario.regions[s] for s in scenario.stations]
+    stations = np.array([[b.lo for b in boxes], [b.hi for b in boxes]]).reshape(2, -1, 3)
+    return (BatchMonitor(phi, regions, traces), SpecWindows(phi, regions, traces), None,
+            stations)
+
+
 def _batch_major(shape: tuple[int, ...]) -> np.ndarray:
     """Zeros of ``shape`` ``(2, E, K, 3)`` (lower and upper corners of K boxes per env),
     stored coordinate-major with the env axis innermost (the view's transpose is
@@ -167,20 +197,11 @@ class Mission:
         self.observe_leader = LeaderObserver(scenario)
         self.weights = RewardWeights.coerce(reward_weights)
         self._weights = self.weights.vector()
-        if self.varied:
-            atoms = AtomTable([scenario.phi_p, *specs], None)
-            self.monitor = BatchMonitor(scenario.phi_p, None, n_envs, atoms)
-            self.windows = SpecWindows(scenario.phi_p, None, n_envs, atoms)
-            self._atom_boxes = _batch_major((2, n_envs, len(atoms.atoms), 3))
-            self._station_boxes = _batch_major((2, n_envs, MAX_STATIONS, 3))
+        self.monitor, self.windows, atom_boxes, self._station_boxes = spec_monitors(
+            scenario, n_envs, specs)
+        if atom_boxes is not None:
+            self._atom_boxes = atom_boxes
             self._configure(np.arange(n_envs), [scenario] * n_envs)
-        else:
-            regions = dict(scenario.regions)
-            self.monitor = BatchMonitor(scenario.phi_p, regions, n_envs)
-            self.windows = SpecWindows(scenario.phi_p, regions, n_envs)
-            boxes = [scenario.regions[s] for s in scenario.stations]
-            self._station_boxes = np.array([[b.lo for b in boxes], [b.hi for b in boxes]]
-                                           ).reshape(2, -1, 3)
         # the atoms' boxes when every atom is in(y0, box) (2, K, 3), or per env (2, E, K, 3)
         self._atom_table: np.ndarray | None = self._atom_boxes if self.varied else None
         shared = self.monitor.atoms.boxes
@@ -189,8 +210,8 @@ class Mission:
             self._atom_table = np.stack([shared[1], shared[2]]).astype(float)
         # the compiled margins' box arguments for every env at once (views of the tables)
         self._every_atom = (None if self._atom_table is None
-                            else self._boxes_of(self._atom_table, None, n_envs))
-        self._every_station = self._boxes_of(self._station_boxes, None, n_envs)
+                            else box_rows(self._atom_table, None, n_envs))
+        self._every_station = box_rows(self._station_boxes, None, n_envs)
         self.shield: PairShield | None = None if shield is None else shield(self)
         self.shield_s = 0.0  # wall time in the shield's calls since the last full reset (s)
 
@@ -268,22 +289,13 @@ class Mission:
             self._update_masks(np.arange(E)[idx])
         return events
 
-    def _boxes_of(self, table: np.ndarray, envs: np.ndarray | None, n: int
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``lo``, ``hi`` ``(tables, K, 3)`` and the table of each of ``n`` rows (empty: one
-        table for all) for :func:`box_margins_of_rows`, from boxes ``(2, E, K, 3)`` per env
-        or ``(2, K, 3)`` shared."""
-        if table.ndim == 3:
-            return table[0][None], table[1][None], _NO_ROWS
-        return table[0], table[1], np.arange(n) if envs is None else np.asarray(envs)
-
     def atom_margins(self, envs: np.ndarray | None, y0: np.ndarray) -> np.ndarray:
         """Every monitored atom's robustness at leader positions ``y0`` ``(n, ..., 3)``,
         env ``envs[r]``'s regions for row ``r`` (``None``: row ``r`` is env ``r``, all of
         them), ``(n, ..., n_atoms)``."""
         if y0.ndim == 2 and self._atom_table is not None:  # one position per env: compiled
             lo, hi, rows = (self._every_atom if envs is None and self._every_atom is not None
-                            else self._boxes_of(self._atom_table, envs, len(y0)))
+                            else box_rows(self._atom_table, envs, len(y0)))
             out = np.empty((len(y0), lo.shape[1]))
             if not box_margins_of_rows(y0, lo, hi, rows, out):  # as the atom table checks
                 raise ValueError("sample values of 'y0' must be finite")
@@ -387,7 +399,7 @@ class Mission:
             _tick_recharge(y0, *self._every_station, self.since_recharge)
         else:
             since = self.since_recharge[envs]
-            _tick_recharge(y0, *self._boxes_of(self._station_boxes, envs, len(y0)), since)
+            _tick_recharge(y0, *box_rows(self._station_boxes, envs, len(y0)), since)
             self.since_recharge[envs] = since
         return violations, change
 
@@ -398,13 +410,13 @@ class Mission:
         leader's position."""
         if self._atom_table is None:
             return None
-        atoms = (*self._boxes_of(self._atom_table, envs, len(envs)), self.windows.atoms.strict)
-        return atoms, self._boxes_of(self._station_boxes, envs, len(envs))
+        atoms = (*box_rows(self._atom_table, envs, len(envs)), self.windows.atoms.strict)
+        return atoms, box_rows(self._station_boxes, envs, len(envs))
 
     def at_station(self, envs: np.ndarray | None, y0: np.ndarray) -> np.ndarray:
         """Whether leader position ``y0[r]`` ``(n, 3)`` is inside one of env ``envs[r]``'s
         station boxes (a recharge; ``envs`` ``None``: row ``r`` is env ``r``), ``(n,)``."""
-        lo, hi, rows = self._boxes_of(self._station_boxes, envs, len(y0))
+        lo, hi, rows = box_rows(self._station_boxes, envs, len(y0))
         inside = np.empty(len(y0), dtype=bool)
         # inside the closed box exactly when the margin is >= 0 (p - lo >= 0 iff p >= lo)
         inside_any_box(y0, lo, hi, rows, inside)

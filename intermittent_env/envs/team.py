@@ -16,7 +16,6 @@ import numpy as np
 from gymnasium import spaces
 
 from ..mtl import Formula
-from ..mtl.batch_monitor import AtomTable, BatchMonitor
 from ..mtl.predicates import box_margins_of_rows
 from ..scenarios import MAX_FOLLOWERS, MAX_LEADERS, MAX_SCENARIO_FOLLOWERS, Scenario
 from ..simulation import Disturbance, SampleEvents, Simulation
@@ -38,11 +37,12 @@ from ..utils import vectors
 from .actions import MAX_STATIONS, ActionType, LeaderActions
 from .mission import (
     DIVERGENCE_BOUND,
-    _batch_major,
     _ended,
     _replace_rows,
     _tick_recharge,
+    box_rows,
     set_region_boxes,
+    spec_monitors,
 )
 from .observations import (
     LENGTH_SCALE,
@@ -52,7 +52,6 @@ from .observations import (
     follower_observations,
 )
 from .rewards import TERMS, RewardWeights, leader_terms
-from .spec_windows import SpecWindows
 
 __all__ = ["TeamMission", "TeamStepResult", "TEAM_OBS_SIZE", "TEAMMATE_FEATURES",
            "TEAM_FOLLOWER_FEATURES", "TEAM_TARGETS", "TEAM_FOLLOWERS", "TEAM_PLAN",
@@ -81,7 +80,6 @@ TEAMMATES = slice(TEAM_PLAN_TARGET.stop,
                   TEAM_PLAN_TARGET.stop + (MAX_LEADERS - 1) * TEAMMATE_FEATURES)
 TEAM_OBS_SIZE = TEAMMATES.stop
 _F_OFFSET = F_OFFSET.start
-_EVERY_ROW = np.zeros(0, dtype=np.int64)  # one box table for every row
 """A leader's observation in a team (314 entries):
 
 =========  =======  ==========================================================
@@ -170,21 +168,12 @@ class TeamMission:
         self.observe_leader = LeaderObserver(scenario)
         self.weights = RewardWeights.coerce(reward_weights)
         self._weights = self.weights.vector()
-        rows = n_envs * K
-        if self.varied:  # each row its own env's regions and phi_p (as a varied Mission)
-            atoms = AtomTable([scenario.phi_p, *(specs or ())], None)
-            self.monitor = BatchMonitor(scenario.phi_p, None, rows, atoms)
-            self.windows = SpecWindows(scenario.phi_p, None, rows, atoms)
-            self._atom_boxes = _batch_major((2, rows, len(atoms.atoms), 3))
-            self._station_boxes = _batch_major((2, rows, MAX_STATIONS, 3))
+        # a row per leader; varied: each row its own env's regions and phi_p
+        self.monitor, self.windows, atom_boxes, self._station_boxes = spec_monitors(
+            scenario, n_envs * K, specs)
+        if atom_boxes is not None:
+            self._atom_boxes = atom_boxes
             self._configure(np.arange(n_envs), [scenario] * n_envs)
-        else:
-            regions = dict(scenario.regions)
-            self.monitor = BatchMonitor(scenario.phi_p, regions, rows)
-            self.windows = SpecWindows(scenario.phi_p, regions, rows)
-            boxes = [scenario.regions[s] for s in scenario.stations]
-            lo = np.array([[b.lo for b in boxes]], dtype=float)  # (1, stations, 3): every row
-            self._station_boxes = np.stack([lo, np.array([[b.hi for b in boxes]], dtype=float)])
 
     def _rows(self, envs: np.ndarray) -> np.ndarray:
         """The leader rows ``e K + k`` of ``envs``, env by env."""
@@ -317,9 +306,8 @@ class TeamMission:
         if rows is not None:
             y0 = y0[rows]
         idx = slice(None) if rows is None else rows
-        fed = np.arange(len(y0)) if rows is None else rows  # each row's box tables
         if self.varied:
-            lo, hi = self._atom_boxes
+            lo, hi, fed = box_rows(self._atom_boxes, rows, len(y0))
             margins = np.empty((len(y0), lo.shape[1]))
             if not box_margins_of_rows(y0, lo, hi, fed, margins):
                 raise ValueError("sample values of 'y0' must be finite")
@@ -335,8 +323,7 @@ class TeamMission:
             change = np.where(rest, penalty - self._spec_penalty[idx], 0.0)
             self._spec_penalty[idx] = np.where(rest, penalty, self._spec_penalty[idx])
         since = self.since_recharge[idx]  # a copy for rows, else the array itself
-        lo, hi = self._station_boxes
-        _tick_recharge(y0, lo, hi, fed if self.varied else _EVERY_ROW, since)
+        _tick_recharge(y0, *box_rows(self._station_boxes, rows, len(y0)), since)
         self.since_recharge[idx] = since
         return violations, change
 
