@@ -39,6 +39,20 @@ _OFFSET_XY = slice(F_OFFSET.start, F_OFFSET.start + 2)  # estimate - leader, hor
 _CENTRE_XY = slice(R_OFFSET.start, R_OFFSET.start + 2)  # station centre - leader, horizontal
 
 
+def samples_to_fly(distance: float, hop: float) -> int:
+    """Samples to fly ``distance`` metres at ``hop`` metres a sample (at least one)."""
+    return max(1, int(np.ceil(distance / hop)))
+
+
+def station_offsets(regions: np.ndarray) -> np.ndarray:
+    """Station centres - the leader's position, horizontal ``(S, 2)`` (m), from a leader
+    observation's region entries, in the target slots' order (the stations' region slots
+    come first, by name)."""
+    r = regions.reshape(MAX_REGIONS, REGION_FEATURES)
+    return r[(r[:, R_PRESENT] > 0) & (r[:, R_STATION] > 0),
+             _CENTRE_XY][:MAX_STATIONS] * LENGTH_SCALE
+
+
 class EarliestDeadlineFirst(Policy):
     """Fly to the station when the recharge is due, else to the follower whose service
     deadline ``n_i`` is nearest (skipping followers in their ``m_i`` lockout or in the
@@ -58,20 +72,14 @@ class EarliestDeadlineFirst(Policy):
         self.hop = hop
         self.shield = shield
 
-    def _travel(self, distance: float) -> int:
-        """Samples to fly ``distance`` metres (at least one)."""
-        return max(1, int(np.ceil(distance / self.hop)))
-
     def act(self, obs: np.ndarray, action_mask: np.ndarray | None = None) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64)  # the same arithmetic for float32 inputs
         if obs[PLAN] > 0:  # mid-flight: the action is ignored; repeat the target
             a = int(np.argmax(obs[PLAN + 1:PLAN + 1 + N_TARGETS]))
             return np.array([a, a])
         f = obs[OBS_FOLLOWERS].reshape(MAX_FOLLOWERS, FOLLOWER_FEATURES)
-        r = obs[OBS_REGIONS].reshape(MAX_REGIONS, REGION_FEATURES)
         # station actions follow the stations' region slots (the first slots, by name)
-        stations = r[(r[:, R_PRESENT] > 0) & (r[:, R_STATION] > 0),
-                     _CENTRE_XY][:MAX_STATIONS] * LENGTH_SCALE
+        stations = station_offsets(obs[OBS_REGIONS])
         # whole samples: float32 observations round 1/6 * 6 above 1 (and float64 below)
         since = round(float(obs[OBS_SINCE_RECHARGE]) * self.recharge_period)
         urgency = np.full(MAX_FOLLOWERS, np.inf)
@@ -90,7 +98,8 @@ class EarliestDeadlineFirst(Policy):
         if len(stations):  # after servicing i, can a station still be reached in time?
             to_i = f[i, _OFFSET_XY] * LENGTH_SCALE
             then = np.linalg.norm(stations - to_i, axis=1)
-            trip = since + self._travel(np.linalg.norm(to_i)) + self._travel(then.min())
+            trip = (since + samples_to_fly(np.linalg.norm(to_i), self.hop)
+                    + samples_to_fly(then.min(), self.hop))
             if trip > self.recharge_period:
                 return np.array([nearest_station, i])
             if trip == self.recharge_period:  # recharge right after i

@@ -13,8 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from intermittent_env.envs.actions import MAX_STATIONS
-from intermittent_env.envs.observations import LENGTH_SCALE, MAX_REGIONS, REGION_FEATURES
+from intermittent_env.envs.observations import LENGTH_SCALE
 from intermittent_env.envs.team import (
     TEAM_FOLLOWER_FEATURES,
     TEAM_FOLLOWERS,
@@ -29,20 +28,15 @@ from intermittent_env.scenarios import MAX_SCENARIO_FOLLOWERS
 from intermittent_env.state_layout import (
     F_IN_FEEDBACK,
     F_LOCKOUT,
-    F_OFFSET,
     F_PRESENT,
     F_SINCE_SERVICE,
-    R_OFFSET,
-    R_PRESENT,
-    R_STATION,
 )
 
 from .base import Policy
+from .heuristic import _OFFSET_XY, samples_to_fly, station_offsets
 
 __all__ = ["TeamEarliestDeadlineFirst", "TeamRandomTargets"]
 
-_OFFSET_XY = slice(F_OFFSET.start, F_OFFSET.start + 2)  # estimate - leader, horizontal
-_CENTRE_XY = slice(R_OFFSET.start, R_OFFSET.start + 2)  # station centre - leader, horizontal
 _FIRST_STATION = MAX_SCENARIO_FOLLOWERS  # the team's target slot of station 0
 _NO_TARGET = TEAM_TARGETS - 1  # an empty station slot: the leader's own position (hover)
 
@@ -101,10 +95,6 @@ class TeamEarliestDeadlineFirst(_TeamPolicy):
         self.recharge_period = recharge_period
         self.hop = hop
 
-    def _travel(self, distance: float) -> int:
-        """Samples to fly ``distance`` metres (at least one)."""
-        return max(1, int(np.ceil(distance / self.hop)))
-
     def act(self, observation: np.ndarray, action_mask: np.ndarray | None = None) -> np.ndarray:
         obs = np.asarray(observation, dtype=np.float64)
         K = len(obs)
@@ -128,7 +118,7 @@ class TeamEarliestDeadlineFirst(_TeamPolicy):
                     and i not in claimed):
                 urgency[i] = 1.0 - f[i, F_SINCE_SERVICE]  # slack as a fraction of n_i
         order = [int(i) for i in np.argsort(urgency, kind="stable") if np.isfinite(urgency[i])]
-        stations = {k: self._stations(obs[k]) for k in free}
+        stations = {k: station_offsets(obs[k, TEAM_REGIONS]) for k in free}
         # whole samples: float32 observations round 1/6 * 6 above 1 (and float64 below)
         since = {k: round(float(obs[k, TEAM_SINCE_RECHARGE]) * self.recharge_period)
                  for k in free}
@@ -159,13 +149,6 @@ class TeamEarliestDeadlineFirst(_TeamPolicy):
             out[k] = self._nearest_station(stations[k])
         return out
 
-    def _stations(self, obs: np.ndarray) -> np.ndarray:
-        """Station centres - the leader's position, horizontal ``(S, 2)`` (m), in the target
-        slots' order (the stations' region slots come first, by name)."""
-        r = obs[TEAM_REGIONS].reshape(MAX_REGIONS, REGION_FEATURES)
-        return r[(r[:, R_PRESENT] > 0) & (r[:, R_STATION] > 0),
-                 _CENTRE_XY][:MAX_STATIONS] * LENGTH_SCALE
-
     def _nearest_station(self, stations: np.ndarray) -> int:
         if not len(stations):
             return _NO_TARGET
@@ -178,4 +161,5 @@ class TeamEarliestDeadlineFirst(_TeamPolicy):
             return 0
         to_i = follower[_OFFSET_XY] * LENGTH_SCALE
         then = np.linalg.norm(stations - to_i, axis=1)
-        return since + self._travel(float(np.linalg.norm(to_i))) + self._travel(float(then.min()))
+        return (since + samples_to_fly(float(np.linalg.norm(to_i)), self.hop)
+                + samples_to_fly(float(then.min()), self.hop))
