@@ -98,3 +98,103 @@ def test_a_team_refuses_a_one_leader_policy_and_the_shield_in_training(tmp_path)
         TrainConfig("maskable-ppo", "IntermittentMAS-TwoLeaders-v0")
     with pytest.raises(ValueError, match="trained on IntermittentMAS-Random-v0, one leader"):
         make_team_policy("maskable-ppo:docs/models/maskable-ppo-fast/model.safetensors")
+
+
+def test_team_demonstrations_are_the_heuristics_decisions_under_their_masks():
+    """Recorded rows are decisions of filled leader slots (plan flown), each labelled with
+    the team heuristic's choice for that leader, allowed by the row's mask; a learner's
+    rows are labelled by the teacher on the states the learner reaches."""
+    import gymnasium as gym
+
+    from intermittent_env.envs.team import TEAM_PLAN
+    from policies import TeamEarliestDeadlineFirst
+    from training.team_imitation import team_demonstrations
+
+    env = gym.make_vec("IntermittentMAS-RandomTeams-v0", num_envs=3,
+                       vectorization_mode="vector_entry_point", autoreset_mode="same_step",
+                       action_type="target").unwrapped
+    teacher = TeamEarliestDeadlineFirst()
+    demos = team_demonstrations(env, teacher, 40, seed=3)
+    assert len(demos) > 40 and demos.observations.shape[1] == TEAM_OBS_SIZE
+    assert (demos.observations[:, TEAM_PLAN] == 0).all()
+    assert demos.observations.any(axis=1).all()  # no empty slot's zero row
+    rows = np.arange(len(demos))
+    assert demos.masks[rows, demos.actions[:, 0]].all()
+    assert demos.masks[rows, 30 + demos.actions[:, 1]].all()
+    # the labels are the heuristic's: replay the first step
+    obs, _ = env.reset(seed=3)
+    first = teacher.predict(obs)[0][obs.any(axis=2) & (obs[..., TEAM_PLAN] == 0)]
+    assert np.array_equal(demos.actions[:len(first)], first)
+
+    class Hover:  # a learner that always flies to the last station slot
+        def predict(self, obs, deterministic=True, action_masks=None):
+            return np.full((len(obs), 2), 29), None
+
+    flown = team_demonstrations(env, teacher, 40, seed=3, learner=Hover())
+    assert np.array_equal(flown.actions[:len(first)], first)  # the same first state
+    assert not np.array_equal(flown.observations[-len(first):],
+                              demos.observations[-len(first):])  # other states later
+    env.close()
+
+
+def test_a_warm_started_team_run_clones_the_heuristic_and_retrains_alike(tmp_path):
+    """``imitation:`` clones the team heuristic before MaskablePPO: the clone agrees with
+    the heuristic on held-out missions far more often than the untrained policy, it is kept
+    as ``model_bc`` beside the model, and the same command trains the same weights."""
+    import json
+
+    import gymnasium as gym
+    from safetensors.numpy import load_file
+    from sb3_contrib import MaskablePPO
+
+    from policies import TeamEarliestDeadlineFirst
+    from training.team_imitation import team_demonstrations
+    from training.team_vec import make_team_rows_vec
+    from training.train import TrainConfig, train
+
+    config = TrainConfig("maskable-ppo", "IntermittentMAS-RandomTeams-v0", n_envs=4,
+                         env_kwargs={"action_type": "target"}, eval_freq=10**6,
+                         eval_episodes=1, checkpoint_freq=10**6,
+                         imitation={"n_envs": 8, "steps": 64, "rounds": 2, "epochs": 20},
+                         hyperparams={"n_steps": 16, "batch_size": 64, "n_epochs": 1,
+                                      "policy_kwargs": {"net_arch": [64, 64]}})
+    for run in ("a", "b"):
+        train(config, 64, seed=2, out=tmp_path / run, progress_bar=False)
+    for name in ("model_bc", "model"):
+        a, b = (load_file(str(tmp_path / run / f"{name}.safetensors")) for run in "ab")
+        assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+    summary = json.loads((tmp_path / "a" / "imitation.json").read_text())
+    assert len(summary["rows"]) == 2 and len(summary["agreement"]) == 1
+
+    env = gym.make_vec("IntermittentMAS-RandomTeams-v0", num_envs=4,
+                       vectorization_mode="vector_entry_point", autoreset_mode="same_step",
+                       action_type="target").unwrapped
+    held_out = team_demonstrations(env, TeamEarliestDeadlineFirst(), 64, seed=777)
+
+    def agreement(model) -> float:
+        chosen = model.predict(held_out.observations, deterministic=True,
+                               action_masks=held_out.masks)[0]
+        return float(np.mean(chosen[:, 0] == held_out.actions[:, 0]))
+
+    clone = MaskablePPO.load(tmp_path / "a" / "model_bc.zip")
+    fresh = MaskablePPO("MlpPolicy", make_team_rows_vec(
+        "IntermittentMAS-RandomTeams-v0", 1, 0, {"action_type": "target"}), seed=2,
+        policy_kwargs={"net_arch": [64, 64]})
+    assert agreement(clone) > agreement(fresh) + 0.2
+    env.close()
+
+
+def test_a_team_warm_start_refuses_what_it_cannot_clone():
+    from training.train import TrainConfig
+
+    team = {"env_id": "IntermittentMAS-RandomTeams-v0", "env_kwargs": {"action_type": "target"}}
+    with pytest.raises(ValueError, match="warm start of maskable-ppo on a team"):
+        TrainConfig("maskable-ppo", "IntermittentMAS-v0", imitation={"rounds": 1},
+                    env_kwargs={"action_type": "target", "shield": True})
+    with pytest.raises(ValueError, match="set normalize: false"):
+        TrainConfig("maskable-ppo", **team, imitation={"rounds": 1},
+                    normalize={"norm_obs": True})
+    with pytest.raises(ValueError, match=r"unknown keys \['round'\]"):
+        TrainConfig("maskable-ppo", **team, imitation={"round": 1})
+    with pytest.raises(ValueError, match="epochs must be > 0"):
+        TrainConfig("maskable-ppo", **team, imitation={"epochs": 0})

@@ -36,7 +36,7 @@ __all__ = ["TrainConfig", "load_config", "train", "default_vec", "ALGOS", "VEC_K
 ALGOS = ("ppo", "maskable-ppo", "sac", "td3")
 # the keys of a config entry that configure the run, not the SB3 algorithm
 TRAINING_KEYS = frozenset({"policy", "n_envs", "normalize", "env_kwargs", "eval_freq",
-                           "eval_episodes", "checkpoint_freq", "lagrangian"})
+                           "eval_episodes", "checkpoint_freq", "lagrangian", "imitation"})
 
 
 @dataclass(frozen=True)
@@ -54,6 +54,8 @@ class TrainConfig:
     checkpoint_freq: int = 10_000
     # a Lagrange multiplier on info["cost"] (training/lagrangian.py); {} = off
     lagrangian: dict[str, Any] = field(default_factory=dict)
+    # a team's warm start by cloning its heuristic (training/team_imitation.py); {} = off
+    imitation: dict[str, Any] = field(default_factory=dict)
     hyperparams: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -73,6 +75,13 @@ class TrainConfig:
                              "need shield: true and action_type: target")
         if self.lagrangian:
             self.lagrangian_config  # noqa: B018 - validates the settings
+        if self.imitation:
+            if not (self.team and self.masked):
+                raise ValueError("imitation: is a warm start of maskable-ppo on a team's env")
+            if self.normalize.get("norm_obs", False):
+                raise ValueError("imitation: clones on raw observations; VecNormalize would "
+                                 "move them under the clone (set normalize: false)")
+            self.imitation_config  # noqa: B018 - validates the settings
 
     @property
     def lagrangian_config(self):
@@ -81,6 +90,14 @@ class TrainConfig:
         from .lagrangian import LagrangianConfig
 
         return LagrangianConfig.coerce(self.lagrangian or None)
+
+    @property
+    def imitation_config(self):
+        """The warm start's settings (:class:`training.team_imitation.TeamImitationConfig`),
+        or ``None`` without ``imitation:``."""
+        from .team_imitation import TeamImitationConfig
+
+        return TeamImitationConfig.coerce(self.imitation or None)
 
     @property
     def team(self) -> bool:
@@ -100,7 +117,8 @@ class TrainConfig:
                 "n_envs": self.n_envs, "normalize": self.normalize,
                 "env_kwargs": self.env_kwargs, "eval_freq": self.eval_freq,
                 "eval_episodes": self.eval_episodes, "checkpoint_freq": self.checkpoint_freq,
-                "lagrangian": self.lagrangian, "hyperparams": self.hyperparams}
+                "lagrangian": self.lagrangian, "hyperparams": self.hyperparams,
+                **({"imitation": self.imitation} if self.imitation else {})}
 
 
 def load_config(path: str | os.PathLike, algo: str, env_id: str) -> TrainConfig:
@@ -231,6 +249,15 @@ def train(config: TrainConfig, timesteps: int, seed: int, out: str | os.PathLike
     else:
         model = algo(config.policy, env, seed=seed, verbose=0, tensorboard_log=str(out / "tb"),
                      **config.hyperparams)
+        if config.imitation:  # a fresh run's warm start: the clone, kept as model_bc
+            from .export import export_policy
+            from .team_imitation import warm_start
+
+            summary = warm_start(model, config.imitation_config, config.env_id, seed,
+                                 config.env_kwargs)
+            atomic_write(out / "imitation.json", json.dumps(summary, indent=2))
+            model.save(out / "model_bc.zip")
+            export_policy(out / "model_bc.zip", config.algo)
     per_env = max(1, env.num_envs)  # rows: a team has K a mission
     callbacks = CallbackList([
         CheckpointCallback(save_freq=max(1, config.checkpoint_freq // per_env),
