@@ -33,7 +33,8 @@ def test_a_shipped_model_runs_an_evaluation_episode(folder):
 
 
 @pytest.mark.parametrize(("folder", "masks"), [("maskable-ppo-team-random", "exist"),
-                                               ("maskable-ppo-team-duties", "duties")])
+                                               ("maskable-ppo-team-duties", "duties"),
+                                               ("maskable-ppo-team-imitation", "exist")])
 def test_the_shipped_team_policy_flies_two_and_four_leaders(folder, masks):
     """A policy shared by a team's leaders (trained on random teams of 2 to 4) flies a
     random two-leader and four-leader mission from its zip and its policy file alike, on
