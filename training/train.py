@@ -5,7 +5,9 @@ logs in ``tb/``, checkpoints in ``checkpoints/`` (model and VecNormalize statist
 ``checkpoint_freq`` steps), ``eval/`` (EvalCallback: ``evaluations.npz``, ``best_model.zip``),
 the final ``model.zip`` and ``vecnormalize.pkl``, the same policy as a pickle-free
 ``model.safetensors`` (:mod:`policies.policy_file`), ``evaluation.json``, and
-``curves.csv``: every training episode's outcome against env-steps (:mod:`.curves`).
+``curves.csv``: every training episode's outcome against env-steps (:mod:`.curves`). A
+team's run with ``imitation:`` also holds the clone it started from (``model_bc.zip``,
+``model_bc.safetensors``) and ``imitation.json`` (:mod:`.team_imitation`).
 
 SB3 model files are pickles: loading one runs code. Load only your own; share the
 ``.safetensors``.
