@@ -14,10 +14,12 @@ A file holds
   ``Box`` action;
 - metadata (strings): ``format`` (:data:`FORMAT`), ``format_version``,
   ``observation_layout`` (the :data:`~intermittent_env.envs.observations.LEADER_OBS_VERSION`
-  it was trained on), ``layers`` (JSON: ``linear``, ``tanh``, ``relu`` or ``[clip, lo, hi]``
-  in order), ``head``, ``obs_shape``, ``obs_clip``, the run's ``algo``, ``action_type``,
-  ``shield`` and ``env_id``, and ``sha256``: a digest of every tensor. safetensors checks the
-  header and the sizes; the digest catches a changed value.
+  it was trained on, or on a team's env the
+  :data:`~intermittent_env.envs.team.TEAM_OBS_VERSION`), ``layers`` (JSON: ``linear``,
+  ``tanh``, ``relu`` or ``[clip, lo, hi]`` in order), ``head``, ``obs_shape``,
+  ``obs_clip``, the run's ``algo``, ``action_type``, ``shield`` and ``env_id``, and
+  ``sha256``: a digest of every tensor. safetensors checks the header and the sizes; the
+  digest catches a changed value.
 
 :func:`read_policy_file` refuses a file of another format or layout version, a file whose
 digest or shapes do not match, and anything safetensors cannot read, each with one
@@ -44,7 +46,7 @@ from torch import nn
 
 from intermittent_env.envs.observations import LEADER_OBS_VERSION
 from intermittent_env.envs.shield import DEPTH, LEG_CHOICES, checked_depth
-from intermittent_env.envs.team import TARGET_MASKS
+from intermittent_env.envs.team import TARGET_MASKS, observation_layout
 from intermittent_env.utils.atomic import atomic_write
 
 from .learned import LearnedPolicy, ObsNormalizer
@@ -154,10 +156,11 @@ def _info(path: Path, meta: Mapping[str, str]) -> PolicyInfo:
                               f"{meta.get('format_version')!r}; this code reads "
                               f"{FORMAT_VERSION}")
     layout = meta.get("observation_layout")
-    if layout != str(LEADER_OBS_VERSION):
+    kind, version = observation_layout(meta.get("env_id", ""))
+    if layout != str(version):
         raise PolicyFileError(f"{path}: trained on observation layout version {layout}, "
-                              f"but this code's leader observation is version "
-                              f"{LEADER_OBS_VERSION}: retrain it with this code")
+                              f"but this code's {kind} observation is version {version}: "
+                              "retrain it with this code")
     legs = meta.get("target_legs", "earliest")
     if legs not in LEG_CHOICES:
         raise PolicyFileError(f"{path}: target_legs {legs!r} is not one of {LEG_CHOICES}")

@@ -1,5 +1,7 @@
 """One policy shared by a team's leaders: every leader a row of SB3's vector env."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -198,3 +200,33 @@ def test_a_team_warm_start_refuses_what_it_cannot_clone():
         TrainConfig("maskable-ppo", **team, imitation={"round": 1})
     with pytest.raises(ValueError, match="epochs must be > 0"):
         TrainConfig("maskable-ppo", **team, imitation={"epochs": 0})
+
+
+def test_a_team_policy_of_another_team_layout_is_refused(tmp_path):
+    """A team's run and policy file carry the team layout's version
+    (``TEAM_OBS_VERSION``), and one of another version is refused, by name."""
+    import dataclasses
+    import shutil
+
+    import yaml
+
+    from intermittent_env.envs.team import TEAM_OBS_VERSION, observation_layout
+    from policies.policy_file import PolicyFileError, read_policy_file, write_policy_file
+    from training.policy_registry import make_team_policy
+
+    assert observation_layout("IntermittentMAS-RandomTeams-v0") == ("team", TEAM_OBS_VERSION)
+    assert observation_layout("intermittent_env:IntermittentMAS-v0")[0] == "leader"
+    shipped = Path(__file__).resolve().parents[1] / "docs/models/maskable-ppo-team-imitation"
+    policy, info = read_policy_file(shipped / "model.safetensors")
+    assert info.observation_layout == TEAM_OBS_VERSION
+    newer = write_policy_file(policy, tmp_path / "v9.safetensors",
+                              dataclasses.replace(info, observation_layout=9))
+    with pytest.raises(PolicyFileError, match=f"layout version 9, but this code's team "
+                                              f"observation is version {TEAM_OBS_VERSION}"):
+        read_policy_file(newer)
+    shutil.copy(shipped / "model_bc.zip", tmp_path / "model_bc.zip")
+    config = yaml.safe_load((shipped / "config.yaml").read_text())
+    assert config["observation_layout"] == TEAM_OBS_VERSION
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(config | {"observation_layout": 9}))
+    with pytest.raises(ValueError, match="layout version 9, but this code's team observation"):
+        make_team_policy(f"maskable-ppo:{tmp_path / 'model_bc.zip'}")

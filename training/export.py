@@ -15,9 +15,8 @@ from typing import Any
 
 import yaml
 
-from intermittent_env.envs.observations import LEADER_OBS_VERSION
 from intermittent_env.envs.shield import DEPTH, checked_depth, checked_legs
-from intermittent_env.envs.team import TARGET_MASKS
+from intermittent_env.envs.team import TARGET_MASKS, observation_layout
 from policies.policy_file import PolicyInfo, write_policy_file
 
 __all__ = ["RunFacts", "run_facts", "load_zip_policy", "export_policy", "policy_file_for"]
@@ -57,10 +56,11 @@ def run_facts(model: str | Path, algo: str) -> RunFacts:
     if not isinstance(env_kwargs, dict):
         raise ValueError(f"{model.parent / 'config.yaml'}: env_kwargs must be a mapping")
     layout = int(config.get("observation_layout", 1))  # runs before the version were 1
-    if layout != LEADER_OBS_VERSION:
+    kind, version = observation_layout(str(config.get("env_id", "IntermittentMAS-v0")))
+    if layout != version:
         raise ValueError(f"{model}: trained on observation layout version {layout}, but this "
-                         f"code's leader observation is version {LEADER_OBS_VERSION}: "
-                         "retrain it with this code")
+                         f"code's {kind} observation is version {version}: retrain it with "
+                         "this code")
     normalize = config.get("normalize") or {}
     vecnormalize = None
     if isinstance(normalize, dict) and normalize.get("norm_obs", True) and normalize:

@@ -27,7 +27,7 @@ import numpy as np
 import yaml
 
 import intermittent_env  # noqa: F401  (registers the ids)
-from intermittent_env.envs.observations import LEADER_OBS_VERSION
+from intermittent_env.envs.team import observation_layout
 from intermittent_env.utils import atomic_write
 
 log = logging.getLogger(__name__)
@@ -220,7 +220,7 @@ def train(config: TrainConfig, timesteps: int, seed: int, out: str | os.PathLike
     vec = default_vec(config.algo) if vec is None else vec
     (out / "config.yaml").write_text(yaml.safe_dump(
         config.to_dict() | {"timesteps": timesteps, "seed": seed, "vec": vec,
-                            "observation_layout": LEADER_OBS_VERSION},
+                            "observation_layout": observation_layout(config.env_id)[1]},
         sort_keys=False))
     env = _make_vec(config, config.n_envs, seed, vec)
     lagrangian = config.lagrangian_config

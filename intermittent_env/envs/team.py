@@ -45,6 +45,7 @@ from .mission import (
     spec_monitors,
 )
 from .observations import (
+    LEADER_OBS_VERSION,
     LENGTH_SCALE,
     OBS_BOUND,
     LeaderObserver,
@@ -56,7 +57,8 @@ from .rewards import TERMS, RewardWeights, leader_terms
 __all__ = ["TeamMission", "TeamStepResult", "TEAM_OBS_SIZE", "TEAMMATE_FEATURES",
            "TEAM_FOLLOWER_FEATURES", "TEAM_TARGETS", "TEAM_FOLLOWERS", "TEAM_PLAN",
            "TEAM_PLAN_TARGET", "TEAM_SINCE_RECHARGE", "TEAM_REGIONS", "F_CLAIMED",
-           "team_observation_space", "TEAM_ACTION_TYPES", "TARGET_MASKS"]
+           "team_observation_space", "TEAM_ACTION_TYPES", "TARGET_MASKS", "TEAM_OBS_VERSION",
+           "observation_layout"]
 
 TEAM_ACTION_TYPES = ("input", "velocity", "target")
 # a team's target masks: the targets that exist, or also each leader's duties (design 3.35)
@@ -102,6 +104,22 @@ Teammates come in the order ``k + 1, k + 2, ...`` (mod ``K``), so that a policy 
 the leaders reads them alike whatever its index; empty slots are zeros. With ``input`` and
 ``velocity`` actions the plan entries and *claimed* are zeros.
 """
+TEAM_OBS_VERSION = 1
+"""The version of the team layout in the table above (as
+:data:`~.observations.LEADER_OBS_VERSION` is the one-leader layout's): a team's run and its
+policy file store it and refuse to load under another; raise it with any change to the
+table."""
+
+
+def observation_layout(env_id: str) -> tuple[str, int]:
+    """The observation a policy trained on ``env_id`` reads and its layout's version:
+    ``("team", TEAM_OBS_VERSION)`` on a team's id, ``("leader", LEADER_OBS_VERSION)``
+    otherwise."""
+    from ..registration import TEAM_ENV_IDS
+
+    if env_id.split(":", 1)[-1] in TEAM_ENV_IDS:
+        return "team", TEAM_OBS_VERSION
+    return "leader", LEADER_OBS_VERSION
 
 
 def team_observation_space() -> spaces.Box:
