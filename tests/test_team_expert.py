@@ -37,8 +37,34 @@ def test_the_assignment_is_the_nearest_balanced_partition():
     for seed in range(20):  # 6 followers, 4 leaders: slots of 2, none left without one
         shares = assign_followers(random_scenario(seed, n_followers=6, n_leaders=4))
         assert sorted(len(share) for share in shares) == [1, 1, 2, 2]
-    with pytest.raises(ValueError, match="each of the 4 leaders a follower"):
-        assign_followers(random_scenario(0, n_followers=3, n_leaders=4))
+    fewer = random_scenario(0, n_followers=3, n_leaders=4)  # a follower each, one leader idle
+    shares = assign_followers(fewer)
+    assert sorted(len(share) for share in shares) == [0, 1, 1, 1]
+    assert sorted(i for share in shares for i in share) == [0, 1, 2]
+
+
+@pytest.mark.parametrize(("seed", "followers", "leaders"), [(3, 1, 2), (5, 1, 2), (5, 3, 4)])
+def test_a_leader_without_followers_holds_at_a_station_and_breaks_nothing(seed, followers,
+                                                                          leaders):
+    """Fewer followers than leaders: the idle leaders hold at a station (StationHold; seed 3
+    starts its idle leader inside E, so it must leave at once); under worst-case
+    disturbance every guarantee holds and the team's MTL spec is met."""
+    from policies.milp.team import StationHold
+
+    s = random_scenario(seed, n_followers=followers, n_leaders=leaders)
+    team = TeamExpert(s)
+    idle = [k for k, share in enumerate(team.assignment) if not share]
+    assert len(idle) == leaders - followers
+    assert all(isinstance(team.experts[k], StationHold) for k in idle)
+    ep = run_team_expert(s, seed=seed, disturbance="worst-case", expert=team)
+    assert ep.consensus and all(ep.service_gaps_ok()) and not ep.lockout_breaks.any()
+    assert all(ep.spec_satisfied_weak(k) for k in range(leaders))
+    assert ep.team_spec_satisfied_weak()
+    for k in idle:  # at its point, inside a station
+        final = ep.leader_state[-1, k, :3]
+        assert np.allclose(final, team.experts[k].point, atol=0.5)
+        assert any((np.array(s.regions[g].lo) <= final).all()
+                   and (final <= np.array(s.regions[g].hi)).all() for g in s.stations)
 
 
 def test_a_share_is_the_one_leader_mission_of_its_followers():

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from intermittent_env.dynamics import Autopilot
 from intermittent_env.envs.team import alone
 from intermittent_env.mtl import satisfies
 from intermittent_env.scenarios import Scenario
@@ -32,27 +33,27 @@ from .problem import MILPConfig, SolveRecord
 
 log = logging.getLogger(__name__)
 
-__all__ = ["assign_followers", "leader_share", "prove_team_start", "TeamExpert",
+__all__ = ["assign_followers", "leader_share", "prove_team_start", "StationHold", "TeamExpert",
            "TeamEpisode", "TeamMILPPolicy", "run_team_expert"]
 
 Assignment = tuple[tuple[int, ...], ...]  # the followers of each leader, by index
+_CLEARANCE = 0.25  # m: a holding leader's altitude from E's faces
 
 
 def assign_followers(scenario: Scenario) -> Assignment:
     """Each follower to one leader: at least one and at most ``ceil(Q / K)`` each, the sum
     of the distances (m) from each leader's start to its followers' starts least (scipy's
-    ``linear_sum_assignment``, deterministic). Needs ``Q >= K``."""
+    ``linear_sum_assignment``, deterministic). With fewer followers than leaders (``Q <
+    K``) each follower gets a leader of its own, the nearest matching, and the other
+    ``K - Q`` leaders none (:class:`TeamExpert` holds them at a station)."""
     K, Q = scenario.n_leaders, scenario.n_followers
-    if Q < K:
-        raise ValueError(f"the team's expert gives each of the {K} leaders a follower; "
-                         f"scenario {scenario.name!r} has {Q}")
     per_leader = -(-Q // K)
     starts = np.array([leader.start[:3] for leader in scenario.team])
     robots = np.array([f.position for f in scenario.followers])
     slots = np.repeat(starts, per_leader, axis=0)  # leader k's slots: rows k * per_leader ...
     cost = np.linalg.norm(slots[:, None] - robots[None], axis=-1)
-    # every leader's first slot filled: cheaper than any distance by more than all of them
-    cost[::per_leader] -= 1.0 + cost.sum()
+    if Q >= K:  # every leader's first slot filled: cheaper than any distance by more than all
+        cost[::per_leader] -= 1.0 + cost.sum()
     rows, cols = linear_sum_assignment(cost)
     owner = np.empty(Q, dtype=np.int64)
     owner[cols] = rows // per_leader
@@ -72,10 +73,13 @@ def leader_share(scenario: Scenario, k: int, followers: tuple[int, ...]) -> Scen
 def prove_team_start(scenario: Scenario, assignment: Assignment | None = None,
                      max_lps: int = PROOF_LPS) -> list[StartProof]:
     """Each leader's share proved at ``t = 0`` (:func:`~.feasibility.prove_start`), in
-    leader order; a share not ``feasible`` is logged with its leader and followers."""
+    leader order, leaders without followers left out; a share not ``feasible`` is logged
+    with its leader and followers."""
     assignment = assign_followers(scenario) if assignment is None else assignment
     proofs = []
     for k, share in enumerate(assignment):
+        if not share:  # a leader without followers: no schedule to prove
+            continue
         proof = prove_start(leader_share(scenario, k, share), max_lps)
         if proof.verdict != "feasible":
             log.warning("leader %d's share (followers %s) is %s at t = 0", k,
@@ -84,9 +88,58 @@ def prove_team_start(scenario: Scenario, assignment: Assignment | None = None,
     return proofs
 
 
+class StationHold:
+    """A leader without followers (fewer followers than leaders; docs/design.md 3.37): it
+    flies to a point of its station nearest its start and holds there
+    (:meth:`~intermittent_env.dynamics.Autopilot.goto_inputs`), which keeps a recharge duty
+    and the stay in ``D``. The point is the centre of the station's part inside ``D`` (when
+    the scenario has one), at an altitude outside ``E`` when the station reaches one (the
+    altitude changes within a sample, so the flight does not linger in ``E``). A
+    documented fallback, not a plan: it is not verified and does not keep out of the other
+    leaders' followers (the closed loop counts what it breaks). It answers as a
+    :class:`~.planner.MILPExpert` does, with no solves."""
+
+    def __init__(self, scenario: Scenario, k: int):
+        s = alone(scenario, k)
+        start = np.array(s.leader_start[:3])
+        lo = np.array([s.regions[name].lo for name in s.stations])
+        hi = np.array([s.regions[name].hi for name in s.stations])
+        if "D" in s.regions:  # the part of each station inside D
+            lo = np.maximum(lo, s.regions["D"].lo)
+            hi = np.minimum(hi, s.regions["D"].hi)
+        centres = (lo + hi) / 2
+        j = int(np.argmin(np.linalg.norm(centres - start, axis=1)))
+        self.point = centres[j].copy()
+        if "E" in s.regions:  # hold, and fly there, at an altitude outside E if there is one
+            e = s.regions["E"]
+            above, below = max(lo[j, 2], e.hi[2] + _CLEARANCE), min(hi[j, 2], e.lo[2] - _CLEARANCE)
+            if above <= hi[j, 2]:
+                self.point[2] = (above + hi[j, 2]) / 2
+            elif below >= lo[j, 2]:
+                self.point[2] = (lo[j, 2] + below) / 2
+        self.autopilot = Autopilot(s.gravity, s.Ts, np.array(s.input_bound), s.max_speed)
+        self.records: list[SolveRecord] = []
+        self.fallback_steps: list[int] = []
+        self.act_wall_s: list[float] = []
+        self._x0 = start
+
+    def reset(self, knowledge: LeaderKnowledge) -> None:
+        self.act_wall_s = []
+        self._x0 = knowledge.x0
+
+    def observe(self, knowledge: LeaderKnowledge) -> None:
+        self._x0 = knowledge.x0
+
+    def act(self) -> np.ndarray:
+        """The input ``(4,)`` towards the station point."""
+        self.act_wall_s.append(0.0)
+        return self.autopilot.goto_inputs(self._x0[None], self.point[None])[0]
+
+
 class TeamExpert:
     """One :class:`~.planner.MILPExpert` per leader, each over its share of the followers
-    (``assignment``; default :func:`assign_followers`)."""
+    (``assignment``; default :func:`assign_followers`); a leader without followers is a
+    :class:`StationHold`."""
 
     def __init__(self, scenario: Scenario, config: MILPConfig | None = None,
                  assignment: Assignment | None = None):
@@ -101,9 +154,10 @@ class TeamExpert:
         gains = np.array([f.k for f in scenario.followers])
         self.others = [tuple(sorted(set(range(scenario.n_followers)) - set(share)))
                        for share in self.assignment]
-        self.experts = [MILPExpert(leader_share(scenario, k, share), config,
-                                   keep_out_gains=gains[list(self.others[k])])
-                        for k, share in enumerate(self.assignment)]
+        self.experts: list[MILPExpert | StationHold] = [
+            MILPExpert(leader_share(scenario, k, share), config,
+                       keep_out_gains=gains[list(self.others[k])])
+            if share else StationHold(scenario, k) for k, share in enumerate(self.assignment)]
 
     def _knowledge(self, k: int, x0: np.ndarray, events: SampleEvents,
                    estimates: np.ndarray) -> LeaderKnowledge:
