@@ -23,14 +23,15 @@ warm start.
 from __future__ import annotations
 
 import logging
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 
 from intermittent_env.envs.team import TEAM_PLAN
 
-from .imitation import Demonstrations, behaviour_cloning
+from .imitation import Demonstrations, _joined, behaviour_cloning
+from .team_vec import make_team_vec
 
 log = logging.getLogger(__name__)
 
@@ -76,9 +77,6 @@ class TeamImitationConfig:
             raise ValueError(f"imitation: unknown keys {unknown}; known: {sorted(known)}")
         return cls(**value)
 
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
 
 def team_demonstrations(env, teacher, steps: int, seed: int, learner=None) -> Demonstrations:
     """The decision rows of ``steps`` steps of a team's vector env ``env`` (its
@@ -116,13 +114,9 @@ def warm_start(model, config: TeamImitationConfig, env_id: str, seed: int,
     ``env_id``'s missions (module docstring); returns what it did: rows per round, the
     last loss of every round, and the rows the learner's choice agreed with the label on
     in each round the learner flew."""
-    import gymnasium as gym
-
     from policies import TeamEarliestDeadlineFirst
 
-    env_id = env_id.split(":", 1)[1] if ":" in env_id else env_id
-    env = gym.make_vec(env_id, num_envs=config.n_envs, vectorization_mode="vector_entry_point",
-                       autoreset_mode="same_step", **(env_kwargs or {})).unwrapped
+    env = make_team_vec(env_id, config.n_envs, env_kwargs)
     teacher = TeamEarliestDeadlineFirst()
     demos: Demonstrations | None = None
     summary: dict[str, Any] = {"rows": [], "loss": [], "agreement": []}
@@ -134,10 +128,8 @@ def warm_start(model, config: TeamImitationConfig, env_id: str, seed: int,
             chosen = model.predict(new.observations, deterministic=True,
                                    action_masks=new.masks)[0]
             summary["agreement"].append(float(np.mean(np.all(chosen == new.actions, axis=1))))
-        demos = new if demos is None else Demonstrations(
-            np.concatenate([demos.observations, new.observations]),
-            np.concatenate([demos.actions, new.actions]),
-            np.concatenate([demos.masks, new.masks]))  # type: ignore[list-item]
+        demos = new if demos is None else _joined(  # masks: always set here
+            demos, [(new.observations, new.actions, new.masks)])  # type: ignore[list-item]
         losses = behaviour_cloning(model, demos, epochs=config.epochs,
                                    batch_size=config.batch_size,
                                    learning_rate=config.learning_rate, seed=seed + r)

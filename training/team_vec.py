@@ -23,7 +23,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 from intermittent_env.envs.team import team_observation_space
 from intermittent_env.envs.team_env import IntermittentMASTeamVectorEnv
 
-__all__ = ["TeamRowsVecEnv", "make_team_rows_vec"]
+__all__ = ["TeamRowsVecEnv", "make_team_rows_vec", "make_team_vec"]
 
 DEFAULT_INFO_KEYS = ("is_success", "cost")  # the env's, copied to each of its rows
 # a leader's own info entries: row e K + k gets entry [e, k]
@@ -148,20 +148,28 @@ class TeamRowsVecEnv(VecEnv):
         return [False for _ in self._get_indices(indices)]
 
 
-def make_team_rows_vec(env_id: str, n_envs: int, seed: int | None = None,
-                       env_kwargs: dict[str, Any] | None = None,
-                       info_keys: Sequence[str] = DEFAULT_INFO_KEYS):
-    """``n_envs`` missions of a team's ``env_id`` as ``n_envs * K`` rows (a
-    :class:`TeamRowsVecEnv`) with ``VecMonitor``; env ``e`` seeded ``seed + e``."""
+def make_team_vec(env_id: str, n_envs: int,
+                  env_kwargs: dict[str, Any] | None = None) -> IntermittentMASTeamVectorEnv:
+    """``n_envs`` missions of a team's ``env_id`` (``"module:id"`` or ``"id"``) in its native
+    vector env, ``same_step`` autoreset, unwrapped."""
     import gymnasium as gym
-    from stable_baselines3.common.vec_env import VecMonitor
 
     import intermittent_env  # noqa: F401  (registers the ids)
 
     env_id = env_id.split(":", 1)[1] if ":" in env_id else env_id
     vec = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
                        autoreset_mode="same_step", **(env_kwargs or {}))
-    adapter = TeamRowsVecEnv(vec.unwrapped, info_keys=info_keys)
+    return vec.unwrapped
+
+
+def make_team_rows_vec(env_id: str, n_envs: int, seed: int | None = None,
+                       env_kwargs: dict[str, Any] | None = None,
+                       info_keys: Sequence[str] = DEFAULT_INFO_KEYS):
+    """``n_envs`` missions of a team's ``env_id`` as ``n_envs * K`` rows (a
+    :class:`TeamRowsVecEnv`) with ``VecMonitor``; env ``e`` seeded ``seed + e``."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    adapter = TeamRowsVecEnv(make_team_vec(env_id, n_envs, env_kwargs), info_keys=info_keys)
     if seed is not None:
         adapter.seed(seed)
     return VecMonitor(adapter)
