@@ -82,6 +82,22 @@ def test_far_atoms_branch_on_the_prism_faces():
     assert search._far_kids(run.inst, node, sol[2]) is None  # the plan is clean
 
 
+def test_an_lp_above_its_cutoff_stops_early_and_is_dropped():
+    """With a cutoff below a node's LP value the dual simplex stops once its bound passes
+    it (HiGHS's ``objective_bound``) and the node is dropped; above, the LP is solved as
+    without one, and the cutoff does not leak into the next LP."""
+    search, run, sol, node = _solved("paper-2", horizon=12)
+    value = sol[0]
+    assert value > 1.0  # the mission costs effort: a cutoff below it means something
+    assert search._lp(run.inst, node, cutoff=0.5 * value) is None
+    above = search._lp(run.inst, node, cutoff=value + 1.0)
+    free = search._lp(run.inst, node)
+    assert above is not None and free is not None
+    assert above[0] == pytest.approx(value, rel=1e-9)
+    assert free[0] == pytest.approx(value, rel=1e-9)
+    np.testing.assert_allclose(free[2], sol[2], atol=1e-6)
+
+
 def test_work_limited_search_is_deterministic():
     expert, _, (x0, past, future, now) = _problems("paper-2", horizon=20, steps=0)
     search = expert.problem.search

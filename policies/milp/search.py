@@ -179,6 +179,19 @@ class _Instance:
             self.centres = np.concatenate(
                 [self.centres, np.asarray(keep_out, float).transpose(1, 0, 2)])
             self.keep_locked = np.asarray(future["keep_out_locked"], bool).T  # (F, N)
+        offsets = self.centres @ s.H.T  # (targets, N, F): H_f c at every sample
+        self.within_hi = offsets + s.g_in  # a service keeps H y <= these
+        self.far_lo = offsets + s.g_out  # a far face keeps H_f y >= these
+        self.dynamics = s.A @ self.x0[s.reach]  # the first sample's row bounds
+        # per target and sample, a box holding where meeting it puts the leader: within eta
+        # of a follower's estimate, or in a station (what :meth:`ScheduleSearch._compatible`
+        # intersects)
+        N = len(self.centres[0])
+        boxes = [(np.asarray(box.lo, float), np.asarray(box.hi, float)) for _, box in s.stations]
+        self.set_lo = np.concatenate([self.centres[:Q] - s.eta] + [
+            np.broadcast_to(lo, (1, N, 3)) for lo, _ in boxes])
+        self.set_hi = np.concatenate([self.centres[:Q] + s.eta] + [
+            np.broadcast_to(hi, (1, N, 3)) for _, hi in boxes])
         self.active = np.array([float(np.asarray(future[f"free{i + 1}"])[0]) < 0.5
                                 for i in range(Q)])
         self.lock = np.array([min(int(round(float(np.asarray(future[f"lock{i + 1}"])[0]))),
@@ -262,7 +275,14 @@ class ScheduleSearch:
             lo = np.maximum(lo, np.asarray(box.lo) + tolerance)
             hi = np.minimum(hi, np.asarray(box.hi) - tolerance)
         self.hard_lo, self.hard_hi = lo, hi
+        # what a node's LP starts from: positions in the hard box, face rows free; a station
+        # event bounds the positions by its box, ``tolerance`` inside
+        self.station_lo = np.array([np.asarray(box.lo) + tolerance for _, box in self.stations])
+        self.station_hi = np.array([np.asarray(box.hi) - tolerance for _, box in self.stations])
         self._build(system, np.asarray(scenario.input_bound, float))
+        self._col_lo, self._col_hi = np.tile(lo, (horizon, 1)), np.tile(hi, (horizon, 1))
+        self._row_lo = np.full((horizon, len(self.H)), -self.inf)
+        self._row_hi = np.full((horizon, len(self.H)), self.inf)
 
     # ------------------------------------------------------------------ the LP
     def _build(self, system, bound: np.ndarray) -> None:
@@ -339,6 +359,8 @@ class ScheduleSearch:
         self.n_rows, self.n_cols = N * nx + n_face, ncol
         self._optimal = hp.HighsModelStatus.kOptimal
         self._infeasible = hp.HighsModelStatus.kInfeasible
+        self._above_cutoff = hp.HighsModelStatus.kObjectiveBound
+        self._cutoff = math.inf  # the model's objective_bound (:meth:`_lp`)
         self.restarts = 0  # LPs solved again from scratch after the warm start gave up
         self.failures = 0  # LPs that failed even then (their nodes dropped unsolved)
 
@@ -351,29 +373,28 @@ class ScheduleSearch:
             out.append(x)
         return np.array(out)
 
-    def _lp(self, inst: _Instance, node: _Node) -> tuple[float, np.ndarray, np.ndarray] | None:
+    def _lp(self, inst: _Instance, node: _Node,
+            cutoff: float = math.inf) -> tuple[float, np.ndarray, np.ndarray] | None:
         """Solve the node's LP: ``(objective, inputs (N nu,) of the LP's inputs, positions
-        (N, 3))`` or ``None`` if infeasible."""
-        N, F, inf = self.N, len(self.H), self.inf
-        col_lo = np.repeat(self.hard_lo[None], N, axis=0)
-        col_hi = np.repeat(self.hard_hi[None], N, axis=0)
-        row_lo = np.full((N, F), -inf)
-        row_hi = np.full((N, F), inf)
+        (N, 3))``, or ``None`` if infeasible or if its value exceeds ``cutoff`` (the dual
+        simplex stops as soon as its dual objective, a lower bound, passes it: HiGHS's
+        ``objective_bound``; a node that cannot beat the best plan costs a few iterations,
+        not a whole solve)."""
+        N, F, Q = self.N, len(self.H), self.Q
+        col_lo, col_hi = self._col_lo.copy(), self._col_hi.copy()
+        row_lo, row_hi = self._row_lo.copy(), self._row_hi.copy()
         for s, target in node.events:
             k = s - 1
-            if target < self.Q:
-                hc = self.H @ inst.centres[target, k]
-                row_hi[k] = np.minimum(row_hi[k], self.g_in + hc)
+            if target < Q:
+                np.minimum(row_hi[k], inst.within_hi[target, k], out=row_hi[k])
             else:
-                box = self.stations[target - self.Q][1]
-                col_lo[k] = np.maximum(col_lo[k], np.asarray(box.lo) + self.tol)
-                col_hi[k] = np.minimum(col_hi[k], np.asarray(box.hi) - self.tol)
+                np.maximum(col_lo[k], self.station_lo[target - Q], out=col_lo[k])
+                np.minimum(col_hi[k], self.station_hi[target - Q], out=col_hi[k])
         for kind, s, code in node.lazy:
             k = s - 1
             if kind == 0:  # far from follower code // F by face code % F
                 i, f = divmod(code, F)
-                bound = self.g_out[f] + self.H[f] @ inst.centres[i, k]
-                row_lo[k, f] = max(row_lo[k, f], bound)
+                row_lo[k, f] = max(row_lo[k, f], inst.far_lo[i, k, f])
             else:  # outside avoided region code // 6 by face code % 6 (kind 1), or not (2)
                 a, face = divmod(code, 6)
                 box = self.regions[self.mission.avoidances[a].region]
@@ -389,12 +410,17 @@ class ScheduleSearch:
         if (col_lo > col_hi).any() or (row_lo > row_hi).any():
             return None
         h = self.highs
-        b = self.A @ inst.x0[self.reach]  # the first sample's dynamics: x_1 - B u_0 = A x0
+        b = inst.dynamics  # the first sample's dynamics: x_1 - B u_0 = A x0
         h.changeRowsBounds(len(b), self.dyn_rows, b, b)
         h.changeColsBounds(3 * N, self.pos_cols.ravel(), col_lo.ravel(), col_hi.ravel())
         h.changeRowsBounds(N * F, self.face_rows, row_lo.ravel(), row_hi.ravel())
+        if cutoff != self._cutoff:
+            h.setOptionValue("objective_bound", cutoff)
+            self._cutoff = cutoff
         run_highs(h)
         status = h.getModelStatus()
+        if status == self._above_cutoff:
+            return None
         if status not in (self._optimal, self._infeasible):
             # the dual simplex gave up (rare; seen on infeasible nodes, where it can stall on
             # the free state columns): solve this LP again from scratch by the primal simplex
@@ -452,20 +478,13 @@ class ScheduleSearch:
         return out
 
     def _compatible(self, inst: _Instance, node: _Node, s: int, target: int) -> bool:
-        """Can ``target`` be met at sample ``s`` together with the node's events there?"""
-        def point_set(t: int) -> tuple[np.ndarray, np.ndarray]:
-            if t < self.Q:
-                c = inst.centres[t, s - 1]
-                return c - self.eta, c + self.eta
-            box = self.stations[t - self.Q][1]
-            return np.asarray(box.lo), np.asarray(box.hi)
-
-        lo, hi = point_set(target)
+        """Can ``target`` be met at sample ``s`` together with the node's events there (do
+        their boxes, :attr:`_Instance.set_lo` and ``set_hi``, meet)?"""
+        k = s - 1
         for s2, other in node.events:
-            if s2 == s:
-                lo2, hi2 = point_set(other)
-                if (np.maximum(lo, lo2) > np.minimum(hi, hi2)).any():
-                    return False
+            if s2 == s and (np.maximum(inst.set_lo[target, k], inst.set_lo[other, k])
+                            > np.minimum(inst.set_hi[target, k], inst.set_hi[other, k])).any():
+                return False
         return True
 
     def _far_kids(self, inst: _Instance, node: _Node, y: np.ndarray) -> list[_Node] | None:
@@ -619,7 +638,7 @@ class ScheduleSearch:
         """A node taken from a search's frontier: its LP solution (solved now if it was
         deferred, yielding after the LP), or ``None`` when it cannot beat the best plan."""
         if sol is None:
-            sol = self._lp(run.inst, node)
+            sol = self._lp(run.inst, node, run.cutoff())
             yield
             if sol is None or not run.beats(sol[0]):
                 return None
@@ -662,7 +681,7 @@ class ScheduleSearch:
                 if self._keeps(inst, node, kid, sol[2]):
                     ks = sol
                 else:
-                    ks = self._lp(inst, kid)
+                    ks = self._lp(inst, kid, run.cutoff())
                     yield
                 if ks is not None and run.beats(ks[0]):
                     solved.append((ks[0], kid, ks))
@@ -698,7 +717,7 @@ class ScheduleSearch:
                 if len(node.events) != len(moved) or self._due(inst, node).min() <= self.N:
                     continue  # not a valid complete schedule
                 node = _Node(node.events, best.lazy, node.last, node.near)
-                sol = self._lp(inst, node)
+                sol = self._lp(inst, node, value - 1e-7)
                 yield
                 if sol is None or sol[0] >= value - 1e-7:
                     continue
@@ -827,7 +846,11 @@ class SearchRun:
 
     def beats(self, value: float) -> bool:
         """Could a node of LP value ``value`` lead to a better plan than the best so far?"""
-        return self.best is None or value < self.best[0] - 1e-7
+        return value < self.cutoff()
+
+    def cutoff(self) -> float:
+        """The LP value a node must stay below to beat the best plan so far."""
+        return math.inf if self.best is None else self.best[0] - 1e-7
 
     def advance(self, max_lps: int, time_limit: float = 0.0) -> None:
         """Solve up to ``max_lps`` more LPs (stopping early after ``time_limit`` s if > 0)."""
