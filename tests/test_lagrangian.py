@@ -71,11 +71,13 @@ def test_bad_lagrangian_settings_name_the_field():
         LagrangianConfig(multiplier_lr=-1.0)
     with pytest.raises(ValueError, match="lagrangian.cost_limit"):
         LagrangianConfig(cost_limit=True)
-    with pytest.raises(ValueError, match="unknown lagrangian settings"):
+    with pytest.raises(ValueError, match=r"lagrangian: unknown settings \[.lr.\]"):
         TrainConfig(algo="ppo", env_id="IntermittentMAS-v0", lagrangian={"lr": 0.1})
     with pytest.raises(ValueError, match="lagrangian.cost_limit"):
         TrainConfig(algo="ppo", env_id="IntermittentMAS-v0",
                     lagrangian={"cost_limit": float("nan")})
+    with pytest.raises(ValueError, match="lagrangian: must be a mapping of settings"):
+        TrainConfig(algo="ppo", env_id="IntermittentMAS-v0", lagrangian=0.5)
 
 
 def test_maskable_ppo_trains_with_the_multiplier_and_resumes_from_it(tmp_path):

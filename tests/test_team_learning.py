@@ -196,10 +196,14 @@ def test_a_team_warm_start_refuses_what_it_cannot_clone():
     with pytest.raises(ValueError, match="set normalize: false"):
         TrainConfig("maskable-ppo", **team, imitation={"rounds": 1},
                     normalize={"norm_obs": True})
-    with pytest.raises(ValueError, match=r"unknown keys \['round'\]"):
+    with pytest.raises(ValueError, match=r"imitation: unknown settings \['round'\]"):
         TrainConfig("maskable-ppo", **team, imitation={"round": 1})
-    with pytest.raises(ValueError, match="epochs must be > 0"):
+    with pytest.raises(ValueError, match="epochs must be an integer > 0"):
         TrainConfig("maskable-ppo", **team, imitation={"epochs": 0})
+    with pytest.raises(ValueError, match="rounds must be an integer > 0, got '3'"):
+        TrainConfig("maskable-ppo", **team, imitation={"rounds": "3"})
+    with pytest.raises(ValueError, match="imitation: must be a mapping of settings, got 3"):
+        TrainConfig("maskable-ppo", **team, imitation=3)
 
 
 def test_a_team_policy_of_another_team_layout_is_refused(tmp_path):

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -33,6 +32,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from intermittent_env.utils import atomic_write
+
+from .config_section import config_section
 
 __all__ = ["LagrangianConfig", "LagrangianReward", "LagrangeMultiplierCallback",
            "load_multiplier"]
@@ -64,18 +65,9 @@ class LagrangianConfig:
             raise ValueError("lagrangian.initial_multiplier must be <= max_multiplier")
 
     @classmethod
-    def coerce(cls, value: LagrangianConfig | Mapping[str, float] | None
-               ) -> LagrangianConfig | None:
+    def coerce(cls, value: Any) -> LagrangianConfig | None:
         """``None`` (no multiplier), a config, or a mapping of some fields (YAML)."""
-        if value is None or isinstance(value, cls):
-            return value
-        if isinstance(value, Mapping):
-            unknown = set(value) - set(cls.__dataclass_fields__)
-            if unknown:
-                raise ValueError(f"unknown lagrangian settings {sorted(unknown)}; settings "
-                                 f"are {sorted(cls.__dataclass_fields__)}")
-            return cls(**value)
-        raise ValueError(f"lagrangian must be a mapping of settings, got {value!r}")
+        return config_section(cls, "lagrangian", value)
 
 
 class LagrangianReward(VecEnvWrapper):

@@ -30,6 +30,7 @@ import numpy as np
 
 from intermittent_env.envs.team import TEAM_PLAN
 
+from .config_section import config_section
 from .imitation import Demonstrations, _joined, behaviour_cloning
 from .team_vec import make_team_vec
 
@@ -62,20 +63,17 @@ class TeamImitationConfig:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            if getattr(self, f.name) <= 0:
-                raise ValueError(f"imitation: {f.name} must be > 0, got {getattr(self, f.name)}")
+            value = getattr(self, f.name)
+            kind, what = ((int, float), "a number") if f.name == "learning_rate" else (
+                int, "an integer")
+            if isinstance(value, bool) or not isinstance(value, kind) or not value > 0:
+                raise ValueError(f"imitation: {f.name} must be {what} > 0, got {value!r}")
 
     @classmethod
-    def coerce(cls, value: dict[str, Any] | None) -> TeamImitationConfig | None:
+    def coerce(cls, value: Any) -> TeamImitationConfig | None:
         """The settings of a config's ``imitation:`` mapping (``None`` or ``{}``: off); a
-        ``ValueError`` naming any unknown key."""
-        if not value:
-            return None
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(value) - known)
-        if unknown:
-            raise ValueError(f"imitation: unknown keys {unknown}; known: {sorted(known)}")
-        return cls(**value)
+        ``ValueError`` naming any unknown key or a value that is not a mapping."""
+        return config_section(cls, "imitation", value)
 
 
 def team_demonstrations(env, teacher, steps: int, seed: int, learner=None) -> Demonstrations:
