@@ -34,7 +34,9 @@ searches over those *schedules* by branch and bound:
   on any load) and, optionally, by wall time.
 
 One HiGHS model is kept for the scenario: every node only changes column and row bounds, so
-the dual simplex starts from the previous node's basis (about 1 ms an LP here).
+the dual simplex starts from the previous node's basis (about 0.5 ms an LP here), and a node
+that cannot beat the best plan stops as soon as the dual objective passes it (HiGHS's
+``objective_bound``, docs/design.md 3.38).
 """
 
 from __future__ import annotations
