@@ -20,7 +20,8 @@ def _golden_recorder():
 def test_one_leader_flies_bit_for_bit_as_before_several_leaders():
     """The simulation (one env, a batch, mixed scenarios; uniform and worst-case), the
     Gymnasium and PettingZoo envs and the expert, against the trajectories recorded before
-    scenarios had a ``leaders`` list (``tests/data/make_one_leader_golden.py``)."""
+    scenarios had a ``leaders`` list (``tests/data/make_one_leader_golden.py``; the
+    expert's re-recorded after its LP cutoff, as that file says)."""
     stored = np.load(DATA / "one-leader-golden.npz")
     flown = _golden_recorder().record()
     assert sorted(flown) == sorted(stored.files)

@@ -5,6 +5,9 @@ uniform and worst-case disturbance), the Gymnasium and PettingZoo envs, and the 
     python tests/data/make_one_leader_golden.py   # writes tests/data/one-leader-golden.npz
 
 Run it only to record a deliberate change of trajectories (say so in the CHANGELOG).
+Recorded changes: the expert's trajectory, 2026-12-25, after the search's LP cutoff
+(docs/design.md 3.38; 3.7e-13 apart at most: an LP with several optima reached from another
+basis); every other array is still 6f7b9a5's.
 """
 
 from __future__ import annotations
