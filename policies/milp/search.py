@@ -188,7 +188,7 @@ class _Instance:
         # per target and sample, a box holding where meeting it puts the leader: within eta
         # of a follower's estimate, or in a station (what :meth:`ScheduleSearch._compatible`
         # intersects)
-        N = len(self.centres[0])
+        N = s.N
         boxes = [(np.asarray(box.lo, float), np.asarray(box.hi, float)) for _, box in s.stations]
         self.set_lo = np.concatenate([self.centres[:Q] - s.eta] + [
             np.broadcast_to(lo, (1, N, 3)) for lo, _ in boxes])
@@ -713,15 +713,15 @@ class ScheduleSearch:
         improved = True
         while improved and run.best is not None:
             improved = False
-            value, _, best = run.best
+            best = run.best[2]
             for moved in self._moves(sorted(best.events)):
                 node = self._replay(inst, root, [(t + inst.now, g) for t, g in moved])[-1]
                 if len(node.events) != len(moved) or self._due(inst, node).min() <= self.N:
                     continue  # not a valid complete schedule
                 node = _Node(node.events, best.lazy, node.last, node.near)
-                sol = self._lp(inst, node, value - 1e-7)
+                sol = self._lp(inst, node, run.cutoff())
                 yield
-                if sol is None or sol[0] >= value - 1e-7:
+                if sol is None or not run.beats(sol[0]):
                     continue
                 if self._expand(inst, node, sol) is None:
                     run.best = (sol[0], sol, node)
@@ -784,9 +784,9 @@ class ScheduleSearch:
         if target < self.Q:
             c = inst.centres[target, s - 1]
             return bool((self.H @ (y[s - 1] - c) <= self.g_in + tol).all())
-        box = self.stations[target - self.Q][1]
-        return bool(((y[s - 1] >= np.asarray(box.lo) + self.tol - tol)
-                     & (y[s - 1] <= np.asarray(box.hi) - self.tol + tol)).all())
+        j = target - self.Q
+        return bool(((y[s - 1] >= self.station_lo[j] - tol)
+                     & (y[s - 1] <= self.station_hi[j] + tol)).all())
 
     def _meets(self, inst: _Instance, lazy: tuple[int, int, int], y: np.ndarray) -> bool:
         """Do the positions ``y (N, 3)`` meet one lazy constraint (:meth:`_lp` reads them)?"""
